@@ -1,0 +1,46 @@
+"""The ``copskin`` command: ``copskin <verb> ...``.
+
+Each verb lives in its own module exposing ``add_arguments(parser)`` and ``run(args) -> int``;
+the module is imported only when its verb runs, so ``copskin --help`` stays fast and a verb's
+heavy dependencies (MuJoCo, rsl-rl) load only when needed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# verb -> (module, one-line help)
+VERBS: dict[str, tuple[str, str]] = {
+    "demo": ("copskin.demo", "the project's tour: sensors, CoP round trips, figures"),
+    "sensors": ("copskin.analysis.sensor_plots", "describe the XELA sensor modules; --plot DIR writes figures"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="copskin",
+        description="Center-of-Pressure touch for sim-to-real dexterous manipulation.",
+    )
+    sub = parser.add_subparsers(dest="verb", metavar="VERB")
+    for verb, (module, help_text) in VERBS.items():
+        p = sub.add_parser(verb, help=help_text, description=help_text)
+        p.set_defaults(_module=module)
+        mod = importlib.import_module(module)
+        mod.add_arguments(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.verb is None:
+        parser.print_help()
+        return 0
+    mod = importlib.import_module(args._module)
+    return int(mod.run(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
