@@ -1,0 +1,87 @@
+"""The seven encodings, their layout, masking, and the batched multi-module CoP."""
+
+import pytest
+import torch
+
+from copskin.tactile.cop import CoPModel, CoPResult
+from copskin.tactile.multi import MultiCoPModel
+from copskin.tactile.surface import idw_normal
+from copskin.tactile.representations import (REPRESENTATIONS, encode, layout, mask_taxels,
+                                             obs_dim)
+
+TIP_COUNTS = [30, 30, 30, 30]
+
+
+@pytest.mark.parametrize("name, dim", [("base", 0), ("bin", 4), ("mag", 4), ("vec", 12),
+                                       ("pos", 12), ("cop", 24), ("taxel", 360)])
+def test_dimensions_of_the_paper(name, dim):
+    assert obs_dim(name, TIP_COUNTS) == dim
+    assert len(layout(name, ["a", "b", "c", "d"], TIP_COUNTS)) == dim
+
+
+def _result():
+    force = torch.tensor([[[0.0, 0.0, -2.0], [0.0, 0.0, 0.0]], [[3.0, 4.0, 0.0], [0.0, 1.0, 0.0]]])
+    point = torch.tensor([[[1e-3, 2e-3, 3e-3], [0.0, 0.0, 0.0]], [[4e-3, 5e-3, 6e-3], [7e-3, 8e-3, 9e-3]]])
+    active = torch.tensor([[True, False], [True, True]])
+    return CoPResult(force=force, point=point, normal=torch.zeros_like(force), active=active)
+
+
+def test_encodings_hold_the_right_numbers():
+    r = _result()
+    torch.testing.assert_close(encode("bin", r), torch.tensor([[1.0, 0.0], [1.0, 1.0]]))
+    torch.testing.assert_close(encode("mag", r), torch.tensor([[2.0, 0.0], [5.0, 1.0]]))
+    cop = encode("cop", r)
+    assert cop.shape == (2, 12)
+    names = layout("cop", ["m0", "m1"], [16, 16])
+    assert names[3] == "m0/px" and names[6] == "m1/fx"
+    assert float(cop[1, names.index("m1/py")]) == pytest.approx(8e-3)
+    assert float(cop[1, names.index("m0/fy")]) == pytest.approx(4.0)
+    torch.testing.assert_close(encode("vec", r), r.force.flatten(-2))
+    torch.testing.assert_close(encode("pos", r), r.point.flatten(-2))
+    assert encode("base", r).shape == (2, 0)
+    taxels = [torch.arange(6.0).reshape(2, 3), 10 + torch.arange(3.0).reshape(1, 3)]
+    t = encode("taxel", taxel_forces=taxels)
+    assert t.tolist() == [0, 1, 2, 3, 4, 5, 10, 11, 12]
+    assert layout("taxel", ["a", "b"], [2, 1])[4] == "a/1/y"
+
+
+def test_encode_errors():
+    with pytest.raises(ValueError, match="representation"):
+        encode("rgb", _result())
+    with pytest.raises(ValueError, match="taxel_forces"):
+        encode("taxel", _result())
+    assert set(REPRESENTATIONS) == {"base", "bin", "mag", "vec", "pos", "taxel", "cop"}
+
+
+def test_mask_drops_exactly_the_fraction(gen):
+    f = torch.ones(50, 30, 3)
+    masked, valid = mask_taxels(f, 0.4, generator=gen)
+    assert bool((valid.sum(-1) == 18).all())  # round(0.4 * 30) = 12 dropped per frame
+    assert float(masked[~valid].abs().max()) == 0.0 and bool((masked[valid] == 1).all())
+    # a fresh subset per frame
+    assert not bool((valid[0] == valid[1]).all() and (valid[1] == valid[2]).all())
+    with pytest.raises(ValueError, match="fraction"):
+        mask_taxels(f, 1.5)
+
+
+@pytest.mark.parametrize("method", ["paper", "refined"])
+def test_multi_module_model_matches_single_models(grid, curved, gen, method):
+    arrays = [grid, curved, grid.transformed(torch.eye(3).double(), (0.0, 0.0, 0.01))]
+    multi = MultiCoPModel(arrays, method=method)
+    singles = [CoPModel(a, method=method) for a in arrays]
+    forces = []
+    for a, m in zip(arrays, singles):
+        p = a.sample_surface(5, generator=gen)
+        pos, nrm = a.geometry(torch.float64)
+        f = 0.8 * idw_normal(p, pos, nrm, 1e-7) + torch.tensor([0.1, -0.1, 0.0], dtype=torch.float64)
+        forces.append(m.cop_to_taxels(f, p).detach())
+    res = multi.taxels_to_cop(forces)
+    assert res.force.shape == (5, 3, 3)
+    for j, (m, f) in enumerate(zip(singles, forces)):
+        r = m.taxels_to_cop(f)
+        torch.testing.assert_close(res.point[:, j], r.point.detach(), atol=1e-12, rtol=0)
+        torch.testing.assert_close(res.force[:, j], r.force.detach(), atol=1e-12, rtol=0)
+    back = multi.cop_to_taxels(res.force, res.point)
+    for j, m in enumerate(singles):
+        torch.testing.assert_close(back[j], m.cop_to_taxels(res.force[:, j], res.point[:, j]).detach(),
+                                   atol=1e-12, rtol=0)
