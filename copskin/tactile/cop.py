@@ -114,19 +114,53 @@ def _normal_equations(w, b, n, mask, taxel_forces, lam):
     wa = w * mask
     wa2 = wa * wa
     nb = (b * n.unsqueeze(-2)).sum(-1)
-    s = b - n.unsqueeze(-2) * nb.unsqueeze(-1)
-    S = (wa2.unsqueeze(-1) * s).sum(-2)
-    w2 = wa2.sum(-1)
-    wb2 = (wa2 * (b * b).sum(-1)).sum(-1)
-    eye = torch.eye(3, dtype=w.dtype, device=w.device)
+    return _assemble(n, wa2.sum(-1), (wa2 * (b * b).sum(-1)).sum(-1), (wa2.unsqueeze(-1) * b).sum(-2),
+                     (wa2 * nb).sum(-1), (wa * (b * taxel_forces).sum(-1)).sum(-1),
+                     (wa.unsqueeze(-1) * taxel_forces).sum(-2), lam)
+
+
+def _assemble(n, w2, wb2, wa2_b, wa2_nb, bf, wf, lam):
+    """Normal equations from the weighted sums ``Σw_i²``, ``Σw_i²‖b_i‖²``, ``Σw_i² b_i``,
+    ``Σw_i² (n·b_i)``, ``Σw_i (b_i·f_i)`` and ``Σw_i f_i`` (weights already masked)."""
+    S = wa2_b - n * wa2_nb.unsqueeze(-1)
+    eye = torch.eye(3, dtype=n.dtype, device=n.device)
     nn = n.unsqueeze(-1) * n.unsqueeze(-2)
     ns = n.unsqueeze(-1) * S.unsqueeze(-2)
     lam2 = (lam * lam).unsqueeze(-1).unsqueeze(-1)
     ata = wb2[..., None, None] * nn + ns + ns.transpose(-1, -2) + w2[..., None, None] * (eye - nn) + lam2 * eye
-    bf = (wa * (b * taxel_forces).sum(-1)).sum(-1)
-    wf = (wa.unsqueeze(-1) * taxel_forces).sum(-2)
     atb = n * bf.unsqueeze(-1) + wf - n * (n * wf).sum(-1, keepdim=True)
     return ata, atb
+
+
+def _paper_system(point, positions, normals, forces, mask, sigma, delta, lam):
+    """Normal at the point and the normal equations of the forward map, without any
+    ``(..., N, 3, 3)`` or blended-direction tensor: every per-taxel vector product is reduced to
+    a scalar first (``b_i = u_i / ‖u_i‖`` with ``u_i = w_i n_i + (1 − w_i) v_i``, and
+    ``‖u_i‖² = w_i² + 2 w_i (1 − w_i) n_i·v_i + (1 − w_i)² ‖v_i‖²``). Same numbers as
+    :func:`spread_model` + :func:`_normal_equations` (tested); several times fewer memory passes."""
+    diff = positions - point.unsqueeze(-2)
+    d2 = (diff * diff).sum(-1)
+    inv_d = torch.rsqrt(d2 + delta * delta)
+    n = normalize(torch.matmul(inv_d.unsqueeze(-2), normals).squeeze(-2))
+    w = torch.exp(-d2 / (2.0 * sigma.unsqueeze(-1) ** 2))
+    w1 = 1.0 - w
+    nd = (normals * diff).sum(-1) * inv_d
+    u2 = w * w + 2.0 * w * w1 * nd + w1 * w1 * d2 * inv_d * inv_d
+    inv_u = torch.rsqrt(u2 + 1e-24)
+    n_in = torch.matmul(normals, n.unsqueeze(-1)).squeeze(-1)
+    d_n = torch.matmul(diff, n.unsqueeze(-1)).squeeze(-1)
+    nb = inv_u * (w * n_in + w1 * inv_d * d_n)
+    wa = w * mask
+    wa2 = wa * wa
+    c1 = (wa2 * inv_u * w).unsqueeze(-2)
+    c2 = (wa2 * inv_u * w1 * inv_d).unsqueeze(-2)
+    wa2_b = (torch.matmul(c1, normals) + torch.matmul(c2, diff)).squeeze(-2)
+    nf = (normals * forces).sum(-1)
+    df = (diff * forces).sum(-1)
+    bf = (wa * inv_u * (w * nf + w1 * inv_d * df)).sum(-1)
+    wf = torch.matmul(wa.unsqueeze(-2), forces).squeeze(-2)
+    return n, _assemble(n, wa2.sum(-1), (wa2 * u2 * inv_u * inv_u).sum(-1), wa2_b, (wa2 * nb).sum(-1),
+                        bf, wf, lam)
 
 
 def _solve3(a: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
@@ -174,11 +208,10 @@ def taxels_to_cop(forces: torch.Tensor, positions: torch.Tensor, normals: torch.
     fnorm = torch.sqrt(fn2 + _TINY_FORCE ** 2)
     wt = fnorm * act
     tot = wt.sum(-1, keepdim=True)
-    point = (wt.unsqueeze(-1) * positions).sum(-2) / tot.clamp_min(_TINY_FORCE)
+    point = torch.matmul(wt.unsqueeze(-2), positions).squeeze(-2) / tot.clamp_min(_TINY_FORCE)
 
     if method == "paper":
-        w, b, n = spread_model(point, positions, normals, sigma, delta)
-        ata, atb = _normal_equations(w, b, n, act, forces, lam)
+        n, (ata, atb) = _paper_system(point, positions, normals, forces, act, sigma, delta, lam)
     else:
         point = _gaussian_point(point, positions, normals, fnorm, act, sigma, pitch)
         for _ in range(iterations):
