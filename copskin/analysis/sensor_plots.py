@@ -213,12 +213,15 @@ def plot_cop_demo(path: str | Path) -> Path | None:
     k = 12  # press near vendor taxel 13, slightly off-taxel, 1.5 N normal + 0.4 N shear
     point = tip.project_to_surface(torch.as_tensor(tip.positions_np[k] + [1.5e-3, 2.0e-3, 0.0]))
     n = tip.normals.new_tensor(tip.normals_np[k])
-    force = 1.5 * n + 0.4 * torch.tensor([1.0, 0.0, 0.0], dtype=n.dtype)
+    shear = torch.tensor([1.0, 0.0, 0.0], dtype=n.dtype)
+    shear = shear - (shear @ n) * n
+    force = 1.5 * n + 0.4 * shear / torch.linalg.norm(shear)
     true = type("Press", (), {"force": force, "point": point, "active": True})()
     forces = CoPModel(tip).cop_to_taxels(force, point)
     fig = plt.figure(figsize=(12, 6))
-    for j, (elev, azim) in enumerate(((30, -50), (80, -90))):
+    for j, (elev, azim) in enumerate(((30, -50), (12, -95))):
         ax = fig.add_subplot(1, 2, j + 1, projection="3d")
+        ax.plot_wireframe(*tip_surface_mesh(), color="0.85", linewidth=0.3)
         s = plot_cop(ax, tip, forces, true, label="applied", color="k")
         for method, color in (("paper", "tab:orange"), ("refined", "tab:green")):
             res = CoPModel(tip, method=method).taxels_to_cop(forces)
@@ -228,8 +231,8 @@ def plot_cop_demo(path: str | Path) -> Path | None:
         ax.view_init(elev=elev, azim=azim)
         if j == 0:
             ax.legend(fontsize=8, loc="upper left")
-    fig.suptitle(f"Fingertip press |f| = {float(torch.linalg.norm(force)):.2f} N: taxel forces "
-                 "(blue, cop_to_taxels) and recovered CoP")
+    fig.suptitle("Fingertip press, 1.5 N normal + 0.4 N shear: taxel forces (blue, cop_to_taxels) "
+                 "and the CoP recovered by taxels_to_cop")
     fig.tight_layout()
     return _save(fig, path)
 
