@@ -96,7 +96,7 @@ def plot_module(ax, array: SensorArray, arrow: float | None = None, labels: bool
 
 def plot_cop(ax, array: SensorArray, taxel_forces: Any, result: Any = None, *,
              scale: float | None = None, label: str = "CoP", color: str = "tab:green",
-             draw_taxels: bool = True) -> float:
+             draw_taxels: bool = True, marker: str = "x", linewidth: float = 1.8) -> float:
     """Draw taxel forces and, if given, a CoP estimate on a 3D axes (sensor frame, mm).
 
     Args:
@@ -109,6 +109,7 @@ def plot_cop(ax, array: SensorArray, taxel_forces: Any, result: Any = None, *,
         scale: arrow length per newton (m/N); default: the CoP arrow 3 pitches long, or the
             largest taxel arrow 1.2 pitches, whichever is shorter.
         draw_taxels: draw the taxel arrows (False to overlay a second estimate).
+        marker, linewidth: style of the CoP cross and arrow.
 
     Returns the scale used (m/N), so several calls can share it.
     """
@@ -139,8 +140,9 @@ def plot_cop(ax, array: SensorArray, taxel_forces: Any, result: Any = None, *,
         pts.append(p - v)
     if fc is not None:
         q, v = pc * MM, fc * scale * MM
-        ax.scatter(*q, marker="x", s=60, c=color, depthshade=False, label=label)
-        ax.quiver(*(q - v), *v, color=color, linewidth=1.8, arrow_length_ratio=0.2)
+        ax.scatter(*q, marker=marker, s=60 if marker == "x" else 160, c=color, depthshade=False,
+                   label=label)
+        ax.quiver(*(q - v), *v, color=color, linewidth=linewidth, arrow_length_ratio=0.2)
         pts += [q[None], (q - v)[None]]
     _equal_aspect(ax, np.concatenate(pts))
     return float(scale)
@@ -210,21 +212,25 @@ def plot_cop_demo(path: str | Path) -> Path | None:
     import torch
 
     tip = xela.fingertip("index_tip", "13")
-    k = 12  # press near vendor taxel 13, slightly off-taxel, 1.5 N normal + 0.4 N shear
-    point = tip.project_to_surface(torch.as_tensor(tip.positions_np[k] + [1.5e-3, 2.0e-3, 0.0]))
+    k = 12  # press near vendor taxel 13, slightly off-taxel, 1.5 N normal + 0.4 N shear,
+    # on the model's taxel surface (30 projection steps: converged on the curved tip)
+    point = tip.project_to_surface(torch.as_tensor(tip.positions_np[k] + [1.5e-3, 2.0e-3, 0.0]),
+                                   iterations=30)
     n = tip.normals.new_tensor(tip.normals_np[k])
     shear = torch.tensor([1.0, 0.0, 0.0], dtype=n.dtype)
     shear = shear - (shear @ n) * n
     force = 1.5 * n + 0.4 * shear / torch.linalg.norm(shear)
     true = type("Press", (), {"force": force, "point": point, "active": True})()
-    forces = CoPModel(tip).cop_to_taxels(force, point)
+    with torch.no_grad():
+        forces = CoPModel(tip).cop_to_taxels(force, point)
+        results = {m: CoPModel(tip, method=m).taxels_to_cop(forces) for m in ("paper", "refined")}
     fig = plt.figure(figsize=(12, 6))
     for j, (elev, azim) in enumerate(((30, -50), (12, -95))):
         ax = fig.add_subplot(1, 2, j + 1, projection="3d")
         ax.plot_wireframe(*tip_surface_mesh(), color="0.85", linewidth=0.3)
-        s = plot_cop(ax, tip, forces, true, label="applied", color="k")
+        s = plot_cop(ax, tip, forces, true, label="applied", color="0.55", marker="+", linewidth=4.0)
         for method, color in (("paper", "tab:orange"), ("refined", "tab:green")):
-            res = CoPModel(tip, method=method).taxels_to_cop(forces)
+            res = results[method]
             err = float(torch.linalg.norm(res.point - point)) * MM
             plot_cop(ax, tip, forces, res, scale=s, label=f"{method} (point error {err:.2f} mm)",
                      color=color, draw_taxels=False)

@@ -23,7 +23,7 @@ def test_sensors_cli_writes_pngs(tmp_path, capsys):
     assert main(["sensors", "--plot", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "index_proximal_b" in out and "368" in out
-    for name in ("modules.png", "hand_modules.png"):
+    for name in ("modules.png", "hand_modules.png", "cop.png"):
         path = tmp_path / name
         assert path.stat().st_size > 20_000
         img = mpimg.imread(path)
