@@ -11,6 +11,10 @@ Flat patches: taxel ``k`` (vendor number ``k + 1``) sits in row ``r = 4 − k //
 ``c = k % C + 1`` (``C`` columns; vendor taxels 1..C form row r = 4); the inward normal is
 ``(0, 0, −1)`` and the taxel frame is the module frame (``R_i = I``, so ``R_i[:, 2] = −n_i``).
 
+Every module is described in its own frame: the ``F_proximal_b`` patches, mounted rotated
+180° and streaming their taxels 16..01, have the same geometry as any 4×4 patch; the rotation
+belongs to their placement on the link and the reversed order to the stream map.
+
 Stream order (hardware.md §4): the whole-hand frame holds 368 taxel triples in an interleaved
 order given by ``data/whole_hand_stream_order.csv``; :func:`stream_order`,
 :func:`stream_to_modules` and :func:`modules_to_stream` are the explicit index map.
