@@ -186,12 +186,15 @@ def cop_to_taxels(force: torch.Tensor, point: torch.Tensor, positions: torch.Ten
 def taxels_to_cop(forces: torch.Tensor, positions: torch.Tensor, normals: torch.Tensor,
                   sigma, eps: float, lam, pitch: float, method: str = "paper",
                   normal_only: bool = False, valid: torch.Tensor | None = None,
-                  iterations: int = DEFAULT_ITERATIONS) -> CoPResult:
+                  iterations: int = DEFAULT_ITERATIONS,
+                  shape_operators: torch.Tensor | None = None) -> CoPResult:
     """CoP of taxel forces ``(..., N, 3)`` (sensor frame); see the module docstring.
 
     ``valid (..., N)`` (bool, optional) marks taxels that report at all (masked or dead taxels
     are False): they are neither active nor part of the refined fit. ``normal_only`` returns
-    ``(f·n) n`` as the force.
+    ``(f·n) n`` as the force. ``shape_operators (..., N, 3, 3)`` describe the curvature of the
+    taxel surface the refined point is kept on (``SensorArray.shape_operators``; ``None``: flat
+    tangent planes).
     """
     if method not in METHODS:
         raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
@@ -213,10 +216,11 @@ def taxels_to_cop(forces: torch.Tensor, positions: torch.Tensor, normals: torch.
     if method == "paper":
         n, (ata, atb) = _paper_system(point, positions, normals, forces, act, sigma, delta, lam)
     else:
-        point = _gaussian_point(point, positions, normals, fnorm, act, sigma, pitch)
+        surf = (positions, normals, pitch, shape_operators)
+        point = _gaussian_point(point, positions, fnorm, act, sigma, surf)
         for _ in range(iterations):
             point = _gauss_newton_step(point, positions, normals, forces, valid_f, sigma, lam,
-                                       delta, pitch)
+                                       delta, surf)
         w, b, n = spread_model(point, positions, normals, sigma, delta)
         ata, atb = _normal_equations(w, b, n, valid_f, forces, lam)
     force = _solve3(ata, atb)
@@ -227,7 +231,7 @@ def taxels_to_cop(forces: torch.Tensor, positions: torch.Tensor, normals: torch.
 
 
 # --- the refined estimator ---------------------------------------------------------------
-def _gaussian_point(p0, positions, normals, fnorm, act, sigma, pitch):
+def _gaussian_point(p0, positions, fnorm, act, sigma, surf):
     """Closed-form point from ``log ‖f_i‖ = c − ‖u_i‖²/2 + u_i·x`` with ``u_i = (p_i − p0)/σ``,
     ``x = (p − p0)/σ`` (exact for a normal load): weighted least squares (weights ``‖f_i‖²``,
     the inverse variance of ``log ‖f_i‖``) with a small ridge on ``x``, step ≤ 2 pitch, then
@@ -242,11 +246,11 @@ def _gaussian_point(p0, positions, normals, fnorm, act, sigma, pitch):
     ridge = torch.tensor([1e-9, 1e-3, 1e-3, 1e-3], dtype=p0.dtype, device=p0.device)
     h = h + (om.sum(-1)[..., None, None] + _TINY_FORCE) * torch.diag_embed(ridge.expand_as(g))
     x = torch.linalg.solve(h, g.unsqueeze(-1)).squeeze(-1)[..., 1:]
-    x = _clamp_norm(x, 2.0 * pitch / sigma)
-    return project_to_surface(p0 + sigma.unsqueeze(-1) * x, positions, normals, pitch)
+    x = _clamp_norm(x, 2.0 * surf[2] / sigma)
+    return project_to_surface(p0 + sigma.unsqueeze(-1) * x, *surf)
 
 
-def _gauss_newton_step(point, positions, normals, forces, valid, sigma, lam, delta, pitch):
+def _gauss_newton_step(point, positions, normals, forces, valid, sigma, lam, delta, surf):
     """One joint Gauss–Newton step on ``r_i = M_i(p) f − f_i`` over (tangent step, force).
 
     Unknowns: ``α ∈ R²`` (tangent step in units of σ) and ``δf ∈ R³``; the Jacobian in ``α`` is
@@ -284,9 +288,9 @@ def _gauss_newton_step(point, positions, normals, forces, valid, sigma, lam, del
     damp = torch.tensor([1.0, 1.0, 0.0, 0.0, 0.0], dtype=h.dtype, device=h.device)
     h = h + (1e-6 * scale + 1e-20)[..., None, None] * torch.diag_embed(damp.expand_as(g))
     step = -torch.linalg.solve(h, g.unsqueeze(-1)).squeeze(-1)[..., :2]
-    step = _clamp_norm(step, pitch / sigma)
+    step = _clamp_norm(step, surf[2] / sigma)
     new = point + sig * (step[..., :1] * t1 + step[..., 1:] * t2)
-    return project_to_surface(new, positions, normals, pitch)
+    return project_to_surface(new, *surf)
 
 
 def _tangent_basis(n: torch.Tensor):
@@ -330,7 +334,7 @@ class CoPModel(torch.nn.Module):
 
     Args:
         array: the taxel geometry.
-        sigma: spread ``σ`` in metres (default ``0.5 · pitch``); must be > 0.
+        sigma: spread ``σ`` in metres (default ``0.75 · pitch``); must be > 0.
         eps: activity threshold ``ε`` on ‖f_i‖ in newtons (default 0.025); fixed, ≥ 0.
         lam: Tikhonov ``λ`` (dimensionless, default 0.01); ≥ 0.
         method: ``"paper"`` (the paper's estimator) or ``"refined"`` (unbiased ML fit).
@@ -383,19 +387,16 @@ class CoPModel(torch.nn.Module):
     def num_taxels(self) -> int:
         return self.array.num_taxels
 
-    def _geometry(self, like: torch.Tensor):
-        return self.array.geometry(like.dtype, like.device)
-
     def taxels_to_cop(self, forces: torch.Tensor, valid: torch.Tensor | None = None) -> CoPResult:
         """CoP ``(force, point, normal, active)`` of taxel forces ``(..., N, 3)`` in ``S``."""
         _check_tensor("forces", forces, (self.num_taxels, 3))
         if valid is not None and (valid.dtype != torch.bool or valid.shape[-1:] != (self.num_taxels,)):
             raise ValueError(f"valid: expected a bool tensor (..., {self.num_taxels}), "
                              f"got {valid.dtype} {tuple(valid.shape)}")
-        pos, nrm = self._geometry(forces)
+        pos, nrm, shape = self.array.surface(forces.dtype, forces.device)
         return taxels_to_cop(forces, pos, nrm, self.sigma.to(forces), self.eps,
                              self.lam.abs().to(forces), self.array.pitch, self.method,
-                             self.normal_only, valid, self.iterations)
+                             self.normal_only, valid, self.iterations, shape)
 
     forward = taxels_to_cop
 
@@ -408,7 +409,7 @@ class CoPModel(torch.nn.Module):
                              f"{tuple(point.shape)}")
         if point.dtype != force.dtype:
             raise ValueError(f"point: expected dtype {force.dtype} like force, got {point.dtype}")
-        pos, nrm = self._geometry(force)
+        pos, nrm = self.array.geometry(force.dtype, force.device)
         return cop_to_taxels(force, point, pos, nrm, self.sigma.to(force), self.array.pitch)
 
     def extra_repr(self) -> str:

@@ -189,6 +189,23 @@ class SensorArray:
         """``(N, 3, 3)`` float64 nominal rotations taxel frame → ``S``."""
         return self._tensor("rotations", self.rotations_np)
 
+    @property
+    def shape_operators(self) -> torch.Tensor:
+        """``(N, 3, 3)`` float64 per-taxel curvature of the taxel surface (see
+        :func:`fit_shape_operators`); zero for a flat array."""
+        if "shape_np" not in self._cache:
+            self._cache["shape_np"] = fit_shape_operators(self.positions_np, self.normals_np,
+                                                          self.pitch)
+        return self._tensor("shape", self._cache["shape_np"])
+
+    def surface(self, dtype: torch.dtype, device: torch.device | str | None = None):
+        """``(positions, normals, shape_operators)`` as tensors of ``dtype`` on ``device``."""
+        key = ("surface", dtype, str(device))
+        if key not in self._cache:
+            self._cache[key] = (*self.geometry(dtype, device),
+                                self.shape_operators.to(dtype=dtype, device=device))
+        return self._cache[key]
+
     def geometry(self, dtype: torch.dtype, device: torch.device | str | None = None):
         """``(positions, normals)`` as tensors of ``dtype`` on ``device`` (cached)."""
         key = ("geom", dtype, str(device))
@@ -213,19 +230,13 @@ class SensorArray:
                                   neighbors=self.neighbors, grid=self.grid)
 
     # surface helpers ---------------------------------------------------------------------
-    def project_to_surface(self, points: torch.Tensor, iterations: int = 2) -> torch.Tensor:
-        """Project points ``(..., 3)`` onto the taxel surface.
-
-        The surface is the inverse-distance-weighted blend of the taxels' tangent planes: the
-        signed distance of ``p`` to the surface along the interpolated normal ``n(p)`` is
-        ``h(p) = Σ ω_i n_i·(p_i − p) / Σ ω_i`` with ``ω_i = 1/‖p_i − p‖²``; each iteration moves
-        ``p ← p + h(p) n(p)``. Exact for flat arrays, a smooth interpolant on curved ones.
-        Differentiable; uses only the array's geometry.
-        """
+    def project_to_surface(self, points: torch.Tensor, iterations: int = 3) -> torch.Tensor:
+        """Project points ``(..., 3)`` onto the taxel surface (a blend of per-taxel quadric
+        patches, see :func:`copskin.tactile.surface.project_to_surface`). Differentiable."""
         from .surface import project_to_surface
 
-        pos, nrm = self.geometry(points.dtype, points.device)
-        return project_to_surface(points, pos, nrm, self.pitch, iterations=iterations)
+        pos, nrm, shape = self.surface(points.dtype, points.device)
+        return project_to_surface(points, pos, nrm, self.pitch, shape, iterations=iterations)
 
     def sample_surface(self, num: int, generator: torch.Generator | None = None,
                        dtype: torch.dtype = torch.float64, margin: float = 0.0) -> torch.Tensor:
@@ -306,6 +317,41 @@ class SensorArray:
         p = Path(path_or_text) if not (isinstance(path_or_text, str) and "\n" in path_or_text) else None
         text = p.read_text() if p is not None else str(path_or_text)
         return cls.from_dict(yaml.safe_load(text))
+
+
+def fit_shape_operators(positions: np.ndarray, normals: np.ndarray, pitch: float,
+                        radius: float = 2.0) -> np.ndarray:
+    """Per-taxel second fundamental form of the taxel surface, as ``(N, 3, 3)`` matrices ``K_i``.
+
+    Around taxel ``i`` the surface is modelled as the quadric patch
+    ``n_i·(x − p_i) = ½ (x − p_i)ᵀ K_i (x − p_i)`` with ``K_i = T_i II_i T_iᵀ`` (``T_i`` an
+    orthonormal tangent basis, ``K_i n_i = 0``). ``II_i`` (2×2 symmetric) is the least-squares
+    fit of ``n_i·(p_j − p_i) = ½ t_jᵀ II_i t_j`` over the taxels ``j`` within ``radius`` pitches
+    (``t_j = T_iᵀ(p_j − p_i)``), with a small ridge so that sparse neighbourhoods stay
+    well-posed. Inward normals make ``II_i`` positive for a convex pad; a flat array gives
+    ``K_i = 0`` exactly.
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    nrm = np.asarray(normals, dtype=np.float64)
+    out = np.zeros((len(pos), 3, 3))
+    dist = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    for i in range(len(pos)):
+        nb = np.nonzero((dist[i] <= radius * pitch) & (dist[i] > 0))[0]
+        if len(nb) == 0:
+            continue
+        frame = _frame_from_normal(nrm[i])
+        T = frame[:, :2]
+        rel = pos[list(nb)] - pos[i]
+        t = rel @ T
+        h = rel @ nrm[i]
+        if np.max(np.abs(h)) < 1e-12:
+            continue
+        X = 0.5 * np.stack([t[:, 0] ** 2, 2.0 * t[:, 0] * t[:, 1], t[:, 1] ** 2], -1)
+        scale = float(np.mean(np.sum(t * t, -1))) ** 2
+        coef = np.linalg.solve(X.T @ X + 1e-6 * scale * np.eye(3), X.T @ h)
+        II = np.array([[coef[0], coef[1]], [coef[1], coef[2]]])
+        out[i] = T @ II @ T.T
+    return out
 
 
 def _frame_from_normal(normal: np.ndarray) -> np.ndarray:

@@ -56,6 +56,7 @@ class MultiCoPModel(torch.nn.Module):
         for gi, ((_, pitch), idx) in enumerate(self.groups):
             self.register_buffer(f"pos{gi}", torch.stack([arrays[i].positions for i in idx]))
             self.register_buffer(f"nrm{gi}", torch.stack([arrays[i].normals for i in idx]))
+            self.register_buffer(f"shp{gi}", torch.stack([arrays[i].shape_operators for i in idx]))
             self.register_buffer(f"sig{gi}", torch.full((len(idx),), sigma_per_pitch * pitch,
                                                         dtype=torch.float64))
         order = torch.tensor([i for _, idx in self.groups for i in idx])
@@ -78,7 +79,7 @@ class MultiCoPModel(torch.nn.Module):
 
     def _geom(self, gi: int, like: torch.Tensor):
         return (getattr(self, f"pos{gi}").to(like), getattr(self, f"nrm{gi}").to(like),
-                getattr(self, f"sig{gi}").to(like))
+                getattr(self, f"sig{gi}").to(like), getattr(self, f"shp{gi}").to(like))
 
     def taxels_to_cop(self, forces, valid=None) -> CoPResult:
         """CoP per module from per-module taxel forces; fields ``(..., M, 3)`` / ``(..., M)``."""
@@ -90,9 +91,9 @@ class MultiCoPModel(torch.nn.Module):
         for gi, ((_, pitch), idx) in enumerate(self.groups):
             f = torch.stack([forces[i] for i in idx], -3)
             v = None if valid is None else torch.stack([valid[i] for i in idx], -2)
-            pos, nrm, sig = self._geom(gi, f)
+            pos, nrm, sig, shp = self._geom(gi, f)
             parts.append(taxels_to_cop(f, pos, nrm, sig, self.eps, self.lam, pitch, self.method,
-                                       self.normal_only, v, self.iterations))
+                                       self.normal_only, v, self.iterations, shp))
         inv = self._inverse_order
 
         def cat(field):
@@ -111,7 +112,7 @@ class MultiCoPModel(torch.nn.Module):
         out: list[torch.Tensor | None] = [None] * self.num_modules
         for gi, ((_, pitch), idx) in enumerate(self.groups):
             sel = torch.tensor(idx, device=force.device)
-            pos, nrm, sig = self._geom(gi, force)
+            pos, nrm, sig, _ = self._geom(gi, force)
             taxels = cop_to_taxels(force.index_select(-2, sel), point.index_select(-2, sel),
                                    pos, nrm, sig, pitch)
             for j, i in enumerate(idx):

@@ -40,19 +40,31 @@ def idw_normal(points: torch.Tensor, positions: torch.Tensor, normals: torch.Ten
 
 
 def project_to_surface(points: torch.Tensor, positions: torch.Tensor, normals: torch.Tensor,
-                       pitch: float, iterations: int = 2) -> torch.Tensor:
-    """Move points onto the blended tangent-plane surface of the taxels.
+                       pitch: float, shape_operators: torch.Tensor | None = None,
+                       iterations: int = 3) -> torch.Tensor:
+    """Move points onto the taxel surface: a smooth blend of per-taxel quadric patches.
 
-    ``h(p) = Σ ω_i n_i·(p_i − p) / Σ ω_i`` with ``ω_i = 1 / (‖p_i − p‖² + δ²)`` is the signed
-    distance along the interpolated inward normal ``n(p)`` (see :func:`idw_normal`); each
-    iteration sets ``p ← p + h(p) n(p)``. Exact in one step for a flat array.
+    Taxel ``i`` predicts the signed distance (along the inward normal) from ``p`` to the surface
+    ``g_i(p) = n_i·(p_i − p) + ½ (p − p_i)ᵀ K_i (p − p_i)`` (``K_i`` from
+    :func:`~copskin.tactile.geometry.fit_shape_operators`; ``None`` means flat tangent planes).
+    The blend ``g(p) = Σ ω_i g_i(p)`` uses local Gaussian weights
+    ``ω = softmax(−‖p − p_i‖² / 2s²)``, ``s = pitch / 2``, and each iteration moves
+    ``p ← p + g(p) n(p)`` along the blended patch normal ``n(p) ∝ Σ ω_i (n_i − K_i (p − p_i))``. Exact in one step
+    for a flat array; on the curved XELA fingertip it reproduces an independent fit of the pad
+    surface to a small fraction of a millimetre (tested).
     """
-    delta = DELTA_PER_PITCH * pitch
+    s2 = 2.0 * (0.5 * pitch) ** 2
     p = points
     for _ in range(iterations):
         diff = positions - p.unsqueeze(-2)
-        omega = 1.0 / ((diff * diff).sum(-1) + delta * delta)
-        h = (omega * (normals * diff).sum(-1)).sum(-1) / omega.sum(-1)
-        n = idw_normal(p, positions, normals, delta)
-        p = p + h.unsqueeze(-1) * n
+        d2 = (diff * diff).sum(-1)
+        omega = torch.softmax(-d2 / s2, dim=-1)
+        g = (normals * diff).sum(-1)
+        local_n = normals
+        if shape_operators is not None:
+            kd = torch.einsum("...nij,...nj->...ni", shape_operators, diff)
+            g = g + 0.5 * (diff * kd).sum(-1)
+            local_n = normals + kd
+        n = normalize((omega.unsqueeze(-1) * local_n).sum(-2))
+        p = p + (omega * g).sum(-1, keepdim=True) * n
     return p

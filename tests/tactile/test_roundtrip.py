@@ -1,0 +1,58 @@
+"""Round trip cop_to_taxels → 5 mN noise → taxels_to_cop on every XELA module type, and the
+taxel surface the refined method keeps its point on."""
+
+import numpy as np
+import pytest
+import torch
+
+from copskin.tactile import xela
+from copskin.tactile.roundtrip import round_trip
+from copskin.tactile.xela_tip import TIP_SURFACE, surface_residuals
+
+MODULES = {"patch4x4": xela.patch4x4, "palm4x6": xela.palm4x6, "fingertip": xela.fingertip}
+
+
+@pytest.mark.parametrize("module", list(MODULES))
+def test_refined_round_trip_meets_the_targets(module):
+    array = MODULES[module]()
+    paper = round_trip(array, "paper", num=1000, seed=0).summary()
+    refined = round_trip(array, "refined", num=1000, seed=0).summary()
+    print(f"\n{module}: paper {paper}\n{module}: refined {refined}")
+    assert refined["point_mean_mm"] <= 0.1
+    assert refined["force_mean_pct"] <= 1.0
+    # the paper's estimator carries the bias the refined one removes
+    assert paper["point_mean_mm"] > 5 * refined["point_mean_mm"]
+    assert paper["force_mean_pct"] > 3 * refined["force_mean_pct"]
+
+
+def test_refined_error_is_the_noise_floor():
+    """Noise-free contacts come back exactly (up to λ), and the error scales with the noise."""
+    tip = xela.fingertip()
+    clean = round_trip(tip, "refined", num=300, seed=3, noise=0.0).summary()
+    assert clean["point_mean_mm"] < 1e-3 and clean["force_mean_pct"] < 0.05
+    half = round_trip(tip, "refined", num=300, seed=3, noise=0.0025).summary()
+    full = round_trip(tip, "refined", num=300, seed=3, noise=0.005).summary()
+    assert 1.6 < full["force_mean_pct"] / half["force_mean_pct"] < 2.4
+    assert 1.6 < full["point_mean_mm"] / half["point_mean_mm"] < 2.4
+
+
+def test_taxel_surface_matches_an_independent_fit_of_the_fingertip():
+    tip = xela.fingertip()
+    pos = tip.positions_np
+    mids = np.array([0.5 * (pos[i] + pos[j]) for i, nb in enumerate(tip.neighbors) for j in nb if j > i])
+    q = tip.project_to_surface(torch.tensor(mids)).numpy()
+    r = np.abs(surface_residuals(np.array(TIP_SURFACE), q))
+    # the analytic pad fit itself misses the taxels by up to 0.24 mm
+    assert np.median(r) < 0.1e-3 and r.max() < 0.3e-3
+    # converged: more iterations do not move the points
+    q10 = tip.project_to_surface(torch.tensor(mids), iterations=10).numpy()
+    assert np.abs(q10 - q).max() < 5e-6
+
+
+def test_flat_surface_is_exact():
+    patch = xela.patch4x4()
+    assert float(patch.shape_operators.abs().max()) == 0.0
+    p = torch.tensor([[0.01, 0.012, 0.009], [0.003, 0.02, -0.01]], dtype=torch.float64)
+    q = patch.project_to_surface(p)
+    torch.testing.assert_close(q[:, 2], torch.full((2,), 4e-3, dtype=torch.float64), atol=1e-15, rtol=0)
+    torch.testing.assert_close(q[:, :2], p[:, :2], atol=1e-15, rtol=0)
