@@ -6,7 +6,7 @@ Figures (PNG, matplotlib Agg; all geometry in each module's sensor frame ``S``, 
   taxel positions, inward normals ``n_i`` as arrows ending at the taxel, labels ``k``;
 * ``hand_modules.png`` — the taxel layout (x–y, k labels) of all 18 modules by name;
 * ``cop.png`` — a press on the fingertip: taxel forces from ``cop_to_taxels`` and the CoP
-  recovered by both ``CoPModel`` methods (only when :mod:`copskin.tactile.cop` is present).
+  recovered by both ``CoPModel`` methods.
 
 Arrows show forces *acting on the link* and end at their point of application, so a press
 points into the skin. matplotlib is imported inside the functions.
@@ -198,14 +198,10 @@ def plot_hand_modules(path: str | Path) -> Path:
     return _save(fig, path)
 
 
-def plot_cop_demo(path: str | Path) -> Path | None:
+def plot_cop_demo(path: str | Path) -> Path:
     """Write a fingertip press figure: taxel forces from ``cop_to_taxels`` and the CoP
-    recovered by the ``paper`` and ``refined`` methods. Returns None (and writes nothing)
-    when :mod:`copskin.tactile.cop` is not available."""
-    try:
-        from copskin.tactile.cop import CoPModel
-    except ImportError:
-        return None
+    recovered by the ``paper`` and ``refined`` methods."""
+    from copskin.tactile.cop import CoPModel
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -213,9 +209,8 @@ def plot_cop_demo(path: str | Path) -> Path | None:
 
     tip = xela.fingertip("index_tip", "13")
     k = 12  # press near vendor taxel 13, slightly off-taxel, 1.5 N normal + 0.4 N shear,
-    # on the model's taxel surface (30 projection steps: converged on the curved tip)
-    point = tip.project_to_surface(torch.as_tensor(tip.positions_np[k] + [1.5e-3, 2.0e-3, 0.0]),
-                                   iterations=30)
+    # on the model's taxel surface
+    point = tip.project_to_surface(torch.as_tensor(tip.positions_np[k] + [1.5e-3, 2.0e-3, 0.0]))
     n = tip.normals.new_tensor(tip.normals_np[k])
     shear = torch.tensor([1.0, 0.0, 0.0], dtype=n.dtype)
     shear = shear - (shear @ n) * n
@@ -271,12 +266,8 @@ def run(args: argparse.Namespace) -> int:
     console.print(table)
     if args.plot:
         out = Path(args.plot)
-        written = [plot_modules(out / "modules.png"), plot_hand_modules(out / "hand_modules.png")]
-        cop = plot_cop_demo(out / "cop.png")
-        if cop is None:
-            console.print("cop.png skipped: copskin.tactile.cop is not available")
-        else:
-            written.append(cop)
+        written = [plot_modules(out / "modules.png"), plot_hand_modules(out / "hand_modules.png"),
+                   plot_cop_demo(out / "cop.png")]
         for p in written:
             console.print(f"wrote {p}")
     return 0

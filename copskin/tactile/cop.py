@@ -48,7 +48,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from torch.func import jvp
 
 from .geometry import SensorArray
 from .surface import DELTA_PER_PITCH, normalize, project_to_surface
@@ -65,6 +64,8 @@ DEFAULT_LAM = 0.01
 DEFAULT_ITERATIONS = 5
 METHODS = ("paper", "refined")
 _TINY_FORCE = 1e-12
+CHUNK_FRAMES = 4096  # CPU batches above this are processed in chunks of this many frames
+_FD_STEP = 1e-3  # finite-difference step of the refined Jacobian, in units of σ
 
 
 @dataclass
@@ -132,29 +133,44 @@ def _assemble(n, w2, wb2, wa2_b, wa2_nb, bf, wf, lam):
     return ata, atb
 
 
+def _wsum(weights: torch.Tensor, vecs: torch.Tensor) -> torch.Tensor:
+    """``Σ_n weights[..., n] vecs[..., n, :]``; one matrix product when ``vecs`` is ``(N, 3)``."""
+    if vecs.dim() == 2:
+        return torch.matmul(weights, vecs)
+    return (weights.unsqueeze(-1) * vecs).sum(-2)
+
+
+def _dots(vecs: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """``vecs[..., n, :] · v[..., :]`` → ``(..., N)``; one matrix product for ``(N, 3)`` geometry."""
+    if vecs.dim() == 2:
+        return torch.matmul(v, vecs.transpose(0, 1))
+    return (vecs * v.unsqueeze(-2)).sum(-1)
+
+
 def _paper_system(point, positions, normals, forces, mask, sigma, delta, lam):
     """Normal at the point and the normal equations of the forward map, without any
     ``(..., N, 3, 3)`` or blended-direction tensor: every per-taxel vector product is reduced to
     a scalar first (``b_i = u_i / ‖u_i‖`` with ``u_i = w_i n_i + (1 − w_i) v_i``, and
-    ``‖u_i‖² = w_i² + 2 w_i (1 − w_i) n_i·v_i + (1 − w_i)² ‖v_i‖²``). Same numbers as
-    :func:`spread_model` + :func:`_normal_equations` (tested); several times fewer memory passes."""
+    ``‖u_i‖² = w_i² + 2 w_i (1 − w_i) n_i·v_i + (1 − w_i)² ‖v_i‖²``), and sums over taxels of
+    geometry terms are matrix products (``Σ c_i (p_i − p) = Σ c_i p_i − p Σ c_i``). Same numbers
+    as :func:`spread_model` + :func:`_normal_equations` (tested); several times fewer passes."""
     diff = positions - point.unsqueeze(-2)
     d2 = (diff * diff).sum(-1)
     inv_d = torch.rsqrt(d2 + delta * delta)
-    n = normalize(torch.matmul(inv_d.unsqueeze(-2), normals).squeeze(-2))
+    n = normalize(_wsum(inv_d, normals))
     w = torch.exp(-d2 / (2.0 * sigma.unsqueeze(-1) ** 2))
     w1 = 1.0 - w
-    nd = (normals * diff).sum(-1) * inv_d
+    nd = ((normals * positions).sum(-1) - _dots(normals, point)) * inv_d
     u2 = w * w + 2.0 * w * w1 * nd + w1 * w1 * d2 * inv_d * inv_d
     inv_u = torch.rsqrt(u2 + 1e-24)
-    n_in = torch.matmul(normals, n.unsqueeze(-1)).squeeze(-1)
-    d_n = torch.matmul(diff, n.unsqueeze(-1)).squeeze(-1)
+    n_in = _dots(normals, n)
+    d_n = _dots(positions, n) - (point * n).sum(-1, keepdim=True)
     nb = inv_u * (w * n_in + w1 * inv_d * d_n)
     wa = w * mask
     wa2 = wa * wa
-    c1 = (wa2 * inv_u * w).unsqueeze(-2)
-    c2 = (wa2 * inv_u * w1 * inv_d).unsqueeze(-2)
-    wa2_b = (torch.matmul(c1, normals) + torch.matmul(c2, diff)).squeeze(-2)
+    c1 = wa2 * inv_u * w
+    c2 = wa2 * inv_u * w1 * inv_d
+    wa2_b = _wsum(c1, normals) + _wsum(c2, positions) - point * c2.sum(-1, keepdim=True)
     nf = (normals * forces).sum(-1)
     df = (diff * forces).sum(-1)
     bf = (wa * inv_u * (w * nf + w1 * inv_d * df)).sum(-1)
@@ -211,7 +227,7 @@ def taxels_to_cop(forces: torch.Tensor, positions: torch.Tensor, normals: torch.
     fnorm = torch.sqrt(fn2 + _TINY_FORCE ** 2)
     wt = fnorm * act
     tot = wt.sum(-1, keepdim=True)
-    point = torch.matmul(wt.unsqueeze(-2), positions).squeeze(-2) / tot.clamp_min(_TINY_FORCE)
+    point = _wsum(wt, positions) / tot.clamp_min(_TINY_FORCE)
 
     if method == "paper":
         n, (ata, atb) = _paper_system(point, positions, normals, forces, act, sigma, delta, lam)
@@ -254,21 +270,25 @@ def _gauss_newton_step(point, positions, normals, forces, valid, sigma, lam, del
     """One joint Gauss–Newton step on ``r_i = M_i(p) f − f_i`` over (tangent step, force).
 
     Unknowns: ``α ∈ R²`` (tangent step in units of σ) and ``δf ∈ R³``; the Jacobian in ``α`` is
-    the exact directional derivative (forward-mode AD) of ``M(p) f`` along the two tangent
-    directions. Returns the new point, projected onto the surface, step ≤ 1 pitch.
+    the central difference of ``M(p) f`` along the two tangent directions. Returns the new
+    point, moved back onto the surface (one projection step; the steps shrink as it converges),
+    step ≤ 1 pitch.
     """
     w, b, n = spread_model(point, positions, normals, sigma, delta)
     ata, atb = _normal_equations(w, b, n, valid, forces, lam)
     force = _solve3(ata, atb)
     t1, t2 = _tangent_basis(n)
     sig = sigma.unsqueeze(-1)
-
-    def predict(p):
-        ww, bb, nn = spread_model(p, positions, normals, sigma, delta)
-        return _apply_m(ww, bb, nn, force)
-
-    pred, j1 = jvp(predict, (point,), (t1 * sig,))
-    _, j2 = jvp(predict, (point,), (t2 * sig,))
+    # central differences of M(p) f along σ·t1, σ·t2 in one batched evaluation (forward-mode AD
+    # is exact too, but ~50x slower per call in eager PyTorch); relative error ~1e-6
+    h = _FD_STEP
+    probes = torch.stack([point + h * sig * t1, point - h * sig * t1,
+                          point + h * sig * t2, point - h * sig * t2, point])
+    ww, bb, nn = spread_model(probes, positions, normals, sigma, delta)
+    out = _apply_m(ww, bb, nn, force)
+    pred = out[4]
+    j1 = (out[0] - out[1]) / (2 * h)
+    j2 = (out[2] - out[3]) / (2 * h)
     vm = valid.unsqueeze(-1)
     r = (pred - forces) * vm
     j1, j2 = j1 * vm, j2 * vm
@@ -290,7 +310,7 @@ def _gauss_newton_step(point, positions, normals, forces, valid, sigma, lam, del
     step = -torch.linalg.solve(h, g.unsqueeze(-1)).squeeze(-1)[..., :2]
     step = _clamp_norm(step, surf[2] / sigma)
     new = point + sig * (step[..., :1] * t1 + step[..., 1:] * t2)
-    return project_to_surface(new, *surf)
+    return project_to_surface(new, *surf, iterations=1)
 
 
 def _tangent_basis(n: torch.Tensor):
@@ -394,9 +414,21 @@ class CoPModel(torch.nn.Module):
             raise ValueError(f"valid: expected a bool tensor (..., {self.num_taxels}), "
                              f"got {valid.dtype} {tuple(valid.shape)}")
         pos, nrm, shape = self.array.surface(forces.dtype, forces.device)
-        return taxels_to_cop(forces, pos, nrm, self.sigma.to(forces), self.eps,
-                             self.lam.abs().to(forces), self.array.pitch, self.method,
-                             self.normal_only, valid, self.iterations, shape)
+        sigma, lam = self.sigma.to(forces), self.lam.abs().to(forces)
+        batch = forces.shape[:-2]
+        frames = forces[..., 0, 0].numel()
+        if frames <= CHUNK_FRAMES or forces.device.type != "cpu":
+            return taxels_to_cop(forces, pos, nrm, sigma, self.eps, lam, self.array.pitch, self.method,
+                                 self.normal_only, valid, self.iterations, shape)
+        # large CPU batches in cache-sized chunks (same numbers, ~1.5-2x faster)
+        flat = forces.reshape(frames, self.num_taxels, 3)
+        vflat = None if valid is None else valid.expand(*batch, self.num_taxels).reshape(frames, -1)
+        parts = [taxels_to_cop(flat[i:i + CHUNK_FRAMES], pos, nrm, sigma, self.eps, lam, self.array.pitch,
+                               self.method, self.normal_only,
+                               None if vflat is None else vflat[i:i + CHUNK_FRAMES], self.iterations, shape)
+                 for i in range(0, frames, CHUNK_FRAMES)]
+        return CoPResult(*(torch.cat([getattr(p, k) for p in parts]).reshape(*batch, *getattr(parts[0], k).shape[1:])
+                           for k in ("force", "point", "normal", "active")))
 
     forward = taxels_to_cop
 
@@ -426,5 +458,6 @@ def _check_tensor(name: str, x, tail: tuple[int, ...]) -> None:
     if x.dim() < len(tail) or tuple(x.shape[x.dim() - len(tail):]) != tail:
         want = ", ".join(str(t) for t in tail)
         raise ValueError(f"{name}: expected shape (..., {want}), got {tuple(x.shape)}")
-    if not bool(torch.isfinite(x).all()):
+    # one reduction instead of an element-wise pass; NaN and ±Inf propagate into the sum
+    if x.numel() and not bool(torch.isfinite(x.sum())) and not bool(torch.isfinite(x).all()):
         raise ValueError(f"{name}: contains NaN or Inf")

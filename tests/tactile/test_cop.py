@@ -109,9 +109,11 @@ def test_rotation_equivariance(curved, gen, method):
                                atol=1e-12, rtol=0)
     a = m.taxels_to_cop(taxels)
     b = mr.taxels_to_cop(taxels @ R.T)
-    torch.testing.assert_close(b.force, a.force @ R.T, atol=1e-8, rtol=0)
-    torch.testing.assert_close(b.point, a.point @ R.T + t, atol=1e-9, rtol=0)
-    torch.testing.assert_close(b.normal, a.normal @ R.T, atol=1e-8, rtol=0)
+    # the refined Jacobian is a central difference along a frame-dependent tangent basis: O(h²)
+    tol = 1e-8 if method == "paper" else 1e-7
+    torch.testing.assert_close(b.force, a.force @ R.T, atol=tol, rtol=0)
+    torch.testing.assert_close(b.point, a.point @ R.T + t, atol=tol / 10, rtol=0)
+    torch.testing.assert_close(b.normal, a.normal @ R.T, atol=tol, rtol=0)
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -179,6 +181,8 @@ def test_batch_shapes_and_float32(curved, gen, method):
     torch.testing.assert_close(r.point.reshape(6, 3), flat.point, atol=1e-12, rtol=0)
     r32 = m.taxels_to_cop(taxels.float())
     assert r32.force.dtype == torch.float32
+    single = m.taxels_to_cop(taxels[0, 0].float())  # no batch dimension at all
+    assert single.point.dtype == torch.float32 and single.point.shape == (3,)
     assert float((r32.point.double() - r.point).abs().max()) < 2e-6  # metres
     assert float((r32.force.double() - r.force).abs().max()) < 1e-4  # newtons
 
@@ -252,3 +256,24 @@ def test_fast_paper_system_matches_the_direct_formulas(curved, gen):
     torch.testing.assert_close(n2, n, atol=1e-12, rtol=0)
     torch.testing.assert_close(ata2, ata, atol=1e-10, rtol=0)
     torch.testing.assert_close(atb2, atb, atol=1e-10, rtol=0)
+
+
+def test_chunked_large_batches_match_one_call(grid, gen):
+    from copskin.tactile import cop as cop_module
+
+    m = CoPModel(grid)
+    p = grid.sample_surface(64, generator=gen)
+    f = torch.tensor([0.2, -0.1, -1.0], dtype=torch.float64).expand(64, 3)
+    taxels = (m.cop_to_taxels(f, p) + 0.01 * torch.randn(64, 16, 3, generator=gen, dtype=torch.float64))
+    taxels = taxels.detach().reshape(4, 16, 16, 3)
+    full = m.taxels_to_cop(taxels)
+    old = cop_module.CHUNK_FRAMES
+    try:
+        cop_module.CHUNK_FRAMES = 10
+        chunked = m.taxels_to_cop(taxels)
+    finally:
+        cop_module.CHUNK_FRAMES = old
+    assert chunked.force.shape == (4, 16, 3) and chunked.active.shape == (4, 16)
+    for k in ("force", "point", "normal", "active"):
+        assert torch.equal(getattr(chunked, k), getattr(full, k)) or torch.allclose(
+            getattr(chunked, k).double(), getattr(full, k).double(), atol=1e-15, rtol=0)

@@ -56,3 +56,30 @@ def test_flat_surface_is_exact():
     q = patch.project_to_surface(p)
     torch.testing.assert_close(q[:, 2], torch.full((2,), 4e-3, dtype=torch.float64), atol=1e-15, rtol=0)
     torch.testing.assert_close(q[:, :2], p[:, :2], atol=1e-15, rtol=0)
+
+
+@pytest.mark.parametrize("module", list(MODULES))
+def test_batched_paper_method_matches_the_per_frame_numpy_transcription(module):
+    from copskin.tactile.cop import CoPModel
+    from copskin.tactile.reference import paper_cop_to_taxels, paper_taxels_to_cop
+    from copskin.tactile.roundtrip import random_contacts
+
+    array = MODULES[module]()
+    model = CoPModel(array)
+    g = torch.Generator().manual_seed(7)
+    force, point = random_contacts(array, 20, g)
+    with torch.no_grad():
+        taxels = model.cop_to_taxels(force, point)
+        taxels = taxels + 0.01 * torch.randn(taxels.shape, generator=g, dtype=taxels.dtype)
+        res = model.taxels_to_cop(taxels)
+    pos, nrm = array.positions_np, array.normals_np
+    sigma, lam = float(model.sigma), float(model.lam)
+    for k in range(20):
+        ref_t = paper_cop_to_taxels(force[k].numpy(), point[k].numpy(), pos, nrm, sigma, array.pitch)
+        np.testing.assert_allclose(model.cop_to_taxels(force[k], point[k]).detach().numpy(), ref_t,
+                                   atol=1e-12)
+        f, p, n, active = paper_taxels_to_cop(taxels[k].numpy(), pos, nrm, sigma, model.eps, lam, array.pitch)
+        assert active == bool(res.active[k])
+        np.testing.assert_allclose(res.force[k].numpy(), f, atol=1e-10)
+        np.testing.assert_allclose(res.point[k].numpy(), p, atol=1e-12)
+        np.testing.assert_allclose(res.normal[k].numpy(), n, atol=1e-10)
