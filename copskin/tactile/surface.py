@@ -47,18 +47,21 @@ def project_to_surface(points: torch.Tensor, positions: torch.Tensor, normals: t
     Taxel ``i`` predicts the signed distance (along the inward normal) from ``p`` to the surface
     ``g_i(p) = n_i·(p_i − p) + ½ (p − p_i)ᵀ K_i (p − p_i)`` (``K_i`` from
     :func:`~copskin.tactile.geometry.fit_shape_operators`; ``None`` means flat tangent planes).
-    The blend ``g(p) = Σ ω_i g_i(p)`` uses local Gaussian weights
-    ``ω = softmax(−‖p − p_i‖² / 2s²)``, ``s = pitch / 2``, and each iteration moves
+    The blend ``g(p) = Σ ω_i g_i(p)`` uses local, interpolating weights
+    ``ω_i ∝ exp(−‖p − p_i‖² / 2s²) / (‖p − p_i‖² + δ²)``, ``s = pitch / 2`` (so the surface passes
+    through every taxel), and each iteration moves
     ``p ← p + g(p) n(p)`` along the blended patch normal ``n(p) ∝ Σ ω_i (n_i − K_i (p − p_i))``. Exact in one step
     for a flat array; on the curved XELA fingertip it reproduces an independent fit of the pad
     surface to a small fraction of a millimetre (tested).
     """
+    delta = DELTA_PER_PITCH * pitch
     s2 = 2.0 * (0.5 * pitch) ** 2
     p = points
     for _ in range(iterations):
         diff = positions - p.unsqueeze(-2)
         d2 = (diff * diff).sum(-1)
-        omega = torch.softmax(-d2 / s2, dim=-1)
+        logw = -d2 / s2 - torch.log(d2 + delta * delta)
+        omega = torch.softmax(logw, dim=-1)
         g = (normals * diff).sum(-1)
         local_n = normals
         if shape_operators is not None:

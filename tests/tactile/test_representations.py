@@ -85,3 +85,16 @@ def test_multi_module_model_matches_single_models(grid, curved, gen, method):
     for j, m in enumerate(singles):
         torch.testing.assert_close(back[j], m.cop_to_taxels(res.force[:, j], res.point[:, j]).detach(),
                                    atol=1e-12, rtol=0)
+
+
+def test_idle_hand_reads_inactive_at_the_default_threshold(gen):
+    """ε = 0.025 N is five σ of 5 mN per-axis noise: an idle hand is inactive in > 99 % of frames."""
+    from copskin.tactile import xela
+
+    hand = xela.allegro_right()
+    multi = MultiCoPModel(hand)
+    frames = [0.005 * torch.randn(2000, a.num_taxels, 3, generator=gen) for a in hand.values()]
+    res = multi.taxels_to_cop(frames)
+    any_active = res.active.any(-1).float().mean()
+    assert float(any_active) < 0.01
+    assert float(res.force.abs().max()) < 0.1  # and the rare false contact is tiny

@@ -44,6 +44,9 @@ def test_taxel_surface_matches_an_independent_fit_of_the_fingertip():
     r = np.abs(surface_residuals(np.array(TIP_SURFACE), q))
     # the analytic pad fit itself misses the taxels by up to 0.24 mm
     assert np.median(r) < 0.1e-3 and r.max() < 0.3e-3
+    # the surface interpolates the taxels
+    taxels_on = tip.project_to_surface(tip.positions)
+    assert float((taxels_on - tip.positions).norm(dim=-1).max()) < 1e-9
     # converged: more iterations do not move the points
     q10 = tip.project_to_surface(torch.tensor(mids), iterations=10).numpy()
     assert np.abs(q10 - q).max() < 5e-6
