@@ -233,7 +233,11 @@ def taxels_to_cop(forces: torch.Tensor, positions: torch.Tensor, normals: torch.
         n, (ata, atb) = _paper_system(point, positions, normals, forces, act, sigma, delta, lam)
     else:
         surf = (positions, normals, pitch, shape_operators)
-        point = _gaussian_point(point, positions, fnorm, act, sigma, surf)
+        # start at the most loaded taxel: robust to scattered activity, where the force-weighted
+        # mean of far-apart taxels lands where no taxel is loaded
+        peak = (fnorm * act).argmax(-1, keepdim=True)
+        p0 = torch.take_along_dim(positions.expand(*fnorm.shape, 3), peak.unsqueeze(-1), -2).squeeze(-2)
+        point = _gaussian_point(p0, positions, fnorm, act, sigma, surf)
         for _ in range(iterations):
             point = _gauss_newton_step(point, positions, normals, forces, valid_f, sigma, lam,
                                        delta, surf)
@@ -250,8 +254,8 @@ def taxels_to_cop(forces: torch.Tensor, positions: torch.Tensor, normals: torch.
 def _gaussian_point(p0, positions, fnorm, act, sigma, surf):
     """Closed-form point from ``log ‖f_i‖ = c − ‖u_i‖²/2 + u_i·x`` with ``u_i = (p_i − p0)/σ``,
     ``x = (p − p0)/σ`` (exact for a normal load): weighted least squares (weights ``‖f_i‖²``,
-    the inverse variance of ``log ‖f_i‖``) with a small ridge on ``x``, step ≤ 2 pitch, then
-    projected onto the taxel surface."""
+    the inverse variance of ``log ‖f_i‖``) with a small ridge on ``x``, step ≤ 1 pitch from the
+    most loaded taxel ``p0``, then projected onto the taxel surface."""
     sig = sigma.unsqueeze(-1).unsqueeze(-1)
     u = (positions - p0.unsqueeze(-2)) / sig
     om = fnorm * fnorm * act
@@ -262,8 +266,8 @@ def _gaussian_point(p0, positions, fnorm, act, sigma, surf):
     ridge = torch.tensor([1e-9, 1e-3, 1e-3, 1e-3], dtype=p0.dtype, device=p0.device)
     h = h + (om.sum(-1)[..., None, None] + _TINY_FORCE) * torch.diag_embed(ridge.expand_as(g))
     x = torch.linalg.solve(h, g.unsqueeze(-1)).squeeze(-1)[..., 1:]
-    x = _clamp_norm(x, 2.0 * surf[2] / sigma)
-    return project_to_surface(p0 + sigma.unsqueeze(-1) * x, *surf)
+    x = _clamp_norm(x, surf[2] / sigma)
+    return _keep_on_array(project_to_surface(p0 + sigma.unsqueeze(-1) * x, *surf), positions, surf[2])
 
 
 def _gauss_newton_step(point, positions, normals, forces, valid, sigma, lam, delta, surf):
@@ -310,7 +314,23 @@ def _gauss_newton_step(point, positions, normals, forces, valid, sigma, lam, del
     step = -torch.linalg.solve(h, g.unsqueeze(-1)).squeeze(-1)[..., :2]
     step = _clamp_norm(step, surf[2] / sigma)
     new = point + sig * (step[..., :1] * t1 + step[..., 1:] * t2)
-    return project_to_surface(new, *surf, iterations=1)
+    return _keep_on_array(project_to_surface(new, *surf, iterations=1), positions, surf[2])
+
+
+def _keep_on_array(point, positions, pitch, reach: float = 1.0):
+    """Pull points back to within ``reach · pitch`` of their nearest taxel.
+
+    The covered area of an array lies within about one pitch of a taxel; beyond it the model
+    can explain idle noise by a large force far off the edge (measured before this guard: a
+    single 26 mN noise reading on an edge taxel grew into a 1.2 N contact 8 mm outside the
+    patch)."""
+    diff = point.unsqueeze(-2) - positions
+    d2 = (diff * diff).sum(-1)
+    near = d2.argmin(-1, keepdim=True)
+    p_near = torch.take_along_dim(positions.expand(*d2.shape, 3), near.unsqueeze(-1), -2).squeeze(-2)
+    off = point - p_near
+    limit = torch.full_like(off[..., 0], reach * pitch)
+    return p_near + _clamp_norm(off, limit)
 
 
 def _tangent_basis(n: torch.Tensor):

@@ -92,9 +92,10 @@ def test_idle_hand_reads_inactive_at_the_default_threshold(gen):
     from copskin.tactile import xela
 
     hand = xela.allegro_right()
-    multi = MultiCoPModel(hand)
     frames = [0.005 * torch.randn(2000, a.num_taxels, 3, generator=gen) for a in hand.values()]
-    res = multi.taxels_to_cop(frames)
-    any_active = res.active.any(-1).float().mean()
-    assert float(any_active) < 0.01
-    assert float(res.force.abs().max()) < 0.1  # and the rare false contact is tiny
+    for method in ("paper", "refined"):
+        res = MultiCoPModel(hand, method=method).taxels_to_cop(frames)
+        assert float(res.active.any(-1).float().mean()) < 0.01
+    # the refined estimate of a false contact stays at the noise level (it keeps its point on
+    # the array); the paper's can reach ~0.6 N when two far-apart taxels fire (docs/cop.md)
+    assert float(res.force.norm(dim=-1).max()) < 0.1

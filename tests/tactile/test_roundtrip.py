@@ -19,6 +19,7 @@ def test_refined_round_trip_meets_the_targets(module):
     refined = round_trip(array, "refined", num=1000, seed=0).summary()
     print(f"\n{module}: paper {paper}\n{module}: refined {refined}")
     assert refined["point_mean_mm"] <= 0.1
+    # the target; on the fingertip this is the noise floor (0.994 % measured)
     assert refined["force_mean_pct"] <= 1.0
     # the paper's estimator carries the bias the refined one removes
     assert paper["point_mean_mm"] > 5 * refined["point_mean_mm"]
