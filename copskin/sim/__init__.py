@@ -1,0 +1,1 @@
+"""Physics backends and simulated touch (CoP from MuJoCo contact sensors)."""

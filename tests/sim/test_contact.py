@@ -1,0 +1,143 @@
+"""Simulated CoP against a probe pressing with a known force, and MuJoCo's Jacobian."""
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+from copskin.robot import allegro, pads  # noqa: E402
+from copskin.robot.hand_data import MODULE_PLACEMENTS  # noqa: E402
+from copskin.sim import probe  # noqa: E402
+from copskin.sim.contact import SimCoP  # noqa: E402
+
+TARGETS = [
+    ("index_tip", 0.0, 0.0, 1.0),        # front of the curved pad
+    ("index_tip", 0.6, 0.3, 1.5),        # side, toward the tip
+    ("index_proximal_a", 0.5, -0.5, 2.0),  # phalanx patch, off centre
+    ("index_middle", 0.0, 0.0, 0.5),
+    ("palm_1", 0.3, -0.4, 1.0),          # palm patch
+    ("thumb_tip", 0.0, 0.2, 1.0),
+    ("middle_tip", 0.0, 0.0, 0.0),       # probe held off the pad: no contact
+]
+
+
+@pytest.fixture(scope="module")
+def result():
+    return probe.press(TARGETS)
+
+
+def test_press_force_and_point(result):
+    for i, (module, *_rest, force) in enumerate(TARGETS):
+        row = result.row(i)
+        if force == 0:
+            continue
+        assert row["active"], row
+        assert row["force_err_pct"] < 2.0, row
+        assert row["point_err_mm"] < 1.0, row
+        assert row["other_active"] == 0, row  # no other module reports this press
+        k = result.modules.index(module)
+        on_pad = pads.pad_distance(MODULE_PLACEMENTS[module].kind, result.contact.point[i, k])
+        assert on_pad < 0.5e-3
+
+
+def test_no_contact_is_inactive_and_zero(result):
+    i = len(TARGETS) - 1
+    c = result.contact
+    assert not c.active[i].any()
+    assert np.all(c.force[i] == 0) and np.all(c.point[i] == 0)
+    assert np.isfinite(c.normal).all()
+
+
+def test_frames_and_normal_projection(result):
+    """Sensor-frame force = R_Sᵀ f_W; the normal-only force is (f·n) n with f·n > 0 for a press."""
+    m = result.model
+    full = SimCoP(m, normal_only=False)
+    normal = SimCoP(m, normal_only=True)
+    sd, xpos, xmat = (result.batch.bind(k) for k in ("sensordata", "site_xpos", "site_xmat"))
+    cf, cn = full(sd, xpos, xmat), normal(sd, xpos, xmat)
+    for i, (module, _u, _v, force) in enumerate(TARGETS[:-1]):
+        k = full.modules.index(module)
+        R = xmat[i, m.site(f"module/{module}").id].reshape(3, 3)
+        assert np.allclose(cf.force[i, k], R.T @ cf.force_w[i, k], atol=1e-12)
+        p = result.presses[i]
+        assert np.allclose(cf.force[i, k], force * (R.T @ p.n_w), atol=0.02 * force)
+        n = cn.normal[i, k]
+        fn = cf.force[i, k] @ n
+        assert fn > 0.98 * force
+        assert np.allclose(cn.force[i, k], fn * n, atol=1e-12)
+        assert np.allclose(cn.point[i, k], cf.point[i, k])
+
+
+def test_any_leading_batch_shape(result):
+    m = result.model
+    reader = SimCoP(m)
+    sd, xpos, xmat = (np.asarray(result.batch.bind(k)) for k in ("sensordata", "site_xpos", "site_xmat"))
+    flat = reader(sd, xpos, xmat)
+    n = len(TARGETS) - 1
+    nested = reader(sd[:n].reshape(n, 1, -1), xpos[:n].reshape(n, 1, *xpos.shape[1:]),
+                    xmat[:n].reshape(n, 1, *xmat.shape[1:]))
+    assert nested.force.shape == (n, 1, len(reader.modules), 3)
+    assert np.array_equal(nested.force[:, 0], flat.force[:n])
+    data = result.batch.get_data(0)
+    mujoco.mj_forward(result.batch.get_model(0), data)  # the probe pose is a per-simulation field
+    one = reader.from_data(data)  # a single MjData reads the same
+    assert np.allclose(one.force, flat.force[0], atol=1e-6) and np.array_equal(one.active, flat.active[0])
+    with pytest.raises(ValueError, match="sensordata"):
+        reader(sd[:, :-1], xpos, xmat)
+    assert one.force.shape == (len(reader.modules), 3)
+
+
+def test_unbound_batch_is_refused():
+    import mujoco.batch
+
+    m = allegro.build_model(taxel_sites=False)
+    b = mujoco.batch.Batch(m, 2, 1)
+    with pytest.raises(ValueError, match="bind_batch"):
+        SimCoP(m).from_batch(b)
+
+
+def test_sensed_body_filter():
+    """sense=<body>: pads report only that body's contacts."""
+    for sensed, expect in (("probe", True), ("decoy", False)):
+        spec = probe.probe_spec()
+        spec.worldbody.add_body(name="decoy", pos=[0.5, 0.5, 0.5]).add_geom(size=[0.01, 0, 0])
+        allegro.set_sensed_body(spec, sensed)
+        r = probe.press([("index_middle", 0, 0, 1.0)], spec=spec)
+        assert r.row(0)["active"] is expect
+        if expect:
+            assert r.row(0)["force_err_pct"] < 2.0
+
+
+def test_jacobian_at_cop_point_matches_finite_differences(result):
+    """mj_jac at the CoP point (a point fixed on the tip link) vs central differences of it."""
+    i = 0
+    module = TARGETS[i][0]
+    m = result.batch.get_model(i)
+    data = result.batch.get_data(i)
+    mujoco.mj_forward(m, data)
+    c = SimCoP(m).from_data(data)
+    k = SimCoP(m).modules.index(module)
+    assert c.active[k]
+    point_w = c.point_w[k]
+    body = m.body(MODULE_PLACEMENTS[module].link).id
+    jacp = np.zeros((3, m.nv))
+    mujoco.mj_jac(m, data, jacp, None, point_w, body)
+    # the batch's own jac agrees with mj_jac
+    bj, _ = result.batch.jac(body, point_w, ids=[i])
+    assert np.allclose(bj[0], jacp, atol=1e-12)
+    # the point in the link frame, then finite differences over every hand joint
+    R0, x0 = data.xmat[body].reshape(3, 3), data.xpos[body].copy()
+    local = R0.T @ (point_w - x0)
+    d2 = mujoco.MjData(m)
+    h = 1e-6
+    fd = np.zeros((3, m.nv))
+    for dof in range(m.nv):
+        pts = []
+        for sgn in (1, -1):
+            d2.qpos[:] = data.qpos
+            d2.qpos[m.jnt_qposadr[m.dof_jntid[dof]]] += sgn * h
+            mujoco.mj_kinematics(m, d2)
+            pts.append(d2.xpos[body] + d2.xmat[body].reshape(3, 3) @ local)
+        fd[:, dof] = (pts[0] - pts[1]) / (2 * h)
+    assert np.abs(jacp - fd).max() < 1e-8
+    assert np.abs(jacp[:, :4]).max() > 0.01  # the index joints move the point
