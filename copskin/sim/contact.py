@@ -158,23 +158,29 @@ class SimCoP:
         return self(batch.bind("sensordata"), batch.bind("site_xpos"), batch.bind("site_xmat"))
 
     # ------------------------------------------------------------------------------------
-    def taxels(self, contact: SimContact, cop_kwargs: dict | None = None) -> dict:
+    def taxels(self, contact: SimContact, arrays=None, **cop_kwargs) -> dict:
         """The ``taxel`` baseline in simulation: ``cop_to_taxels`` of the simulated CoP.
 
-        Returns ``{module: (..., N, 3)}`` torch float64 taxel forces in each module's sensor
-        frame (zero for inactive modules, since the map is linear in the force). Uses
-        ``copskin.tactile.cop.CoPModel(array, **cop_kwargs)`` with the tactile core's arrays."""
+        Returns ``{module: (..., N_m, 3)}`` torch float64 taxel forces in each module's sensor
+        frame, in :attr:`modules` order (zero for inactive modules: the map is linear in the
+        force). Uses :class:`copskin.tactile.multi.MultiCoPModel` (one batched call per module
+        type) over ``arrays`` (default ``copskin.tactile.xela.allegro_right()``);
+        ``cop_kwargs`` go to it (``sigma_per_pitch``, ...)."""
         import torch
 
-        if self._cop_models is None or cop_kwargs:
-            from copskin.tactile.cop import CoPModel
-            from copskin.tactile.xela import allegro_right
+        from copskin.tactile.multi import MultiCoPModel
 
-            arrays = allegro_right()
-            self._cop_models = {m: CoPModel(arrays[m], **(cop_kwargs or {})) for m in self.modules}
+        key = (id(arrays), tuple(sorted(cop_kwargs.items())))
+        if self._cop_models is None or self._cop_models[0] != key:
+            if arrays is None:
+                from copskin.tactile.xela import allegro_right
+
+                arrays = allegro_right()
+            missing = [m for m in self.modules if m not in arrays]
+            if missing:
+                raise ValueError(f"SimCoP.taxels arrays: missing modules {missing}")
+            self._cop_models = (key, MultiCoPModel([arrays[m] for m in self.modules], **cop_kwargs))
+        model = self._cop_models[1]
         f = torch.from_numpy(np.ascontiguousarray(contact.force))
         p = torch.from_numpy(np.ascontiguousarray(contact.point))
-        out = {}
-        for i, m in enumerate(self.modules):
-            out[m] = self._cop_models[m].cop_to_taxels(f[..., i, :], p[..., i, :])
-        return out
+        return dict(zip(self.modules, model.cop_to_taxels(f, p)))

@@ -141,3 +141,29 @@ def test_jacobian_at_cop_point_matches_finite_differences(result):
         fd[:, dof] = (pts[0] - pts[1]) / (2 * h)
     assert np.abs(jacp - fd).max() < 1e-8
     assert np.abs(jacp[:, :4]).max() > 0.01  # the index joints move the point
+
+
+def test_taxel_baseline_from_sim_cop(result):
+    """cop_to_taxels of the simulated CoP: zero on inactive modules, linear in the force, and the
+    pressed module's taxels push inward (Σ f_i · n_i > 0)."""
+    xela = pytest.importorskip("copskin.tactile.xela", reason="copskin.tactile.xela (tactile core) not on this branch")
+    arrays = xela.allegro_right()
+    reader = SimCoP(result.model)
+    c = reader.from_batch(result.batch)
+    tax = reader.taxels(c, arrays)
+    assert set(tax) == set(reader.modules)
+    assert sum(t.shape[-2] for t in tax.values()) == 368
+    for i, (module, _u, _v, force) in enumerate(TARGETS[:-1]):
+        k = reader.modules.index(module)
+        t = tax[module][i]
+        n = arrays[module].normals
+        assert float((t * n).sum()) > 0.1 * force
+        for other in reader.modules:
+            if other != module:
+                assert float(tax[other][i].abs().max()) == 0.0
+    import dataclasses
+
+    double = dataclasses.replace(c, force=2 * c.force)
+    tax2 = reader.taxels(double, arrays)
+    for m in reader.modules:
+        assert np.allclose(tax2[m].numpy(), 2 * tax[m].numpy(), atol=1e-12)
