@@ -217,6 +217,12 @@ def build(config: HandConfig | None = None, **overrides: Any):
                               group=4, rgba=(1, 1, 0, 1))
             parent = body
 
+    if cfg.self_collision:
+        # the palm is welded to the world, where MuJoCo's parent filter does not apply: exclude
+        # the links that meet it at the finger bases (and the thumb's base links)
+        for b in [link_name(f, 0) for f in FINGERS] + [link_name("thumb", 1)]:
+            spec.add_exclude(bodyname1="palm", bodyname2=b)
+
     for ji, j in enumerate(_joint_order()):
         kp, kv, tmax = float(dyn["kp"][ji]), float(dyn["kv"][ji]), float(dyn["torque_limit"][ji])
         spec.add_actuator(name=j, target=j, trntype=mujoco.mjtTrn.mjTRN_JOINT,
