@@ -47,7 +47,7 @@ HAND_CONTYPE = 2
 CONTACT_DATA = ("found", "force", "pos")
 CONTACT_DIM = 7
 
-_LINK_RGBA = (0.25, 0.25, 0.27, 1.0)
+_LINK_RGBA = (0.42, 0.42, 0.45, 1.0)
 _PAD_RGBA = {"patch4x4": (0.15, 0.55, 0.85, 1.0), "palm4x6": (0.2, 0.7, 0.45, 1.0),
              "tip": (0.95, 0.6, 0.15, 1.0)}
 
