@@ -38,7 +38,7 @@ class ProbeConfig:
     mass: float = 0.2
     damping: float = 4.0
     gap: float = 0.002
-    hold: HandDynamics = field(default_factory=lambda: HandDynamics(kp=50.0, kv=1.0, torque_limit=2.0))
+    hold: HandDynamics = field(default_factory=lambda: HandDynamics(kp=200.0, kv=2.0, torque_limit=5.0))
     timestep: float = 0.002
 
 
