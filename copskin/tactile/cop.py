@@ -114,19 +114,53 @@ def _normal_equations(w, b, n, mask, taxel_forces, lam):
     wa = w * mask
     wa2 = wa * wa
     nb = (b * n.unsqueeze(-2)).sum(-1)
-    s = b - n.unsqueeze(-2) * nb.unsqueeze(-1)
-    S = (wa2.unsqueeze(-1) * s).sum(-2)
-    w2 = wa2.sum(-1)
-    wb2 = (wa2 * (b * b).sum(-1)).sum(-1)
-    eye = torch.eye(3, dtype=w.dtype, device=w.device)
+    return _assemble(n, wa2.sum(-1), (wa2 * (b * b).sum(-1)).sum(-1), (wa2.unsqueeze(-1) * b).sum(-2),
+                     (wa2 * nb).sum(-1), (wa * (b * taxel_forces).sum(-1)).sum(-1),
+                     (wa.unsqueeze(-1) * taxel_forces).sum(-2), lam)
+
+
+def _assemble(n, w2, wb2, wa2_b, wa2_nb, bf, wf, lam):
+    """Normal equations from the weighted sums ``Σw_i²``, ``Σw_i²‖b_i‖²``, ``Σw_i² b_i``,
+    ``Σw_i² (n·b_i)``, ``Σw_i (b_i·f_i)`` and ``Σw_i f_i`` (weights already masked)."""
+    S = wa2_b - n * wa2_nb.unsqueeze(-1)
+    eye = torch.eye(3, dtype=n.dtype, device=n.device)
     nn = n.unsqueeze(-1) * n.unsqueeze(-2)
     ns = n.unsqueeze(-1) * S.unsqueeze(-2)
     lam2 = (lam * lam).unsqueeze(-1).unsqueeze(-1)
     ata = wb2[..., None, None] * nn + ns + ns.transpose(-1, -2) + w2[..., None, None] * (eye - nn) + lam2 * eye
-    bf = (wa * (b * taxel_forces).sum(-1)).sum(-1)
-    wf = (wa.unsqueeze(-1) * taxel_forces).sum(-2)
     atb = n * bf.unsqueeze(-1) + wf - n * (n * wf).sum(-1, keepdim=True)
     return ata, atb
+
+
+def _paper_system(point, positions, normals, forces, mask, sigma, delta, lam):
+    """Normal at the point and the normal equations of the forward map, without any
+    ``(..., N, 3, 3)`` or blended-direction tensor: every per-taxel vector product is reduced to
+    a scalar first (``b_i = u_i / ‖u_i‖`` with ``u_i = w_i n_i + (1 − w_i) v_i``, and
+    ``‖u_i‖² = w_i² + 2 w_i (1 − w_i) n_i·v_i + (1 − w_i)² ‖v_i‖²``). Same numbers as
+    :func:`spread_model` + :func:`_normal_equations` (tested); several times fewer memory passes."""
+    diff = positions - point.unsqueeze(-2)
+    d2 = (diff * diff).sum(-1)
+    inv_d = torch.rsqrt(d2 + delta * delta)
+    n = normalize(torch.matmul(inv_d.unsqueeze(-2), normals).squeeze(-2))
+    w = torch.exp(-d2 / (2.0 * sigma.unsqueeze(-1) ** 2))
+    w1 = 1.0 - w
+    nd = (normals * diff).sum(-1) * inv_d
+    u2 = w * w + 2.0 * w * w1 * nd + w1 * w1 * d2 * inv_d * inv_d
+    inv_u = torch.rsqrt(u2 + 1e-24)
+    n_in = torch.matmul(normals, n.unsqueeze(-1)).squeeze(-1)
+    d_n = torch.matmul(diff, n.unsqueeze(-1)).squeeze(-1)
+    nb = inv_u * (w * n_in + w1 * inv_d * d_n)
+    wa = w * mask
+    wa2 = wa * wa
+    c1 = (wa2 * inv_u * w).unsqueeze(-2)
+    c2 = (wa2 * inv_u * w1 * inv_d).unsqueeze(-2)
+    wa2_b = (torch.matmul(c1, normals) + torch.matmul(c2, diff)).squeeze(-2)
+    nf = (normals * forces).sum(-1)
+    df = (diff * forces).sum(-1)
+    bf = (wa * inv_u * (w * nf + w1 * inv_d * df)).sum(-1)
+    wf = torch.matmul(wa.unsqueeze(-2), forces).squeeze(-2)
+    return n, _assemble(n, wa2.sum(-1), (wa2 * u2 * inv_u * inv_u).sum(-1), wa2_b, (wa2 * nb).sum(-1),
+                        bf, wf, lam)
 
 
 def _solve3(a: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
@@ -152,12 +186,15 @@ def cop_to_taxels(force: torch.Tensor, point: torch.Tensor, positions: torch.Ten
 def taxels_to_cop(forces: torch.Tensor, positions: torch.Tensor, normals: torch.Tensor,
                   sigma, eps: float, lam, pitch: float, method: str = "paper",
                   normal_only: bool = False, valid: torch.Tensor | None = None,
-                  iterations: int = DEFAULT_ITERATIONS) -> CoPResult:
+                  iterations: int = DEFAULT_ITERATIONS,
+                  shape_operators: torch.Tensor | None = None) -> CoPResult:
     """CoP of taxel forces ``(..., N, 3)`` (sensor frame); see the module docstring.
 
     ``valid (..., N)`` (bool, optional) marks taxels that report at all (masked or dead taxels
     are False): they are neither active nor part of the refined fit. ``normal_only`` returns
-    ``(f·n) n`` as the force.
+    ``(f·n) n`` as the force. ``shape_operators (..., N, 3, 3)`` describe the curvature of the
+    taxel surface the refined point is kept on (``SensorArray.shape_operators``; ``None``: flat
+    tangent planes).
     """
     if method not in METHODS:
         raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
@@ -174,16 +211,16 @@ def taxels_to_cop(forces: torch.Tensor, positions: torch.Tensor, normals: torch.
     fnorm = torch.sqrt(fn2 + _TINY_FORCE ** 2)
     wt = fnorm * act
     tot = wt.sum(-1, keepdim=True)
-    point = (wt.unsqueeze(-1) * positions).sum(-2) / tot.clamp_min(_TINY_FORCE)
+    point = torch.matmul(wt.unsqueeze(-2), positions).squeeze(-2) / tot.clamp_min(_TINY_FORCE)
 
     if method == "paper":
-        w, b, n = spread_model(point, positions, normals, sigma, delta)
-        ata, atb = _normal_equations(w, b, n, act, forces, lam)
+        n, (ata, atb) = _paper_system(point, positions, normals, forces, act, sigma, delta, lam)
     else:
-        point = _gaussian_point(point, positions, normals, fnorm, act, sigma, pitch)
+        surf = (positions, normals, pitch, shape_operators)
+        point = _gaussian_point(point, positions, fnorm, act, sigma, surf)
         for _ in range(iterations):
             point = _gauss_newton_step(point, positions, normals, forces, valid_f, sigma, lam,
-                                       delta, pitch)
+                                       delta, surf)
         w, b, n = spread_model(point, positions, normals, sigma, delta)
         ata, atb = _normal_equations(w, b, n, valid_f, forces, lam)
     force = _solve3(ata, atb)
@@ -194,7 +231,7 @@ def taxels_to_cop(forces: torch.Tensor, positions: torch.Tensor, normals: torch.
 
 
 # --- the refined estimator ---------------------------------------------------------------
-def _gaussian_point(p0, positions, normals, fnorm, act, sigma, pitch):
+def _gaussian_point(p0, positions, fnorm, act, sigma, surf):
     """Closed-form point from ``log ‖f_i‖ = c − ‖u_i‖²/2 + u_i·x`` with ``u_i = (p_i − p0)/σ``,
     ``x = (p − p0)/σ`` (exact for a normal load): weighted least squares (weights ``‖f_i‖²``,
     the inverse variance of ``log ‖f_i‖``) with a small ridge on ``x``, step ≤ 2 pitch, then
@@ -209,11 +246,11 @@ def _gaussian_point(p0, positions, normals, fnorm, act, sigma, pitch):
     ridge = torch.tensor([1e-9, 1e-3, 1e-3, 1e-3], dtype=p0.dtype, device=p0.device)
     h = h + (om.sum(-1)[..., None, None] + _TINY_FORCE) * torch.diag_embed(ridge.expand_as(g))
     x = torch.linalg.solve(h, g.unsqueeze(-1)).squeeze(-1)[..., 1:]
-    x = _clamp_norm(x, 2.0 * pitch / sigma)
-    return project_to_surface(p0 + sigma.unsqueeze(-1) * x, positions, normals, pitch)
+    x = _clamp_norm(x, 2.0 * surf[2] / sigma)
+    return project_to_surface(p0 + sigma.unsqueeze(-1) * x, *surf)
 
 
-def _gauss_newton_step(point, positions, normals, forces, valid, sigma, lam, delta, pitch):
+def _gauss_newton_step(point, positions, normals, forces, valid, sigma, lam, delta, surf):
     """One joint Gauss–Newton step on ``r_i = M_i(p) f − f_i`` over (tangent step, force).
 
     Unknowns: ``α ∈ R²`` (tangent step in units of σ) and ``δf ∈ R³``; the Jacobian in ``α`` is
@@ -251,9 +288,9 @@ def _gauss_newton_step(point, positions, normals, forces, valid, sigma, lam, del
     damp = torch.tensor([1.0, 1.0, 0.0, 0.0, 0.0], dtype=h.dtype, device=h.device)
     h = h + (1e-6 * scale + 1e-20)[..., None, None] * torch.diag_embed(damp.expand_as(g))
     step = -torch.linalg.solve(h, g.unsqueeze(-1)).squeeze(-1)[..., :2]
-    step = _clamp_norm(step, pitch / sigma)
+    step = _clamp_norm(step, surf[2] / sigma)
     new = point + sig * (step[..., :1] * t1 + step[..., 1:] * t2)
-    return project_to_surface(new, positions, normals, pitch)
+    return project_to_surface(new, *surf)
 
 
 def _tangent_basis(n: torch.Tensor):
@@ -297,7 +334,7 @@ class CoPModel(torch.nn.Module):
 
     Args:
         array: the taxel geometry.
-        sigma: spread ``σ`` in metres (default ``0.5 · pitch``); must be > 0.
+        sigma: spread ``σ`` in metres (default ``0.75 · pitch``); must be > 0.
         eps: activity threshold ``ε`` on ‖f_i‖ in newtons (default 0.025); fixed, ≥ 0.
         lam: Tikhonov ``λ`` (dimensionless, default 0.01); ≥ 0.
         method: ``"paper"`` (the paper's estimator) or ``"refined"`` (unbiased ML fit).
@@ -350,19 +387,16 @@ class CoPModel(torch.nn.Module):
     def num_taxels(self) -> int:
         return self.array.num_taxels
 
-    def _geometry(self, like: torch.Tensor):
-        return self.array.geometry(like.dtype, like.device)
-
     def taxels_to_cop(self, forces: torch.Tensor, valid: torch.Tensor | None = None) -> CoPResult:
         """CoP ``(force, point, normal, active)`` of taxel forces ``(..., N, 3)`` in ``S``."""
         _check_tensor("forces", forces, (self.num_taxels, 3))
         if valid is not None and (valid.dtype != torch.bool or valid.shape[-1:] != (self.num_taxels,)):
             raise ValueError(f"valid: expected a bool tensor (..., {self.num_taxels}), "
                              f"got {valid.dtype} {tuple(valid.shape)}")
-        pos, nrm = self._geometry(forces)
+        pos, nrm, shape = self.array.surface(forces.dtype, forces.device)
         return taxels_to_cop(forces, pos, nrm, self.sigma.to(forces), self.eps,
                              self.lam.abs().to(forces), self.array.pitch, self.method,
-                             self.normal_only, valid, self.iterations)
+                             self.normal_only, valid, self.iterations, shape)
 
     forward = taxels_to_cop
 
@@ -375,7 +409,7 @@ class CoPModel(torch.nn.Module):
                              f"{tuple(point.shape)}")
         if point.dtype != force.dtype:
             raise ValueError(f"point: expected dtype {force.dtype} like force, got {point.dtype}")
-        pos, nrm = self._geometry(force)
+        pos, nrm = self.array.geometry(force.dtype, force.device)
         return cop_to_taxels(force, point, pos, nrm, self.sigma.to(force), self.array.pitch)
 
     def extra_repr(self) -> str:
