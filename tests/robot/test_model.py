@@ -120,3 +120,12 @@ def test_pads_coincide_with_taxel_surfaces():
         n = pads.pad_normals(kind, arr.positions_np)
         cos = np.clip((n * arr.normals_np).sum(-1), -1, 1)
         assert np.degrees(np.arccos(cos)).max() < 1.0, name
+
+
+def test_tip_pad_uses_the_tactile_core_surface_fit():
+    _xela()
+    from copskin.tactile import xela_tip
+
+    a, c, z0, y0, b = xela_tip.TIP_SURFACE
+    f = pads.TIP_FIT
+    assert (f["a"], f["b"], f["c"], f["z0"], f["y0"]) == pytest.approx((a, b, c, z0, y0), abs=1e-6)
