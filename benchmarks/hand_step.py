@@ -6,7 +6,8 @@ Each is built twice from the same spec options: without contact sensors (``modul
 with all 18. Runners: one Python loop of ``mujoco.mj_step`` over ``nsim`` MjData (the
 baseline), and ``mujoco.batch.Batch(model, nsim, nthread=2).step(nstep=k)`` for several
 ``nsim``. Printed: median simulation steps per second over repeats, the batch speed-up over
-the MjData loop, and the sensors' overhead ``(t_with / t_without − 1)`` measured back to back.
+the MjData loop, and the sensors' overhead ``(t_with / t_without − 1)`` as the median over back-to-back pairs, and
+from the fastest run of each ("best-of", the least disturbed by other load on the machine).
 
 Usage: ``python benchmarks/hand_step.py [--repeats 9] [--nsim 64 256 1024] [--steps 20000]``
 """
@@ -98,7 +99,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     print(f"mujoco {mujoco.__version__}; {args.repeats} repeats, {args.steps} steps per measurement; "
           f"medians in simulation steps per second")
-    print(f"{'scene':<10} {'runner':<22} {'no sensors':>11} {'18 sensors':>11} {'overhead':>9} {'vs loop':>8}")
+    print(f"{'scene':<10} {'runner':<22} {'no sensors':>11} {'18 sensors':>11} {'overhead':>9} {'best-of':>8} "
+          f"{'vs loop':>8}")
     for scene in ("hand", "hand+ball"):
         models = {s: make_model(scene, s) for s in (False, True)}
         ncon = initial_state(models[True]).ncon
@@ -119,8 +121,9 @@ def main(argv=None) -> int:
             r0, r1 = statistics.median(rate[False]), statistics.median(rate[True])
             if base is None:
                 base = r1
+            best = max(rate[False]) / max(rate[True]) - 1.0  # fastest runs: least disturbed by load
             print(f"{scene:<10} {name:<22} {r0:>11.0f} {r1:>11.0f} {100 * statistics.median(ratio):>8.1f}% "
-                  f"{r1 / base:>7.2f}x")
+                  f"{100 * best:>7.1f}% {r1 / base:>7.2f}x")
         print(f"{'':<10} (contacts at the start: {ncon})")
     return 0
 
