@@ -12,6 +12,7 @@ Structure (names as in DESIGN.md):
   pad geom(s) (``pad/<module>``, or ``pad/<module>/0``, ``/1`` for a curved tip), the site
   ``module/<module>`` (the frame ``S``) and the taxel sites ``taxel/<module>/<k>`` at the
   tactile core's taxel positions and rotations (``copskin.tactile.xela.allegro_right()``);
+  a curved tip's back (no taxels) is a non-sensing box ``shield/<module>`` on the link;
 * sites ``fingertip/<finger>`` at the published fingertip centres;
 * one contact sensor ``contact/<module>`` per module, ``reduce="netforce"``,
   ``data="found force pos"`` (7 values), slot 1 the touching object (``HandConfig.sense``:
@@ -138,9 +139,10 @@ def _add_pad_body(spec, parent, module: str, arrays, cfg: HandConfig, hand_geom)
         hand_geom(body.add_geom(name=name, type=gtype, size=g.size.tolist(), pos=g.pos.tolist(),
                                 rgba=_PAD_RGBA[pl.kind], density=0.0))
     if pl.kind == "tip":
-        hand_geom(body.add_geom(name=f"pad/{module}/shield", type=mujoco.mjtGeom.mjGEOM_BOX,
-                                size=TIP_SHIELD.size.tolist(), pos=TIP_SHIELD.pos.tolist(),
-                                rgba=_LINK_RGBA, density=0.0))
+        # the non-sensing back of the tip belongs to the link, not to the pad body the sensor matches
+        hand_geom(parent.add_geom(name=f"shield/{module}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                                  size=TIP_SHIELD.size.tolist(), pos=(pl.pos + pl.rotation @ TIP_SHIELD.pos).tolist(),
+                                  quat=quat_from_matrix(pl.rotation).tolist(), rgba=_LINK_RGBA, density=0.0))
     body.add_site(name=f"module/{module}", size=[0.001, 0.001, 0.001], group=4, rgba=(1, 0, 0, 1))
     if arrays is not None:
         arr = arrays[module]

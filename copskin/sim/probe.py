@@ -101,7 +101,10 @@ class Press:
 
 def plan_presses(model, targets, qpos_hand=HOLD_POSE, cfg: ProbeConfig | None = None) -> list[Press]:
     """Probe poses for ``targets`` = ``[(module, u, v, force N), ...]`` with the hand at
-    ``qpos_hand`` (16 joint angles, hardware order, clipped to the limits)."""
+    ``qpos_hand`` (16 joint angles, hardware order, clipped to the limits).
+
+    A target may also give the point and inward normal in the module frame directly,
+    ``(module, point_s (3,), normal_s (3,), force)``, e.g. to press off the pad."""
     import mujoco
 
     cfg = cfg or ProbeConfig()
@@ -113,7 +116,10 @@ def plan_presses(model, targets, qpos_hand=HOLD_POSE, cfg: ProbeConfig | None = 
     mujoco.mj_kinematics(model, data)
     out = []
     for module, u, v, force in targets:
-        p_s, n_s = pad_point(module, u, v)
+        if np.ndim(u) == 1:
+            p_s, n_s = np.asarray(u, float), np.asarray(v, float) / np.linalg.norm(v)
+        else:
+            p_s, n_s = pad_point(module, u, v)
         site = data.site(f"module/{module}")
         R = site.xmat.reshape(3, 3)
         p_w = site.xpos + R @ p_s

@@ -178,3 +178,20 @@ def test_servo_stiffness_per_simulation():
         apply_to_batch(b, m, kp=np.ones((2, 16)))
     with pytest.raises(ValueError, match="unknown"):
         apply_to_batch(b, m, stiffness=1.0)
+
+
+def test_default_servos_hold_a_pose_under_gravity():
+    """With the paper's balancing gains (kp 6, kv 0.15) the hand settles near its targets."""
+    from copskin.sim.probe import HOLD_POSE
+
+    m = allegro.build_model(taxel_sites=False)
+    d = mujoco.MjData(m)
+    for j, q in zip(JOINTS, HOLD_POSE):
+        d.qpos[m.jnt_qposadr[m.joint(j).id]] = q
+        d.ctrl[m.actuator(j).id] = q
+    for _ in range(400):  # 2 s
+        mujoco.mj_step(m, d)
+    q = np.array([d.qpos[m.jnt_qposadr[m.joint(j).id]] for j in JOINTS])
+    assert np.isfinite(q).all()
+    assert np.abs(q - HOLD_POSE).max() < 0.05  # gravity sag / kp, a few centiradians at most
+    assert np.abs(d.qvel).max() < 1e-2

@@ -72,7 +72,7 @@ def test_pads_are_outermost_on_their_links(model):
     on the taxel area meets the pad first (points 0.3 mm above the surface are in no link box)."""
     data = _pose(model, HOLD_POSE)
     boxes = [g for g in range(model.ngeom) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
-             and not model.geom(g).name.startswith("pad/") or model.geom(g).name.endswith("/shield")]
+             and not model.geom(g).name.startswith("pad/")]
     for m in allegro.module_names():
         kind = MODULE_PLACEMENTS[m].kind
         site = data.site(f"module/{m}")

@@ -167,3 +167,16 @@ def test_taxel_baseline_from_sim_cop(result):
     tax2 = reader.taxels(double, arrays)
     for m in reader.modules:
         assert np.allclose(tax2[m].numpy(), 2 * tax[m].numpy(), atol=1e-12)
+
+
+def test_back_of_the_tip_is_not_sensed():
+    """A press on the back of a curved tip (no taxels there) meets the non-sensing shield: the
+    probe is stopped (it rests on the hand) but no module reports it."""
+    shield_back = pads.TIP_SHIELD.pos - np.array([0, 0, pads.TIP_SHIELD.size[2]])  # module z = −6.5 mm
+    r = probe.press([("index_tip", shield_back + [0, 0.01, 0], np.array([0.0, 0.0, 1.0]), 1.0)])
+    assert not r.contact.active[0].any()
+    data = r.batch.get_data(0)
+    m = r.batch.get_model(0)
+    mujoco.mj_forward(m, data)
+    names = {m.geom(c.geom[0]).name for c in data.contact} | {m.geom(c.geom[1]).name for c in data.contact}
+    assert "shield/index_tip" in names and "probe/tip" in names
