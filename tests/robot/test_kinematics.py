@@ -195,3 +195,14 @@ def test_default_servos_hold_a_pose_under_gravity():
     assert np.isfinite(q).all()
     assert np.abs(q - HOLD_POSE).max() < 0.05  # gravity sag / kp, a few centiradians at most
     assert np.abs(d.qvel).max() < 1e-2
+
+
+def test_dynamics_validation_names_the_argument():
+    with pytest.raises(ValueError, match="kp"):
+        HandDynamics(kp=[1.0, 2.0]).per_joint()
+    with pytest.raises(ValueError, match="damping"):
+        HandDynamics(damping=-0.1).per_joint()
+    with pytest.raises(ValueError, match="torque_limit"):
+        HandDynamics(torque_limit=0.0).per_joint()
+    with pytest.raises(ValueError, match="base_quat"):
+        allegro.build(base_quat=(0, 0, 0, 0))

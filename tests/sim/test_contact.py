@@ -180,3 +180,31 @@ def test_back_of_the_tip_is_not_sensed():
     mujoco.mj_forward(m, data)
     names = {m.geom(c.geom[0]).name for c in data.contact} | {m.geom(c.geom[1]).name for c in data.contact}
     assert "shield/index_tip" in names and "probe/tip" in names
+
+
+def test_shear_full_3d_and_normal_only():
+    """A box pushed onto palm_1 with a force tilted 30° from the normal, held by friction (μ = 1): the
+    full-3D CoP force equals the applied force (shear included); normal-only keeps cos 30°."""
+    spec = allegro.build(gravity=(0, 0, 0), timestep=0.002)
+    h = 0.003
+    box = spec.worldbody.add_body(name="box", pos=[0.019 + h, -0.021, -0.0204])  # on palm_1's pad
+    box.add_freejoint()
+    box.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[h, h, h], mass=0.05)
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    c30, s30 = np.cos(np.pi / 6), np.sin(np.pi / 6)
+    F = np.array([-c30, s30, 0.0])  # into the palm (−x) and along palm +y = module +x
+    d.xfrc_applied[m.body("box").id, :3] = F
+    for _ in range(500):
+        mujoco.mj_step(m, d)
+    mujoco.mj_forward(m, d)
+    k = SimCoP(m).modules.index("palm_1")
+    full = SimCoP(m, normal_only=False).from_data(d)
+    normal = SimCoP(m).from_data(d)
+    # MuJoCo's soft friction lets the box creep at a steady few mm/s (no acceleration): the
+    # contact then balances the applied force exactly
+    assert np.linalg.norm(d.qvel[-6:-3]) < 0.01 and np.abs(d.qacc[-6:]).max() < 1e-3
+    assert np.allclose(full.force_w[k], F, atol=0.02)
+    assert np.allclose(full.force[k], [s30, 0.0, -c30], atol=0.02)  # sensor frame: shear on x
+    assert np.allclose(normal.force[k], [0.0, 0.0, -c30], atol=0.02)
+    assert normal.active.sum() == 1
