@@ -28,7 +28,7 @@ links are filtered by MuJoCo, pad bodies count as their link). The spec uses rad
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, Sequence
 
 import numpy as np
@@ -93,6 +93,27 @@ class HandConfig:
     modules: Sequence[str] | None = None
     pad_friction: Sequence[float] = (1.0, 0.005, 0.0001)
     gravity: Sequence[float] = (0.0, 0.0, -9.81)
+
+    def to_dict(self) -> dict:
+        """Plain data (lists, floats, strings) for YAML; :meth:`from_dict` reads it back."""
+        d = asdict(self)
+        for k, v in list(d.items()):
+            if isinstance(v, tuple):
+                d[k] = list(v)
+        d["dynamics"] = {k: (list(v) if isinstance(v, (tuple, list, np.ndarray)) else v)
+                         for k, v in asdict(self.dynamics).items()}
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "HandConfig":
+        known = {f.name for f in fields(cls)}
+        bad = set(d) - known
+        if bad:
+            raise ValueError(f"HandConfig: unknown field(s) {sorted(bad)}")
+        d = dict(d)
+        if isinstance(d.get("dynamics"), dict):
+            d["dynamics"] = HandDynamics(**d["dynamics"])
+        return cls(**d)
 
     def validate(self) -> None:
         if not (self.timestep > 0 and math.isfinite(self.timestep)):

@@ -129,3 +129,25 @@ def test_tip_pad_uses_the_tactile_core_surface_fit():
     a, c, z0, y0, b = xela_tip.TIP_SURFACE
     f = pads.TIP_FIT
     assert (f["a"], f["b"], f["c"], f["z0"], f["y0"]) == pytest.approx((a, b, c, z0, y0), abs=1e-6)
+
+
+def test_hand_config_yaml_round_trip():
+    import yaml
+
+    from copskin.robot.dynamics import HandDynamics
+
+    cfg = allegro.HandConfig(sense="ball", timestep=0.004, dynamics=HandDynamics(kp=3.0, kv=0.1),
+                             modules=["index_tip", "palm_1"])
+    back = allegro.HandConfig.from_dict(yaml.safe_load(yaml.safe_dump(cfg.to_dict())))
+    assert back.to_dict() == cfg.to_dict()
+    spec = allegro.build(back, taxel_sites=False)
+    with pytest.raises(ValueError, match="ball"):  # the sensed body must exist when compiling
+        allegro.compile_model(spec)
+    spec.worldbody.add_body(name="ball", pos=[0.1, 0, 0.1]).add_geom(size=[0.02, 0, 0])
+    m = allegro.compile_model(spec)
+    assert m.opt.timestep == 0.004 and m.nsensor == 2
+    assert m.actuator_gainprm[0, 0] == 3.0
+    assert m.sensor_objtype[0] == mujoco.mjtObj.mjOBJ_XBODY  # sense="ball": slot 1 is that subtree
+    assert m.sensor_objid[0] == m.body("ball").id
+    with pytest.raises(ValueError, match="unknown"):
+        allegro.HandConfig.from_dict({"stiffness": 1})
