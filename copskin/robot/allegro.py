@@ -81,6 +81,10 @@ class HandConfig:
         modules: the modules that get a contact sensor (default all 18; pads exist for all).
         pad_friction: MuJoCo friction (sliding, torsional, rolling) of the pads and links.
         gravity: the world's gravity vector (m/s²).
+        cone, impratio: MuJoCo's friction cone (``"elliptic"`` or ``"pyramidal"``) and
+            friction-to-normal impedance ratio. Elliptic with impratio 10 (MuJoCo's advice for
+            manipulation) cuts the creep of a held object 16× against pyramidal / 1 (measured:
+            a box pushed at 47 % of its friction limit crept 0.5 mm instead of 8 mm in 0.5 s).
     """
 
     base_pos: Sequence[float] = (0.0, 0.0, 0.0)
@@ -93,6 +97,8 @@ class HandConfig:
     modules: Sequence[str] | None = None
     pad_friction: Sequence[float] = (1.0, 0.005, 0.0001)
     gravity: Sequence[float] = (0.0, 0.0, -9.81)
+    cone: str = "elliptic"
+    impratio: float = 10.0
 
     def to_dict(self) -> dict:
         """Plain data (lists, floats, strings) for YAML; :meth:`from_dict` reads it back."""
@@ -127,6 +133,10 @@ class HandConfig:
             bad = [m for m in self.modules if m not in MODULE_PLACEMENTS]
             if bad:
                 raise ValueError(f"HandConfig modules: unknown module(s) {bad}; expected names from {MODULE_ORDER}")
+        if self.cone not in ("elliptic", "pyramidal"):
+            raise ValueError(f"HandConfig cone: expected 'elliptic' or 'pyramidal', got {self.cone!r}")
+        if not (self.impratio >= 1 and math.isfinite(self.impratio)):
+            raise ValueError(f"HandConfig impratio: expected a finite ratio >= 1, got {self.impratio}")
         if len(tuple(self.pad_friction)) != 3:
             raise ValueError(f"HandConfig pad_friction: expected 3 values, got {self.pad_friction}")
         self.dynamics.per_joint()
@@ -192,6 +202,8 @@ def build(config: HandConfig | None = None, **overrides: Any):
     spec.option.timestep = float(cfg.timestep)
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.gravity = list(map(float, cfg.gravity))
+    spec.option.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if cfg.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL)
+    spec.option.impratio = float(cfg.impratio)
     affinity = 1 | (HAND_CONTYPE if cfg.self_collision else 0)
     friction = list(map(float, cfg.pad_friction))
 

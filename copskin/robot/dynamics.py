@@ -24,7 +24,8 @@ import numpy as np
 
 from .hand_data import JOINT_NAMES, TORQUE_LIMITS
 
-__all__ = ["HandDynamics", "PARAMETERS", "apply_to_model", "apply_to_batch", "joint_dof_ids"]
+__all__ = ["HandDynamics", "PARAMETERS", "apply_to_model", "apply_to_batch", "joint_dof_ids", "hand_geom_ids",
+           "set_hand_friction"]
 
 #: names of the per-joint parameters, in the order of :class:`HandDynamics`' fields
 PARAMETERS = ("kp", "kv", "torque_limit", "damping", "armature", "frictionloss")
@@ -132,3 +133,32 @@ def apply_to_batch(batch, model, **values) -> None:
             batch.expand(f"dof_{k}")[:, dof] = arr[k]
     if "armature" in arr:
         batch.set_const()
+
+
+def hand_geom_ids(model) -> np.ndarray:
+    """Ids of the hand's collision geoms (links, pads, tip shields): those with the hand's
+    ``contype`` bit (see :data:`copskin.robot.allegro.HAND_CONTYPE`)."""
+    from .allegro import HAND_CONTYPE
+
+    ids = np.nonzero(model.geom_contype & HAND_CONTYPE)[0]
+    if len(ids) == 0:
+        raise ValueError("model: expected a hand built by copskin.robot.allegro.build (no hand geoms found)")
+    return ids
+
+
+def set_hand_friction(batch, model, sliding) -> None:
+    """Per-simulation sliding friction of every hand geom (domain randomization).
+
+    ``sliding``: a scalar or ``(nsim,)`` coefficients (> 0). MuJoCo combines the two geoms of a
+    contact by the maximum by default, so the object's own friction still matters; torsional
+    and rolling coefficients are left as they are."""
+    mu = np.asarray(sliding, dtype=np.float64)
+    try:
+        mu = np.broadcast_to(mu, (batch.nsim,))
+    except ValueError:
+        raise ValueError(f"set_hand_friction sliding: expected a scalar or ({batch.nsim},) values, got {mu.shape}")
+    if not np.all(np.isfinite(mu)) or np.any(mu <= 0):
+        raise ValueError("set_hand_friction sliding: expected finite coefficients > 0")
+    ids = hand_geom_ids(model)
+    fr = batch.expand("geom_friction")
+    fr[:, ids, 0] = mu[:, None]

@@ -108,9 +108,9 @@ def test_sensed_body_filter():
             assert r.row(0)["force_err_pct"] < 2.0
 
 
-def test_jacobian_at_cop_point_matches_finite_differences(result):
-    """mj_jac at the CoP point (a point fixed on the tip link) vs central differences of it."""
-    i = 0
+@pytest.mark.parametrize("i", [0, 2, 5])  # index tip, a phalanx patch, the thumb tip
+def test_jacobian_at_cop_point_matches_finite_differences(result, i):
+    """mj_jac at the CoP point (a point fixed on the module's link) vs central differences."""
     module = TARGETS[i][0]
     m = result.batch.get_model(i)
     data = result.batch.get_data(i)
@@ -125,7 +125,7 @@ def test_jacobian_at_cop_point_matches_finite_differences(result):
     # the batch's own jac agrees with mj_jac
     bj, _ = result.batch.jac(body, point_w, ids=[i])
     assert np.allclose(bj[0], jacp, atol=1e-12)
-    # the point in the link frame, then finite differences over every hand joint
+    # the point in the link frame, then finite differences over every joint
     R0, x0 = data.xmat[body].reshape(3, 3), data.xpos[body].copy()
     local = R0.T @ (point_w - x0)
     d2 = mujoco.MjData(m)
@@ -139,8 +139,10 @@ def test_jacobian_at_cop_point_matches_finite_differences(result):
             mujoco.mj_kinematics(m, d2)
             pts.append(d2.xpos[body] + d2.xmat[body].reshape(3, 3) @ local)
         fd[:, dof] = (pts[0] - pts[1]) / (2 * h)
-    assert np.abs(jacp - fd).max() < 1e-8
-    assert np.abs(jacp[:, :4]).max() > 0.01  # the index joints move the point
+    assert np.abs(jacp - fd).max() < 1e-8  # measured ~1e-11
+    finger = module.split("_")[0]
+    cols = [m.jnt_dofadr[m.joint(f"{finger}_{j}").id] for j in range(4)]
+    assert np.abs(jacp[:, cols]).max() > 0.01  # the finger's joints move the point
 
 
 def test_taxel_baseline_from_sim_cop(result):
@@ -208,3 +210,31 @@ def test_shear_full_3d_and_normal_only():
     assert np.allclose(full.force[k], [s30, 0.0, -c30], atol=0.02)  # sensor frame: shear on x
     assert np.allclose(normal.force[k], [0.0, 0.0, -c30], atol=0.02)
     assert normal.active.sum() == 1
+
+
+def test_per_simulation_hand_friction_changes_sliding():
+    """Hand friction per simulation: a box pushed sideways on palm_1 with a 45° force sticks
+    when μ = 1.5 (> tan 45°) and slides away when μ = 0.5 (0.5 s)."""
+    import mujoco.batch
+
+    from copskin.robot.dynamics import hand_geom_ids, set_hand_friction
+
+    spec = allegro.build(gravity=(0, 0, 0), timestep=0.002, taxel_sites=False)
+    # a flat box (1.5 mm thick, 8 mm square) so that the sideways push cannot tip it over
+    box = spec.worldbody.add_body(name="box", pos=[0.019 + 0.0015, -0.021, -0.0204])
+    box.add_freejoint()
+    box.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.0015, 0.004, 0.004], mass=0.05,
+                 friction=[0.1, 0.005, 0.0001])
+    m = spec.compile()
+    b = mujoco.batch.Batch(m, 2, 1)
+    set_hand_friction(b, m, [1.5, 0.5])
+    assert np.allclose(b.expanded("geom_friction")[:, hand_geom_ids(m), 0], [[1.5], [0.5]])
+    qpos, xfrc = b.bind("qpos"), b.bind("xfrc_applied")
+    b.reset()
+    xfrc[:, m.body("box").id, :3] = [-0.7071, 0.7071, 0.0]
+    b.step(nstep=250)
+    adr = m.jnt_qposadr[m.body("box").jntadr[0]]
+    moved = qpos[:, adr + 1] - (-0.021)  # along palm +y
+    assert moved[0] < 0.002 and moved[1] > 0.02  # measured: 0.5 mm creep vs > 1 m
+    with pytest.raises(ValueError, match="sliding"):
+        set_hand_friction(b, m, [1.0, 1.0, 1.0])
