@@ -90,6 +90,21 @@ def prepare_batch(model, nsim: int, total: int, nthread: int = 2):
     return run
 
 
+def best_single(models: dict, reps: int = 15, nstep: int = 3000) -> dict:
+    """Best-of-``reps`` µs per mj_step on one MjData (one thread), alternating the models: the
+    figure least disturbed by other load on the machine."""
+    datas = {k: initial_state(m) for k, m in models.items()}
+    best = {k: float("inf") for k in models}
+    for _ in range(reps):
+        for k, m in models.items():
+            d = datas[k]
+            t = time.perf_counter()
+            for _ in range(nstep):
+                mujoco.mj_step(m, d)
+            best[k] = min(best[k], (time.perf_counter() - t) / nstep * 1e6)
+    return best
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=9)
@@ -125,6 +140,9 @@ def main(argv=None) -> int:
             print(f"{scene:<10} {name:<22} {r0:>11.0f} {r1:>11.0f} {100 * statistics.median(ratio):>8.1f}% "
                   f"{100 * best:>7.1f}% {r1 / base:>7.2f}x")
         print(f"{'':<10} (contacts at the start: {ncon})")
+        b = best_single(models)
+        print(f"{scene:<10} one MjData, best of 15: {b[False]:.2f} µs/step without sensors, {b[True]:.2f} with: "
+              f"overhead {100 * (b[True] / b[False] - 1):.1f}%")
     return 0
 
 
