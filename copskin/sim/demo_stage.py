@@ -55,9 +55,10 @@ def demo_stage(out_dir: Path, console) -> list[dict]:
         rows.append(dict(module=r["module"], applied_N=r["applied_N"], sim_N=r["sim_N"],
                          sim_normal_N=float(normal[i, k]), force_err_pct=r["force_err_pct"],
                          point_err_mm=r["point_err_mm"], other_active=r["other_active"]))
-    table = Table(title="Simulated presses: MuJoCo netforce CoP vs the applied force (one per XELA module)")
-    for col in ("module", "applied N", "sim CoP N", "normal-only N", "force err %", "point err mm"):
-        table.add_column(col, justify="right" if col != "module" else "left")
+    table = Table(title="one simulated press per module: MuJoCo netforce CoP vs applied force")
+    table.add_column("module", no_wrap=True)
+    for col in ("applied N", "sim N", "normal N", "F err %", "p err mm"):
+        table.add_column(col, justify="right", no_wrap=True)
     for r in rows:
         table.add_row(r["module"], f"{r['applied_N']:.2f}", f"{r['sim_N']:.3f}", f"{r['sim_normal_N']:.3f}",
                       f"{r['force_err_pct']:.2f}", f"{r['point_err_mm']:.3f}")
