@@ -151,3 +151,13 @@ def test_hand_config_yaml_round_trip():
     assert m.sensor_objid[0] == m.body("ball").id
     with pytest.raises(ValueError, match="unknown"):
         allegro.HandConfig.from_dict({"stiffness": 1})
+
+
+def test_module_names_and_ids_match_the_tactile_core():
+    xela = _xela()
+    assert allegro.module_names() == xela.module_names()
+    arrays = xela.allegro_right()
+    for m in allegro.module_names():
+        assert MODULE_PLACEMENTS[m].module_id == arrays[m].module_id
+        kind = {"uSPa44": "patch4x4", "uSPa46": "palm4x6", "uSCuAH": "tip"}[arrays[m].model]
+        assert MODULE_PLACEMENTS[m].kind == kind
