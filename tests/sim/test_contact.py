@@ -238,3 +238,28 @@ def test_per_simulation_hand_friction_changes_sliding():
     assert moved[0] < 0.002 and moved[1] > 0.02  # measured: 0.5 mm creep vs > 1 m
     with pytest.raises(ValueError, match="sliding"):
         set_hand_friction(b, m, [1.0, 1.0, 1.0])
+
+
+def test_synthetic_readings_frames_and_no_nan():
+    """SimCoP on hand-made sensordata: a known world force/point maps into S by R_Sᵀ; a matched
+    contact with zero force (and even a NaN centroid) is inactive and reads exactly 0."""
+    m = allegro.build_model(taxel_sites=False)
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    reader = SimCoP(m, normal_only=False)
+    sd = np.zeros((2, m.nsensordata))
+    k = reader.modules.index("palm_2")
+    adr = m.sensor_adr[m.sensor("contact/palm_2").id]
+    site = d.site("module/palm_2")
+    R = site.xmat.reshape(3, 3)
+    p_s = np.array([0.003, -0.002, 0.005])
+    sd[0, adr:adr + 7] = [1, -0.2, 0.1, -0.9, *(site.xpos + R @ p_s)]
+    sd[1, adr:adr + 7] = [1, 0.0, 0.0, 0.0, np.nan, np.nan, np.nan]
+    c = reader(sd, np.broadcast_to(d.site_xpos, (2, m.nsite, 3)), np.broadcast_to(d.site_xmat, (2, m.nsite, 9)))
+    assert c.active[0, k] and c.active[0].sum() == 1
+    assert np.allclose(c.point[0, k], p_s, atol=1e-12)
+    assert np.allclose(c.force[0, k], R.T @ np.array([-0.2, 0.1, -0.9]), atol=1e-12)
+    assert not c.active[1].any()
+    for f in (c.force, c.point, c.normal, c.force_w, c.point_w):
+        assert np.isfinite(f).all()
+    assert np.all(c.force[1] == 0) and np.all(c.point[1] == 0)
