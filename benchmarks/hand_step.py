@@ -9,7 +9,7 @@ baseline), and ``mujoco.batch.Batch(model, nsim, nthread=2).step(nstep=k)`` for 
 the MjData loop, and the sensors' overhead ``(t_with / t_without − 1)`` as the median over back-to-back pairs, and
 from the fastest run of each ("best-of", the least disturbed by other load on the machine).
 
-Usage: ``python benchmarks/hand_step.py [--repeats 9] [--nsim 64 256 1024] [--steps 20000]``
+Usage: ``python benchmarks/hand_step.py [--repeats 21] [--nsim 64 256 1024] [--steps 10000] [--scaling]``
 """
 
 from __future__ import annotations
@@ -107,11 +107,22 @@ def best_single(models: dict, reps: int = 15, nstep: int = 3000) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=9)
+    ap.add_argument("--repeats", type=int, default=21)
     ap.add_argument("--nsim", type=int, nargs="+", default=[64, 256, 1024])
-    ap.add_argument("--steps", type=int, default=20000, help="simulation steps per measurement")
+    ap.add_argument("--steps", type=int, default=10000, help="simulation steps per measurement")
     ap.add_argument("--loop-nsim", type=int, default=64, help="MjData in the baseline loop")
+    ap.add_argument("--scaling", action="store_true",
+                    help="only: best-of µs/step of the hand with 0, 1, 6 and 18 contact sensors")
     args = ap.parse_args(argv)
+    if args.scaling:
+        from copskin.robot.allegro import module_names
+
+        models = {n: compile_model(build(modules=module_names()[:n], taxel_sites=False)) for n in (0, 1, 6, 18)}
+        b = best_single(models, reps=21)
+        print("hand alone, one MjData, best of 21 x 3000 steps (µs/step): "
+              + ", ".join(f"{n} sensors {v:.2f}" for n, v in b.items())
+              + f"; 18 vs 0: {100 * (b[18] / b[0] - 1):.1f}%")
+        return 0
     print(f"mujoco {mujoco.__version__}; {args.repeats} repeats, {args.steps} steps per measurement; "
           f"medians in simulation steps per second")
     print(f"{'scene':<10} {'runner':<22} {'no sensors':>11} {'18 sensors':>11} {'overhead':>9} {'best-of':>8} "
