@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import torch
 
 from .geometry import SensorArray
-from .surface import DELTA_PER_PITCH, normalize, project_to_surface
+from .surface import DELTA_PER_PITCH, guard2, normalize, project_to_surface
 
 __all__ = [
     "CoPModel", "CoPResult", "taxels_to_cop", "cop_to_taxels", "spread_model",
@@ -90,7 +90,7 @@ def spread_model(point: torch.Tensor, positions: torch.Tensor, normals: torch.Te
     point ``n (..., 3)`` for points ``(..., 3)``; ``sigma`` broadcasts with the batch ``(...)``."""
     diff = positions - point.unsqueeze(-2)
     d2 = (diff * diff).sum(-1)
-    inv_d = torch.rsqrt(d2 + delta * delta)
+    inv_d = torch.rsqrt(d2 + guard2(delta))
     w = torch.exp(-d2 / (2.0 * sigma.unsqueeze(-1) ** 2))
     n = normalize((inv_d.unsqueeze(-1) * normals).sum(-2))
     v = diff * inv_d.unsqueeze(-1)
@@ -156,7 +156,7 @@ def _paper_system(point, positions, normals, forces, mask, sigma, delta, lam):
     as :func:`spread_model` + :func:`_normal_equations` (tested); several times fewer passes."""
     diff = positions - point.unsqueeze(-2)
     d2 = (diff * diff).sum(-1)
-    inv_d = torch.rsqrt(d2 + delta * delta)
+    inv_d = torch.rsqrt(d2 + guard2(delta))
     n = normalize(_wsum(inv_d, normals))
     w = torch.exp(-d2 / (2.0 * sigma.unsqueeze(-1) ** 2))
     w1 = 1.0 - w
@@ -200,7 +200,7 @@ def cop_to_taxels(force: torch.Tensor, point: torch.Tensor, positions: torch.Ten
 
 
 def taxels_to_cop(forces: torch.Tensor, positions: torch.Tensor, normals: torch.Tensor,
-                  sigma, eps: float, lam, pitch: float, method: str = "paper",
+                  sigma, eps: float, lam, pitch, method: str = "paper",
                   normal_only: bool = False, valid: torch.Tensor | None = None,
                   iterations: int = DEFAULT_ITERATIONS,
                   shape_operators: torch.Tensor | None = None) -> CoPResult:
@@ -208,7 +208,9 @@ def taxels_to_cop(forces: torch.Tensor, positions: torch.Tensor, normals: torch.
 
     ``valid (..., N)`` (bool, optional) marks taxels that report at all (masked or dead taxels
     are False): they are neither active nor part of the refined fit. ``normal_only`` returns
-    ``(f·n) n`` as the force. ``shape_operators (..., N, 3, 3)`` describe the curvature of the
+    ``(f·n) n`` as the force. ``sigma``, ``lam`` and ``pitch`` are floats or tensors that
+    broadcast with the batch (one value per module when several arrays are stacked).
+    ``shape_operators (..., N, 3, 3)`` describe the curvature of the
     taxel surface the refined point is kept on (``SensorArray.shape_operators``; ``None``: flat
     tangent planes).
     """
@@ -216,6 +218,7 @@ def taxels_to_cop(forces: torch.Tensor, positions: torch.Tensor, normals: torch.
         raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
     sigma = _as_batch_param(sigma, forces[..., 0, 0])
     lam = _as_batch_param(lam, forces[..., 0, 0])
+    pitch = _as_batch_param(pitch, forces[..., 0, 0]) if torch.is_tensor(pitch) else float(pitch)
     delta = DELTA_PER_PITCH * pitch
     fn2 = (forces * forces).sum(-1)
     active_taxel = fn2 > eps * eps
@@ -232,7 +235,7 @@ def taxels_to_cop(forces: torch.Tensor, positions: torch.Tensor, normals: torch.
     if method == "paper":
         n, (ata, atb) = _paper_system(point, positions, normals, forces, act, sigma, delta, lam)
     else:
-        surf = (positions, normals, pitch, shape_operators)
+        surf = (positions, normals, _as_batch_param(pitch, forces[..., 0, 0]), shape_operators)
         # start at the most loaded taxel: robust to scattered activity, where the force-weighted
         # mean of far-apart taxels lands where no taxel is loaded
         peak = (fnorm * act).argmax(-1, keepdim=True)
@@ -329,7 +332,7 @@ def _keep_on_array(point, positions, pitch, reach: float = 1.0):
     near = d2.argmin(-1, keepdim=True)
     p_near = torch.take_along_dim(positions.expand(*d2.shape, 3), near.unsqueeze(-1), -2).squeeze(-2)
     off = point - p_near
-    limit = torch.full_like(off[..., 0], reach * pitch)
+    limit = reach * pitch * torch.ones_like(off[..., 0])
     return p_near + _clamp_norm(off, limit)
 
 
@@ -470,7 +473,7 @@ class CoPModel(torch.nn.Module):
                 f"normal_only={self.normal_only}")
 
 
-def _check_tensor(name: str, x, tail: tuple[int, ...]) -> None:
+def _check_tensor(name: str, x, tail: tuple[int, ...], finite: bool = True) -> None:
     if not isinstance(x, torch.Tensor):
         raise ValueError(f"{name}: expected a torch.Tensor, got {type(x).__name__}")
     if not x.is_floating_point():
@@ -479,5 +482,5 @@ def _check_tensor(name: str, x, tail: tuple[int, ...]) -> None:
         want = ", ".join(str(t) for t in tail)
         raise ValueError(f"{name}: expected shape (..., {want}), got {tuple(x.shape)}")
     # one reduction instead of an element-wise pass; NaN and ±Inf propagate into the sum
-    if x.numel() and not bool(torch.isfinite(x.sum())) and not bool(torch.isfinite(x).all()):
+    if finite and x.numel() and not bool(torch.isfinite(x.sum())) and not bool(torch.isfinite(x).all()):
         raise ValueError(f"{name}: contains NaN or Inf")

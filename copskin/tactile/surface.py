@@ -16,6 +16,12 @@ import torch
 DELTA_PER_PITCH = 1e-4
 
 
+def guard2(delta) -> "float | torch.Tensor":
+    """``δ²`` for the distance guard, shaped to add to ``(..., N)`` squared distances: a float,
+    or one value per stacked array (a tensor broadcasting with the batch, unsqueezed over N)."""
+    return delta * delta if not torch.is_tensor(delta) else (delta * delta).unsqueeze(-1)
+
+
 def safe_norm(x: torch.Tensor, tiny: float, dim: int = -1) -> torch.Tensor:
     """``sqrt(‖x‖² + tiny²)`` along ``dim``: finite gradient at ``x = 0``."""
     return torch.sqrt((x * x).sum(dim) + tiny * tiny)
@@ -35,12 +41,12 @@ def idw_normal(points: torch.Tensor, positions: torch.Tensor, normals: torch.Ten
     Shapes: points ``(..., 3)``, positions/normals ``(..., N, 3)`` → ``(..., 3)``.
     """
     diff = positions - points.unsqueeze(-2)
-    inv_d = torch.rsqrt((diff * diff).sum(-1) + delta * delta)
+    inv_d = torch.rsqrt((diff * diff).sum(-1) + guard2(delta))
     return normalize((inv_d.unsqueeze(-1) * normals).sum(-2))
 
 
 def project_to_surface(points: torch.Tensor, positions: torch.Tensor, normals: torch.Tensor,
-                       pitch: float, shape_operators: torch.Tensor | None = None,
+                       pitch, shape_operators: torch.Tensor | None = None,
                        iterations: int = 3) -> torch.Tensor:
     """Move points onto the taxel surface: a smooth blend of per-taxel quadric patches.
 
@@ -54,13 +60,16 @@ def project_to_surface(points: torch.Tensor, positions: torch.Tensor, normals: t
     for a flat array; on the curved XELA fingertip it reproduces an independent fit of the pad
     surface to a small fraction of a millimetre (tested).
     """
-    delta = DELTA_PER_PITCH * pitch
+    delta = DELTA_PER_PITCH * pitch  # a float, or one pitch per stacked array (batch-shaped)
+    d2_guard = guard2(delta)
     s2 = 2.0 * (0.5 * pitch) ** 2
+    if torch.is_tensor(s2):
+        s2 = s2.unsqueeze(-1)
     p = points
     for _ in range(iterations):
         diff = positions - p.unsqueeze(-2)
         d2 = (diff * diff).sum(-1)
-        logw = -d2 / s2 - torch.log(d2 + delta * delta)
+        logw = -d2 / s2 - torch.log(d2 + d2_guard)
         omega = torch.softmax(logw, dim=-1)
         g = (normals * diff).sum(-1)
         local_n = normals

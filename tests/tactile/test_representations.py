@@ -64,10 +64,11 @@ def test_mask_drops_exactly_the_fraction(gen):
         mask_taxels(f, 1.5)
 
 
+@pytest.mark.parametrize("grouping", ["type", "pad"])
 @pytest.mark.parametrize("method", ["paper", "refined"])
-def test_multi_module_model_matches_single_models(grid, curved, gen, method):
+def test_multi_module_model_matches_single_models(grid, curved, gen, method, grouping):
     arrays = [grid, curved, grid.transformed(torch.eye(3).double(), (0.0, 0.0, 0.01))]
-    multi = MultiCoPModel(arrays, method=method)
+    multi = MultiCoPModel(arrays, method=method, grouping=grouping)
     singles = [CoPModel(a, method=method) for a in arrays]
     forces = []
     for a, m in zip(arrays, singles):
@@ -81,6 +82,7 @@ def test_multi_module_model_matches_single_models(grid, curved, gen, method):
         r = m.taxels_to_cop(f)
         torch.testing.assert_close(res.point[:, j], r.point.detach(), atol=1e-12, rtol=0)
         torch.testing.assert_close(res.force[:, j], r.force.detach(), atol=1e-12, rtol=0)
+        assert bool((res.active[:, j] == r.active).all())
     back = multi.cop_to_taxels(res.force, res.point)
     for j, m in enumerate(singles):
         torch.testing.assert_close(back[j], m.cop_to_taxels(res.force[:, j], res.point[:, j]).detach(),
@@ -99,3 +101,21 @@ def test_idle_hand_reads_inactive_at_the_default_threshold(gen):
     # the refined estimate of a false contact stays at the noise level (it keeps its point on
     # the array); the paper's can reach ~0.6 N when two far-apart taxels fire (docs/cop.md)
     assert float(res.force.norm(dim=-1).max()) < 0.1
+
+
+@pytest.mark.parametrize("method", ["paper", "refined"])
+def test_padded_and_typed_grouping_agree_with_masks(gen, method):
+    from copskin.tactile import xela
+
+    hand = xela.allegro_right()
+    forces = [0.01 * torch.randn(3, a.num_taxels, 3, generator=gen, dtype=torch.float64) for a in hand.values()]
+    forces[3][:, 10] += hand["index_tip"].normals[10]
+    forces[16][:, 5] += 0.5 * hand["palm_2"].normals[5]
+    masked, valid = zip(*(mask_taxels(f, 0.4, generator=gen) for f in forces))
+    a = MultiCoPModel(hand, method=method, grouping="type").taxels_to_cop(list(masked), list(valid))
+    b = MultiCoPModel(hand, method=method, grouping="pad").taxels_to_cop(list(masked), list(valid))
+    assert bool((a.active == b.active).all())
+    torch.testing.assert_close(b.point, a.point, atol=1e-12, rtol=0)
+    torch.testing.assert_close(b.force, a.force, atol=1e-12, rtol=0)
+    with pytest.raises(ValueError, match="batch shape"):
+        MultiCoPModel(hand).taxels_to_cop([f[0] if i == 2 else f for i, f in enumerate(forces)])
