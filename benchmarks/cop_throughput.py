@@ -59,7 +59,7 @@ def main() -> None:
     print(f"{'array':10s} {'method':8s} {'batch':>6s} {'forward':>22s} {'inverse':>22s}")
     for name, array in (("patch4x4", xela.patch4x4()), ("fingertip", xela.fingertip())):
         base_model = CoPModel(array)
-        sigma, lam = float(base_model.sigma), float(base_model.lam)
+        sigma, lam = float(base_model.sigma.detach()), float(base_model.lam.detach())
         f_all, p_all = random_contacts(array, 4096, g, dtype=torch.float32)
         with torch.no_grad():
             t_all = base_model.cop_to_taxels(f_all, p_all)
