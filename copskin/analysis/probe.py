@@ -1,0 +1,119 @@
+"""Linear probing of policy latents (the paper's Table: RMSE and r² of ball position/velocity).
+
+Ridge regression ``y ≈ W z + c`` from the latent ``z ∈ R^H`` at each alive step to the task
+state ``y`` (paper: ball x/y position and velocity). Latents are standardised with the training
+set's mean and deviation; the ridge strength ``α`` is chosen by k-fold cross-validation over
+*trajectories* (steps of one trajectory never sit on both sides of a split, so temporal
+correlation cannot leak). Scores on the held-out test trajectories:
+``RMSE = sqrt(mean((ŷ − y)²))`` and ``r² = 1 − Σ(ŷ − y)² / Σ(y − ȳ)²`` (ȳ: the test mean),
+per state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .latents import LatentSet
+
+__all__ = ["Probe", "fit_probe", "probe_scores", "ridge_fit", "r2_score"]
+
+DEFAULT_ALPHAS = (1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0, 1e3)
+
+
+def ridge_fit(x: np.ndarray, y: np.ndarray, alpha: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(W (H, S), c (S,))`` minimising ``‖x W + c − y‖² + α ‖W‖²`` (intercept not penalised)."""
+    xm, ym = x.mean(0), y.mean(0)
+    xc, yc = x - xm, y - ym
+    h = xc.shape[1]
+    w = np.linalg.solve(xc.T @ xc + alpha * np.eye(h), xc.T @ yc)
+    return w, ym - xm @ w
+
+
+def r2_score(pred: np.ndarray, true: np.ndarray) -> np.ndarray:
+    """Coefficient of determination per column: ``1 − SS_res / SS_tot``."""
+    ss_res = ((pred - true) ** 2).sum(0)
+    ss_tot = ((true - true.mean(0)) ** 2).sum(0)
+    return 1.0 - ss_res / np.maximum(ss_tot, 1e-300)
+
+
+def _flatten(ds: LatentSet) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    mask = ds.alive
+    traj = np.broadcast_to(np.arange(ds.num_trajectories)[:, None], mask.shape)[mask]
+    return ds.latents[mask].astype(np.float64), ds.states[mask], traj
+
+
+@dataclass
+class Probe:
+    """A fitted linear probe: standardisation, weights, the chosen ``alpha``."""
+
+    mean: np.ndarray
+    scale: np.ndarray
+    weight: np.ndarray
+    bias: np.ndarray
+    alpha: float
+    state_names: tuple[str, ...]
+
+    def predict(self, latents: np.ndarray) -> np.ndarray:
+        """``(..., H)`` latents → ``(..., S)`` predicted states."""
+        return ((np.asarray(latents, np.float64) - self.mean) / self.scale) @ self.weight + self.bias
+
+
+def fit_probe(train: LatentSet, alphas=DEFAULT_ALPHAS, folds: int = 5, seed: int = 0) -> Probe:
+    """Fit a ridge probe on ``train``, choosing ``alpha`` by trajectory-wise k-fold CV (mean r²)."""
+    if folds < 2 or folds > train.num_trajectories:
+        raise ValueError(f"folds: expected 2..{train.num_trajectories} (trajectories), got {folds}")
+    if not alphas or any(not a > 0 for a in alphas):
+        raise ValueError(f"alphas: expected positive ridge strengths, got {alphas}")
+    x, y, traj = _flatten(train)
+    mean, scale = x.mean(0), x.std(0) + 1e-8
+    xs = (x - mean) / scale
+    order = np.random.default_rng(seed).permutation(train.num_trajectories)
+    fold_of = np.empty(train.num_trajectories, int)
+    fold_of[order] = np.arange(train.num_trajectories) % folds
+    f = fold_of[traj]
+    best, best_score = alphas[0], -np.inf
+    for a in alphas:
+        scores = []
+        for k in range(folds):
+            w, c = ridge_fit(xs[f != k], y[f != k], a)
+            scores.append(r2_score(xs[f == k] @ w + c, y[f == k]).mean())
+        if np.mean(scores) > best_score:
+            best, best_score = a, float(np.mean(scores))
+    w, c = ridge_fit(xs, y, best)
+    return Probe(mean, scale, w, c, float(best), train.state_names)
+
+
+def probe_scores(probe: Probe, test: LatentSet) -> dict[str, dict[str, float]]:
+    """``{state: {"rmse": ..., "r2": ...}}`` on the alive steps of ``test``."""
+    x, y, _ = _flatten(test)
+    pred = probe.predict(x)
+    rmse = np.sqrt(((pred - y) ** 2).mean(0))
+    r2 = r2_score(pred, y)
+    return {n: {"rmse": float(rmse[i]), "r2": float(r2[i])} for i, n in enumerate(test.state_names)}
+
+
+def plot_probe(probe: Probe, rollout: LatentSet, path, index: int = 0):
+    """Predicted against true state over one rollout (one panel per state); PNG at ``path``."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from copskin.analysis.sensor_plots import _save
+
+    alive = rollout.alive[index]
+    t = np.arange(alive.sum()) * rollout.dt
+    pred = probe.predict(rollout.latents[index][alive])
+    true = rollout.states[index][alive]
+    names = rollout.state_names
+    fig, axes = plt.subplots(1, len(names), figsize=(3.2 * len(names), 2.8), squeeze=False)
+    for i, (ax, name) in enumerate(zip(axes[0], names)):
+        ax.plot(t, true[:, i], color="k", lw=1.5, label="true")
+        ax.plot(t, pred[:, i], color="tab:orange", lw=1.2, label="probe")
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("t (s)")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"linear probe of the policy latent (ridge α = {probe.alpha:g})", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
