@@ -7,8 +7,9 @@
 3. Whole hand — one frame of the 368-taxel stream reordered into modules and turned into 18
    CoPs in one batched call, with its latency.
 4. Figures — module geometry with normals and a fingertip press (taxel arrows, both CoPs).
-5. Simulation — when the hand model is installed (``copskin[sim]``), one press per module in
-   MuJoCo, simulated CoP against the applied force.
+5. Later capabilities (``STAGES``): the hand in MuJoCo (one press per module, simulated CoP
+   against the applied force), a task, calibration, actuator identification, a short training
+   run — each shown when its package and dependencies are installed.
 
 Every number printed is computed here, now; the JSON summary is written next to the figures.
 """
@@ -16,6 +17,8 @@ Every number printed is computed here, now; the JSON summary is written next to 
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import json
 import time
 from pathlib import Path
@@ -30,7 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--noise", type=float, default=0.005,
                         help="taxel noise, standard deviation per axis in N (default 0.005)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--no-sim", action="store_true", help="skip the MuJoCo stage")
+    parser.add_argument("--no-sim", action="store_true",
+                        help="only the tactile stages (no MuJoCo, tasks, calibration, sysid, training)")
 
 
 def _stage(console, title: str) -> None:
@@ -123,14 +127,26 @@ def _figures(console, out: Path) -> list[str]:
     return written
 
 
-def _simulation(console, out: Path):
-    try:
-        from copskin.sim.demo_stage import demo_stage
-    except ModuleNotFoundError as e:
-        console.print(f"skipped: {e.name} is not installed (the hand model needs `pip install 'copskin[sim]'`)", markup=False)
-        return None
+# Later capabilities, each exposing ``demo_stage(out_dir, console)`` in its package. A stage is
+# shown when its package and dependencies are installed.
+STAGES = (
+    ("the hand in MuJoCo", "copskin.sim.demo_stage"),
+    ("a balancing task", "copskin.tasks.demo_stage"),
+    ("calibration of taxel orientations", "copskin.calibration.demo_stage"),
+    ("actuator identification", "copskin.sysid.demo_stage"),
+    ("a short training run", "copskin.rl.demo_stage"),
+)
 
-    return demo_stage(out, console)
+
+def _optional_stage(console, out: Path, module: str):
+    try:
+        stage = importlib.import_module(module).demo_stage
+    except ModuleNotFoundError as e:
+        if e.name == module:
+            return None  # this capability is not part of the installed copskin
+        console.print(f"skipped: {e.name} is not installed (`pip install 'copskin[all]'`)", markup=False)
+        return None
+    return stage(out, console)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -156,8 +172,11 @@ def run(args: argparse.Namespace) -> int:
     _stage(console, "4 · figures")
     summary["figures"] = _figures(console, out)
     if not args.no_sim:
-        _stage(console, "5 · the hand in MuJoCo")
-        summary["simulation"] = _simulation(console, out)
+        for k, (title, module) in enumerate(STAGES):
+            if importlib.util.find_spec(module.rsplit(".", 1)[0]) is None:
+                continue
+            _stage(console, f"{5 + k} · {title}")
+            summary[module.split(".")[1]] = _optional_stage(console, out, module)
     summary["seconds"] = time.perf_counter() - t0
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, default=str))
     console.print(f"[bold]demo finished in {summary['seconds']:.1f} s; summary in {out / 'summary.json'}")
