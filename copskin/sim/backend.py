@@ -142,22 +142,31 @@ class BatchBackend:
     def _warn_counts(self) -> np.ndarray:
         return self.batch.warning[:, self._bad_warn, 1].sum(-1).astype(np.int64)
 
-    def step(self, nstep: int = 1) -> torch.Tensor:
-        """Advance every simulation by ``nstep`` substeps (controls held), then compute the
-        configured stages. Returns the diverged mask ``(N,)`` (see the module docstring)."""
+    def step(self, nstep: int = 1, ids=None) -> torch.Tensor:
+        """Advance simulations ``ids`` (all if None) by ``nstep`` substeps (controls held), then
+        compute the configured stages. Returns the diverged mask ``(N,)`` (module docstring);
+        simulations not stepped are never flagged."""
         if int(nstep) < 1:
             raise ValueError(f"BatchBackend.step nstep: expected >= 1 substeps, got {nstep}")
+        a = _ids_np(ids, self.num_envs)
+        if a is not None and a.size == 0:
+            return torch.zeros(self.num_envs, dtype=torch.bool)
         before = self._warn_counts()
         failed = np.zeros(self.num_envs, dtype=bool)
         try:
-            self.batch.step(nstep=int(nstep), stage=self._stage)
+            self.batch.step(a, nstep=int(nstep), stage=self._stage)
         except self._SimulationError as exc:
             failed[np.asarray(exc.ids, dtype=np.int64)] = True
         bad = failed | (self._warn_counts() > before)
+        if a is not None:
+            sel = np.zeros(self.num_envs, dtype=bool)
+            sel[a] = True
         qv = self._np["qvel"]
         bad |= ~np.isfinite(self._np["qpos"]).all(-1) | ~np.isfinite(qv).all(-1)
         with np.errstate(invalid="ignore"):
             bad |= (np.abs(qv) > self.max_qvel).any(-1)
+        if a is not None:
+            bad &= sel
         n = int(bad.sum())
         self.diverged_total += n
         return torch.from_numpy(bad)

@@ -31,7 +31,8 @@ class TaskConfig:
     ranges (paper Table 7: ×U(0.8, 1.2), ×U(0.7, 1.3)); randomize: False turns every
     randomization (gains, task terms, noise) off; reward_dt: multiply the weighted reward sum
     by the control period (False: weights multiply the terms per control step, as printed);
-    max_qvel: |q̇| (rad/s, m/s) above which a simulation counts as diverged.
+    max_qvel: |q̇| (rad/s, m/s) above which a simulation counts as diverged;
+    reset_settle_s: physics time (s, targets held) a reset state runs before its episode starts.
     """
 
     num_envs: int = 64
@@ -48,6 +49,7 @@ class TaskConfig:
     randomize: bool = True
     reward_dt: bool = False
     max_qvel: float = 200.0
+    reset_settle_s: float = 0.0
     action: ActionConfig = field(default_factory=ActionConfig)
     observation: ObsConfig = field(default_factory=ObsConfig)
 

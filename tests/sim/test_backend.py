@@ -102,3 +102,12 @@ def test_bad_arguments(be):
         be.field("no_such_field")
     with pytest.raises(ValueError, match="finite"):
         be.set_field("body_mass", np.nan)
+
+
+def test_step_subset(be):
+    before = be.qpos.clone()
+    be.qvel[0, 0] = 1e30  # diverging, but not stepped: not flagged
+    bad = be.step(10, ids=torch.tensor([1, 2]))
+    assert not bad.any()
+    assert torch.equal(be.qpos[[0, 3]], before[[0, 3]])
+    assert float(be.qpos[1, 2]) < 1.0 and float(be.qpos[2, 2]) < 1.0

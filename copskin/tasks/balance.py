@@ -1,0 +1,315 @@
+"""Ball balancing (paper §4, App. D–F): keep a ball centred on a plate held by four fingertips.
+
+Scene (:mod:`.balance_scene`): the palm-up hand, a square plate (12 cm, ~50 g) resting level
+on the four fingertips in a solved support pose, a ball on the plate. Blind: the actor sees
+joint angles, its previous action and touch of the four fingertips. Control 20 Hz (5 ms × 10),
+PD gains P 6.0 / D 0.15, action scale 0.05.
+
+Rewards (paper Table 6; ``r = Σ w_k · term_k`` per control step, weights as printed, penalties
+subtracted; not scaled by the control period):
+
+=====================  ==========================================================  =======
+term                   value                                                       weight
+=====================  ==========================================================  =======
+goal_distance          exp(−‖d_goal‖ / 0.05), d_goal = ball − plate centre,        +1.0
+                       in the plate's plane (the height of the ball above the
+                       plate centre is constant and not a distance to the goal)
+plate_contact          Σ_i 1(‖f_i‖ > 0) over the observed modules (the table       +0.2
+                       prints ≥ 0, always true; the intent is "sensor in contact")
+ball_plate_velocity    tanh(‖v_ball − v_plate‖ / 0.3)                              −1.0
+plate_position         tanh(‖p_plate − p_plate,default‖ / 0.15)                    −1.0
+plate_yaw              tanh(|yaw of the plate w.r.t. its default| / 0.5)           −1.0
+ball_fallen            1(ball fallen)                                              −200.0
+action_diff            tanh(‖a_t − a_{t−1}‖² / 16)                                 −1.0
+=====================  ==========================================================  =======
+
+"Ball fallen" (termination): the ball's centre is more than its radius below the plate's
+default top surface (the paper's absolute 0.2 m threshold belongs to its scene's height).
+
+Randomization (paper Table 7, per episode): ball mass U(0.05, 0.25) kg; ball and plate
+friction — MuJoCo has one sliding coefficient per geom pair (the larger of the two geoms'),
+so of the table's static and dynamic ranges the dynamic one is sampled and used: ball and
+plate U(0.0, 0.01), hand U(1.8, 1.9); ball initial position: the table's U(−5, 5) cm per axis
+scaled (``ball_offset_scale`` 0.3 → ±1.5 cm): the ball — up to 5× the plate's mass —
+must start inside the fingertips' support triangle (inscribed radius ≈ 2.4 cm about the plate centre), or the plate tips over at once; plate mass U(0.035, 0.055) kg (inertia scaled with it); plate position
+U(−0.5, 0.5) cm per horizontal axis; hand roll and pitch U(−0.02, 0.02) rad; hand joint
+angles U(−0.05, 0.05) rad; PD gains, observation noise and delays in the shared pipeline.
+At reset the plate is placed level just above the highest fingertip and the scene settles
+for ``reset_settle_s`` (0.1 s, targets held) before the episode starts.
+
+Evaluation balls (``ball="tennis" | "baseball" | "moon" | "field_hockey"``) keep their real
+mass and friction (not randomized) and run with the evaluation cap ``eval_cap_s`` (20 s);
+``episode_metrics`` reports ``time_to_fall_s`` (episode length of the episodes that ended,
+the cap for those that did not fall) and ``fell`` (fraction).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from .actions import ActionConfig
+from .base import RewardTerm, Task
+from .balance_scene import (BALLS, BASE_Z, SUPPORT_PITCH, SUPPORT_Q, TIP_FINGERS, build_balance_spec,
+                            hand_quat, support_check)
+from .config import TaskConfig
+
+__all__ = ["BalanceConfig", "BalanceTask", "REWARD_WEIGHTS"]
+
+#: Table 6 weights, signed (penalties negative)
+REWARD_WEIGHTS = {"goal_distance": 1.0, "plate_contact": 0.2, "ball_plate_velocity": -1.0,
+                  "plate_position": -1.0, "plate_yaw": -1.0, "ball_fallen": -200.0, "action_diff": -1.0}
+
+
+@dataclass
+class BalanceConfig(TaskConfig):
+    """Ball balancing settings (module docstring). Ranges are ``(lo, hi)`` of uniform draws."""
+
+    kp: float = 6.0
+    kv: float = 0.15
+    action: ActionConfig = None  # type: ignore[assignment]  (set in __post_init__: scale 0.05)
+    episode_s: float = 10.0
+    eval_cap_s: float = 20.0
+    reset_settle_s: float = 0.1
+    ball: str = "train"
+    plate_half: float = 0.06
+    plate_half_thickness: float = 0.0025
+    plate_mass: tuple[float, float] = (0.035, 0.055)
+    plate_friction: tuple[float, float] = (0.0, 0.01)
+    plate_offset: float = 0.005
+    ball_mass: tuple[float, float] = (0.05, 0.25)
+    ball_friction: tuple[float, float] = (0.0, 0.01)
+    ball_offset: float = 0.05
+    ball_offset_scale: float = 0.3
+    hand_friction: tuple[float, float] = (1.8, 1.9)
+    hand_tilt: float = 0.02
+    joint_offset: float = 0.05
+
+    def __post_init__(self):
+        if self.action is None:
+            self.action = ActionConfig(scale=0.05, alpha=0.5)
+
+    def validate(self) -> None:
+        super().validate()
+        if self.ball not in BALLS:
+            raise ValueError(f"BalanceConfig ball: expected one of {sorted(BALLS)}, got {self.ball!r}")
+        if not 0 < self.ball_offset * self.ball_offset_scale < self.plate_half:
+            raise ValueError("BalanceConfig ball_offset × ball_offset_scale: expected an offset inside the plate "
+                             f"(< {self.plate_half} m), got {self.ball_offset * self.ball_offset_scale}")
+        for k in ("plate_mass", "plate_friction", "ball_mass", "ball_friction", "hand_friction"):
+            lo, hi = getattr(self, k)
+            if not 0 <= lo <= hi:
+                raise ValueError(f"BalanceConfig {k}: expected 0 <= lo <= hi, got {(lo, hi)}")
+        if self.plate_mass[0] <= 0 or self.ball_mass[0] <= 0:
+            raise ValueError("BalanceConfig plate_mass/ball_mass: expected positive masses")
+
+
+def _yaw_rel(q: torch.Tensor) -> torch.Tensor:
+    """Yaw (rad, about world z) of unit quaternions ``q (N, 4)`` (w, x, y, z) w.r.t. identity."""
+    w, x, y, z = q.unbind(-1)
+    return torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def _quat_rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Rotate vectors ``v (N, 3)`` by unit quaternions ``q (N, 4)`` (w, x, y, z)."""
+    w, u = q[:, :1], q[:, 1:]
+    t = 2 * torch.cross(u, v, dim=-1)
+    return v + w * t + torch.cross(u, t, dim=-1)
+
+
+class BalanceTask(Task):
+    """Ball balancing on ``mujoco.batch`` (module docstring)."""
+
+    name = "balance"
+    Config = BalanceConfig
+    outputs = ("geom_xpos", "geom_xmat")
+
+    def __init__(self, cfg: BalanceConfig):
+        cfg.validate()
+        self.ball_spec = BALLS[cfg.ball]
+        if cfg.ball != "train":
+            cfg.episode_s = cfg.eval_cap_s
+        super().__init__(cfg)
+
+    # ---- scene -----------------------------------------------------------------------------
+    def build_scene(self):
+        c = self.cfg
+        spec = self.hand_spec(base_pos=(0.0, 0.0, BASE_Z), base_quat=tuple(hand_quat(SUPPORT_PITCH)), sense="plate")
+        return build_balance_spec(spec, self.ball_spec, c.plate_half, c.plate_half_thickness,
+                                  0.5 * (c.plate_mass[0] + c.plate_mass[1]))
+
+    def setup(self) -> None:
+        import mujoco
+        import numpy as np
+
+        from copskin.robot.dynamics import hand_geom_ids
+
+        m = self.model
+        self.palm_id = m.body("palm").id
+        self.plate_id, self.ball_id = m.body("plate").id, m.body("ball").id
+        self.plate_geom, self.ball_geom = m.geom("plate").id, m.geom("ball").id
+        self.plate_q = int(m.jnt_qposadr[m.joint("plate").id])
+        self.plate_v = int(m.jnt_dofadr[m.joint("plate").id])
+        self.ball_q = int(m.jnt_qposadr[m.joint("ball").id])
+        self.ball_v = int(m.jnt_dofadr[m.joint("ball").id])
+        self.hand_geoms = torch.from_numpy(hand_geom_ids(m).astype(np.int64))
+        self.palm_quat0 = torch.from_numpy(m.body_quat[self.palm_id].copy())
+        self.plate_inertia0 = torch.from_numpy(m.body_inertia[self.plate_id].copy())
+        self.plate_mass0 = float(m.body_mass[self.plate_id])
+        self.ball_inertia0 = torch.from_numpy(m.body_inertia[self.ball_id].copy())
+        self.ball_mass0 = float(m.body_mass[self.ball_id])
+        geo = support_check(SUPPORT_Q, SUPPORT_PITCH, self.cfg.plate_half)
+        self.q_support = torch.from_numpy(SUPPORT_Q.copy())
+        t = self.cfg.plate_half_thickness
+        self.plate_default = torch.tensor([geo["centre"][0], geo["centre"][1], geo["height"] + t], dtype=torch.float64)
+        self.plate_top0 = float(geo["height"] + 2 * t)
+        # tip geoms whose highest point bounds the plate's underside at reset
+        names = [f"pad/{f}_tip/{k}" for f in TIP_FINGERS for k in (0, 1)] + [f"shield/{f}_tip" for f in TIP_FINGERS]
+        self.tip_geoms = torch.tensor([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names])
+        self.tip_types = torch.from_numpy(m.geom_type[self.tip_geoms.numpy()].copy())
+        self.tip_sizes = torch.from_numpy(m.geom_size[self.tip_geoms.numpy()].copy())
+        self._ball_offset = torch.zeros(self.num_envs, 2, dtype=torch.float64)
+
+    # ---- reset -----------------------------------------------------------------------------
+    def _tips_top(self, ids: torch.Tensor) -> torch.Tensor:
+        """Highest world z of the fingertip geoms ``(len(ids),)`` (after kinematics)."""
+        import mujoco
+
+        pos = self.backend.read("geom_xpos")[ids][:, self.tip_geoms]          # (n, G, 3)
+        rz = self.backend.read("geom_xmat")[ids][:, self.tip_geoms, 6:9]      # third row of R: (n, G, 3)
+        s = self.tip_sizes.unsqueeze(0)
+        ell = self.tip_types == int(mujoco.mjtGeom.mjGEOM_ELLIPSOID)
+        ext = torch.where(ell, ((rz * s) ** 2).sum(-1).sqrt(), (rz.abs() * s).sum(-1))
+        return (pos[..., 2] + ext).amax(-1)
+
+    def reset_envs(self, ids: torch.Tensor) -> torch.Tensor:
+        c, n, b = self.cfg, len(ids), self.backend
+        rnd = c.randomize
+        u = (lambda shape, lo, hi: self.uniform(shape, lo, hi)) if rnd else (
+            lambda shape, lo, hi: torch.full(shape if isinstance(shape, tuple) else (shape,), 0.5 * (lo + hi),
+                                             dtype=torch.float64))
+        # hand tilt (roll about x, pitch about y) of the fixed base
+        roll, pitch = u(n, -c.hand_tilt, c.hand_tilt), u(n, -c.hand_tilt, c.hand_tilt)
+        qr = torch.stack([torch.cos(roll / 2), torch.sin(roll / 2), 0 * roll, 0 * roll], -1)
+        qp = torch.stack([torch.cos(pitch / 2), 0 * pitch, torch.sin(pitch / 2), 0 * pitch], -1)
+        b.set_field("body_quat", _quat_mul(_quat_mul(qr, qp), self.palm_quat0.expand(n, 4)), ids=ids,
+                    index=self.palm_id)
+        # hand joints
+        q0 = self.q_support + u((n, 16), -c.joint_offset, c.joint_offset)
+        q0 = torch.minimum(torch.maximum(q0, self.q_lower), self.q_upper)
+        b.qpos[ids.unsqueeze(1), self.qpos_ids.unsqueeze(0)] = q0
+        # masses and frictions
+        if rnd:
+            mp = u(n, *c.plate_mass)
+            b.set_field("body_mass", mp, ids=ids, index=self.plate_id)
+            b.set_field("body_inertia", self.plate_inertia0 * (mp / self.plate_mass0).unsqueeze(-1), ids=ids,
+                        index=self.plate_id)
+            b.set_field("geom_friction", u(n, *c.plate_friction), ids=ids, index=(self.plate_geom, 0))
+            hf = u(n, *c.hand_friction)
+            b.set_field("geom_friction", hf.unsqueeze(-1).expand(n, len(self.hand_geoms)), ids=ids,
+                        index=(self.hand_geoms, 0))
+            if c.ball == "train":
+                mb = u(n, *c.ball_mass)
+                b.set_field("body_mass", mb, ids=ids, index=self.ball_id)
+                b.set_field("body_inertia", self.ball_inertia0 * (mb / self.ball_mass0).unsqueeze(-1), ids=ids,
+                            index=self.ball_id)
+                b.set_field("geom_friction", u(n, *c.ball_friction), ids=ids, index=(self.ball_geom, 0))
+        # the plate level just above the highest fingertip, the ball on it
+        b.qpos[ids, self.plate_q:self.plate_q + 7] = torch.tensor([0, 0, 1.0, 1, 0, 0, 0], dtype=torch.float64)
+        b.forward(ids)
+        top = self._tips_top(ids)
+        pxy = self.plate_default[:2] + u((n, 2), -c.plate_offset, c.plate_offset)
+        t = c.plate_half_thickness
+        plate = torch.cat([pxy, (top + t + 2e-4).unsqueeze(-1),
+                           torch.tensor([1.0, 0, 0, 0], dtype=torch.float64).expand(n, 4)], -1)
+        b.qpos[ids, self.plate_q:self.plate_q + 7] = plate
+        # the ball waits on the floor, away from the hand, while the plate settles (post_settle)
+        park = torch.tensor([0.3, 0.0, self.ball_spec.radius, 1.0, 0, 0, 0], dtype=torch.float64)
+        b.qpos[ids, self.ball_q:self.ball_q + 7] = park
+        b.qvel[ids] = 0.0
+        off = c.ball_offset * c.ball_offset_scale
+        self._ball_offset[ids] = u((n, 2), -off, off) if rnd else torch.zeros(n, 2, dtype=torch.float64)
+        return q0
+
+    def post_settle(self, ids: torch.Tensor) -> None:
+        """Put the ball at rest on the settled plate, at its drawn offset in the plate's frame."""
+        b, n = self.backend, len(ids)
+        r, t = self.ball_spec.radius, self.cfg.plate_half_thickness
+        local = torch.cat([self._ball_offset[ids], torch.full((n, 1), t + r + 2e-4, dtype=torch.float64)], -1)
+        pq = b.qpos[ids, self.plate_q + 3:self.plate_q + 7]
+        pos = b.qpos[ids, self.plate_q:self.plate_q + 3] + _quat_rotate(pq, local)
+        b.qpos[ids, self.ball_q:self.ball_q + 7] = torch.cat(
+            [pos, torch.tensor([1.0, 0, 0, 0], dtype=torch.float64).expand(n, 4)], -1)
+        b.qvel[ids, self.ball_v:self.ball_v + 6] = 0.0
+
+    # ---- state -----------------------------------------------------------------------------
+    def plate_pos(self):
+        return self.backend.qpos[:, self.plate_q:self.plate_q + 3]
+
+    def plate_quat(self):
+        return self.backend.qpos[:, self.plate_q + 3:self.plate_q + 7]
+
+    def plate_linvel(self):
+        return self.backend.qvel[:, self.plate_v:self.plate_v + 3]
+
+    def plate_angvel(self):
+        """World-frame angular velocity (MuJoCo's free-joint qvel holds it in the body frame)."""
+        return _quat_rotate(self.plate_quat(), self.backend.qvel[:, self.plate_v + 3:self.plate_v + 6])
+
+    def ball_pos(self):
+        return self.backend.qpos[:, self.ball_q:self.ball_q + 3]
+
+    def ball_linvel(self):
+        return self.backend.qvel[:, self.ball_v:self.ball_v + 3]
+
+    def goal_offset(self) -> torch.Tensor:
+        """Ball − plate centre in the plate's frame ``(N, 3)`` (m); x, y lie in the plate plane."""
+        qc = self.plate_quat() * torch.tensor([1.0, -1, -1, -1], dtype=torch.float64)
+        return _quat_rotate(qc, self.ball_pos() - self.plate_pos())
+
+    def ball_fallen(self) -> torch.Tensor:
+        return self.ball_pos()[:, 2] < self.plate_top0 - self.ball_spec.radius
+
+    # ---- hooks -----------------------------------------------------------------------------
+    def privileged(self) -> torch.Tensor:
+        return torch.cat([self.plate_pos(), self.plate_quat(), self.plate_linvel(), self.plate_angvel(),
+                          self.ball_pos(), self.ball_linvel(), self.ball_pos() - self.plate_pos()], -1)
+
+    def privileged_layout(self) -> list[str]:
+        out = []
+        for name, axes in (("plate_pos", "xyz"), ("plate_quat", "wxyz"), ("plate_linvel", "xyz"),
+                           ("plate_angvel", "xyz"), ("ball_pos", "xyz"), ("ball_linvel", "xyz"),
+                           ("goal_distance", "xyz")):
+            out += [f"{name}/{a}" for a in axes]
+        return out
+
+    def reward_terms(self) -> list[RewardTerm]:
+        d = self.goal_offset()[:, :2].norm(dim=-1)
+        vals = {
+            "goal_distance": torch.exp(-d / 0.05),
+            "plate_contact": (self.contact.force_w.norm(dim=-1) > 0).sum(-1).to(torch.float64),
+            "ball_plate_velocity": torch.tanh((self.ball_linvel() - self.plate_linvel()).norm(dim=-1) / 0.3),
+            "plate_position": torch.tanh((self.plate_pos() - self.plate_default).norm(dim=-1) / 0.15),
+            "plate_yaw": torch.tanh(_yaw_rel(self.plate_quat()).abs() / 0.5),
+            "ball_fallen": self.ball_fallen().to(torch.float64),
+            "action_diff": torch.tanh(((self.actions - self.prev_actions) ** 2).sum(-1) / 16.0),
+        }
+        return [RewardTerm(k, REWARD_WEIGHTS[k], v) for k, v in vals.items()]
+
+    def terminated(self) -> torch.Tensor:
+        return self.ball_fallen()
+
+    def episode_metrics(self, ids: torch.Tensor) -> dict[str, float]:
+        fell = self.ball_fallen()[ids]
+        t = self.episode_length_buf[ids].double() * self.control_dt
+        t = torch.where(fell, t, torch.full_like(t, self.cfg.episode_s))
+        return {"time_to_fall_s": float(t.mean()), "fell": float(fell.double().mean())}
+
+
+def _quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    aw, ax, ay, az = a.unbind(-1)
+    bw, bx, by, bz = b.unbind(-1)
+    return torch.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                        aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)

@@ -1,0 +1,148 @@
+"""``copskin env <task>``: run a task for a few seconds, print what happened, optionally film it.
+
+    copskin env balance --video out.mp4            # 4 s, zero actions, environment 0 filmed
+    copskin env balance --ball tennis --policy random --seconds 6 --video tennis.mp4
+    copskin env insertion --shape hexagon --video peg.mp4
+
+``--policy zero`` holds the reset pose (all increments 0); ``random`` draws actions
+U(−1, 1) from ``--seed``. The summary lists every reward term's mean per step, the episodes
+that ended (terminated / truncated) and the diverged simulations. The video (MP4 through
+imageio-ffmpeg, the ``video`` extra) shows environment 0 at the control rate (20 fps = real
+time); a ``.gif`` name writes a GIF, and without an ffmpeg backend the frames go to a PNG
+strip next to the requested name. Offscreen rendering needs a GL backend (``MUJOCO_GL=egl``
+by default, or ``osmesa``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["add_arguments", "run", "write_video", "render_frames"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("task", help="task name (balance, insertion)")
+    parser.add_argument("--obs", default="cop", help="contact representation (default cop)")
+    parser.add_argument("--num-envs", type=int, default=4, help="parallel environments (default 4)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seconds", type=float, default=4.0, help="simulated time (default 4 s)")
+    parser.add_argument("--policy", choices=("zero", "random"), default="zero")
+    parser.add_argument("--video", type=Path, default=None, metavar="FILE",
+                        help="film environment 0 (.mp4, or .gif)")
+    parser.add_argument("--size", type=int, nargs=2, default=(640, 480), metavar=("W", "H"))
+    parser.add_argument("--ball", default=None, help="balance: train or an evaluation ball")
+    parser.add_argument("--shape", default=None, help="insertion: peg shape")
+    parser.add_argument("--init", default=None, help="insertion: nominal or ood")
+
+
+def _camera(task):
+    import mujoco
+
+    cam = mujoco.MjvCamera()
+    if hasattr(task, "plate_default"):
+        cam.lookat[:] = task.plate_default.numpy()
+    else:
+        cam.lookat[:] = task.backend.read("xpos")[0, 1].numpy()
+    cam.distance, cam.azimuth, cam.elevation = 0.42, 135.0, -30.0
+    return cam
+
+
+def render_frames(task, renderer, cam, env: int = 0) -> np.ndarray:
+    """One RGB frame ``(H, W, 3)`` uint8 of environment ``env``."""
+    _, data = task.render_data(env)  # poses from env's own model (hand tilt); sizes are shared
+    renderer.update_scene(data, camera=cam)
+    return renderer.render().copy()
+
+
+def write_video(frames: list[np.ndarray], path: Path, fps: float) -> Path:
+    """Write ``frames`` to ``path`` (mp4 via imageio-ffmpeg, or gif) through a temporary file;
+    without imageio or ffmpeg, a PNG strip ``<stem>_strip.png`` instead. Returns the path written."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        import imageio.v2 as imageio
+
+        tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+        if path.suffix.lower() == ".gif":
+            imageio.mimsave(tmp, frames, duration=1.0 / fps, loop=0)
+        else:
+            imageio.mimsave(tmp, frames, fps=fps, codec="libx264", quality=7, macro_block_size=8)
+        os.replace(tmp, path)
+        return path
+    except (ImportError, RuntimeError, OSError, ValueError) as exc:
+        import matplotlib.image
+
+        strip_path = path.with_name(path.stem + "_strip.png")
+        pick = frames[:: max(1, len(frames) // 8)][:8]
+        strip = np.concatenate(pick, axis=1)
+        tmp = strip_path.with_name(strip_path.name + ".tmp.png")
+        matplotlib.image.imsave(tmp, strip)
+        os.replace(tmp, strip_path)
+        print(f"video encoding unavailable ({exc}); wrote a PNG strip {strip_path}")
+        return strip_path
+
+
+def run(args) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import torch
+    from rich.console import Console
+    from rich.table import Table
+
+    from copskin import tasks
+
+    console = Console()
+    torch.set_num_threads(1)
+    overrides = {k: getattr(args, k) for k in ("ball", "shape", "init") if getattr(args, k) is not None}
+    task = tasks.make(args.task, num_envs=args.num_envs, obs=args.obs, seed=args.seed, **overrides)
+    steps = max(1, int(round(args.seconds / task.control_dt)))
+    gen = torch.Generator().manual_seed(args.seed)
+    frames, renderer, cam = [], None, None
+    if args.video is not None:
+        import mujoco
+
+        from copskin.sim.render import gl_backend_error
+
+        err = gl_backend_error()
+        if err is not None:
+            console.print(f"[red]--video: {err}[/red]")
+            return 2
+        m = task.model
+        m.vis.global_.offwidth = max(int(args.size[0]), m.vis.global_.offwidth)
+        m.vis.global_.offheight = max(int(args.size[1]), m.vis.global_.offheight)
+        m.vis.headlight.ambient[:] = (0.4, 0.4, 0.4)
+        m.vis.headlight.diffuse[:] = (0.8, 0.8, 0.8)
+        renderer = mujoco.Renderer(m, int(args.size[1]), int(args.size[0]))
+        cam = _camera(task)
+        frames.append(render_frames(task, renderer, cam))
+    sums: dict[str, float] = {}
+    ended = truncated = 0
+    for _ in range(steps):
+        if args.policy == "zero":
+            act = torch.zeros(task.num_envs, task.num_actions)
+        else:
+            act = torch.rand(task.num_envs, task.num_actions, generator=gen) * 2 - 1
+        _, rew, dones, extras = task.step(act)
+        for k, v in extras["log"].items():
+            if k.startswith("/reward/"):
+                sums[k[8:]] = sums.get(k[8:], 0.0) + v / steps
+        ended += int(extras["terminated"].sum())
+        truncated += int(extras["time_outs"].sum())
+        if renderer is not None:
+            frames.append(render_frames(task, renderer, cam))
+    table = Table(title=f"{args.task}: {args.num_envs} envs × {steps} steps ({args.policy} policy, obs {args.obs})")
+    table.add_column("reward term")
+    table.add_column("mean per step", justify="right")
+    for k, v in sums.items():
+        table.add_row(k, f"{v:+.4f}")
+    console.print(table)
+    console.print(f"episodes terminated {ended}, truncated {truncated}, diverged {task.diverged_total}; "
+                  f"observation dims {task.obs_dims}")
+    if renderer is not None:
+        renderer.close()
+        out = write_video(frames, args.video, fps=1.0 / task.control_dt)
+        console.print(f"wrote {out} ({len(frames)} frames, {1.0 / task.control_dt:.0f} fps)")
+    return 0
