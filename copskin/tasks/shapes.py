@@ -1,0 +1,225 @@
+"""Insertion pegs and holes: six heads on one cylindrical handle, holes 10 % larger, as MjSpec builders.
+
+The paper's asset figure is missing, so the dimensions are this project's choice, sized for an
+Allegro pinch (fingertip pads ≈ 29 mm wide, 16 mm deep; a 20 mm handle sits between the thumb
+and the index/middle tips). All lengths in metres; the numbers below in millimetres.
+
+Peg frame ``P`` (the peg body's frame): origin at the centre of the head's bottom face, ``z``
+up the peg's axis. Head: a prism of height ``HEAD_HEIGHT`` = 20 mm over a convex profile in the
+``xy`` plane, ``z ∈ [0, 20]``; handle: a cylinder of radius ``HANDLE_RADIUS`` = 10 mm on top,
+``z ∈ [20, 80]``. Profiles (each centred on the axis, symmetric about ``x`` and ``y`` or
+3-fold, so the principal axes of inertia are the frame's axes):
+
+========  ===================================  ===========  ==================
+shape     profile                              inradius     rotational symmetry
+========  ===================================  ===========  ==================
+circle    radius 15                            15           any
+diamond   rhombus, diagonals 40 (x) × 28 (y)   11.47        180°
+ellipse   semi-axes 18 (x) × 12 (y)            12           180°
+hexagon   regular, circumradius 15 (vertex +x) 12.99        60°
+square    side 26                              13           90°
+triangle  equilateral, circumradius 22 (+x)    11           120°
+========  ===================================  ===========  ==================
+
+Every inradius exceeds the handle's radius, so the handle never overhangs the head.
+Curved profiles (circle, ellipse) are polygons of ``CURVE_SEGMENTS`` = 32 vertices *on* the
+curve (the head is at most ``1 − cos(π/32)`` = 0.5 % smaller than the true curve).
+
+Hole (body ``hole``, fixed to the world, frame ``H``: origin at the centre of the hole's floor,
+``z`` up): the head's true profile scaled by ``CLEARANCE`` = 1.1 in ``x`` and ``y`` (10 %
+tolerance, as in the paper). The free region is a convex polygon ``Q``; for polygon heads ``Q``
+is exactly the 1.1-scaled head polygon; for curves ``Q`` circumscribes the 1.1-scaled curve
+(the affine image of a regular 32-gon circumscribing the unit circle, so every edge is tangent).
+The walls are convex pieces: one box per edge of ``Q``, its inner face on the edge's line, thick
+``WALL`` = 15 mm outward, ``HOLE_DEPTH`` = 15 mm high, long enough past the edge's ends to close
+the corner (``T·tan(θ/2)``, ``θ`` the exterior angle). Each box lies in the outer half-plane of
+its edge and ``Q`` in the inner half-plane of every edge (convexity), so no wall enters the hole.
+Under the walls a floor plate (80 × 80 × 4 mm, top face at ``z = 0``) closes the hole.
+
+A peg is *inserted* when its frame origin is at the hole frame origin: head bottom on the floor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["SHAPES", "SYMMETRY", "HEAD_HEIGHT", "HANDLE_RADIUS", "HANDLE_LENGTH", "PEG_LENGTH", "HOLE_DEPTH",
+           "WALL", "FLOOR_HALF", "FLOOR_THICKNESS", "CLEARANCE", "CURVE_SEGMENTS", "head_profile",
+           "hole_profile", "wall_boxes", "WallBox", "add_peg", "add_hole", "peg_geom_names",
+           "hole_geom_names", "check_shape"]
+
+_MM = 1e-3
+SHAPES: tuple[str, ...] = ("circle", "diamond", "ellipse", "hexagon", "square", "triangle")
+#: smallest rotation (rad) about the axis that maps each head onto itself (0: any)
+SYMMETRY: dict[str, float] = {"circle": 0.0, "diamond": math.pi, "ellipse": math.pi, "hexagon": math.pi / 3,
+                              "square": math.pi / 2, "triangle": 2 * math.pi / 3}
+HEAD_HEIGHT = 20 * _MM
+HANDLE_RADIUS = 10 * _MM
+HANDLE_LENGTH = 60 * _MM
+PEG_LENGTH = HEAD_HEIGHT + HANDLE_LENGTH
+HOLE_DEPTH = 15 * _MM
+WALL = 15 * _MM
+FLOOR_HALF = 40 * _MM
+FLOOR_THICKNESS = 4 * _MM
+CLEARANCE = 1.1
+CURVE_SEGMENTS = 32
+
+_HEAD_RGBA = (0.85, 0.3, 0.25, 1.0)
+_HANDLE_RGBA = (0.8, 0.75, 0.65, 1.0)
+_HOLE_RGBA = (0.35, 0.45, 0.6, 1.0)
+
+
+def check_shape(shape: str) -> str:
+    if shape not in SHAPES:
+        raise ValueError(f"shape: expected one of {SHAPES}, got {shape!r}")
+    return shape
+
+
+def _regular(n: int, circumradius: float, phase: float = 0.0) -> np.ndarray:
+    t = phase + 2 * math.pi * np.arange(n) / n
+    return circumradius * np.stack([np.cos(t), np.sin(t)], axis=-1)
+
+
+def _semi_axes(shape: str) -> tuple[float, float]:
+    return {"circle": (15 * _MM, 15 * _MM), "ellipse": (18 * _MM, 12 * _MM)}[shape]
+
+
+def head_profile(shape: str) -> np.ndarray:
+    """The head's profile: ``(n, 2)`` vertices (m) in the peg frame's ``xy`` plane, counter-clockwise."""
+    check_shape(shape)
+    if shape in ("circle", "ellipse"):
+        a, b = _semi_axes(shape)
+        return _regular(CURVE_SEGMENTS, 1.0) * np.array([a, b])
+    if shape == "diamond":
+        return np.array([[20, 0], [0, 14], [-20, 0], [0, -14]], dtype=float) * _MM
+    if shape == "hexagon":
+        return _regular(6, 15 * _MM)
+    if shape == "square":
+        return np.array([[13, -13], [13, 13], [-13, 13], [-13, -13]], dtype=float) * _MM
+    return _regular(3, 22 * _MM)  # triangle
+
+
+def hole_profile(shape: str) -> np.ndarray:
+    """The hole's free region ``Q``: ``(n, 2)`` vertices (m) in the hole frame, counter-clockwise.
+
+    Polygon heads: ``CLEARANCE ×`` the head's vertices. Curves: a polygon circumscribing the
+    ``CLEARANCE``-scaled curve (vertices at ``1/cos(π/n)`` of it, half a segment out of phase)."""
+    check_shape(shape)
+    if shape in ("circle", "ellipse"):
+        a, b = _semi_axes(shape)
+        n = CURVE_SEGMENTS
+        return _regular(n, 1.0 / math.cos(math.pi / n), phase=math.pi / n) * (CLEARANCE * np.array([a, b]))
+    return CLEARANCE * head_profile(shape)
+
+
+@dataclass(frozen=True)
+class WallBox:
+    """One wall piece in the hole frame: centre (m), rotation angle about ``z`` (rad), half sizes (m)."""
+
+    centre: np.ndarray
+    angle: float
+    half: np.ndarray
+
+
+def wall_boxes(shape: str) -> list[WallBox]:
+    """One box per edge of :func:`hole_profile` (see the module docstring)."""
+    q = hole_profile(shape)
+    n = len(q)
+    out = []
+    for k in range(n):
+        a, b = q[k], q[(k + 1) % n]
+        e = b - a
+        length = float(np.linalg.norm(e))
+        t = e / length
+        normal = np.array([t[1], -t[0]])  # outward for a counter-clockwise polygon
+        # exterior angles at both ends; extend the box by T·tan(θ/2) to close the corner
+        ext = []
+        for prev, cur, nxt in ((q[k - 1], a, b), (a, b, q[(k + 2) % n])):
+            u, v = cur - prev, nxt - cur
+            theta = math.atan2(u[0] * v[1] - u[1] * v[0], float(u @ v))
+            ext.append(WALL * math.tan(abs(theta) / 2))
+        mid = 0.5 * (a + b) + normal * (WALL / 2) + t * (ext[1] - ext[0]) / 2
+        half = np.array([length / 2 + (ext[0] + ext[1]) / 2, WALL / 2, HOLE_DEPTH / 2])
+        out.append(WallBox(centre=np.array([mid[0], mid[1], HOLE_DEPTH / 2]), angle=math.atan2(t[1], t[0]),
+                           half=half))
+    return out
+
+
+def peg_geom_names(shape: str) -> tuple[str, str]:
+    """``(head, handle)`` geom names of ``shape``'s head and the shared handle."""
+    return f"peg/head/{check_shape(shape)}", "peg/handle"
+
+
+def hole_geom_names(shape: str) -> tuple[str, ...]:
+    """Names of the wall geoms of ``shape``'s hole (the floor ``hole/floor`` is shared)."""
+    return tuple(f"hole/{check_shape(shape)}/{k}" for k in range(len(hole_profile(shape))))
+
+
+def _prism_vertices(profile: np.ndarray) -> list[float]:
+    n = len(profile)
+    v = np.zeros((2 * n, 3))
+    v[:n, :2], v[n:, :2] = profile, profile
+    v[n:, 2] = HEAD_HEIGHT
+    return v.ravel().tolist()
+
+
+def add_peg(spec, shapes=SHAPES, name: str = "peg", pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0),
+            density: float = 400.0, friction=(0.15, 0.005, 0.0001), joint: str = "free"):
+    """Add a free body ``name`` with the handle and one head geom per shape in ``shapes``.
+
+    The heads overlap (they share the frame); a scene with several keeps one active per
+    simulation by collision bits (see :mod:`copskin.tasks.insertion_scene`). The body's inertia
+    is computed by MuJoCo from the geoms at ``density`` (kg/m³), so with several heads set it per
+    simulation. Heads are convex meshes ``peg/<shape>`` (``maxhullvert`` unlimited); the handle
+    a cylinder. ``joint``: ``"free"`` (a 6-DOF peg) or ``"slide"`` (translation along the
+    world ``z`` only, for geometry checks). Returns the body."""
+    import mujoco
+
+    shapes = tuple(check_shape(s) for s in shapes)
+    if not shapes:
+        raise ValueError("add_peg shapes: expected at least one shape")
+    body = spec.worldbody.add_body(name=name, pos=list(map(float, pos)), quat=list(map(float, quat)))
+    if joint == "free":
+        body.add_freejoint(name=f"{name}/free")
+    elif joint == "slide":
+        body.add_joint(name=f"{name}/slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0.0, 0.0, 1.0])
+    else:
+        raise ValueError(f"add_peg joint: expected 'free' or 'slide', got {joint!r}")
+    z_handle = HEAD_HEIGHT + HANDLE_LENGTH / 2
+    body.add_geom(name=f"{name}/handle", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                  size=[HANDLE_RADIUS, HANDLE_LENGTH / 2, 0.0], pos=[0.0, 0.0, z_handle], density=density,
+                  friction=list(friction), rgba=_HANDLE_RGBA)
+    for s in shapes:
+        mesh = spec.add_mesh(name=f"{name}/{s}", uservert=_prism_vertices(head_profile(s)))
+        body.add_geom(name=f"{name}/head/{s}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name,
+                      density=density, friction=list(friction), rgba=_HEAD_RGBA)
+    body.add_site(name=f"{name}/origin", size=[0.002, 0.002, 0.002], group=4, rgba=(0, 1, 0, 1))
+    return body
+
+
+def add_hole(spec, shapes=SHAPES, name: str = "hole", pos=(0.0, 0.0, 0.0), yaw: float = 0.0,
+             friction=(0.2, 0.005, 0.0001)):
+    """Add a static body ``name`` (no joint: fixed to the world / table) at ``pos`` with ``yaw``
+    (rad) about ``z``: the floor plate ``<name>/floor`` and the walls of every shape in
+    ``shapes`` (geoms ``<name>/<shape>/<k>``, boxes). ``pos`` is the floor's top centre (the
+    hole frame origin). Returns the body."""
+    import mujoco
+
+    from copskin.robot.spatial import quat_from_matrix, rot_z
+
+    shapes = tuple(check_shape(s) for s in shapes)
+    body = spec.worldbody.add_body(name=name, pos=list(map(float, pos)),
+                                   quat=quat_from_matrix(rot_z(float(yaw))).tolist())
+    body.add_geom(name=f"{name}/floor", type=mujoco.mjtGeom.mjGEOM_BOX,
+                  size=[FLOOR_HALF, FLOOR_HALF, FLOOR_THICKNESS / 2], pos=[0.0, 0.0, -FLOOR_THICKNESS / 2],
+                  friction=list(friction), rgba=_HOLE_RGBA)
+    for s in shapes:
+        for k, w in enumerate(wall_boxes(s)):
+            body.add_geom(name=f"{name}/{s}/{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=w.half.tolist(),
+                          pos=w.centre.tolist(), quat=quat_from_matrix(rot_z(w.angle)).tolist(),
+                          friction=list(friction), rgba=_HOLE_RGBA)
+    body.add_site(name=f"{name}/origin", size=[0.002, 0.002, 0.002], group=4, rgba=(0, 1, 0, 1))
+    return body
