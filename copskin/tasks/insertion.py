@@ -1,0 +1,391 @@
+"""Peg-in-hole insertion (paper Sec. 4, App. D–F): the hand holds a peg above a hole and inserts it.
+
+Scene: :mod:`.insertion_scene` (hand palm-down, one peg body with six heads, one hole body with
+six wall sets; each environment's shape is the collidable one). Reset: the stored grasp of
+the environment's shape (:mod:`.grasp`: held by contact and friction only), then the paper's
+noise. Control 20 Hz (5 ms × 10), PD P 3.0 / D 0.1, actions scaled 0.03 (shared pipeline).
+
+Frames: world ``W`` (``z`` up); peg frame ``P`` at the head's bottom centre, ``z`` up its axis;
+hole frame ``H`` at the centre of the hole's floor. ``p_peg`` is ``P``'s origin in ``W``,
+``p_goal`` is ``H``'s origin (the peg is fully inserted when they coincide), ``r_goal =
+p_goal − p_peg``, ``d_goal = ‖r_goal‖``.
+
+Critic privileged terms (Table 5), 11 values: ``p_peg`` (3, m), peg quaternion (4, w x y z),
+``r_goal`` (3, m), goal reached ``1(d_goal ≤ ε)`` (1).
+
+Rewards (Table 6, weights as printed; penalties carry negative weights):
+
+=====================  ===================================================  ========
+goal_distance          ``exp(−0.5 (d_goal / 0.015))``  (printed without a     +1.0
+                       square, unlike its neighbours: kept as printed)
+goal_reached           ``1(d_goal ≤ ε)``, once per episode (first step only)  +400.0
+good_contact           ``Σ_i 1(‖f_i‖ ≥ 1.0 N)`` over the observed modules     +0.25
+rotation_deviation     ``1 − exp(−0.5 (θ / 0.6)²)``, θ the tilt of the        −1.0
+                       peg's axis from world ``z`` (rad)
+hand_pose_deviation    ``1 − exp(−0.5 (‖q − q_default‖ / 0.2)²)``,            −1.0
+                       ``q_default`` the stored grasp's joint angles
+=====================  ===================================================  ========
+
+``f_i`` is the true (noise-free, full 3D) contact force on module ``i``. ``ε`` = 3 mm: inside
+the hole the head's centre is at most the clearance (≤ 1.8 mm) off the axis, so ``d ≤ ε``
+means the head's bottom is within ~3 mm of the floor: it reached the bottom.
+
+Randomization (Table 7, insertion part; the general part — gains, noise, delays — is the
+shared pipeline's):
+
+=================================  ============================================================
+peg mass                           U(0.03, 0.04) kg (inertia scaled from the shape's own)
+peg friction static; dynamic       U(0.2, 0.4); U(0.1, 0.2)
+hole friction static; dynamic      U(0.3, 0.5); U(0.1, 0.3)
+hand friction static; dynamic      U(0.5, 0.7); U(0.3, 0.5)
+peg initial roll & pitch           + U(−0.2, 0.2) rad, about world x, y, at the grasp pivot
+peg initial yaw                    U(0, 2π): the peg's yaw in the world, 0 aligned with the
+                                   hole; turned about the peg's own axis (the handle is a
+                                   cylinder: the grasp's contacts do not move)
+hand initial position              + U(−0.5, 0.5) cm per axis (the palm body, per simulation)
+hand initial roll & pitch          + U(−0.02, 0.02) rad
+hand initial DOF pos               + U(−0.05, 0.05) rad, on the initial joint *targets*
+=================================  ============================================================
+
+Friction: MuJoCo has one sliding coefficient per contact (the binding decision: the dynamic
+value is used; the static one is sampled and logged only). IsaacLab (the paper's simulator,
+PhysX) combines two materials by their *average*; MuJoCo takes the *maximum* of the two geoms.
+To get the average, the peg's own geoms get a coefficient below every partner's (0.01) and
+each partner carries the pair's mean: hand geoms ``(μ_peg + μ_hand)/2``, hole geoms
+``(μ_peg + μ_hole)/2``. The hand's DOF noise goes on the targets, not the angles: adding
+0.05 rad to a closed finger's angle would push its pad up to ~5 mm into the handle; the
+joints start at the stored grasp and follow the noisy targets in the first steps.
+
+Success: goal reached while the peg is held (≥ 2 fingertip modules in contact, so dropping
+the peg into the hole does not count); the episode then ends (``terminate_on_success``).
+Failure: the peg dropped (its grasp pivot more than ``drop_distance`` from where the grasp
+holds it, relative to the palm, or tilted more than ``drop_tilt``). Completion time: the
+time of the first success. Episode cap ``episode_s`` = 10 s (the paper gives none).
+
+Variants: ``init="ood"``: the peg starts ``ood_shift`` (10 mm) higher along its own axis in
+the grasp (the fingers hold it lower on the handle), so the hand must move it further down
+(the paper's OOD trials: "more movements are required to shift the peg downwards");
+``taxel_mask=0.4``: the shared observation pipeline drops 40 % of the raw taxels
+(``cop_to_taxels`` → mask → ``taxels_to_cop``) every step for every representation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from . import shapes as S
+from .actions import ActionConfig
+from .base import RewardTerm, Task
+from .config import TaskConfig
+
+__all__ = ["InsertionConfig", "InsertionTask", "peg_tilt", "quat_mul_t", "rpy_quat_t"]
+
+
+@dataclass
+class InsertionConfig(TaskConfig):
+    """Insertion settings (module docstring); ranges are (lo, hi), lengths m, angles rad."""
+
+    kp: float = 3.0
+    kv: float = 0.1
+    action: ActionConfig = field(default_factory=lambda: ActionConfig(scale=0.03))
+    episode_s: float = 10.0
+    shape: str = "all"
+    init: str = "nominal"
+    ood_shift: float = 0.010
+    goal_eps: float = 0.003
+    terminate_on_success: bool = True
+    hold_modules: int = 2
+    drop_distance: float = 0.05
+    drop_tilt: float = 1.0
+    peg_mass: tuple[float, float] = (0.03, 0.04)
+    peg_friction_static: tuple[float, float] = (0.2, 0.4)
+    peg_friction: tuple[float, float] = (0.1, 0.2)
+    hole_friction_static: tuple[float, float] = (0.3, 0.5)
+    hole_friction: tuple[float, float] = (0.1, 0.3)
+    hand_friction_static: tuple[float, float] = (0.5, 0.7)
+    hand_friction: tuple[float, float] = (0.3, 0.5)
+    peg_tilt: float = 0.2
+    peg_yaw: tuple[float, float] = (0.0, 2 * math.pi)
+    hand_pos: float = 0.005
+    hand_tilt: float = 0.02
+    hand_dof: float = 0.05
+    grasp_file: str = ""
+
+    def validate(self) -> None:
+        super().validate()
+        if self.shape != "all" and self.shape not in S.SHAPES:
+            raise ValueError(f"InsertionConfig shape: expected 'all' or one of {S.SHAPES}, got {self.shape!r}")
+        if self.init not in ("nominal", "ood"):
+            raise ValueError(f"InsertionConfig init: expected 'nominal' or 'ood', got {self.init!r}")
+        if not self.goal_eps > 0:
+            raise ValueError(f"InsertionConfig goal_eps: expected a positive distance (m), got {self.goal_eps}")
+        for k in ("peg_mass", "peg_friction", "hole_friction", "hand_friction", "peg_friction_static",
+                  "hole_friction_static", "hand_friction_static", "peg_yaw"):
+            lo, hi = getattr(self, k)
+            if not lo <= hi or (k != "peg_yaw" and lo <= 0):
+                raise ValueError(f"InsertionConfig {k}: expected 0 < lo <= hi, got {(lo, hi)}")
+        for k in ("peg_tilt", "hand_pos", "hand_tilt", "hand_dof", "ood_shift"):
+            if not getattr(self, k) >= 0:
+                raise ValueError(f"InsertionConfig {k}: expected a half-range >= 0, got {getattr(self, k)}")
+
+    def shape_of_env(self, i: int) -> str:
+        """Environment ``i``'s shape: ``shape``, or with ``"all"`` the shapes in turn (i mod 6)."""
+        return S.SHAPES[i % len(S.SHAPES)] if self.shape == "all" else self.shape
+
+
+# ---- small torch rotation helpers (quaternions w, x, y, z) ------------------------------
+def quat_mul_t(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    w1, x1, y1, z1 = a.unbind(-1)
+    w2, x2, y2, z2 = b.unbind(-1)
+    return torch.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], -1)
+
+
+def rpy_quat_t(roll: torch.Tensor, pitch: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
+    """Quaternion of ``Rz(yaw) Ry(pitch) Rx(roll)`` (fixed axes x, y, z)."""
+    def axis(a, k):
+        q = torch.zeros(a.shape + (4,), dtype=a.dtype)
+        q[..., 0] = torch.cos(a / 2)
+        q[..., 1 + k] = torch.sin(a / 2)
+        return q
+    return quat_mul_t(axis(yaw, 2), quat_mul_t(axis(pitch, 1), axis(roll, 0)))
+
+
+def quat_rotate_t(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Rotate vectors ``v (..., 3)`` by unit quaternions ``q (..., 4)``."""
+    w, u = q[..., :1], q[..., 1:]
+    t = 2.0 * torch.cross(u, v, dim=-1)
+    return v + w * t + torch.cross(u, t, dim=-1)
+
+
+def peg_tilt(quat: torch.Tensor) -> torch.Tensor:
+    """Angle (rad) between the peg's axis ``R e_z`` and world ``z``: ``acos(1 − 2(x² + y²))``."""
+    q = quat / quat.norm(dim=-1, keepdim=True)
+    return torch.arccos((1.0 - 2.0 * (q[..., 1] ** 2 + q[..., 2] ** 2)).clamp(-1.0, 1.0))
+
+
+class InsertionTask(Task):
+    """The insertion task (module docstring)."""
+
+    name = "insertion"
+    Config = InsertionConfig
+
+    # ---- scene -----------------------------------------------------------------------------
+    def build_scene(self):
+        from .grasp import GRASP_FILE, load_grasps
+        from .insertion_scene import add_objects, hand_options
+
+        self.grasps, self.scene_cfg = load_grasps(self.cfg.grasp_file or GRASP_FILE)
+        missing = [s for s in S.SHAPES if s not in self.grasps]
+        if missing:
+            raise ValueError(f"InsertionTask: the grasp file lacks shapes {missing}")
+        if abs(self.scene_cfg.timestep - self.cfg.timestep) > 1e-12 or self.scene_cfg.kp != self.cfg.kp \
+                or self.scene_cfg.kv != self.cfg.kv:
+            raise ValueError("InsertionConfig timestep/kp/kv: the stored grasps were found with timestep "
+                             f"{self.scene_cfg.timestep}, kp {self.scene_cfg.kp}, kv {self.scene_cfg.kv}")
+        spec = self.hand_spec(**hand_options(self.scene_cfg))
+        return add_objects(spec, self.scene_cfg)
+
+    def setup(self) -> None:
+        from copskin.robot.dynamics import hand_geom_ids
+
+        from .grasp import peg_pose_from_palm
+        from .insertion_scene import SceneIds, select_shapes
+
+        m = self.model
+        self.ids = ids = SceneIds.of(m)
+        N = self.num_envs
+        self.shape_names = [self.cfg.shape_of_env(i) for i in range(N)]
+        self.shape_index = torch.tensor([S.SHAPES.index(s) for s in self.shape_names])
+        select_shapes(self.backend.batch, m, ids, self.shape_names, masses=np.mean(self.cfg.peg_mass))
+        self.palm_pos0 = torch.from_numpy(m.body_pos[ids.palm_body].copy())
+        self.palm_quat0 = torch.from_numpy(m.body_quat[ids.palm_body].copy())
+        g = [self.grasps[s].arrays() for s in S.SHAPES]
+        self.g_targets = torch.tensor(np.stack([x[0] for x in g]))
+        self.g_qpos = torch.tensor(np.stack([x[1] for x in g]))
+        self.g_pos_b = torch.tensor(np.stack([x[2] for x in g]))
+        self.g_quat_b = torch.tensor(np.stack([x[3] for x in g]))
+        self.g_pivot = torch.tensor(np.stack([x[4] for x in g]))
+        # the peg's world yaw in each stored grasp (nominal palm): the angle of its x axis
+        qw = quat_mul_t(self.palm_quat0.expand(len(S.SHAPES), 4), self.g_quat_b)
+        xw = quat_rotate_t(qw, torch.tensor([1.0, 0.0, 0.0], dtype=torch.float64).expand(len(S.SHAPES), 3))
+        self.g_yaw = torch.atan2(xw[:, 1], xw[:, 0])
+        # the hole of each shape lies under that shape's nominal grasp
+        hole = np.zeros((len(S.SHAPES), 3))
+        for k, s in enumerate(S.SHAPES):
+            pos, _ = peg_pose_from_palm(self.palm_pos0.numpy(), self.palm_quat0.numpy(), g[k][2], g[k][3])
+            hole[k] = (pos[0], pos[1], self.scene_cfg.hole_floor)
+        self.hole_pos = torch.from_numpy(hole)[self.shape_index]  # (N, 3) = p_goal
+        self.backend.field("body_pos")[:, ids.hole_body] = self.hole_pos.numpy()
+        self.backend.set_const()
+        from .insertion_scene import shape_mass_properties
+
+        self.mass_props = [shape_mass_properties(s, self.scene_cfg.peg_density) for s in S.SHAPES]
+        self.hand_geoms = torch.from_numpy(hand_geom_ids(m))
+        self.hole_geoms = torch.from_numpy(np.array([m.geom("hole/floor").id]
+                                                    + [int(x) for s in S.SHAPES for x in ids.wall_geoms[s]]))
+        self.peg_geoms = torch.from_numpy(np.array([m.geom("peg/handle").id]
+                                                   + [ids.head_geoms[s] for s in S.SHAPES]))
+        z = lambda dtype=torch.float64: torch.zeros(N, dtype=dtype)  # noqa: E731
+        self.reached_once, self.success_flag = z(torch.bool), z(torch.bool)
+        self.success_time = torch.full((N,), float("nan"), dtype=torch.float64)
+        self.last_success = z(torch.bool)
+        self.last_time = torch.full((N,), float("nan"), dtype=torch.float64)
+        self.episodes_done = z(torch.long)
+        self.static_friction = torch.zeros((N, 3), dtype=torch.float64)
+        self.dynamic_friction = torch.zeros((N, 3), dtype=torch.float64)
+        self.palm_pos = self.palm_pos0.expand(N, 3).clone()
+        self.palm_quat = self.palm_quat0.expand(N, 4).clone()
+        self.q_default = self.g_qpos[self.shape_index]
+        self.qa = ids.peg_qpos
+        #: per environment: the grasp pivot in the peg frame, and where the palm holds it (frame B)
+        self.pivot_p = self.g_pivot[self.shape_index].clone()
+        self.hold_b = self.g_pos_b[self.shape_index] + quat_rotate_t(self.g_quat_b[self.shape_index], self.pivot_p)
+
+    # ---- reset -----------------------------------------------------------------------------
+    def reset_envs(self, ids: torch.Tensor) -> torch.Tensor:
+        cfg, n = self.cfg, len(ids)
+        rnd = cfg.randomize
+        U = lambda shape, lo, hi: self.uniform(shape, lo, hi) if rnd else torch.full(  # noqa: E731
+            shape if isinstance(shape, tuple) else (shape,), 0.5 * (lo + hi), dtype=torch.float64)
+        k = self.shape_index[ids]
+        b = self.backend
+        # hand base pose (per simulation model fields)
+        dpos = U((n, 3), -cfg.hand_pos, cfg.hand_pos) if rnd else torch.zeros((n, 3), dtype=torch.float64)
+        tilt = U((n, 2), -cfg.hand_tilt, cfg.hand_tilt) if rnd else torch.zeros((n, 2), dtype=torch.float64)
+        palm_quat = quat_mul_t(rpy_quat_t(tilt[:, 0], tilt[:, 1], torch.zeros(n, dtype=torch.float64)),
+                               self.palm_quat0.expand(n, 4))
+        palm_pos = self.palm_pos0 + dpos
+        self.palm_pos[ids], self.palm_quat[ids] = palm_pos, palm_quat
+        idn = ids.numpy()
+        b.field("body_pos")[idn, self.ids.palm_body] = palm_pos.numpy()
+        b.field("body_quat")[idn, self.ids.palm_body] = palm_quat.numpy()
+        # peg mass (inertia scaled from the shape's own), frictions
+        mass = U(n, *cfg.peg_mass)
+        ipos = torch.tensor(np.stack([self.mass_props[int(j)][1] for j in k]))
+        inertia = torch.tensor(np.stack([self.mass_props[int(j)][2] / self.mass_props[int(j)][0] for j in k]))
+        b.field("body_mass")[idn, self.ids.peg_body] = mass.numpy()
+        b.field("body_ipos")[idn, self.ids.peg_body] = ipos.numpy()
+        b.field("body_inertia")[idn, self.ids.peg_body] = (mass[:, None] * inertia).numpy()
+        b.set_const(ids)
+        mu_s = torch.stack([U(n, *cfg.peg_friction_static), U(n, *cfg.hole_friction_static),
+                            U(n, *cfg.hand_friction_static)], -1)
+        mu = torch.stack([U(n, *cfg.peg_friction), U(n, *cfg.hole_friction), U(n, *cfg.hand_friction)], -1)
+        self.static_friction[ids], self.dynamic_friction[ids] = mu_s, mu
+        fr = b.field("geom_friction")
+        sub = fr[idn]
+        sub[:, self.peg_geoms.numpy(), 0] = 0.01
+        sub[:, self.hole_geoms.numpy(), 0] = (0.5 * (mu[:, 0] + mu[:, 1]))[:, None].numpy()
+        sub[:, self.hand_geoms.numpy(), 0] = (0.5 * (mu[:, 0] + mu[:, 2]))[:, None].numpy()
+        fr[idn] = sub
+        # the stored grasp, then the peg's yaw about its axis and tilt about the grasp pivot
+        qpos = b.qpos
+        qpos[ids.unsqueeze(1), self.qpos_ids.unsqueeze(0)] = self.g_qpos[k]
+        pos_b, quat_b, pivot = self.g_pos_b[k], self.g_quat_b[k], self.g_pivot[k].clone()
+        if cfg.init == "ood":
+            shift = torch.tensor([0.0, 0.0, cfg.ood_shift], dtype=torch.float64)
+            pos_b = pos_b + quat_rotate_t(quat_b, shift.expand(n, 3))
+            pivot = pivot - shift  # the same point of the hand, lower on the handle
+        quat0 = quat_mul_t(palm_quat, quat_b)
+        pos0 = palm_pos + quat_rotate_t(palm_quat, pos_b)
+        # the sampled yaw is the peg's yaw in the world (0: aligned with the hole), so the yaw
+        # the grasp left the peg at is taken out first; the rotation is about the peg's own axis
+        yaw = U(n, *cfg.peg_yaw) - self.g_yaw[k]
+        zero = torch.zeros(n, dtype=torch.float64)
+        quat1 = quat_mul_t(quat0, rpy_quat_t(zero, zero, yaw))
+        tilt = U((n, 2), -cfg.peg_tilt, cfg.peg_tilt) if rnd else torch.zeros((n, 2), dtype=torch.float64)
+        q_t = rpy_quat_t(tilt[:, 0], tilt[:, 1], zero)
+        c = pos0 + quat_rotate_t(quat0, pivot)
+        qpos[ids, self.qa:self.qa + 3] = c + quat_rotate_t(q_t, pos0 - c)
+        qpos[ids, self.qa + 3:self.qa + 7] = quat_mul_t(q_t, quat1)
+        self.reached_once[ids] = False
+        self.success_flag[ids] = False
+        self.success_time[ids] = float("nan")
+        self.pivot_p[ids] = pivot
+        self.hold_b[ids] = pos_b + quat_rotate_t(quat_b, pivot)
+        targets = self.g_targets[k]
+        if rnd:
+            targets = targets + self.uniform((n, 16), -cfg.hand_dof, cfg.hand_dof)
+        return targets
+
+    # ---- state -----------------------------------------------------------------------------
+    def peg_pos(self) -> torch.Tensor:
+        return self.backend.qpos[:, self.qa:self.qa + 3]
+
+    def peg_quat(self) -> torch.Tensor:
+        return self.backend.qpos[:, self.qa + 3:self.qa + 7]
+
+    def peg_yaw(self) -> torch.Tensor:
+        """Yaw (rad) of the peg's x axis in the world (0: the head aligned with its hole)."""
+        x = quat_rotate_t(self.peg_quat(), torch.tensor([1.0, 0.0, 0.0], dtype=torch.float64).expand(self.num_envs, 3))
+        return torch.atan2(x[:, 1], x[:, 0])
+
+    def goal_vector(self) -> torch.Tensor:
+        return self.hole_pos - self.peg_pos()
+
+    def goal_reached(self) -> torch.Tensor:
+        return self.goal_vector().norm(dim=-1) <= self.cfg.goal_eps
+
+    def held(self) -> torch.Tensor:
+        tips = [i for i, m in enumerate(self.simcop.modules) if m.endswith("_tip")]
+        return self.contact.active[:, tips].sum(-1) >= self.cfg.hold_modules
+
+    def privileged(self) -> torch.Tensor:
+        return torch.cat([self.peg_pos(), self.peg_quat(), self.goal_vector(),
+                          self.goal_reached().to(torch.float64).unsqueeze(-1)], -1)
+
+    def privileged_layout(self) -> list[str]:
+        return (["peg/px", "peg/py", "peg/pz", "peg/qw", "peg/qx", "peg/qy", "peg/qz", "goal/rx", "goal/ry",
+                 "goal/rz", "goal/reached"])
+
+    # ---- rewards (Table 6) -------------------------------------------------------------------
+    def reward_terms(self) -> list[RewardTerm]:
+        d = self.goal_vector().norm(dim=-1)
+        reached = d <= self.cfg.goal_eps
+        first = reached & ~self.reached_once
+        self.reached_once |= reached
+        good = (self.contact.force_w.norm(dim=-1) >= 1.0).sum(-1).to(torch.float64)
+        theta = peg_tilt(self.peg_quat())
+        dq = (self.joint_pos() - self.q_default).norm(dim=-1)
+        success = reached & self.held()
+        new = success & ~self.success_flag
+        self.success_time[new] = self.episode_length_buf[new].to(torch.float64) * self.control_dt
+        self.success_flag |= success
+        return [
+            # as printed in Table 6: no square inside the exponential (its neighbours have one)
+            RewardTerm("goal_distance", 1.0, torch.exp(-0.5 * (d / 0.015))),
+            RewardTerm("goal_reached", 400.0, first.to(torch.float64)),
+            RewardTerm("good_contact", 0.25, good),
+            RewardTerm("rotation_deviation", -1.0, 1.0 - torch.exp(-0.5 * (theta / 0.6) ** 2)),
+            RewardTerm("hand_pose_deviation", -1.0, 1.0 - torch.exp(-0.5 * (dq / 0.2) ** 2)),
+        ]
+
+    def dropped(self) -> torch.Tensor:
+        """The peg left the grasp: its grasp pivot is ``drop_distance`` from where the palm holds
+        it, or it tilted more than ``drop_tilt``."""
+        q = self.peg_quat()
+        c = self.peg_pos() + quat_rotate_t(q / q.norm(dim=-1, keepdim=True), self.pivot_p)
+        held_at = self.palm_pos + quat_rotate_t(self.palm_quat, self.hold_b)
+        return ((c - held_at).norm(dim=-1) > self.cfg.drop_distance) | (peg_tilt(q) > self.cfg.drop_tilt)
+
+    def terminated(self) -> torch.Tensor:
+        done = self.dropped()
+        if self.cfg.terminate_on_success:
+            done = done | self.success_flag
+        return done
+
+    def episode_metrics(self, ids: torch.Tensor) -> dict[str, float]:
+        """Success rate and mean completion time (s) of the episodes of ``ids`` that end now;
+        per environment they stay in :attr:`last_success` / :attr:`last_time` (the env resets)."""
+        ok = self.success_flag[ids]
+        self.last_success[ids] = ok
+        self.last_time[ids] = self.success_time[ids]
+        self.episodes_done[ids] += 1
+        out = {"success": float(ok.double().mean())}
+        if bool(ok.any()):
+            out["completion_time_s"] = float(self.success_time[ids][ok].mean())
+        return out

@@ -1,0 +1,223 @@
+"""The peg-in-hole scene: the Allegro hand palm-down above a table, one peg body, one hole body.
+
+World frame ``W``: ``z`` up, the table's top at ``table_top`` (m). The palm frame ``B`` sits at
+``palm_pos`` with rotation ``Ry(π/2)``: the palmar side (``+x_B``) faces down (``−z_W``) and the
+fingers (``+z_B``) point along ``+x_W``, so flexing the fingers curls them down under the palm
+(a top-down grasp). The thumb comes from the wrist side (``−x_W``) below the palm.
+
+One compiled model holds every shape, so that one ``mujoco.batch`` serves ``shape="all"``
+(environments cycle through the shapes, one policy for all):
+
+* body ``peg`` (free joint ``peg/free``): the shared handle ``peg/handle`` and one head mesh per
+  shape ``peg/head/<shape>``, overlapping in the peg frame;
+* body ``hole`` (static, fixed to the world): the floor ``hole/floor`` and the walls of every
+  shape ``hole/<shape>/<k>``, all on the same hole frame;
+* per simulation, :func:`select_shapes` keeps one head and one wall set collidable (the others
+  get ``contype = conaffinity = 0`` and alpha 0) and gives the peg body that shape's mass
+  properties (MuJoCo's own, from a one-shape compile at the same density, scaled to the mass).
+
+The hand's pads sense only the peg (``sense="peg"``), the hand collides with itself
+(``self_collision``, so fingers cannot pass through each other in a grasp) and with the peg,
+hole and table. Gains default to the paper's insertion PD (P 3.0, D 0.1).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import asdict, dataclass, field, fields
+from typing import Sequence
+
+import numpy as np
+
+from copskin.robot.dynamics import HandDynamics
+from copskin.robot.spatial import quat_from_matrix, rot_y
+
+from . import shapes as S
+
+__all__ = ["InsertionSceneConfig", "build_scene", "hand_options", "add_objects", "compile_scene", "shape_mass_properties", "select_shapes",
+           "palm_rotation", "SceneIds"]
+
+
+def palm_rotation() -> np.ndarray:
+    """``R_WB`` of the nominal top-down hand: ``Ry(π/2)`` (palm +x → world −z, fingers +z → world +x)."""
+    return rot_y(math.pi / 2)
+
+
+@dataclass
+class InsertionSceneConfig:
+    """Scene options (SI units).
+
+    Args:
+        palm_pos: the palm frame's origin in the world (m).
+        table_top: height of the table's top face (m); the hole's floor plate rests on it, so
+            the hole floor is at ``table_top + FLOOR_THICKNESS`` and the rim ``HOLE_DEPTH`` above.
+        hole_xy: the hole frame's nominal ``x, y`` (m); a task moves it per simulation to lie
+            under each shape's stored grasp.
+        timestep: physics step (s).
+        kp, kv: PD gains of every joint (the paper's insertion values).
+        self_collision: hand–hand collisions.
+        peg_density: density of the peg for its mass properties (kg/m³; a task sets the mass).
+    """
+
+    palm_pos: Sequence[float] = (0.0, 0.0, 0.30)
+    table_top: float = 0.10
+    hole_xy: Sequence[float] = (0.0, 0.0)
+    timestep: float = 0.005
+    kp: float = 3.0
+    kv: float = 0.1
+    self_collision: bool = True
+    peg_density: float = 400.0
+
+    def to_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "InsertionSceneConfig":
+        bad = set(d) - {f.name for f in fields(cls)}
+        if bad:
+            raise ValueError(f"InsertionSceneConfig: unknown field(s) {sorted(bad)}")
+        return cls(**d)
+
+    @property
+    def hole_floor(self) -> float:
+        """World height of the hole's floor (m): where the peg frame's origin is when inserted."""
+        return float(self.table_top) + S.FLOOR_THICKNESS
+
+
+def hand_options(cfg: InsertionSceneConfig) -> dict:
+    """The :class:`~copskin.robot.allegro.HandConfig` fields of the scene's hand (pose, sensing,
+    self-collision); a task adds its timestep, gains and observed modules."""
+    if len(tuple(cfg.palm_pos)) != 3:
+        raise ValueError(f"InsertionSceneConfig palm_pos: expected 3 values, got {cfg.palm_pos}")
+    if not float(cfg.palm_pos[2]) > cfg.table_top + 0.1:
+        raise ValueError("InsertionSceneConfig palm_pos: expected the palm at least 0.1 m above table_top")
+    return dict(base_pos=tuple(map(float, cfg.palm_pos)), base_quat=tuple(quat_from_matrix(palm_rotation())),
+                sense="peg", self_collision=bool(cfg.self_collision))
+
+
+def add_objects(spec, cfg: InsertionSceneConfig, shapes: Sequence[str] = S.SHAPES):
+    """Add the table, the hole (walls of every shape) and the peg (every head) to a hand spec."""
+    import mujoco
+
+    spec.modelname = "allegro_insertion"
+    hx, hy = map(float, cfg.hole_xy)
+    spec.worldbody.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.3, 0.3, 0.02],
+                            pos=[hx, hy, float(cfg.table_top) - 0.02], rgba=(0.55, 0.45, 0.35, 1.0))
+    S.add_hole(spec, shapes, pos=(hx, hy, cfg.hole_floor))
+    S.add_peg(spec, shapes, pos=(hx, hy, cfg.hole_floor + S.HOLE_DEPTH + 0.01), density=float(cfg.peg_density))
+    spec.worldbody.add_camera(name="side", pos=[0.05, -0.45, 0.25], xyaxes=[1, 0, 0, 0, 0.3, 1])
+    return spec
+
+
+def build_scene(cfg: InsertionSceneConfig | None = None, shapes: Sequence[str] = S.SHAPES):
+    """The scene as an ``MjSpec`` (see the module docstring) with all 18 modules sensed; the
+    task builds the same scene on its own hand spec (:func:`hand_options`, :func:`add_objects`)."""
+    from copskin.robot import allegro
+
+    cfg = cfg or InsertionSceneConfig()
+    spec = allegro.build(timestep=float(cfg.timestep), dynamics=HandDynamics(kp=float(cfg.kp), kv=float(cfg.kv)),
+                         **hand_options(cfg))
+    return add_objects(spec, cfg, shapes)
+
+
+def compile_scene(cfg: InsertionSceneConfig | None = None, shapes: Sequence[str] = S.SHAPES):
+    """``(model, SceneIds)`` of :func:`build_scene`."""
+    from copskin.robot.allegro import compile_model
+
+    model = compile_model(build_scene(cfg, shapes))
+    return model, SceneIds.of(model, shapes)
+
+
+@dataclass(frozen=True)
+class SceneIds:
+    """Indices into the compiled model: the hand's qpos/dof addresses and actuators (hardware
+    order), the peg's free joint, and each shape's head and wall geoms."""
+
+    shapes: tuple
+    hand_qpos: np.ndarray
+    hand_dof: np.ndarray
+    actuators: np.ndarray
+    peg_body: int
+    peg_qpos: int
+    peg_dof: int
+    palm_body: int
+    hole_body: int
+    head_geoms: dict = field(default_factory=dict)
+    wall_geoms: dict = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, model, shapes=S.SHAPES) -> "SceneIds":
+        from copskin.robot.hand_data import JOINT_NAMES
+
+        jid = [model.joint(j).id for j in JOINT_NAMES]
+        pj = model.joint("peg/free").id
+        return cls(shapes=tuple(shapes), hand_qpos=model.jnt_qposadr[jid].copy(), hand_dof=model.jnt_dofadr[jid].copy(),
+                   actuators=np.array([model.actuator(j).id for j in JOINT_NAMES]),
+                   peg_body=model.body("peg").id, peg_qpos=int(model.jnt_qposadr[pj]),
+                   peg_dof=int(model.jnt_dofadr[pj]), palm_body=model.body("palm").id,
+                   hole_body=model.body("hole").id,
+                   head_geoms={s: model.geom(S.peg_geom_names(s)[0]).id for s in shapes},
+                   wall_geoms={s: np.array([model.geom(g).id for g in S.hole_geom_names(s)]) for s in shapes})
+
+
+@functools.lru_cache(maxsize=None)
+def shape_mass_properties(shape: str, density: float = 400.0) -> tuple[float, np.ndarray, np.ndarray]:
+    """``(mass kg, ipos (3,) m, inertia (3,) kg·m²)`` of the peg with ``shape``'s head at ``density``,
+    as MuJoCo computes them (head mesh + handle), in the peg frame. The head profiles are
+    symmetric about ``x`` and ``y`` (or 3-fold), so the principal axes are the peg frame's
+    (checked: the inertia frame is the identity)."""
+    import mujoco
+
+    spec = mujoco.MjSpec()
+    spec.compiler.degree = False
+    S.add_peg(spec, [shape], density=density)
+    m = spec.compile()
+    b = m.body("peg").id
+    q = m.body_iquat[b]
+    # principal axes along the frame's (any permutation/sign of them is fine for a diagonal)
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, q)
+    R = R.reshape(3, 3)
+    if not np.allclose(np.abs(R), np.round(np.abs(R)), atol=1e-6):
+        raise ValueError(f"shape {shape!r}: principal axes are not the peg frame's")
+    inertia = np.abs(R) @ m.body_inertia[b]  # permute back to the frame's axes
+    return float(m.body_mass[b]), m.body_ipos[b].copy(), inertia
+
+
+def select_shapes(batch, model, ids: SceneIds, shape_of_sim: Sequence[str], masses=None,
+                  density: float = 400.0) -> None:
+    """Per simulation, make ``shape_of_sim[i]``'s head and walls the collidable, visible ones and
+    give the peg that shape's mass properties, scaled to ``masses[i]`` (kg; default: the
+    shape's own mass at ``density``). Runs ``set_const`` (masses change the constants)."""
+    n = batch.nsim
+    shape_of_sim = list(shape_of_sim)
+    if len(shape_of_sim) != n:
+        raise ValueError(f"select_shapes shape_of_sim: expected {n} shapes, got {len(shape_of_sim)}")
+    for s in set(shape_of_sim):
+        if s not in ids.shapes:
+            raise ValueError(f"select_shapes shape_of_sim: {s!r} is not in the scene's shapes {ids.shapes}")
+    contype, conaff = batch.expand("geom_contype"), batch.expand("geom_conaffinity")
+    rgba = batch.expand("geom_rgba")
+    mass, ipos, inertia = batch.expand("body_mass"), batch.expand("body_ipos"), batch.expand("body_inertia")
+    base_ct, base_ca = model.geom_contype, model.geom_conaffinity
+    if masses is None:
+        masses = [shape_mass_properties(s, density)[0] for s in shape_of_sim]
+    masses = np.broadcast_to(np.asarray(masses, dtype=float), (n,))
+    if not np.all(np.isfinite(masses)) or np.any(masses <= 0):
+        raise ValueError("select_shapes masses: expected positive masses (kg)")
+    for s in ids.shapes:
+        on = np.array([x == s for x in shape_of_sim])
+        geoms = np.concatenate([[ids.head_geoms[s]], ids.wall_geoms[s]])
+        for g in geoms:
+            contype[:, g] = np.where(on, base_ct[g], 0)
+            conaff[:, g] = np.where(on, base_ca[g], 0)
+            rgba[:, g, 3] = np.where(on, model.geom_rgba[g, 3], 0.0)
+        if on.any():
+            m0, c0, i0 = shape_mass_properties(s, density)
+            scale = masses[on] / m0
+            mass[on, ids.peg_body] = masses[on]
+            ipos[on, ids.peg_body] = c0
+            inertia[on, ids.peg_body] = scale[:, None] * i0
+    batch.expand("body_iquat")[:, ids.peg_body] = (1.0, 0.0, 0.0, 0.0)
+    batch.set_const()

@@ -1,0 +1,174 @@
+"""The insertion task: layout, shapes per environment, Table 6 rewards by hand, Table 7 ranges,
+the stored grasps held by contact only, and the task variants."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("mujoco")
+
+from copskin import tasks  # noqa: E402
+from copskin.tasks import shapes as S  # noqa: E402
+from copskin.tasks.insertion import peg_tilt, quat_rotate_t, rpy_quat_t, quat_mul_t  # noqa: E402
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def env():
+    return tasks.make("insertion", 12, "cop", 0, shape="all")
+
+
+def test_observation_layout(env):
+    pipe = env.obs_pipe
+    assert env.obs_dims == {"actor": 32 + 24, "critic": 32 + 24 + 11}
+    layout = pipe.actor_layout() + env.privileged_layout()
+    assert len(layout) == env.obs_dims["critic"]
+    assert not any(k.startswith(("peg/", "goal/")) for k in pipe.actor_layout())
+    priv = env.privileged()
+    np.testing.assert_allclose(priv[:, 7:10], env.hole_pos - env.peg_pos())
+    assert torch.isfinite(env.get_observations()["critic"]).all()
+
+
+def test_shapes_cycle_and_only_one_collides(env):
+    m, b = env.model, env.backend
+    ct = b.field("geom_contype")
+    for i in range(env.num_envs):
+        s = S.SHAPES[i % 6]
+        assert env.shape_names[i] == s
+        for t in S.SHAPES:
+            on = t == s
+            assert (ct[i, env.ids.head_geoms[t]] != 0) == on
+            assert np.all((ct[i, env.ids.wall_geoms[t]] != 0) == on)
+        # the peg's mass properties follow the shape (ipos from MuJoCo's one-shape compile)
+        _, ipos, _ = env.mass_props[S.SHAPES.index(s)]
+        np.testing.assert_allclose(b.field("body_ipos")[i, env.ids.peg_body], ipos)
+
+
+def test_randomization_in_table_ranges(env):
+    cfg, b, ids = env.cfg, env.backend, env.ids
+    mass = b.field("body_mass")[:, ids.peg_body]
+    assert np.all((mass >= 0.03) & (mass <= 0.04)) and np.ptp(mass) > 0
+    mu = env.dynamic_friction.numpy()
+    for col, (lo, hi) in enumerate((cfg.peg_friction, cfg.hole_friction, cfg.hand_friction)):
+        assert np.all((mu[:, col] >= lo) & (mu[:, col] <= hi))
+    for col, (lo, hi) in enumerate((cfg.peg_friction_static, cfg.hole_friction_static, cfg.hand_friction_static)):
+        assert np.all((env.static_friction[:, col].numpy() >= lo) & (env.static_friction[:, col].numpy() <= hi))
+    fr = b.field("geom_friction")
+    np.testing.assert_allclose(fr[:, env.hand_geoms.numpy(), 0], 0.5 * (mu[:, [0]] + mu[:, [2]]).repeat(len(env.hand_geoms), 1))
+    np.testing.assert_allclose(fr[:, env.hole_geoms.numpy(), 0], 0.5 * (mu[:, [0]] + mu[:, [1]]).repeat(len(env.hole_geoms), 1))
+    assert np.all(fr[:, env.peg_geoms.numpy(), 0] < 0.1)  # below every partner: max() picks the pair mean
+    dpos = b.field("body_pos")[:, ids.palm_body] - env.palm_pos0.numpy()
+    assert np.all(np.abs(dpos) <= 0.005) and np.abs(dpos).max() > 0
+    # palm roll/pitch within 0.02 rad each: the angle to the nominal palm is at most 0.02·√2
+    q = torch.from_numpy(b.field("body_quat")[:, ids.palm_body].copy())
+    rel = quat_mul_t(q, env.palm_quat0 * torch.tensor([1.0, -1, -1, -1], dtype=torch.float64))
+    ang = 2 * torch.arccos(rel[:, 0].abs().clamp(max=1.0))
+    assert torch.all(ang <= 0.02 * math.sqrt(2) + 1e-9)
+
+
+def test_reset_pose_noise_and_pivot(env):
+    """A fresh reset: targets within the DOF noise of the grasp's, the peg tilted about the
+    grasp pivot (the pivot is where the palm holds it), the peg's tilt within the table's."""
+    ids = torch.arange(env.num_envs)
+    env._reset_idx(ids)
+    k = env.shape_index
+    dt = env.targets - env.g_targets[k].clamp(env.q_lower, env.q_upper)
+    assert float(dt.abs().max()) <= 0.05 + 1e-9
+    q = env.peg_quat()
+    c = env.peg_pos() + quat_rotate_t(q, env.pivot_p)
+    held_at = env.palm_pos + quat_rotate_t(env.palm_quat, env.hold_b)
+    assert float((c - held_at).norm(dim=-1).max()) < 1e-9
+    stored_tilt = peg_tilt(quat_mul_t(env.palm_quat, env.g_quat_b[k]))
+    assert torch.all(peg_tilt(q) <= stored_tilt + 0.2 * math.sqrt(2) + 0.02 * math.sqrt(2) + 1e-9)
+    assert not bool(env.dropped().any())
+
+
+def test_reward_terms_by_hand():
+    e = tasks.make("insertion", 2, "cop", 0, shape="square", randomize=False)
+    b = e.backend
+    qa = e.qa
+    # env 0: 10 mm above the goal, tilted 0.3 rad about x, joint 5 off by 0.1 rad, fingers open;
+    # env 1: exactly at the goal, upright, at the default pose
+    q0 = e.q_default.clone()
+    q0[0, 5] += 0.1
+    b.qpos[:, e.qpos_ids] = q0
+    b.qvel[:] = 0
+    b.qpos[0, qa:qa + 3] = e.hole_pos[0] + torch.tensor([0.0, 0.0, 0.01], dtype=torch.float64)
+    b.qpos[0, qa + 3:qa + 7] = rpy_quat_t(*(torch.tensor([v], dtype=torch.float64) for v in (0.3, 0.0, 0.0)))[0]
+    b.qpos[1, qa:qa + 3] = e.hole_pos[1]
+    b.qpos[1, qa + 3:qa + 7] = torch.tensor([1.0, 0.0, 0.0, 0.0], dtype=torch.float64)
+    b.forward()
+    e._refresh_contact()
+    e.reached_once[:] = False
+    terms = {t.name: t for t in e.reward_terms()}
+    np.testing.assert_allclose(terms["goal_distance"].value, [math.exp(-0.5 * (0.01 / 0.015)), 1.0], atol=1e-9)
+    np.testing.assert_allclose(terms["goal_reached"].value, [0.0, 1.0])
+    np.testing.assert_allclose(terms["rotation_deviation"].value, [1 - math.exp(-0.5 * (0.3 / 0.6) ** 2), 0.0],
+                               atol=1e-9)
+    np.testing.assert_allclose(terms["hand_pose_deviation"].value, [1 - math.exp(-0.5 * (0.1 / 0.2) ** 2), 0.0],
+                               atol=1e-9)
+    # good contact: count from the raw sensordata (world-frame netforce of every observed module)
+    sd = b.read("sensordata").numpy()
+    count = []
+    for i in range(2):
+        n = 0
+        for mod in e.simcop.modules:
+            adr = e.model.sensor_adr[e.model.sensor(f"contact/{mod}").id]
+            n += int(sd[i, adr] > 0 and np.linalg.norm(sd[i, adr + 1:adr + 4]) >= 1.0)
+        count.append(n)
+    np.testing.assert_allclose(terms["good_contact"].value, count)
+    weights = {t.name: t.weight for t in terms.values()}
+    assert weights == {"goal_distance": 1.0, "goal_reached": 400.0, "good_contact": 0.25,
+                       "rotation_deviation": -1.0, "hand_pose_deviation": -1.0}
+    # the goal-reached reward is given once per episode
+    again = {t.name: t for t in e.reward_terms()}
+    np.testing.assert_allclose(again["goal_reached"].value, [0.0, 0.0])
+
+
+def test_zero_action_keeps_the_grasp(env):
+    """Randomized resets (Table 7), zero actions for 1 s: no peg is dropped and each stays
+    within a few mm of where the palm held it."""
+    env._reset_idx(torch.arange(env.num_envs))
+    c0 = env.peg_pos() + quat_rotate_t(env.peg_quat(), env.pivot_p) - env.palm_pos
+    for _ in range(20):
+        _, _, dones, extras = env.step(torch.zeros(env.num_envs, 16))
+        assert not bool(dones.any())
+    c1 = env.peg_pos() + quat_rotate_t(env.peg_quat(), env.pivot_p) - env.palm_pos
+    assert float((c1 - c0).norm(dim=-1).max()) < 0.01
+    assert extras["log"]["/diverged_total"] == 0
+
+
+def test_ood_starts_higher():
+    kw = dict(shape="hexagon", randomize=False)
+    nom = tasks.make("insertion", 1, "base", 0, **kw)
+    ood = tasks.make("insertion", 1, "base", 0, init="ood", **kw)
+    dz = float(ood.peg_pos()[0, 2] - nom.peg_pos()[0, 2])
+    assert dz == pytest.approx(ood.cfg.ood_shift, abs=1e-3)  # up the (nearly vertical) axis
+    assert float(ood.goal_vector()[0].norm()) > float(nom.goal_vector()[0].norm()) + 0.009
+
+
+def test_taxel_mask_variant():
+    e = tasks.make("insertion", 2, "cop", 1, shape="triangle", taxel_mask=0.4)
+    assert e.cfg.observation.taxel_mask == 0.4
+    obs, *_ = e.step(torch.zeros(2, 16))
+    assert torch.isfinite(obs["actor"]).all()
+
+
+def test_seed_reproducible():
+    a = tasks.make("insertion", 2, "cop", 3, shape="ellipse")
+    b = tasks.make("insertion", 2, "cop", 3, shape="ellipse")
+    act = torch.linspace(-1, 1, 32).reshape(2, 16)
+    for _ in range(2):
+        oa, ra, *_ = a.step(act)
+        ob, rb, *_ = b.step(act)
+    assert torch.equal(oa["critic"], ob["critic"]) and torch.equal(ra, rb)
+
+
+def test_bad_options():
+    with pytest.raises(ValueError, match="shape"):
+        tasks.make_config("insertion", 2, shape="star")
+    with pytest.raises(ValueError, match="init"):
+        tasks.make_config("insertion", 2, init="far")
