@@ -1,0 +1,162 @@
+"""``copskin sysid``: probe plans, simulated recordings, actuator identification.
+
+    copskin sysid probe --out plan.h5 [--joints index] [--kp 3.0 --kv 0.1] [--sequential]
+    copskin sysid simulate plan.h5 --out recording.h5 [--noise 0.001] [--hidden-seed 1]
+    copskin sysid fit recording.h5 --method lsq|cmaes|bo --out actuators.yaml [--plot fig.png]
+
+``probe`` writes the targets a real hand plays (its recorder adds ``q``; ``docs/sysid.md``);
+``simulate`` plays a plan on a simulated hand with hidden per-joint parameters (and writes
+them next to the recording as ``<out>.truth.yaml``); ``fit`` identifies the parameters and
+writes the actuator file the tasks load for those gains.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
+    p = sub.add_parser("probe", help="write a probe plan (targets over time) as HDF5")
+    p.add_argument("--out", required=True, help="plan file (.h5)")
+    p.add_argument("--joints", default=None, help="joints or fingers, comma-separated (default all 16)")
+    p.add_argument("--kp", type=float, default=3.0, help="P gain the hand plays the plan with (default 3.0)")
+    p.add_argument("--kv", type=float, default=0.1, help="D gain the hand plays the plan with (default 0.1)")
+    p.add_argument("--rate", type=float, default=200.0, help="target rate (Hz)")
+    p.add_argument("--kinds", default="step,ramp,chirp", help="probe types, comma-separated")
+    p.add_argument("--sequential", action="store_true", help="one joint at a time (default: fingers in parallel)")
+    p.add_argument("--config", default=None, help="ProbeConfig YAML (fields override the defaults)")
+
+    s = sub.add_parser("simulate", help="play a plan on a simulated hand with hidden parameters")
+    s.add_argument("plan", help="plan file (.h5)")
+    s.add_argument("--out", required=True, help="recording file (.h5)")
+    s.add_argument("--noise", type=float, default=1e-3, help="measurement noise, rad (default 0.001)")
+    s.add_argument("--seed", type=int, default=0, help="noise seed")
+    s.add_argument("--hidden-seed", type=int, default=1, help="seed of the hidden per-joint parameters")
+
+    f = sub.add_parser("fit", help="identify per-joint actuator parameters from a recording")
+    f.add_argument("recording", help="recording file (.h5)")
+    f.add_argument("--out", required=True, help="actuator file to write (.yaml)")
+    f.add_argument("--method", choices=("lsq", "cmaes", "bo"), default="lsq")
+    f.add_argument("--joints", default=None, help="joints to fit (default: the probed ones)")
+    f.add_argument("--parameters", default="kp,kv,frictionloss",
+                   help="comma-separated, from kp,kv,frictionloss,armature,damping")
+    f.add_argument("--armature", action="store_true", help="also fit armature")
+    f.add_argument("--mode", choices=("all", "joint"), default="all", help="all joints at once or one at a time")
+    f.add_argument("--budget", type=int, default=None, help="rollouts (default lsq 400, cmaes 1000, bo 300)")
+    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--threads", type=int, default=None)
+    f.add_argument("--replay", choices=("continuous", "segments"), default="continuous")
+    f.add_argument("--command-delay", type=float, default=0.0, help="s from a target to its effect")
+    f.add_argument("--hand-config", default=None, help="HandConfig YAML: the hand's mounting during the probes")
+    f.add_argument("--plot", default=None, help="write the before/after figure (PNG)")
+    f.add_argument("--truth", default=None, help="actuator file of the true parameters (simulated recordings)")
+
+
+def _probe(args, console) -> int:
+    import yaml
+
+    from .probes import ProbeConfig, make_plan
+    from .recording import write_plan
+
+    base = ProbeConfig.from_dict(yaml.safe_load(Path(args.config).read_text()) or {}) if args.config else ProbeConfig()
+    over = dict(kp=args.kp, kv=args.kv, rate=args.rate, kinds=[k for k in args.kinds.split(",") if k])
+    if args.joints:
+        over["joints"] = args.joints
+    if args.sequential:
+        over["parallel_fingers"] = False
+    plan = make_plan(base, **over)
+    write_plan(args.out, plan)
+    kinds = {}
+    for s in plan.segments:
+        kinds[s.kind] = kinds.get(s.kind, 0) + 1
+    console.print(f"wrote {args.out}: {len(plan.time)} targets at {plan.config.rate:g} Hz, {plan.duration:.1f} s, "
+                  f"{len(plan.segments)} probes {kinds}, gains kp={plan.config.kp:g} kv={plan.config.kv:g}")
+    return 0
+
+
+def _simulate(args, console) -> int:
+    from .actuators import ActuatorFile, save_actuators
+    from .recording import read_recording, write_recording
+    from .simulate import hidden_dynamics, simulate_recording
+
+    plan = read_recording(args.plan, require_q=False)
+    true = hidden_dynamics(plan.kp, plan.kv, seed=args.hidden_seed)
+    rec = simulate_recording(plan, true, noise=args.noise, seed=args.seed)
+    write_recording(args.out, rec)
+    truth = Path(str(args.out).removesuffix(".h5") + ".truth.yaml")
+    save_actuators(truth, ActuatorFile(plan.kp, plan.kv, true, plan.probed_joints(), ("kp", "kv", "frictionloss"),
+                                       0.005, {"simulated": True, "hidden_seed": args.hidden_seed}))
+    console.print(f"wrote {args.out} ({len(rec.time)} samples, noise {args.noise:g} rad) and {truth}")
+    return 0
+
+
+def _fit(args, console) -> int:
+    import yaml
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.table import Table
+
+    from .actuators import ActuatorFile, load_actuators, save_actuators
+    from .identify import DEFAULT_BUDGET, FitConfig, fit
+    from .recording import read_recording
+
+    rec = read_recording(args.recording)
+    params = [p for p in args.parameters.split(",") if p]
+    if args.armature and "armature" not in params:
+        params.append("armature")
+    hand = yaml.safe_load(Path(args.hand_config).read_text()) if args.hand_config else None
+    cfg = FitConfig(method=args.method, parameters=params, joints=args.joints, mode=args.mode, budget=args.budget,
+                    seed=args.seed, threads=args.threads, replay=args.replay, command_delay=args.command_delay,
+                    hand_config=hand)
+    total = args.budget or DEFAULT_BUDGET[args.method]
+    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total} rollouts"),
+                  TextColumn("RMS {task.fields[rms]:.3f} mrad"), TimeElapsedColumn(), console=console,
+                  transient=True) as prog:
+        task = prog.add_task(f"fit ({args.method})", total=total, rms=float("nan"))
+        res = fit(rec, cfg, progress=lambda n, best: prog.update(task, completed=min(n, total),
+                                                                  rms=1e3 * best ** 0.5))
+    truth = load_actuators(args.truth).dynamics if args.truth else None
+    table = Table(title=f"identified actuators ({args.method}, {res.rollouts} rollouts, {res.seconds:.1f} s)")
+    table.add_column("joint")
+    for p in res.space.names:
+        table.add_column(p, justify="right")
+        if truth is not None:
+            table.add_column("err %", justify="right")
+    vals = res.values()
+    tv = res.space.values(truth) if truth is not None else None
+    for i, j in enumerate(res.space.joints):
+        cells = []
+        for k in range(len(res.space.names)):
+            cells.append(f"{vals[i, k]:.4g}")
+            if tv is not None:
+                cells.append(f"{100 * (vals[i, k] / tv[i, k] - 1):+.2f}")
+        table.add_row(j, *cells)
+    console.print(table)
+    console.print(f"RMS error {res.rms_before_mrad:.3f} mrad (nominal) → {res.rms_after_mrad:.3f} mrad")
+    timestep = float((hand or rec.hand_config or {}).get("timestep", 0.005))
+    save_actuators(args.out, ActuatorFile(
+        rec.kp, rec.kv, res.dynamics, res.space.joints, res.space.names, timestep,
+        {"method": args.method, "rms_before_mrad": res.rms_before_mrad, "rms_after_mrad": res.rms_after_mrad,
+         "rollouts": res.rollouts, "seconds": res.seconds, "recording": str(args.recording),
+         "config": cfg.to_dict()}))
+    console.print(f"wrote {args.out} (gains kp={rec.kp:g}, kv={rec.kv:g})")
+    if args.plot:
+        from .plot import plot_fit
+
+        plot_fit(rec, res.nominal, res.dynamics, args.plot, hand_config=hand)
+        console.print(f"wrote {args.plot}")
+    return 0
+
+
+def run(args) -> int:
+    from rich.console import Console
+
+    console = Console()
+    try:
+        return {"probe": _probe, "simulate": _simulate, "fit": _fit}[args.action](args, console)
+    except ValueError as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        return 2

@@ -1,0 +1,220 @@
+"""Actuator identification: per-joint stiffness, damping, friction (and optionally armature)
+that make the simulated hand reproduce a recording of played-back probes.
+
+Objective (the paper's): the mean squared error between simulated and recorded joint angles,
+
+    J(x) = (1/M) Σ_j Σ_{t ∈ T_j} (q_sim,j(t; x) − q_rec,j(t))²     (rad²)
+
+over the fitted joints ``j`` and the recorded samples ``T_j`` of the segments that probe
+joint ``j`` (hold and body; every sample for a recording without segments), ``M`` the number
+of terms. ``q_sim`` replays the recorded targets (:class:`~copskin.sysid.replay.Replay`);
+``x`` is the log-parameter vector of :class:`~copskin.sysid.space.ParameterSpace`. The
+parameters not fitted keep the nominal values: the hand's own gains ``kp``, ``kv`` and the
+defaults of :class:`~copskin.robot.dynamics.HandDynamics`.
+
+``mode="all"`` fits every joint's parameters at once; ``mode="joint"`` fits one joint at a
+time (its own samples, the others held at their current estimates), ``sweeps`` times over
+the joints, splitting the budget evenly. Methods: :mod:`copskin.sysid.methods`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field, fields
+from typing import Callable, Sequence
+
+import numpy as np
+
+from copskin.robot.dynamics import HandDynamics
+from copskin.robot.hand_data import JOINT_NAMES
+
+from .probes import resolve_joints
+from .recording import SysidRecording
+from .replay import Replay
+from .space import ParameterSpace, default_bounds
+
+__all__ = ["FitConfig", "FitResult", "Objective", "fit", "nominal_dynamics", "DEFAULT_BUDGET"]
+
+#: rollouts per method when ``budget`` is not given (stack.md's comparison budgets)
+DEFAULT_BUDGET = {"lsq": 400, "cmaes": 1000, "bo": 300}
+
+
+def nominal_dynamics(kp: float, kv: float) -> HandDynamics:
+    """The model a task uses without identification: its gains, the other defaults."""
+    return HandDynamics(kp=float(kp), kv=float(kv))
+
+
+@dataclass
+class FitConfig:
+    """Settings of :func:`fit` (saved in the actuator file)."""
+
+    method: str = "lsq"
+    parameters: Sequence[str] = ("kp", "kv", "frictionloss")
+    joints: Sequence[str] | str | None = None
+    mode: str = "all"
+    sweeps: int = 1
+    budget: int | None = None
+    seed: int = 0
+    threads: int | None = None
+    replay: str = "continuous"
+    command_delay: float = 0.0
+    bounds: dict | None = None
+    hand_config: dict | None = None
+
+    def validate(self) -> None:
+        from .methods import METHODS
+
+        if self.method not in METHODS:
+            raise ValueError(f"method: expected one of {sorted(METHODS)}, got {self.method!r}")
+        if self.mode not in ("all", "joint"):
+            raise ValueError(f"mode: expected 'all' or 'joint', got {self.mode!r}")
+        if self.budget is not None and int(self.budget) < 1:
+            raise ValueError(f"budget: expected a positive number of rollouts, got {self.budget}")
+        if int(self.sweeps) < 1:
+            raise ValueError(f"sweeps: expected >= 1, got {self.sweeps}")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        for k, v in d.items():
+            if isinstance(v, tuple):
+                d[k] = list(v)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "FitConfig":
+        bad = set(d) - {f.name for f in fields(cls)}
+        if bad:
+            raise ValueError(f"FitConfig: unknown field(s) {sorted(bad)}")
+        return cls(**d)
+
+
+class Objective:
+    """``J`` and its residuals for the joints of ``space``, around ``base`` parameters.
+
+    Keeps every evaluation's running best (``best_x``, ``best_cost``) and a ``history`` of
+    ``(rollouts, seconds, best cost)`` after each call; ``callback(rollouts, best)`` is told too.
+    """
+
+    def __init__(self, replay: Replay, space: ParameterSpace, base: HandDynamics,
+                 callback: Callable[[int, float], None] | None = None):
+        self.replay, self.space, self.base, self.callback = replay, space, base, callback
+        rec = replay.rec
+        self._cols, self._rows = [], []
+        for j in space.joints:
+            mask = np.zeros(len(rec.time), dtype=bool)
+            for s in rec.segments:
+                if not s.joints or j in s.joints:
+                    mask |= (rec.time >= s.start - 1e-9) & (rec.time < s.end - 1e-9)
+            mask &= replay.covered
+            if not mask.any():
+                raise ValueError(f"joints: {j} is not probed in the recording (no segment moves it)")
+            self._rows.append(np.nonzero(mask)[0])
+            self._cols.append(JOINT_NAMES.index(j))
+        self._meas = np.concatenate([rec.q[r, c] for r, c in zip(self._rows, self._cols)])
+        self.m = len(self._meas)
+        self.best_x, self.best_cost = None, math.inf
+        self.history: list[tuple[int, float, float]] = []
+        self.t0 = time.perf_counter()
+        self.rollouts0 = replay.rollouts
+
+    def residuals(self, X: np.ndarray) -> np.ndarray:
+        """``(n, M)`` residuals ``(q_sim − q_rec)/√M`` for the ``n`` log-parameter rows of ``X``."""
+        X = np.atleast_2d(np.asarray(X, dtype=np.float64))
+        sim = self.replay.simulate([self.space.to_dynamics(x, self.base) for x in X])
+        r = np.concatenate([sim[:, rows, c] for rows, c in zip(self._rows, self._cols)], axis=1)
+        r = (r - self._meas[None]) / math.sqrt(self.m)
+        r = np.where(np.isfinite(r), r, 1.0)  # a diverged simulation counts as a large error
+        cost = (r ** 2).sum(axis=1)
+        i = int(np.argmin(cost))
+        if cost[i] < self.best_cost:
+            self.best_cost, self.best_x = float(cost[i]), X[i].copy()
+        n = self.replay.rollouts - self.rollouts0
+        self.history.append((n, time.perf_counter() - self.t0, self.best_cost))
+        if self.callback is not None:
+            self.callback(n, self.best_cost)
+        return r
+
+    def cost(self, X: np.ndarray) -> np.ndarray:
+        """``(n,)`` objective values ``J`` (rad²)."""
+        return (self.residuals(X) ** 2).sum(axis=1)
+
+
+@dataclass
+class FitResult:
+    """What :func:`fit` found. Costs are ``J`` in rad²; ``history`` rows are
+    ``(rollouts, seconds, best J so far)`` over the whole fit."""
+
+    dynamics: HandDynamics
+    nominal: HandDynamics
+    space: ParameterSpace
+    cost_before: float
+    cost_after: float
+    rollouts: int
+    seconds: float
+    history: list = field(default_factory=list)
+    config: FitConfig = field(default_factory=FitConfig)
+
+    @property
+    def rms_before_mrad(self) -> float:
+        return 1e3 * math.sqrt(self.cost_before)
+
+    @property
+    def rms_after_mrad(self) -> float:
+        return 1e3 * math.sqrt(self.cost_after)
+
+    def values(self) -> np.ndarray:
+        """``(joints, parameters)`` identified physical values."""
+        return self.space.values(self.dynamics)
+
+
+def fit(rec: SysidRecording, config: FitConfig | None = None, *, progress: Callable[[int, float], None] | None = None,
+        **overrides) -> FitResult:
+    """Identify the parameters of ``config`` from ``rec`` (see the module docstring).
+
+    ``overrides`` replace fields of ``config``. ``progress(rollouts, best J)`` is called after
+    every simulation batch. Returns a :class:`FitResult` whose ``dynamics`` is the nominal
+    model with the identified values in place.
+    """
+    from .methods import METHODS
+
+    cfg = FitConfig(**{**(config or FitConfig()).to_dict(), **overrides})
+    cfg.validate()
+    if rec.q is None:
+        raise ValueError("rec: expected a recording with measured q, got a plan")
+    joints = resolve_joints(cfg.joints) if cfg.joints is not None else rec.probed_joints()
+    if not joints:
+        raise ValueError("joints: the recording has no probe segments; name the joints to fit")
+    nominal = nominal_dynamics(rec.kp, rec.kv)
+    bounds = {**default_bounds(rec.kp, rec.kv), **(cfg.bounds or {})}
+    space = ParameterSpace(joints, tuple(cfg.parameters), bounds, nominal)
+    budget = int(cfg.budget or DEFAULT_BUDGET[cfg.method])
+    method = METHODS[cfg.method]
+    t0 = time.perf_counter()
+    history: list = []
+    with Replay(rec, cfg.hand_config, mode=cfg.replay, threads=cfg.threads, command_delay=cfg.command_delay) as rp:
+        full = Objective(rp, space, nominal)
+        before = float(full.cost(space.x0()[None])[0])
+        current = nominal
+        blocks = [space] if cfg.mode == "all" else [space.subspace([j]) for j in joints] * int(cfg.sweeps)
+        per_block = max(1, (budget - 1) // len(blocks))
+        for sub in blocks:
+            def tell(n, best):
+                history.append((rp.rollouts, time.perf_counter() - t0, best))
+                if progress is not None:
+                    progress(rp.rollouts, best)
+
+            obj = Objective(rp, sub, current, callback=tell if cfg.mode == "all" else None)
+            method(obj, sub.from_dynamics(current).clip(sub.lower, sub.upper), per_block, seed=cfg.seed)
+            if obj.best_x is not None:
+                current = sub.to_dynamics(obj.best_x, current)
+            if cfg.mode == "joint":
+                c = float(full.cost(space.from_dynamics(current)[None])[0])
+                history.append((rp.rollouts, time.perf_counter() - t0, c))
+                if progress is not None:
+                    progress(rp.rollouts, c)
+        after = float(full.cost(space.from_dynamics(current)[None])[0])
+        if after > before:  # never hand back something worse than the start
+            current, after = nominal, before
+        rollouts = rp.rollouts
+    return FitResult(current, nominal, space, before, after, rollouts, time.perf_counter() - t0, history, cfg)

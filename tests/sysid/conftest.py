@@ -1,0 +1,40 @@
+"""Short probe plans and simulated recordings shared by the sysid tests."""
+
+import pytest
+import torch
+
+torch.set_num_threads(1)
+
+#: a short plan: 0.3 s holds, 0.3 s step holds, 1 s ramps, 1.5 s chirps (index finger: ~13 s)
+SHORT = dict(settle=0.3, step_hold=0.3, ramp_amplitude=0.2, ramp_rate=0.4, chirp_duration=1.5, chirp_f1=3.0)
+
+
+@pytest.fixture(scope="session")
+def short_plan():
+    from copskin.sysid.probes import make_plan
+
+    return make_plan(joints="index", kp=3.0, kv=0.1, **SHORT)
+
+
+@pytest.fixture(scope="session")
+def hidden():
+    from copskin.sysid.simulate import hidden_dynamics
+
+    return hidden_dynamics(3.0, 0.1, seed=1)
+
+
+@pytest.fixture(scope="session")
+def noisy_recording(short_plan, hidden):
+    from copskin.sysid.simulate import simulate_recording
+
+    return simulate_recording(short_plan, hidden, noise=1e-3, seed=2)
+
+
+@pytest.fixture(scope="session")
+def tiny_recording(hidden):
+    """One joint (index_1), a step and a ramp: a 3-parameter problem for the method checks."""
+    from copskin.sysid.probes import make_plan
+    from copskin.sysid.simulate import simulate_recording
+
+    plan = make_plan(joints="index_1", kinds=("step", "ramp"), kp=3.0, kv=0.1, **SHORT)
+    return simulate_recording(plan, hidden, noise=1e-3, seed=3)

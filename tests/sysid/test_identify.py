@@ -1,0 +1,52 @@
+import numpy as np
+import pytest
+
+from copskin.sysid.identify import FitConfig, fit
+
+
+def test_least_squares_recovers_hidden_parameters(noisy_recording, hidden):
+    """Index finger, hidden parameters different per joint, 1 mrad noise: stiffness and
+    damping within 2 %, friction within 10 %."""
+    res = fit(noisy_recording, method="lsq", budget=200, threads=2)
+    err = 100 * np.abs(res.values() / res.space.values(hidden) - 1)
+    assert res.space.joints == ("index_0", "index_1", "index_2", "index_3")
+    assert err[:, 0].max() < 2 and err[:, 1].max() < 2, err
+    assert err[:, 2].max() < 10, err
+    # the fit explains the data down to the noise (1 mrad), from many times that
+    assert res.rms_before_mrad > 3 and res.rms_after_mrad < 1.05
+    assert res.rollouts <= 200
+
+
+@pytest.mark.parametrize("method, budget, mode", [("lsq", 40, "all"), ("cmaes", 30, "all"), ("bo", 16, "all"),
+                                                  ("lsq", 40, "joint")])
+def test_every_method_lowers_the_objective(tiny_recording, method, budget, mode):
+    res = fit(tiny_recording, method=method, budget=budget, mode=mode, threads=2)
+    assert res.cost_after < 0.8 * res.cost_before, (res.cost_before, res.cost_after)
+    assert res.rollouts <= budget + 2
+    best = [h[2] for h in res.history]
+    assert all(b1 <= b0 for b0, b1 in zip(best[:-1], best[1:]))  # running best never rises
+
+
+@pytest.mark.parametrize("method", ["cmaes", "bo"])
+def test_reproducible_from_the_seed(tiny_recording, method):
+    budget = 20 if method == "cmaes" else 12
+    a = fit(tiny_recording, method=method, budget=budget, seed=5, threads=2)
+    b = fit(tiny_recording, method=method, budget=budget, seed=5, threads=2)
+    c = fit(tiny_recording, method=method, budget=budget, seed=6, threads=2)
+    assert np.array_equal(a.values(), b.values()) and a.cost_after == b.cost_after
+    assert not np.array_equal(a.values(), c.values())
+
+
+def test_fit_rejects_bad_settings(tiny_recording, short_plan):
+    from copskin.sysid.recording import SysidRecording
+
+    with pytest.raises(ValueError, match="method"):
+        fit(tiny_recording, method="newton")
+    with pytest.raises(ValueError, match="index_0 is not probed"):
+        fit(tiny_recording, joints="index_0", budget=2)
+    with pytest.raises(ValueError, match="parameters"):
+        fit(tiny_recording, parameters=("stiffness",), budget=2)
+    with pytest.raises(ValueError, match="plan"):
+        fit(SysidRecording.from_plan(short_plan))
+    with pytest.raises(ValueError, match="FitConfig"):
+        FitConfig.from_dict({"methd": "lsq"})
