@@ -143,7 +143,7 @@ class Objective:
 @dataclass
 class FitResult:
     """What :func:`fit` found. Costs are ``J`` in rad²; ``history`` rows are
-    ``(rollouts, seconds, best J so far)`` over the whole fit."""
+    ``(rollouts, seconds, best J so far, its log-parameters x)`` over the whole fit."""
 
     dynamics: HandDynamics
     nominal: HandDynamics
@@ -199,18 +199,20 @@ def fit(rec: SysidRecording, config: FitConfig | None = None, *, progress: Calla
         blocks = [space] if cfg.mode == "all" else [space.subspace([j]) for j in joints] * int(cfg.sweeps)
         per_block = max(1, (budget - 1) // len(blocks))
         for sub in blocks:
-            def tell(n, best):
-                history.append((rp.rollouts, time.perf_counter() - t0, best))
-                if progress is not None:
-                    progress(rp.rollouts, best)
+            obj = Objective(rp, sub, current)
+            if cfg.mode == "all":
+                def tell(n, best, obj=obj):
+                    history.append((rp.rollouts, time.perf_counter() - t0, best, obj.best_x.copy()))
+                    if progress is not None:
+                        progress(rp.rollouts, best)
 
-            obj = Objective(rp, sub, current, callback=tell if cfg.mode == "all" else None)
+                obj.callback = tell
             method(obj, sub.from_dynamics(current).clip(sub.lower, sub.upper), per_block, seed=cfg.seed)
             if obj.best_x is not None:
                 current = sub.to_dynamics(obj.best_x, current)
             if cfg.mode == "joint":
                 c = float(full.cost(space.from_dynamics(current)[None])[0])
-                history.append((rp.rollouts, time.perf_counter() - t0, c))
+                history.append((rp.rollouts, time.perf_counter() - t0, c, space.from_dynamics(current)))
                 if progress is not None:
                     progress(rp.rollouts, c)
         after = float(full.cost(space.from_dynamics(current)[None])[0])
