@@ -50,3 +50,30 @@ def test_fit_rejects_bad_settings(tiny_recording, short_plan):
         fit(SysidRecording.from_plan(short_plan))
     with pytest.raises(ValueError, match="FitConfig"):
         FitConfig.from_dict({"methd": "lsq"})
+
+
+def _armature_case(plan, hidden):
+    from dataclasses import replace
+
+    from copskin.sysid.simulate import simulate_recording
+
+    rng = np.random.default_rng(7)
+    true = replace(hidden, armature=0.001 * np.exp(rng.uniform(np.log(0.5), np.log(2.0), 16)))
+    rec = simulate_recording(plan, true, noise=1e-3, seed=4)
+    res = fit(rec, method="lsq", budget=300, parameters=("kp", "kv", "frictionloss", "armature"), threads=2)
+    return 100 * np.abs(res.values() / res.space.values(true) - 1)
+
+
+def test_least_squares_with_armature_short(short_plan, hidden):
+    """Optional armature (hidden ×0.5–2 per joint) is identified with the other three; the
+    short plan excites the distal joint less (measured worst 5.3 %)."""
+    err = _armature_case(short_plan, hidden)
+    assert err.max() < 10, err
+
+
+@pytest.mark.slow
+def test_least_squares_with_armature_default_plan(hidden):
+    from copskin.sysid.probes import make_plan
+
+    err = _armature_case(make_plan(joints="index", kp=3.0, kv=0.1), hidden)
+    assert err.max() < 5, err  # measured worst 2.7 % (index_0 damping and friction)
