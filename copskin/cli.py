@@ -15,6 +15,7 @@ import sys
 VERBS: dict[str, tuple[str, str]] = {
     "demo": ("copskin.demo", "the project's tour: sensors, CoP round trips, figures"),
     "sensors": ("copskin.analysis.sensor_plots", "describe the XELA sensor modules; --plot DIR writes figures"),
+    "emulate": ("copskin.hardware.emulator", "serve emulated XELA frames over WebSocket (loopback by default)"),
 }
 
 

@@ -1,0 +1,16 @@
+"""The real-hardware path: XELA server protocol, client, emulator and the HDF5 recorder.
+
+Raw sensor counts live only in this package; everything it hands out is SI (newtons,
+metres, seconds) in the tactile core's module and taxel order. The network and file
+dependencies (``websockets``, ``h5py``; the ``hw`` extra) are imported by the modules that
+need them, so ``import copskin.hardware`` stays light:
+
+* :mod:`.protocol` — parse, validate and encode XELA frames (no network);
+* :mod:`.calibration` — counts → newtons (offset/tare, gain, sign) and taxel rotations;
+* :mod:`.xela` — the asynchronous WebSocket client with a synchronous ``latest()``;
+* :mod:`.sources` and :mod:`.emulator` — a WebSocket server speaking the same protocol;
+* :mod:`.recorder` — append-only, crash-safe HDF5 recordings and their reader.
+
+Later (extension points, not built yet): ``hand.py`` (hand interface, emulator backed by
+the simulation) and ``deploy.py`` (the policy loop).
+"""

@@ -1,0 +1,56 @@
+"""Shared pieces of the hardware tests: a randomized emulated skin and loopback servers.
+
+All traffic stays on 127.0.0.1 with ephemeral ports; every server and client is stopped by
+its fixture."""
+
+import pytest
+
+from copskin.hardware.emulator import XelaEmulator
+from copskin.hardware.protocol import Layout
+from copskin.hardware.sources import TaxelResponse
+from copskin.hardware.xela import XelaClient
+
+
+@pytest.fixture(scope="session")
+def layout():
+    return Layout.allegro_right()
+
+
+@pytest.fixture
+def skin():
+    """A skin unlike nominal (offsets ±1500 counts, gains ±20 %, rotations turned 8°), no noise."""
+    return TaxelResponse.randomized(seed=7, noise=0.0)
+
+
+@pytest.fixture
+def servers():
+    """Factory of background emulators on loopback; all stopped at teardown."""
+    made = []
+
+    def make(source, **kw):
+        kw.setdefault("port", 0)
+        kw.setdefault("rate", 100.0)
+        emu = XelaEmulator(source, host="127.0.0.1", **kw).start_background()
+        made.append(emu)
+        return emu
+
+    yield make
+    for e in made:
+        e.stop_background()
+
+
+@pytest.fixture
+def clients():
+    made = []
+
+    def make(url, **kw):
+        kw.setdefault("backoff_initial", 0.05)
+        kw.setdefault("backoff_max", 0.4)
+        c = XelaClient(url, **kw).start()
+        made.append(c)
+        return c
+
+    yield make
+    for c in made:
+        c.stop()
+
