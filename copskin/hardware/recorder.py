@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Field", "Recorder", "Recording", "read_recording", "hardware_fields", "JOINT_NAMES", "SCHEMA"]
+__all__ = ["Field", "Recorder", "Recording", "read_recording", "hardware_fields", "tactile_row", "JOINT_NAMES",
+           "SCHEMA"]
 
 SCHEMA = "copskin.recording/1"
 JOINT_NAMES = tuple(f"{f}_{k}" for f in ("index", "middle", "ring", "thumb") for k in range(4))
@@ -61,6 +62,15 @@ def hardware_fields(num_joints: int = 16, num_taxels: int = 368, num_modules: in
     }
 
 
+def tactile_row(frame, cop) -> dict:
+    """The tactile fields of :func:`hardware_fields` from an
+    :class:`~copskin.hardware.xela.XelaFrame` and the
+    :class:`~copskin.tactile.cop.CoPResult` of its 18 modules (``(18, 3)`` fields)."""
+    return {"xela_seq": frame.seq, "xela_time": frame.time, "counts": frame.counts, "taxels": frame.forces,
+            "cop_force": cop.force.detach().cpu().numpy(), "cop_point": cop.point.detach().cpu().numpy(),
+            "cop_active": cop.active.detach().cpu().numpy()}
+
+
 class Recorder:
     """Writer of one recording.
 
@@ -69,7 +79,8 @@ class Recorder:
         fields: name → :class:`Field` (or ``(shape, dtype)``); every row must give them all.
         flush_period: seconds between flushes (> 0).
         joint_names: stored as the ``joint_names`` attribute (default canonical order).
-        attrs: extra root attributes (strings, numbers or lists of them).
+        attrs: extra root attributes (strings, numbers or lists of them); ``module_names``
+            (the 18 XELA modules) and ``taxel_order = "modules"`` are set unless given.
         overwrite: replace an existing file.
     """
 
@@ -96,7 +107,10 @@ class Recorder:
         root["schema"] = SCHEMA
         root["joint_names"] = [str(j) for j in joint_names]
         root["created_unix"] = time.time()
-        for k, v in (attrs or {}).items():
+        from ..tactile.xela import module_names
+
+        attrs = {"module_names": list(module_names()), "taxel_order": "modules", **(attrs or {})}
+        for k, v in attrs.items():
             root[k] = v
         self._ds = {}
         for k, f in self.fields.items():

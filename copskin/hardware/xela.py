@@ -15,7 +15,9 @@ Pipeline per message (all in the client's background event loop):
    in another thread reads a complete frame without locks.
 
 Tare: the offset is replaced by the mean of the counts of ``tare_frames`` consecutive
-accepted frames, at every connection (``tare_on_connect``) and on :meth:`XelaClient.tare`.
+accepted frames: on the first connection (``tare_on_connect``; on every reconnection too only
+with ``retare_on_reconnect``, since the hand may be in contact by then) and on
+:meth:`XelaClient.tare`.
 Staleness: :meth:`XelaClient.is_stale` is true when the newest frame arrived more than
 ``stale_after`` seconds ago (monotonic clock, evaluated at call time, so a control loop that
 calls it each period sees a stall within one period of ``stale_after``); the background loop
@@ -146,7 +148,8 @@ class XelaClient:
         url: ``ws://host:port`` of the server.
         calibration: counts → newtons and rotations (default: nominal, with a warning).
         use_server_calibration: use the server's ``calibrated`` field when a frame has it.
-        tare_on_connect: tare over the first ``tare_frames`` frames of every connection.
+        tare_on_connect: tare over the first ``tare_frames`` frames of the first connection.
+        retare_on_reconnect: also tare after every reconnection (only if the hand is at rest).
         tare_frames: frames averaged by a tare (``K``).
         stale_after: age (s) beyond which the newest frame is stale.
         backoff_initial, backoff_max: reconnection delays (s).
@@ -156,7 +159,8 @@ class XelaClient:
     """
 
     def __init__(self, url: str = "ws://127.0.0.1:5000", *, calibration: XelaCalibration | None = None,
-                 use_server_calibration: bool = True, tare_on_connect: bool = True, tare_frames: int = 50,
+                 use_server_calibration: bool = True, tare_on_connect: bool = True,
+                 retare_on_reconnect: bool = False, tare_frames: int = 50,
                  stale_after: float = 1.0, backoff_initial: float = 0.1, backoff_max: float = 5.0,
                  max_frame_bytes: int = DEFAULT_MAX_BYTES, open_timeout: float = 2.0, rate_window: float = 1.0):
         if not isinstance(url, str) or not url.startswith(("ws://", "wss://")):
@@ -177,6 +181,7 @@ class XelaClient:
         self.decoder = XelaDecoder(calibration, use_server_calibration)
         self.layout = self.decoder.layout
         self.tare_on_connect, self.tare_frames = bool(tare_on_connect), tare_frames
+        self.retare_on_reconnect = bool(retare_on_reconnect)
         self.stale_after = float(stale_after)
         self.backoff_initial, self.backoff_max = float(backoff_initial), float(backoff_max)
         self.max_frame_bytes, self.open_timeout = max_frame_bytes, float(open_timeout)
@@ -340,7 +345,8 @@ class XelaClient:
             self._connected = True
             self._n["connections"] += 1
             self._last_seq = None
-            if self.tare_on_connect and self._tare_left == 0:
+            first = self._n["connections"] == 1
+            if self.tare_on_connect and (first or self.retare_on_reconnect) and self._tare_left == 0:
                 self._tare_sum = np.zeros((self.layout.num_taxels, 3))
                 self._tare_left = self._tare_k = self.tare_frames
             self._cond.notify_all()

@@ -110,24 +110,29 @@ def test_backoff_is_exponential_and_capped():
 
 def test_reconnect_after_server_restart(skin, servers, clients):
     """The server goes away and comes back on the same port with its sequence restarted at
-    0: the client reconnects by itself and accepts the new frames (no false regressions)."""
-    src = ResponseSource(StaticForces(), skin)
-    emu = servers(src)
+    0: the client reconnects by itself and accepts the new frames (no false regressions);
+    it does not re-tare on reconnection (the hand may be loaded by then)."""
+    emu = servers(ResponseSource(StaticForces(), skin))
     port = emu.port
-    cl = clients(emu.url, calibration=skin.truth, tare_on_connect=False)
+    cl = clients(emu.url, calibration=skin.truth, tare_on_connect=True, tare_frames=5)
     assert cl.wait_for(frames_at_least(20), WAIT)
+    offset = cl.decoder.offset.copy()
     emu.stop_background()
     assert cl.wait_for(lambda s: not s.connected, WAIT)
     time.sleep(0.6)  # several failed attempts: back-off grows to its cap (0.4 s)
     attempts_down = cl.stats().attempts
     n_before = cl.stats().accepted
+    load = np.zeros((368, 3))
+    load[cl.layout.slice("index_tip")] = [0.0, 0.0, 0.5]
     t0 = time.monotonic()
-    emu2 = servers(src, port=port)
-    assert cl.wait_for(lambda s: s.accepted > n_before + 5, WAIT)
+    emu2 = servers(ResponseSource(StaticForces(load), skin), port=port)
+    assert cl.wait_for(lambda s: s.accepted > n_before + 10, WAIT)
     reconnect_s = time.monotonic() - t0
     st = cl.stats()
     assert st.connections == 2 and st.regressions == 0 and attempts_down >= 3
-    assert cl.latest().seq < emu2.seq + 1 and cl.latest().seq < 100  # frames of the new server
+    assert cl.latest().seq <= emu2.seq and cl.latest().seq < 100  # frames of the new server
+    np.testing.assert_array_equal(cl.decoder.offset, offset)  # no re-tare under load
+    np.testing.assert_allclose(cl.latest().module("index_tip"), load[cl.layout.slice("index_tip")], atol=2e-3)
     print(f"reconnect after restart: {reconnect_s * 1e3:.0f} ms (back-off cap 0.4 s)")
     assert reconnect_s < 0.4 + 1.0
 

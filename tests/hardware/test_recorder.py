@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from copskin.hardware.recorder import JOINT_NAMES, SCHEMA, Field, Recorder, hardware_fields, read_recording
+from copskin.hardware.recorder import (JOINT_NAMES, SCHEMA, Field, Recorder, hardware_fields, read_recording,
+                                       tactile_row)
 from copskin.hardware.sources import ReplaySource
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -35,6 +36,7 @@ def test_round_trip_schema(tmp_path):
     r = read_recording(p)
     assert r.rows == 130 and r.attrs["schema"] == SCHEMA and r.attrs["policy"] == "none"
     assert r.joint_names == JOINT_NAMES and JOINT_NAMES[4] == "middle_0" and JOINT_NAMES[15] == "thumb_3"
+    assert r.attrs["taxel_order"] == "modules" and r.attrs["module_names"][3] == "index_tip"
     assert r.units["tau"] == "N·m" and r.units["q"] == "rad" and r.units["counts"] == "counts"
     for i in (0, 64, 129):  # exact for integer fields, float32 precision for forces
         row = _row(i)
@@ -122,3 +124,27 @@ def test_replay_through_the_emulator(tmp_path, skin, servers, clients):
     assert emu.finished and len(seen) >= 3
     for seq, counts in seen.items():
         np.testing.assert_array_equal(counts, rows[seq]["counts"])
+
+
+def test_tactile_row_from_a_decoded_frame(tmp_path, skin, layout):
+    """A decoded frame and its CoP fill the tactile fields; the row reads back."""
+    from copskin.hardware.protocol import encode_whole, parse_frame
+    from copskin.hardware.sources import ScriptedPresses
+    from copskin.hardware.xela import XelaDecoder
+    from copskin.tactile import xela
+    from copskin.tactile.multi import MultiCoPModel
+    import torch
+
+    counts, _ = skin.counts(ScriptedPresses().forces(30, 0.0))
+    frame = XelaDecoder(skin.truth).decode(parse_frame(encode_whole(30, 5.0, counts, layout), layout), 0.0)
+    cop = MultiCoPModel(xela.allegro_right()).taxels_to_cop(
+        [torch.from_numpy(frame.forces[layout.slice(n)]) for n in layout.names])
+    assert int(cop.active.sum()) == 4  # the four pressed fingertips
+    p = tmp_path / "t.h5"
+    with Recorder(p, hardware_fields()) as rec:
+        rec.append(time=1.0, q=np.zeros(16), tau=np.zeros(16), q_target=np.zeros(16), action=np.zeros(16),
+                   **tactile_row(frame, cop))
+    r = read_recording(p)
+    np.testing.assert_array_equal(r["counts"][0], counts)
+    np.testing.assert_array_equal(r["cop_active"][0], cop.active.numpy())
+    np.testing.assert_allclose(r["cop_force"][0], cop.force.numpy(), rtol=1e-6, atol=1e-7)
