@@ -9,8 +9,10 @@ need them, so ``import copskin.hardware`` stays light:
 * :mod:`.calibration` — counts → newtons (offset/tare, gain, sign) and taxel rotations;
 * :mod:`.xela` — the asynchronous WebSocket client with a synchronous ``latest()``;
 * :mod:`.sources` and :mod:`.emulator` — a WebSocket server speaking the same protocol;
-* :mod:`.recorder` — append-only, crash-safe HDF5 recordings and their reader.
+* :mod:`.recorder` — append-only, crash-safe HDF5 recordings and their reader;
+* :mod:`.hand` — the hand interface (extension point for real drivers) and the safety layer.
 
-Later (extension points, not built yet): ``hand.py`` (hand interface, emulator backed by
-the simulation) and ``deploy.py`` (the policy loop).
+Later (extension points, not built yet): the emulator hand backed by the simulation and a
+MuJoCo frame source (:class:`.sources.ForceSource`), and ``deploy.py`` (the policy loop),
+which need the tasks' observation and action pipeline.
 """
