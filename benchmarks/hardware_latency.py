@@ -12,14 +12,25 @@ The baseline, run in the same process on the same frames, is step 1 alone (what 
 must pay to read a frame). Prints median and p99 of each stage and of the whole path, and the
 ratio of the whole path to the baseline.
 
+``--loopback SECONDS`` also runs ``copskin emulate`` (scripted fingertip presses, 100 Hz) in a
+subprocess on a loopback port and measures, in the real client's ``on_frame`` callback,
+server time stamp → arrival (encode + WebSocket + loopback) and arrival → CoP ready.
+
     PYTHONPATH=. python benchmarks/hardware_latency.py [--frames 2000] [--method paper|refined]
+                                                       [--loopback 10]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import platform
+import socket
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -38,6 +49,8 @@ def main(argv=None) -> None:
     ap.add_argument("--method", choices=("paper", "refined"), default="paper")
     ap.add_argument("--dtype", choices=("float64", "float32"), default="float64")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--loopback", type=float, default=0.0, metavar="SECONDS",
+                    help="also measure over a loopback WebSocket for this long")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     dtype = getattr(torch, args.dtype)
@@ -89,6 +102,55 @@ def main(argv=None) -> None:
     print(f"{'arrival -> CoP':<22}{ms(total, 0.5):>11.3f}{ms(total, 0.99):>9.3f}")
     print(f"ratio whole path / baseline: median {np.median(total) / np.median(base):.2f}x, "
           f"p99 {np.quantile(total, 0.99) / np.quantile(base, 0.99):.2f}x")
+
+
+    if args.loopback > 0:
+        loopback(args, model, layout)
+
+
+def loopback(args, model, layout) -> None:
+    from copskin.hardware.calibration import XelaCalibration
+    from copskin.hardware.xela import XelaClient
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=str(root))
+    with tempfile.TemporaryDirectory() as tmp:
+        cal = Path(tmp) / "skin.yaml"
+        proc = subprocess.Popen([sys.executable, "-m", "copskin.cli", "emulate", "--port", str(port),
+                                 "--duration", str(args.loopback + 30), "--calibration-out", str(cal)],
+                                env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            for line in proc.stdout:
+                if "calibration" in line:
+                    break
+            slices = [layout.slice(n) for n in layout.names]
+            transport, pipeline = [], []
+
+            def on_frame(frame):
+                forces = torch.from_numpy(frame.forces)
+                with torch.no_grad():
+                    model.taxels_to_cop([forces[sl] for sl in slices])
+                mono, wall = time.monotonic(), time.time()
+                transport.append(wall - (mono - frame.arrival) - frame.time)
+                pipeline.append(mono - frame.arrival)
+
+            with XelaClient(f"ws://127.0.0.1:{port}", calibration=XelaCalibration.load(cal),
+                            tare_on_connect=False, on_frame=on_frame) as cl:
+                cl.wait_for(lambda st: st.accepted >= 1, 30.0)
+                n0 = len(pipeline)
+                time.sleep(args.loopback)
+                st = cl.stats()
+            tr, pl = np.array(transport[n0:]), np.array(pipeline[n0:])
+        finally:
+            proc.terminate()
+            proc.wait(10)
+    print(f"loopback, {len(pl)} frames in {args.loopback:.0f} s ({st.rate_hz:.1f} Hz, rejected {st.total_rejected}, "
+          f"missed {st.missed}), emulator in a subprocess:")
+    print(f"{'server stamp -> arrival':<26}{1e3 * np.median(tr):>8.3f} ms median{1e3 * np.quantile(tr, 0.99):>8.3f} ms p99")
+    print(f"{'arrival -> CoP (client)':<26}{1e3 * np.median(pl):>8.3f} ms median{1e3 * np.quantile(pl, 0.99):>8.3f} ms p99")
 
 
 if __name__ == "__main__":

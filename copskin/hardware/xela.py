@@ -121,7 +121,7 @@ class XelaStats:
     """Counters since the client started: ``accepted`` frames, ``rejected`` by reason,
     ``regressions`` (dropped: sequence not increasing), ``missed`` (sequence gaps),
     ``welcomes``, ``connections`` (successful handshakes), ``attempts`` (connection tries),
-    ``stale_events``, ``rate_hz`` (accepted frames per second over the last ``rate_window``),
+    ``stale_events``, ``callback_errors`` (``on_frame`` exceptions), ``rate_hz`` (accepted frames per second over the last ``rate_window``),
     ``connected``, ``last_error``."""
 
     accepted: int
@@ -132,6 +132,7 @@ class XelaStats:
     connections: int
     attempts: int
     stale_events: int
+    callback_errors: int
     rate_hz: float
     connected: bool
     last_error: str
@@ -156,13 +157,17 @@ class XelaClient:
         max_frame_bytes: larger messages are rejected as ``oversized``.
         open_timeout: WebSocket handshake timeout (s).
         rate_window: window (s) of the rate estimate.
+        on_frame: optional ``callable(XelaFrame)`` run in the client's thread for every accepted
+            frame (keep it short: it delays the next frame); its exceptions are logged and
+            counted in ``callback_errors``, never fatal.
     """
 
     def __init__(self, url: str = "ws://127.0.0.1:5000", *, calibration: XelaCalibration | None = None,
                  use_server_calibration: bool = True, tare_on_connect: bool = True,
                  retare_on_reconnect: bool = False, tare_frames: int = 50,
                  stale_after: float = 1.0, backoff_initial: float = 0.1, backoff_max: float = 5.0,
-                 max_frame_bytes: int = DEFAULT_MAX_BYTES, open_timeout: float = 2.0, rate_window: float = 1.0):
+                 max_frame_bytes: int = DEFAULT_MAX_BYTES, open_timeout: float = 2.0, rate_window: float = 1.0,
+                 on_frame=None):
         if not isinstance(url, str) or not url.startswith(("ws://", "wss://")):
             raise ValueError(f"url: expected ws://HOST:PORT, got {url!r}")
         for name, v in (("stale_after", stale_after), ("backoff_initial", backoff_initial),
@@ -186,12 +191,15 @@ class XelaClient:
         self.backoff_initial, self.backoff_max = float(backoff_initial), float(backoff_max)
         self.max_frame_bytes, self.open_timeout = max_frame_bytes, float(open_timeout)
         self.rate_window = float(rate_window)
+        if on_frame is not None and not callable(on_frame):
+            raise ValueError(f"on_frame: expected a callable or None, got {type(on_frame).__name__}")
+        self.on_frame = on_frame
         self._latest: XelaFrame | None = None
         self._lock = threading.Lock()
         self._cond = threading.Condition(self._lock)
         self._rejected = {r: 0 for r in REJECT_REASONS}
         self._n = dict(accepted=0, regressions=0, missed=0, welcomes=0, connections=0, attempts=0,
-                       stale_events=0)
+                       stale_events=0, callback_errors=0)
         self._arrivals: collections.deque = collections.deque(maxlen=4096)
         self._connected, self._last_error = False, ""
         self._last_seq: int | None = None
@@ -378,6 +386,13 @@ class XelaClient:
             self._n["accepted"] += 1
             self._arrivals.append(arrival)
             self._cond.notify_all()
+        if self.on_frame is not None:
+            try:
+                self.on_frame(frame)
+            except Exception:
+                log.exception("xela: on_frame callback failed")
+                with self._lock:
+                    self._n["callback_errors"] += 1
         return True
 
     def _tare_step(self, raw: RawFrame) -> None:

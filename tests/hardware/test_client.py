@@ -169,3 +169,23 @@ def test_bad_arguments_are_named():
         XelaClient("ws://127.0.0.1:1", backoff_initial=1.0, backoff_max=0.5)
     with pytest.raises(ValueError, match="tare_frames"):
         XelaClient("ws://127.0.0.1:1", tare_frames=0)
+
+
+def test_on_frame_callback_sees_every_frame_and_survives_errors(skin, servers, clients):
+    emu = servers(ResponseSource(StaticForces(), skin))
+    seqs = []
+
+    def cb(frame):
+        seqs.append(frame.seq)
+        if frame.seq % 3 == 0:
+            raise RuntimeError("callback bug")
+
+    cl = clients(emu.url, calibration=skin.truth, tare_on_connect=False, on_frame=cb)
+    assert cl.wait_for(frames_at_least(12), WAIT)
+    emu.pause()
+    time.sleep(0.1)  # let frames in flight land before comparing
+    st = cl.stats()
+    n = len(seqs)
+    assert n == st.accepted
+    assert n >= 12 and seqs == sorted(seqs) and len(set(seqs)) == n
+    assert st.callback_errors == sum(1 for s in seqs if s % 3 == 0) and st.connected

@@ -218,3 +218,18 @@ def test_malformed_over_loopback_counted_by_reason(live, batch):
     got = {r: after.rejected[r] - before.rejected[r] for r in REJECT_REASONS}
     assert got == want
     assert after.connected and after.connections == 1 and after.regressions == 0
+
+
+def test_subset_server_marks_only_its_modules_valid():
+    tips = {"13": "index_tip", "23": "middle_tip", "33": "ring_tip", "3": "thumb_tip"}
+    sub = Layout.allegro_right(sensor_keys=tips)
+    c = counts_for(9)
+    raw = parse_frame(encode_modules(1, 1.0, c, sub), sub)
+    want = np.zeros(T, bool)
+    for n in tips.values():
+        want[sub.slice(n)] = True
+    np.testing.assert_array_equal(raw.valid, want)
+    np.testing.assert_array_equal(raw.counts[want], c[want])
+    assert np.all(raw.counts[~want] == 0)
+    with pytest.raises(ValueError, match="sensor_keys"):
+        Layout.allegro_right(sensor_keys={"13": "pinky_tip"})
