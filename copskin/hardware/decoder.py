@@ -1,0 +1,82 @@
+"""One validated XELA frame → newtons in the tactile core's frames (no network).
+
+:class:`XelaDecoder` applies the calibration (:mod:`.calibration`) to a
+:class:`~copskin.hardware.protocol.RawFrame`: taxel-frame forces
+``f_T = sign · (counts − offset) / gain`` (or the server's ``calibrated`` newtons when present
+and allowed), zero on taxels absent from the frame, then sensor-frame forces ``f_S = R_i f_T``.
+The client (:mod:`.xela`) and the latency benchmark share it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .calibration import XelaCalibration
+from .protocol import Layout, RawFrame
+
+__all__ = ["XelaFrame", "XelaDecoder"]
+
+
+@dataclass(frozen=True, eq=False)
+class XelaFrame:
+    """One decoded frame, module order (``T = 368`` rows for the whole hand).
+
+    ``seq`` server sequence number; ``time`` server Unix time (s); ``arrival`` client
+    ``time.monotonic()`` (s) when the message arrived; ``counts (T, 3)`` uint16 raw counts;
+    ``forces_t (T, 3)`` float64 N in each taxel's frame; ``forces (T, 3)`` float64 N in the
+    module's sensor frame; ``valid (T,)`` bool taxels present; ``source`` ``"counts"`` or
+    ``"calibrated"``; ``tared`` whether a tare offset (not the file's) was used.
+    """
+
+    seq: int
+    time: float
+    arrival: float
+    counts: np.ndarray
+    forces_t: np.ndarray
+    forces: np.ndarray
+    valid: np.ndarray
+    source: str
+    tared: bool
+    layout: Layout = field(repr=False)
+
+    def module(self, name: str) -> np.ndarray:
+        """Sensor-frame taxel forces ``(N, 3)`` of module ``name`` (a view)."""
+        return self.forces[self.layout.slice(name)]
+
+    def modules(self) -> dict[str, np.ndarray]:
+        """Name → sensor-frame taxel forces ``(N, 3)`` for every module."""
+        return self.layout.split(self.forces)
+
+    def age(self, now: float | None = None) -> float:
+        """Seconds since arrival (monotonic clock)."""
+        return (time.monotonic() if now is None else now) - self.arrival
+
+
+class XelaDecoder:
+    """Synchronous counts → newtons step shared by the client and the benchmark."""
+
+    def __init__(self, calibration: XelaCalibration | None = None, use_server_calibration: bool = True):
+        self.calibration = XelaCalibration.nominal_for() if calibration is None else calibration
+        if not isinstance(self.calibration, XelaCalibration):
+            raise ValueError(f"calibration: expected an XelaCalibration, got {type(calibration).__name__}")
+        self.layout = self.calibration.layout
+        self.use_server_calibration = bool(use_server_calibration)
+        self.offset = self.calibration.offset.copy()
+        self.tared = False
+
+    def set_offset(self, offset: np.ndarray) -> None:
+        self.offset = np.asarray(offset, dtype=np.float64).reshape(self.layout.num_taxels, 3).copy()
+        self.tared = True
+
+    def decode(self, raw: RawFrame, arrival: float) -> XelaFrame:
+        if raw.calibrated is not None and self.use_server_calibration:
+            forces_t, source = raw.calibrated, "calibrated"
+        else:
+            forces_t, source = self.calibration.counts_to_taxel_forces(raw.counts, self.offset), "counts"
+        forces_t = np.where(raw.valid[:, None], forces_t, 0.0)
+        forces = self.calibration.taxel_to_sensor(forces_t)
+        return XelaFrame(raw.seq, raw.time, arrival, raw.counts, forces_t, forces, raw.valid,
+                         source, self.tared, self.layout)
