@@ -10,9 +10,9 @@ need them, so ``import copskin.hardware`` stays light:
 * :mod:`.xela` — the asynchronous WebSocket client with a synchronous ``latest()``;
 * :mod:`.sources` and :mod:`.emulator` — a WebSocket server speaking the same protocol;
 * :mod:`.recorder` — append-only, crash-safe HDF5 recordings and their reader;
-* :mod:`.hand` — the hand interface (extension point for real drivers) and the safety layer.
+* :mod:`.hand` — the hand interface (extension point for real drivers) and the safety layer;
+* :mod:`.sim` — one MuJoCo simulation serving the XELA stream (``SimForces``) and the
+  emulated hand (``SimHand``).
 
-Later (extension points, not built yet): the emulator hand backed by the simulation and a
-MuJoCo frame source (:class:`.sources.ForceSource`), and ``deploy.py`` (the policy loop),
-which need the tasks' observation and action pipeline.
+Later: ``deploy.py`` (the policy loop), which needs the tasks' observation and action pipeline.
 """

@@ -11,7 +11,7 @@ The sequence number ``message`` starts at ``seq_start`` (0) with every server st
 restarted real server does. Ticks follow an absolute schedule ``t0 + k / rate``; a tick that
 is late by more than one period is skipped (counted in ``skipped``), never bunched.
 
-CLI: ``copskin emulate --port 5000 [--format whole|module] [--source scripted|replay FILE]``.
+CLI: ``copskin emulate --port 5000 [--format whole|module] [--source scripted|sim|replay FILE]``.
 """
 
 from __future__ import annotations
@@ -228,7 +228,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--port", type=int, default=5000, help="TCP port (default 5000)")
     parser.add_argument("--format", choices=FORMATS, default="whole", help="whole-hand or per-module frames")
     parser.add_argument("--source", nargs="+", default=["scripted"], metavar="KIND",
-                        help="'scripted' (CoP-model presses on the fingertips) or 'replay FILE' (a recording)")
+                        help="'scripted' (CoP-model presses on the fingertips), 'sim' (MuJoCo hand, a probe "
+                             "pressing --press-module with 1 ± 0.5 N) or 'replay FILE' (a recording)")
+    parser.add_argument("--press-module", default="index_tip", help="the pad the 'sim' probe presses")
     parser.add_argument("--rate", type=float, default=None, help="frames per second (default 100, or the recording's)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     parser.add_argument("--seed", type=int, default=0, help="seed of the skin's random parameters and noise")
@@ -248,13 +250,18 @@ def _source_from_args(args):
         if len(args.source) != 2:
             raise SystemExit("--source replay FILE: expected exactly one recording file")
         return ReplaySource(args.source[1]), None
-    if kind != "scripted" or len(args.source) != 1:
-        raise SystemExit(f"--source: expected 'scripted' or 'replay FILE', got {' '.join(args.source)!r}")
+    if kind not in ("scripted", "sim") or len(args.source) != 1:
+        raise SystemExit(f"--source: expected 'scripted', 'sim' or 'replay FILE', got {' '.join(args.source)!r}")
     if args.nominal_skin:
         response = TaxelResponse(XelaCalibration.nominal_for(), noise=args.noise, seed=args.seed)
     else:
         response = TaxelResponse.randomized(seed=args.seed, noise=args.noise)
     rate = args.rate or 100.0
+    if kind == "sim":
+        from .sim import SimForces, probe_scene
+
+        sim = probe_scene(args.press_module, force=lambda t: 1.0 + 0.5 * math.sin(math.pi * t))
+        return ResponseSource(SimForces(sim), response, rate=rate), response.truth
     return ResponseSource(ScriptedPresses(rate=rate), response, rate=rate), response.truth
 
 
@@ -263,7 +270,7 @@ def run(args) -> int:
     source, truth = _source_from_args(args)
     if args.calibration_out:
         if truth is None:
-            raise SystemExit("--calibration-out: only for the scripted source (a replay has no skin model)")
+            raise SystemExit("--calibration-out: only for the scripted and sim sources (a replay has no skin model)")
         truth.save(args.calibration_out)
         print(f"wrote the emulated skin's calibration to {args.calibration_out}")
     emu = XelaEmulator(source, host=args.host, port=args.port, format=args.format, rate=args.rate,

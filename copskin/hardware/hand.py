@@ -7,9 +7,9 @@ middle_0..3, ring_0..3, thumb_0..3``; radians, newton-metres, seconds):
 **Extension point for real drivers.** A driver (Allegro over CAN, a ROS 2 bridge, ...)
 subclasses :class:`Hand` and implements ``read`` (newest joint angles and torques with the
 ``time.monotonic()`` of their arrival) and ``command`` (send joint targets; the driver runs
-its own PD loop), reordering its joints to the canonical order itself. Not here yet: the
-emulator hand backed by the MuJoCo simulation (it needs ``copskin.sim``); :class:`IdealHand`
-is a first-order stand-in for tests and dry runs.
+its own PD loop), reordering its joints to the canonical order itself. The emulated hand is
+:class:`copskin.hardware.sim.SimHand` (the MuJoCo simulation that also drives the emulated
+XELA stream); :class:`IdealHand` is a first-order stand-in for tests and dry runs.
 
 :class:`SafetyLayer` filters every target, in this order:
 

@@ -5,10 +5,9 @@ same sensor model:
 
 * :class:`ForceSource` — sensor-frame taxel forces ``(T, 3)`` N in module order per tick.
   :class:`ScriptedPresses` (presses made with the CoP model, no MuJoCo) and
-  :class:`StaticForces` are the implementations here. **Extension point:** a MuJoCo source
-  (one simulation serving both the XELA stream and the emulated hand, the ``hand`` branch's
-  ``copskin.robot`` / ``copskin.sim``) implements ``forces(index, t)`` from the simulated
-  contact sensors through ``cop_to_taxels`` and plugs into :class:`ResponseSource` unchanged.
+  :class:`StaticForces` are the implementations here; :class:`copskin.hardware.sim.SimForces`
+  is the MuJoCo one (one simulation serving both the XELA stream and the emulated hand). Any
+  other generator implements ``forces(index, t)`` and plugs into :class:`ResponseSource`.
 * :class:`FrameSource` — counts ``(T, 3)`` uint16 (and optionally server-calibrated newtons)
   per tick: :class:`ResponseSource` (a :class:`ForceSource` seen through a
   :class:`TaxelResponse`) and :class:`ReplaySource` (a recording's raw counts).

@@ -54,3 +54,22 @@ def test_emulate_subprocess_serves_the_client(tmp_path):
     finally:
         proc.terminate()
         proc.wait(10)
+
+
+def test_emulate_sim_source_presses_the_chosen_pad():
+    pytest = __import__("pytest")
+    pytest.importorskip("mujoco")
+    import time
+
+    from copskin.hardware.emulator import _source_from_args
+
+    args = build_parser("emulate").parse_args(["emulate", "--source", "sim", "--press-module", "middle_tip",
+                                               "--noise", "0"])
+    source, truth = _source_from_args(args)
+    time.sleep(0.5)  # the simulation follows the wall clock: let the probe reach the pad
+    counts, _ = source.frame(0, 0.0)
+    forces = truth.taxel_to_sensor(truth.counts_to_taxel_forces(counts))
+    per = np.abs(forces).sum(-1)
+    lay = source.layout
+    assert per[lay.slice("middle_tip")].max() > 0.05
+    assert np.delete(per, np.r_[lay.slice("middle_tip")]).max() < 0.01
