@@ -60,8 +60,9 @@ class XelaStats:
     """Counters since the client started: ``accepted`` frames, ``rejected`` by reason,
     ``regressions`` (dropped: sequence not increasing), ``missed`` (sequence gaps),
     ``welcomes``, ``connections`` (successful handshakes), ``attempts`` (connection tries),
-    ``stale_events``, ``callback_errors`` (``on_frame`` exceptions), ``rate_hz`` (accepted frames per second over the last ``rate_window``),
-    ``connected``, ``last_error``."""
+    ``stale_events``, ``callback_errors`` (``on_frame`` exceptions), ``internal_errors``
+    (bugs caught per frame), ``rate_hz`` (accepted frames per second over the last
+    ``rate_window``), ``connected``, ``last_error``."""
 
     accepted: int
     rejected: dict
@@ -72,6 +73,7 @@ class XelaStats:
     attempts: int
     stale_events: int
     callback_errors: int
+    internal_errors: int
     rate_hz: float
     connected: bool
     last_error: str
@@ -138,7 +140,7 @@ class XelaClient:
         self._cond = threading.Condition(self._lock)
         self._rejected = {r: 0 for r in REJECT_REASONS}
         self._n = dict(accepted=0, regressions=0, missed=0, welcomes=0, connections=0, attempts=0,
-                       stale_events=0, callback_errors=0)
+                       stale_events=0, callback_errors=0, internal_errors=0)
         self._arrivals: collections.deque = collections.deque(maxlen=4096)
         self._connected, self._last_error = False, ""
         self._last_seq: int | None = None
@@ -261,7 +263,7 @@ class XelaClient:
                                        compression=None, ping_interval=None, close_timeout=1.0) as ws:
                         self._on_connect()
                         async for message in ws:
-                            if self._handle(message, time.monotonic()) and not got_frame:
+                            if self._handle_safely(message, time.monotonic()) and not got_frame:
                                 got_frame = True
                                 delays = backoff_delays(self.backoff_initial, self.backoff_max)
                     reason = "closed by server"
@@ -297,6 +299,17 @@ class XelaClient:
                 self._tare_sum = np.zeros((self.layout.num_taxels, 3))
                 self._tare_left = self._tare_k = self.tare_frames
             self._cond.notify_all()
+
+    def _handle_safely(self, message, arrival: float) -> bool:
+        """:meth:`_handle`, with any unexpected error logged and counted (``internal_errors``)
+        instead of ending the receive loop."""
+        try:
+            return self._handle(message, arrival)
+        except Exception:
+            log.exception("xela: internal error on a frame")
+            with self._lock:
+                self._n["internal_errors"] += 1
+            return False
 
     def _handle(self, message, arrival: float) -> bool:
         """Process one message; True if it was accepted as a frame."""

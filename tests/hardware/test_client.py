@@ -45,6 +45,7 @@ def test_decode_exact_counts_and_newtons(fmt, skin, servers, clients):
     np.testing.assert_array_equal(f.module("index_tip"), f.forces[cl.layout.slice("index_tip")])
     st = cl.stats()
     assert st.welcomes == 1 and st.total_rejected == 0 and st.regressions == 0 and st.connections == 1
+    assert st.internal_errors == 0 and st.callback_errors == 0
 
 
 def test_server_calibrated_field_used_when_present(servers, clients):

@@ -217,7 +217,7 @@ def test_malformed_over_loopback_counted_by_reason(live, batch):
         want[r] += 1
     got = {r: after.rejected[r] - before.rejected[r] for r in REJECT_REASONS}
     assert got == want
-    assert after.connected and after.connections == 1 and after.regressions == 0
+    assert after.connected and after.connections == 1 and after.regressions == 0 and after.internal_errors == 0
 
 
 def test_subset_server_marks_only_its_modules_valid():
