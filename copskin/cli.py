@@ -18,6 +18,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "hand": ("copskin.sim.render", "the simulated Allegro hand with XELA pads; --render PNG draws it"),
     "env": ("copskin.tasks.env_cli", "run a task (balance, insertion) for a few seconds; --video FILE films it"),
     "sysid": ("copskin.sysid.cli", "actuator identification: probe plans, simulated recordings, fit actuators.yaml"),
+    "emulate": ("copskin.hardware.emulator", "serve emulated XELA frames over WebSocket (loopback by default)"),
 }
 
 
