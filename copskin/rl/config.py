@@ -1,0 +1,239 @@
+"""Training configuration: the paper's PPO setup for rsl-rl-lib 5.x as dataclasses.
+
+:class:`RunConfig` is everything a training run needs (task, representation, architecture,
+seed, sizes, PPO and model settings, task overrides); it is saved as ``run.yaml`` next to the
+run's outputs and :meth:`RunConfig.load` restores it exactly. :meth:`RunConfig.rsl_rl_dict`
+turns it into the runner dict of rsl-rl 5.x::
+
+    {num_steps_per_env, save_interval, obs_groups {"actor": [...], "critic": [...]},
+     algorithm {class_name "PPO", ...}, actor {class_name "RNNModel" | "MLPModel", ...},
+     critic {...}, logger "tensorboard", check_for_nan}
+
+The paper's setup (App. E; ``paper_spec.md`` §F): asymmetric actor-critic, both one GRU layer
+(256 units) followed by an MLP [256, 128] with ELU (``arch="gru"``), or the baseline MLP
+[512, 256, 128] with ELU on N ∈ {3, 5, 10, 20} stacked observations (``arch="mlp"``,
+``history=N``); online observation normalization of both inputs; adaptive learning rate from
+5e-4 with target KL 0.016; 64 (insertion) / 16 (balancing) steps per environment per
+iteration; 5 epochs × 4 mini-batches; γ 0.99, λ 0.95, clip 0.2, entropy coefficient 0.005.
+
+Presets (:func:`preset`): ``gpu`` — 4096 environments (``paper_spec.md`` Decisions), GRU 256;
+``cpu`` — 128 environments for a 2-core laptop with the paper's network sizes (GRU 256); the
+choice and its measured cost are in ``docs/rl.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from copskin.tactile.representations import REPRESENTATIONS
+
+__all__ = ["PPOConfig", "ModelConfig", "RunConfig", "preset", "PRESETS", "STEPS_PER_ENV", "ARCHS", "HISTORIES"]
+
+ARCHS = ("gru", "mlp")
+#: the paper's stacked-observation lengths for the MLP baseline (any N >= 1 is accepted)
+HISTORIES = (3, 5, 10, 20)
+#: steps per environment per iteration by task (paper App. E); other tasks default to 16
+STEPS_PER_ENV = {"insertion": 64, "balance": 16}
+PRESETS = ("cpu", "gpu")
+
+
+@dataclass
+class PPOConfig:
+    """rsl-rl ``PPO`` arguments (names as rsl-rl spells them). ``desired_kl`` with
+    ``schedule="adaptive"``: per mini-batch, lr ÷ 1.5 when KL > 2·desired_kl, × 1.5 when
+    KL < desired_kl / 2 (bounded to [1e-5, 1e-2] by rsl-rl)."""
+
+    num_learning_epochs: int = 5
+    num_mini_batches: int = 4
+    clip_param: float = 0.2
+    gamma: float = 0.99
+    lam: float = 0.95
+    value_loss_coef: float = 1.0
+    entropy_coef: float = 0.005
+    learning_rate: float = 5e-4
+    max_grad_norm: float = 1.0
+    use_clipped_value_loss: bool = True
+    schedule: str = "adaptive"
+    desired_kl: float = 0.016
+
+    def validate(self) -> None:
+        if self.num_learning_epochs < 1 or self.num_mini_batches < 1:
+            raise ValueError(f"PPOConfig num_learning_epochs/num_mini_batches: expected >= 1, got "
+                             f"{self.num_learning_epochs}, {self.num_mini_batches}")
+        if not (0 < self.gamma <= 1 and 0 <= self.lam <= 1):
+            raise ValueError(f"PPOConfig gamma/lam: expected gamma in (0, 1] and lam in [0, 1], got {self.gamma}, {self.lam}")
+        if not self.learning_rate > 0 or not self.clip_param > 0:
+            raise ValueError(f"PPOConfig learning_rate/clip_param: expected > 0, got {self.learning_rate}, {self.clip_param}")
+        if self.schedule not in ("adaptive", "fixed"):
+            raise ValueError(f"PPOConfig schedule: expected 'adaptive' or 'fixed', got {self.schedule!r}")
+
+
+@dataclass
+class ModelConfig:
+    """One network (actor or critic). ``rnn_hidden_dim = 0`` means no recurrent layer
+    (rsl-rl ``MLPModel``); otherwise ``RNNModel`` with one ``rnn_type`` layer stack in front of
+    the MLP ``hidden_dims``. ``init_std`` is the actor's initial Gaussian action std (the
+    critic has no distribution)."""
+
+    hidden_dims: tuple[int, ...] = (256, 128)
+    activation: str = "elu"
+    obs_normalization: bool = True
+    rnn_type: str = "gru"
+    rnn_hidden_dim: int = 256
+    rnn_num_layers: int = 1
+    init_std: float = 1.0
+
+    @property
+    def recurrent(self) -> bool:
+        return self.rnn_hidden_dim > 0
+
+    def validate(self, name: str) -> None:
+        if not self.hidden_dims or any(int(h) < 1 for h in self.hidden_dims):
+            raise ValueError(f"{name} hidden_dims: expected positive layer sizes, got {self.hidden_dims}")
+        if self.rnn_hidden_dim < 0 or (self.recurrent and self.rnn_num_layers < 1):
+            raise ValueError(f"{name} rnn_hidden_dim/rnn_num_layers: expected >= 0 / >= 1, got "
+                             f"{self.rnn_hidden_dim}, {self.rnn_num_layers}")
+        if self.recurrent and self.rnn_type not in ("gru", "lstm"):
+            raise ValueError(f"{name} rnn_type: expected 'gru' or 'lstm', got {self.rnn_type!r}")
+
+    def rsl_rl(self, actor: bool) -> dict:
+        d = {"class_name": "RNNModel" if self.recurrent else "MLPModel",
+             "hidden_dims": [int(h) for h in self.hidden_dims], "activation": self.activation,
+             "obs_normalization": bool(self.obs_normalization)}
+        if self.recurrent:
+            d.update(rnn_type=self.rnn_type, rnn_hidden_dim=int(self.rnn_hidden_dim),
+                     rnn_num_layers=int(self.rnn_num_layers))
+        if actor:
+            d["distribution_cfg"] = {"class_name": "GaussianDistribution", "init_std": float(self.init_std),
+                                     "std_type": "scalar"}
+        return d
+
+
+def gru_model() -> ModelConfig:
+    """The paper's recurrent network: GRU(256) → MLP [256, 128], ELU."""
+    return ModelConfig(hidden_dims=(256, 128), rnn_hidden_dim=256)
+
+
+def mlp_model() -> ModelConfig:
+    """The paper's feed-forward baseline: MLP [512, 256, 128], ELU (on stacked observations)."""
+    return ModelConfig(hidden_dims=(512, 256, 128), rnn_hidden_dim=0)
+
+
+@dataclass
+class RunConfig:
+    """One training run (saved as ``run.yaml``).
+
+    task: a registered task name (``balance``, ``insertion``) or ``"package.module:Class"``;
+    obs: contact representation; arch: ``gru`` | ``mlp``; history: stacked observations
+    (``mlp``: N >= 1, the paper's 3/5/10/20; ``gru``: 1); seed; num_envs; iterations: learning
+    iterations of this run (a resumed run adds its own); device: ``cpu`` | ``cuda`` |
+    ``cuda:K``; num_steps_per_env: 0 picks the task's (:data:`STEPS_PER_ENV`);
+    save_interval: checkpoint every k iterations (and always the last); task_overrides: extra
+    fields of the task's config (``tasks.make`` overrides, e.g. ``ball``, ``episode_s``)."""
+
+    task: str = "balance"
+    obs: str = "cop"
+    arch: str = "gru"
+    history: int = 1
+    seed: int = 0
+    num_envs: int = 128
+    iterations: int = 1500
+    device: str = "cpu"
+    preset: str = "cpu"
+    num_steps_per_env: int = 0
+    save_interval: int = 50
+    nthread: int = 1
+    torch_threads: int = 1
+    logger: str = "tensorboard"
+    task_overrides: dict = field(default_factory=dict)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    actor: ModelConfig = field(default_factory=gru_model)
+    critic: ModelConfig = field(default_factory=gru_model)
+
+    def __post_init__(self):
+        if self.num_steps_per_env == 0:
+            self.num_steps_per_env = STEPS_PER_ENV.get(self.task, 16)
+
+    def validate(self) -> None:
+        if self.obs not in REPRESENTATIONS:
+            raise ValueError(f"RunConfig obs: expected one of {REPRESENTATIONS}, got {self.obs!r}")
+        if self.arch not in ARCHS:
+            raise ValueError(f"RunConfig arch: expected one of {ARCHS}, got {self.arch!r}")
+        if int(self.history) < 1:
+            raise ValueError(f"RunConfig history: expected N >= 1 stacked observations, got {self.history}")
+        if self.arch == "gru" and self.history != 1:
+            raise ValueError(f"RunConfig history: the gru architecture keeps its own memory (history 1), got {self.history}")
+        for k in ("num_envs", "iterations", "num_steps_per_env", "save_interval", "nthread", "torch_threads"):
+            if int(getattr(self, k)) < 1:
+                raise ValueError(f"RunConfig {k}: expected >= 1, got {getattr(self, k)}")
+        if not (self.device == "cpu" or self.device.startswith("cuda")):
+            raise ValueError(f"RunConfig device: expected 'cpu', 'cuda' or 'cuda:K', got {self.device!r}")
+        if self.preset not in PRESETS:
+            raise ValueError(f"RunConfig preset: expected one of {PRESETS}, got {self.preset!r}")
+        if self.logger != "tensorboard":
+            raise ValueError(f"RunConfig logger: expected 'tensorboard' (rsl-rl writes checkpoints through its "
+                             f"writer), got {self.logger!r}")
+        self.ppo.validate()
+        self.actor.validate("RunConfig actor")
+        self.critic.validate("RunConfig critic")
+
+    @property
+    def name(self) -> str:
+        """A run's directory name: ``<obs>-<arch>[<N>]-s<seed>``."""
+        arch = self.arch + (str(self.history) if self.arch == "mlp" else "")
+        return f"{self.obs}-{arch}-s{self.seed}"
+
+    def rsl_rl_dict(self) -> dict:
+        """The rsl-rl 5.x ``OnPolicyRunner`` config."""
+        self.validate()
+        return {
+            "num_steps_per_env": int(self.num_steps_per_env),
+            "save_interval": int(self.save_interval),
+            "obs_groups": {"actor": ["actor"], "critic": ["critic"]},
+            "algorithm": {"class_name": "PPO", **dataclasses.asdict(self.ppo)},
+            "actor": self.actor.rsl_rl(actor=True),
+            "critic": self.critic.rsl_rl(actor=False),
+            "logger": "tensorboard",
+            "check_for_nan": True,
+            "run_name": self.name,
+        }
+
+    def save(self, path) -> Path:
+        import yaml
+
+        from copskin.tactile.geometry import atomic_write_text
+        from copskin.tasks.config import config_to_dict
+
+        atomic_write_text(path, yaml.safe_dump(config_to_dict(self), sort_keys=False))
+        return Path(path)
+
+    @classmethod
+    def load(cls, path) -> "RunConfig":
+        import yaml
+
+        from copskin.tasks.config import config_from_dict
+
+        d = yaml.safe_load(Path(path).read_text())
+        return config_from_dict(cls, d)
+
+
+def preset(name: str, task: str = "balance", obs: str = "cop", arch: str = "gru", history: int | None = None,
+           seed: int = 0, **overrides) -> RunConfig:
+    """A :class:`RunConfig` from preset ``name`` (``cpu`` | ``gpu``) for ``task``/``obs``/``arch``;
+    ``overrides`` set any other field (``num_envs``, ``iterations``, ``device`` ...)."""
+    if name not in PRESETS:
+        raise ValueError(f"preset name: expected one of {PRESETS}, got {name!r}")
+    if arch not in ARCHS:
+        raise ValueError(f"preset arch: expected one of {ARCHS}, got {arch!r}")
+    if history is None:
+        history = 5 if arch == "mlp" else 1
+    model = gru_model if arch == "gru" else mlp_model
+    base = dict(num_envs=128, iterations=1500, device="cpu", save_interval=50) if name == "cpu" else \
+        dict(num_envs=4096, iterations=3000, device="cuda", save_interval=100, nthread=16)
+    base.update(overrides)
+    cfg = RunConfig(task=task, obs=obs, arch=arch, history=int(history), seed=int(seed), preset=name,
+                    actor=model(), critic=model(), **base)
+    cfg.validate()
+    return cfg

@@ -1,0 +1,186 @@
+"""``copskin eval RUN [RUN ...]``: the paper's evaluation protocol on trained runs.
+
+For each run (its newest checkpoint unless ``--checkpoint``), every condition of the task's
+protocol (:mod:`.protocol`) runs ``--trials`` trials. Written atomically into
+``<run>/eval/``: ``results.json`` (config, per-trial outcomes, summary rows), ``results.csv``
+(summary rows) and ``tables.md``; with several runs, the combined tables (runs of the same
+representation and architecture pooled over seeds, one row each, as the paper's tables)
+go to ``--out`` (default: the first run's parent directory, ``eval.{md,csv,json}``).
+
+Tables (markdown): balancing — time-to-fall (s, mean ± std) per evaluation ball and overall;
+insertion — success rate and completion time (s, mean ± std of successful trials) per shape
+and overall, and the overall success under OOD initialisation and 40 % masked taxels.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+
+import torch
+
+from .protocol import EVAL_SEED_OFFSET, Protocol, protocol_for, rollout, summarize
+
+__all__ = ["evaluate_run", "evaluate_runs", "markdown_tables", "add_arguments", "run"]
+
+
+def _label(cfg) -> str:
+    return cfg.obs if cfg.arch == "gru" else f"{cfg.obs} (mlp{cfg.history})"
+
+
+def evaluate_run(run_dir, trials: int = 10, checkpoint=None, protocol: Protocol | None = None,
+                 console=None, write: bool = True) -> dict:
+    """Evaluate one run; returns ``{"run", "label", "kind", "checkpoint", "trials": {cond: per-trial
+    lists}, "groups", "rows"}`` and (``write``) writes ``<run>/eval/results.{json,csv}``, ``tables.md``."""
+    from .config import RunConfig
+    from .runner import latest_checkpoint, load_policy, make_env
+
+    run_dir = Path(run_dir)
+    cfg = RunConfig.load(run_dir / "run.yaml")
+    proto = protocol or protocol_for(cfg.task, trials=trials)
+    proto.validate()
+    ckpt = Path(checkpoint) if checkpoint is not None else latest_checkpoint(run_dir)
+    torch.set_num_threads(int(cfg.torch_threads))
+    per, groups = {}, {}
+    for i, cond in enumerate(proto.conditions):
+        # one batch of `trials` environments; evaluation seeds are distinct from the training seeds
+        env = make_env(cfg, seed_offset=EVAL_SEED_OFFSET + i, num_envs=proto.trials, **cond.overrides)
+        _, _, _, policy = load_policy(run_dir, ckpt, env=env)
+        res = rollout(policy, env)
+        per[cond.name] = {k: v.tolist() for k, v in res.items()}
+        groups[cond.name] = cond.group
+        if console is not None:
+            console.print(f"  eval {run_dir.name} {cond.name}: " + _brief(proto.kind, per[cond.name]))
+    rows = summarize(proto.kind, per, groups)
+    out = {"run": str(run_dir), "label": _label(cfg), "kind": proto.kind, "checkpoint": ckpt.name,
+           "trials_per_condition": proto.trials, "trials": per, "groups": groups, "rows": rows}
+    if write:
+        _write(run_dir / "eval", [out])
+    return out
+
+
+def _brief(kind, rec) -> str:
+    t = torch.tensor(rec["time_s"], dtype=torch.float64)
+    if kind == "time_to_fall":
+        return f"time-to-fall {t.mean():.2f} ± {t.std(unbiased=False):.2f} s, fell {sum(rec['terminated'])}/{len(t)}"
+    return f"success {sum(rec['success'])}/{len(t)}"
+
+
+def _pool(results: list[dict]) -> list[dict]:
+    """Pool runs with the same label (representation + architecture) over seeds."""
+    pooled: dict[str, dict] = {}
+    for r in results:
+        p = pooled.setdefault(r["label"], {"label": r["label"], "kind": r["kind"], "runs": [], "trials": {},
+                                           "groups": r["groups"]})
+        if p["kind"] != r["kind"]:
+            raise ValueError(f"eval runs: cannot pool {r['kind']} and {p['kind']} results for {r['label']!r}")
+        p["runs"].append(r["run"])
+        for c, rec in r["trials"].items():
+            dst = p["trials"].setdefault(c, {k: [] for k in rec})
+            for k, v in rec.items():
+                dst[k].extend(v)
+    for p in pooled.values():
+        p["rows"] = summarize(p["kind"], p["trials"], p["groups"])
+    return list(pooled.values())
+
+
+def _fmt(m, s, digits=2) -> str:
+    return "–" if m is None or (isinstance(m, float) and math.isnan(m)) else f"{m:.{digits}f} ± {s:.{digits}f}"
+
+
+def markdown_tables(results: list[dict]) -> str:
+    """The paper-style tables (one row per label) for results of one kind."""
+    kinds = {r["kind"] for r in results}
+    if len(kinds) != 1:
+        raise ValueError(f"markdown_tables results: expected one protocol kind, got {sorted(kinds)}")
+    kind = kinds.pop()
+    rows0 = results[0]["rows"]
+    lines = []
+    if kind == "time_to_fall":
+        cols = [r["condition"] for r in rows0]
+        lines += ["**Ball balancing: time-to-fall (s), mean ± std over trials**", "",
+                  "| Representation | " + " | ".join(cols) + " |", "|---" * (len(cols) + 1) + "|"]
+        for res in results:
+            by = {r["condition"]: r for r in res["rows"]}
+            lines.append(f"| {res['label']} | " + " | ".join(
+                _fmt(by[c]["time_to_fall_mean"], by[c]["time_to_fall_std"]) if c in by else "–" for c in cols) + " |")
+    else:
+        shapes = [r["condition"] for r in rows0 if r["group"] == "nominal" and r["condition"] != "overall"]
+        cols = shapes + ["overall"]
+        extra = [r["condition"] for r in rows0 if r["condition"].endswith(" overall")]
+        lines += ["**Insertion: success rate per shape**", "",
+                  "| Representation | " + " | ".join(cols + extra) + " |", "|---" * (len(cols) + len(extra) + 1) + "|"]
+        for res in results:
+            by = {r["condition"]: r for r in res["rows"]}
+            lines.append(f"| {res['label']} | " + " | ".join(
+                f"{by[c]['success_rate']:.2f}" if c in by else "–" for c in cols + extra) + " |")
+        lines += ["", "**Insertion: completion time (s) of successful trials, mean ± std**", "",
+                  "| Representation | " + " | ".join(cols) + " |", "|---" * (len(cols) + 1) + "|"]
+        for res in results:
+            by = {r["condition"]: r for r in res["rows"]}
+            lines.append(f"| {res['label']} | " + " | ".join(
+                _fmt(by[c]["completion_mean"], by[c]["completion_std"]) if c in by else "–" for c in cols) + " |")
+    n = results[0].get("trials_per_condition") or rows0[0]["trials"]
+    lines += ["", f"{n} trials per condition per run; deterministic policy; evaluation seeds "
+                  f"seed + {EVAL_SEED_OFFSET} + condition index."]
+    return "\n".join(lines) + "\n"
+
+
+def _csv(results: list[dict]) -> str:
+    keys = ["label", "condition", "group", "trials", "diverged"]
+    extra = sorted({k for r in results for row in r["rows"] for k in row} - set(keys))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=keys + extra)
+    w.writeheader()
+    for r in results:
+        for row in r["rows"]:
+            w.writerow({"label": r["label"], **row})
+    return buf.getvalue()
+
+
+def _write(out_dir: Path, results: list[dict], stem: str = "results") -> dict[str, Path]:
+    from copskin.tactile.geometry import atomic_write_text
+
+    out_dir = Path(out_dir)
+    paths = {"json": out_dir / f"{stem}.json", "csv": out_dir / f"{stem}.csv", "md": out_dir / "tables.md"
+             if stem == "results" else out_dir / f"{stem}.md"}
+    atomic_write_text(paths["json"], json.dumps(results if len(results) > 1 else results[0], indent=1))
+    atomic_write_text(paths["csv"], _csv(results))
+    atomic_write_text(paths["md"], markdown_tables(results))
+    return paths
+
+
+def evaluate_runs(runs, trials: int = 10, out=None, console=None) -> tuple[list[dict], str]:
+    """Evaluate several runs; write each run's files and (more than one run) the pooled tables
+    to ``out``; returns ``(pooled results, markdown)``."""
+    results = [evaluate_run(r, trials=trials, console=console) for r in runs]
+    pooled = _pool(results)
+    md = markdown_tables(pooled)
+    if len(results) > 1:
+        _write(Path(out) if out else Path(runs[0]).parent, pooled, stem="eval")
+    return pooled, md
+
+
+def add_arguments(p) -> None:
+    p.add_argument("runs", nargs="+", metavar="RUN", help="run directories (with run.yaml and model_<k>.pt)")
+    p.add_argument("--trials", type=int, default=10, help="trials per condition (default 10, as the paper)")
+    p.add_argument("--checkpoint", default=None, help="a checkpoint file (single run; default: the newest)")
+    p.add_argument("--out", default=None, help="where the pooled tables of several runs go")
+
+
+def run(args) -> int:
+    from rich.console import Console
+
+    console = Console()
+    if args.checkpoint is not None:
+        if len(args.runs) != 1:
+            raise ValueError("eval --checkpoint: expected exactly one RUN")
+        res = evaluate_run(args.runs[0], trials=args.trials, checkpoint=args.checkpoint, console=console)
+        console.print(markdown_tables([res]))
+        return 0
+    _, md = evaluate_runs(args.runs, trials=args.trials, out=args.out, console=console)
+    console.print(md)
+    return 0

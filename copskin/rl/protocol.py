@@ -1,0 +1,191 @@
+"""The paper's evaluation protocol (App. E / ``paper_spec.md`` §G) as data, and its rollouts.
+
+A protocol is a list of :class:`Condition` (name, summary group, ``tasks.make`` overrides) and
+a metric kind:
+
+- ``time_to_fall`` (ball balancing): per trial, the time (s) until the episode terminates
+  for a task reason (the ball fell); a trial that reaches the episode cap scores the cap
+  (``episode_s`` of the task config is the evaluation cap). Conditions: one per evaluation
+  ball (``ball=<name>``); summary: ``overall``.
+- ``success`` (insertion): per trial, success (the task's ``success()`` flag at the step the
+  episode ended, or — for a task without one — a task termination that is not a
+  divergence) and the completion time (s) of successful trials. Conditions: one per shape,
+  in three groups: ``nominal``, ``ood`` (``init="ood"``) and ``masked``
+  (``taxel_mask=0.4``: 40 % of the raw taxels dropped every step); summary: each group overall.
+
+Every trial is one environment; the ``trials`` environments of a condition run as one batch,
+seeded ``seed + 10_000 + condition index`` (never the training seeds), with the deterministic
+policy (the Gaussian's mean) and the recurrent state reset at each trial start. Only each
+environment's first episode counts.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import torch
+
+__all__ = ["Condition", "Protocol", "protocol_for", "rollout", "summarize", "EVAL_SEED_OFFSET"]
+
+EVAL_SEED_OFFSET = 10_000
+
+
+@dataclass
+class Condition:
+    name: str
+    group: str = "nominal"
+    overrides: dict = field(default_factory=dict)
+
+
+@dataclass
+class Protocol:
+    """``kind``: ``time_to_fall`` | ``success``; ``trials`` per condition."""
+
+    kind: str
+    conditions: list[Condition]
+    trials: int = 10
+
+    def validate(self) -> None:
+        if self.kind not in ("time_to_fall", "success"):
+            raise ValueError(f"Protocol kind: expected 'time_to_fall' or 'success', got {self.kind!r}")
+        if int(self.trials) < 1:
+            raise ValueError(f"Protocol trials: expected >= 1, got {self.trials}")
+        if not self.conditions:
+            raise ValueError("Protocol conditions: expected at least one condition")
+
+
+def _task_module(task: str):
+    import importlib
+
+    from copskin import tasks
+
+    from .runner import task_name
+
+    return importlib.import_module(tasks.TASKS[task_name(task)].split(":")[0])
+
+
+def _names(obj) -> list[str]:
+    if isinstance(obj, dict):
+        return list(obj)
+    return [getattr(o, "name", o) for o in obj]
+
+
+def protocol_for(task: str, trials: int = 10, mask: float = 0.4) -> Protocol:
+    """The paper's protocol for ``task``: ``balance`` → time-to-fall per evaluation ball (the
+    task module's ``EVAL_BALLS``); ``insertion`` → success per shape (``SHAPES``), nominal /
+    OOD init / ``mask`` masked taxels; any other task → time-to-fall on its nominal config."""
+    short = task.split(":")[-1]
+    if task == "balance":
+        mod = _task_module(task)
+        balls = getattr(mod, "EVAL_BALLS", None)
+        if balls is None:
+            raise ValueError("protocol balance: the balance task module defines no EVAL_BALLS (the evaluation balls)")
+        return Protocol("time_to_fall", [Condition(b, "balls", {"ball": b}) for b in _names(balls)], trials)
+    if task == "insertion":
+        mod = _task_module(task)
+        shapes = getattr(mod, "SHAPES", None)
+        if shapes is None:
+            from copskin.tasks.shapes import SHAPES as shapes
+        conds = [Condition(s, "nominal", {"shape": s}) for s in _names(shapes)]
+        conds += [Condition(f"ood/{s}", "ood", {"shape": s, "init": "ood"}) for s in _names(shapes)]
+        conds += [Condition(f"masked/{s}", "masked", {"shape": s, "taxel_mask": mask}) for s in _names(shapes)]
+        return Protocol("success", conds, trials)
+    return Protocol("time_to_fall", [Condition(short, "nominal", {})], trials)
+
+
+def rollout(policy, env, max_steps: int | None = None) -> dict[str, torch.Tensor]:
+    """Run every environment of ``env`` through its first episode with ``policy``
+    (an rsl-rl inference model: ``policy(obs)``, ``policy.reset(dones)``).
+
+    Returns per environment ``(E,)`` tensors: ``steps`` (control steps of the first episode),
+    ``time_s`` (steps × control period), ``terminated`` (a task reason), ``time_out``,
+    ``diverged``, ``success`` (the task's ``success()`` at the end step when the task has one,
+    else ``terminated & ~diverged``), ``reward`` (the episode's summed reward)."""
+    from .runner import base_env
+
+    task = base_env(env)
+    E = task.num_envs
+    cap = int(max_steps if max_steps is not None else task.max_episode_length)
+    has_success = callable(getattr(task, "success", None))
+    flag = {"success": torch.zeros(E, dtype=torch.bool)}
+    if has_success:
+        orig_terminated = task.terminated
+
+        def terminated():
+            flag["success"] = torch.as_tensor(task.success()).to(torch.bool).clone()
+            return orig_terminated()
+
+        task.terminated = terminated
+    out = {k: torch.zeros(E, dtype=torch.bool) for k in ("terminated", "time_out", "diverged", "success", "done")}
+    steps = torch.zeros(E, dtype=torch.long)
+    reward = torch.zeros(E, dtype=torch.float64)
+    policy.reset()
+    obs = env.get_observations()
+    try:
+        with torch.inference_mode():
+            for _ in range(cap + 1):
+                actions = policy(obs)
+                obs, rew, dones, extras = env.step(actions)
+                live = ~out["done"]
+                steps += live.long()
+                reward += torch.where(live, rew.double(), 0.0)
+                d = dones.bool() & live
+                if bool(d.any()):
+                    div = extras.get("diverged", torch.zeros(E, dtype=torch.bool)).bool()
+                    term = extras.get("terminated", dones.bool() & ~extras["time_outs"].bool()).bool()
+                    out["diverged"] |= d & div
+                    out["terminated"] |= d & term & ~div
+                    out["time_out"] |= d & extras["time_outs"].bool()
+                    succ = flag["success"] if has_success else term & ~div
+                    out["success"] |= d & succ & ~div
+                    out["done"] |= d
+                policy.reset(dones)
+                if bool(out["done"].all()):
+                    break
+    finally:
+        if has_success:
+            del task.terminated
+    if not bool(out["done"].all()):
+        raise RuntimeError(f"rollout: {int((~out['done']).sum())} environments did not end within {cap} steps")
+    res = {k: v for k, v in out.items() if k != "done"}
+    res["steps"] = steps
+    res["time_s"] = steps.double() * task.control_dt
+    res["reward"] = reward
+    return res
+
+
+def _mean_std(x: list[float]) -> tuple[float, float]:
+    if not x:
+        return math.nan, math.nan
+    t = torch.tensor(x, dtype=torch.float64)
+    return float(t.mean()), float(t.std(unbiased=False))
+
+
+def summarize(kind: str, trials: dict[str, dict[str, list]], groups: dict[str, str]) -> list[dict]:
+    """Rows per condition and per group (``overall`` rows pooled over a group's trials).
+
+    ``time_to_fall`` rows: ``time_to_fall_mean``/``_std`` (s), ``fell`` (fraction);
+    ``success`` rows: ``success_rate``, ``completion_mean``/``_std`` (s, successful trials)."""
+    def row(name, group, recs):
+        t = [x for r in recs for x in r["time_s"]]
+        n = len(t)
+        d = {"condition": name, "group": group, "trials": n,
+             "diverged": sum(x for r in recs for x in r["diverged"])}
+        if kind == "time_to_fall":
+            m, s = _mean_std(t)
+            d.update(time_to_fall_mean=m, time_to_fall_std=s,
+                     fell=sum(x for r in recs for x in r["terminated"]) / max(n, 1))
+        else:
+            succ = [x for r in recs for x in r["success"]]
+            ct = [ti for r in recs for ti, ok in zip(r["time_s"], r["success"]) if ok]
+            m, s = _mean_std(ct)
+            d.update(success_rate=sum(succ) / max(n, 1), completion_mean=m, completion_std=s)
+        return d
+
+    rows = [row(name, groups[name], [rec]) for name, rec in trials.items()]
+    for g in dict.fromkeys(groups.values()):
+        names = [n for n in trials if groups[n] == g]
+        label = "overall" if g in ("nominal", "balls") else f"{g} overall"
+        rows.append(row(label, g, [trials[n] for n in names]))
+    return rows

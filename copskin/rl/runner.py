@@ -1,0 +1,284 @@
+"""Training runs: environment construction, the rsl-rl runner, checkpoints, resume.
+
+A run directory (``<out>/<task>/<obs>-<arch>-s<seed>/`` by default) holds:
+
+=====================  ===================================================================
+``run.yaml``           the :class:`~copskin.rl.config.RunConfig` (loadable back)
+``task.yaml``          the task's full config (``TaskConfig.save``)
+``model_<k>.pt``       rsl-rl checkpoints after iteration ``k`` (actor, critic, optimizer
+                       incl. the adaptive learning rate, obs normalizers, ``iter``,
+                       ``env_steps``); written to a temp file, flushed, renamed
+``metrics.jsonl``      one JSON line per iteration (env steps, mean reward, losses, lr,
+                       episode metrics, wall time), append-only, flushed each line
+``train.log``          rsl-rl's console report per iteration
+``events.out.*``       TensorBoard scalars (rsl-rl's logger)
+=====================  ===================================================================
+
+Resume (:func:`train` with ``resume=run_dir``) loads the newest checkpoint ``model_k.pt`` and
+continues at iteration ``k + 1`` with the saved learning rate, optimizer moments and
+normalizer statistics; environment steps keep counting from the checkpoint's.
+Multi-GPU (``torchrun --nproc_per_node G -m copskin train ...``): :func:`resolve_device`
+maps ``WORLD_SIZE > 1`` to ``cuda:LOCAL_RANK``; rsl-rl then all-reduces gradients (NCCL) and
+only rank 0 writes; each rank's environments are seeded ``seed + RANK``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import re
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from .config import RunConfig
+
+__all__ = ["make_env", "resolve_device", "checkpoints", "latest_checkpoint", "train", "load_policy", "RunExistsError"]
+
+
+class RunExistsError(ValueError):
+    pass
+
+
+def resolve_device(device: str, env: dict | None = None) -> str:
+    """The torch device of this process: ``device`` unless ``WORLD_SIZE > 1`` (torchrun), where
+    it must be CUDA and becomes ``cuda:LOCAL_RANK`` (rsl-rl requires exactly that)."""
+    env = os.environ if env is None else env
+    world = int(env.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return device
+    if not device.startswith("cuda"):
+        raise ValueError(f"device: multi-GPU training (WORLD_SIZE={world}) needs --device cuda, got {device!r}")
+    return f"cuda:{int(env.get('LOCAL_RANK', '0'))}"
+
+
+def task_name(task: str) -> str:
+    """Register ``"package.module:Class"`` task targets on the fly; return the registry name."""
+    from copskin import tasks
+
+    if ":" in task and task not in tasks.TASKS:
+        tasks.register(task, task)
+    return task
+
+
+def make_env(cfg: RunConfig, seed_offset: int = 0, **overrides):
+    """The run's VecEnv: ``tasks.make(task, num_envs, obs, seed + seed_offset, nthread, **task_overrides)``,
+    wrapped in :class:`~copskin.rl.history.HistoryWrapper` for ``arch="mlp"`` with ``history > 1``.
+    ``overrides`` (e.g. an evaluation condition) update the task overrides."""
+    from copskin import tasks
+
+    from .history import HistoryWrapper
+
+    kw = dict(cfg.task_overrides)
+    kw.update(overrides)
+    kw.setdefault("nthread", cfg.nthread)
+    num_envs = kw.pop("num_envs", cfg.num_envs)
+    env = tasks.make(task_name(cfg.task), num_envs=num_envs, obs=cfg.obs, seed=cfg.seed + seed_offset, **kw)
+    if cfg.arch == "mlp" and cfg.history > 1:
+        env = HistoryWrapper(env, cfg.history)
+    return env
+
+
+def base_env(env):
+    """The task under an optional :class:`~copskin.rl.history.HistoryWrapper`."""
+    from .history import HistoryWrapper
+
+    return env.env if isinstance(env, HistoryWrapper) else env
+
+
+def checkpoints(run_dir) -> list[tuple[int, Path]]:
+    """``[(k, model_k.pt), ...]`` sorted by iteration."""
+    out = []
+    for p in Path(run_dir).glob("model_*.pt"):
+        m = re.fullmatch(r"model_(\d+)\.pt", p.name)
+        if m:
+            out.append((int(m.group(1)), p))
+    return sorted(out)
+
+
+def latest_checkpoint(run_dir) -> Path:
+    cps = checkpoints(run_dir)
+    if not cps:
+        raise ValueError(f"run directory {run_dir}: expected model_<k>.pt checkpoints, found none")
+    return cps[-1][1]
+
+
+def _runner_class():
+    from rsl_rl.runners import OnPolicyRunner
+
+    class Runner(OnPolicyRunner):
+        """rsl-rl's runner with atomic checkpoints that also record the environment steps."""
+
+        def save(self, path: str, infos: dict | None = None) -> None:
+            saved = self.alg.save()
+            saved["iter"] = self.current_learning_iteration
+            saved["env_steps"] = int(self.logger.tot_timesteps)
+            saved["wall_s"] = float(self.logger.tot_time)
+            saved["infos"] = infos
+            tmp = f"{path}.tmp"
+            with open(tmp, "wb") as fh:
+                torch.save(saved, fh)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+
+    return Runner
+
+
+def build_runner(cfg: RunConfig, env, log_dir: str | None, device: str):
+    """An rsl-rl ``OnPolicyRunner`` (its construction report is swallowed)."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        return _runner_class()(env, cfg.rsl_rl_dict(), log_dir=log_dir, device=device)
+
+
+def _episode_means(ep_extras: list[dict]) -> dict[str, float]:
+    acc: dict[str, list[float]] = {}
+    for d in ep_extras:
+        for k, v in d.items():
+            v = torch.as_tensor(v, dtype=torch.float64).flatten()
+            if v.numel():
+                acc.setdefault(k, []).extend(v.tolist())
+    return {k.lstrip("/"): float(sum(v) / len(v)) for k, v in acc.items() if v}
+
+
+def _instrument(runner, run_dir: Path, progress, bar: dict, wall0: float, env_steps0: int, wall_s0: float):
+    """Wrap the runner's per-iteration log: rsl-rl's text → train.log, a JSON line →
+    metrics.jsonl, and a progress-bar advance."""
+    logger = runner.logger
+    orig = logger.log
+    metrics = open(run_dir / "metrics.jsonl", "a", buffering=1)
+    text = open(run_dir / "train.log", "a", buffering=1)
+    logger.tot_timesteps = env_steps0
+    logger.tot_time = wall_s0
+    state = {"last": None}
+
+    def log(**kw):
+        episode = _episode_means(logger.ep_extras)
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            orig(**kw)
+        text.write(re.sub(r"\x1b\[[0-9;]*m", "", buf.getvalue()))
+        losses = {k: float(v) for k, v in kw["loss_dict"].items()}
+        row = {"iteration": int(kw["it"]), "env_steps": int(logger.tot_timesteps),
+               "wall_s": round(time.time() - wall0 + wall_s0, 3),
+               "mean_reward": statistics.mean(logger.rewbuffer) if logger.rewbuffer else None,
+               "mean_episode_length": statistics.mean(logger.lenbuffer) if logger.lenbuffer else None,
+               "learning_rate": float(kw["learning_rate"]), "action_std": float(kw["action_std"].detach().mean()),
+               "fps": (runner.cfg["num_steps_per_env"] * runner.env.num_envs) / max(kw["collect_time"] + kw["learn_time"], 1e-9),
+               "collect_s": kw["collect_time"], "learn_s": kw["learn_time"],
+               "loss": losses, "episode": episode}
+        bad = [k for k, v in losses.items() if not torch.isfinite(torch.tensor(v))]
+        metrics.write(json.dumps(row) + "\n")
+        state["last"] = row
+        if bad:
+            raise FloatingPointError(f"training: non-finite loss(es) {bad} at iteration {kw['it']}")
+        if progress is not None:
+            r = row["mean_reward"]
+            progress.update(bar["id"], advance=1, reward="-" if r is None else f"{r:.2f}",
+                            sps=f"{row['fps']:.0f}")
+
+    logger.log = log
+    return state, (metrics, text)
+
+
+def train(cfg: RunConfig, out: str | os.PathLike = "runs", run_dir=None, resume=None, console=None,
+          iterations: int | None = None) -> dict:
+    """Train (or continue) a run; returns ``{"run_dir", "iteration", "env_steps", "last": metrics row}``.
+
+    ``resume``: a run directory; its ``run.yaml`` replaces ``cfg`` except ``iterations``
+    (``iterations`` or ``cfg.iterations`` more are run) and ``device``. Otherwise the run goes to
+    ``run_dir`` or ``<out>/<task>/<cfg.name>``, which must not already hold checkpoints."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from copskin.tactile.geometry import atomic_write_text
+
+    if resume is not None:
+        run_dir = Path(resume)
+        if not (run_dir / "run.yaml").exists():
+            raise ValueError(f"resume: expected a run directory with run.yaml, got {run_dir}")
+        saved = RunConfig.load(run_dir / "run.yaml")
+        saved.device = cfg.device
+        cfg = saved
+        ckpt = latest_checkpoint(run_dir)
+    else:
+        cfg.validate()
+        run_dir = Path(run_dir) if run_dir is not None else Path(out) / Path(cfg.task.split(":")[-1]) / cfg.name
+        if checkpoints(run_dir):
+            raise RunExistsError(f"run directory {run_dir} already holds checkpoints: pass --resume {run_dir} to "
+                                 f"continue it, or choose another --out / --seed")
+        ckpt = None
+    n_iter = int(iterations if iterations is not None else cfg.iterations)
+    if n_iter < 1:
+        raise ValueError(f"iterations: expected >= 1, got {n_iter}")
+    device = resolve_device(cfg.device)
+    rank = int(os.environ.get("RANK", "0"))
+    torch.set_num_threads(int(cfg.torch_threads))
+    run_dir.mkdir(parents=True, exist_ok=True)
+
+    start_it, env_steps0, wall_s0 = 0, 0, 0.0
+    if ckpt is not None:
+        meta = torch.load(ckpt, map_location="cpu", weights_only=False)
+        start_it, env_steps0, wall_s0 = int(meta["iter"]) + 1, int(meta.get("env_steps", 0)), float(meta.get("wall_s", 0))
+        del meta
+    torch.manual_seed(cfg.seed * 1000003 + start_it + rank)
+    env = make_env(cfg, seed_offset=rank + 7919 * start_it)
+    if rank == 0:
+        if ckpt is None:
+            cfg.save(run_dir / "run.yaml")
+        base_env(env).cfg.save(run_dir / "task.yaml")
+    runner = build_runner(cfg, env, str(run_dir), device)
+    if ckpt is not None:
+        runner.load(str(ckpt), map_location=device)
+        runner.current_learning_iteration = start_it
+
+    progress = None
+    if rank == 0 and console is not False:
+        if console is None:
+            from rich.console import Console
+
+            console = Console(file=sys.stdout)
+        progress = Progress(TextColumn(f"train {cfg.task.split(':')[-1]} {cfg.name}"), BarColumn(),
+                            MofNCompleteColumn(), TextColumn("reward {task.fields[reward]}"),
+                            TextColumn("{task.fields[sps]} steps/s"), TimeRemainingColumn(),
+                            console=console, transient=False)
+    wall0 = time.time()
+    bar: dict = {"id": None}
+    state, files = _instrument(runner, run_dir, progress, bar, wall0, env_steps0, wall_s0)
+    try:
+        with progress if progress is not None else contextlib.nullcontext():
+            if progress is not None:
+                bar["id"] = progress.add_task("train", total=n_iter, reward="-", sps="-")
+            with contextlib.redirect_stdout(io.StringIO()):
+                runner.learn(n_iter)
+    finally:
+        for f in files:
+            f.close()
+    last = state["last"]
+    atomic_write_text(run_dir / "status.json", json.dumps(
+        {"iteration": runner.current_learning_iteration, "env_steps": int(runner.logger.tot_timesteps),
+         "wall_s": float(runner.logger.tot_time), "last": last}, indent=1))
+    return {"run_dir": run_dir, "iteration": runner.current_learning_iteration,
+            "env_steps": int(runner.logger.tot_timesteps), "last": last, "config": cfg}
+
+
+def load_policy(run_dir, checkpoint: str | os.PathLike | None = None, num_envs: int = 1, device: str = "cpu",
+                env=None, **env_overrides):
+    """``(cfg, env, runner, policy)`` for a run's checkpoint (newest by default): ``env`` or one
+    built with ``num_envs`` and ``env_overrides``; ``policy`` is rsl-rl's inference actor
+    (deterministic output, ``policy.reset(dones)``, ``policy.get_hidden_state()``)."""
+    run_dir = Path(run_dir)
+    if not (run_dir / "run.yaml").exists():
+        raise ValueError(f"run directory: expected run.yaml in {run_dir}")
+    cfg = RunConfig.load(run_dir / "run.yaml")
+    ckpt = Path(checkpoint) if checkpoint is not None else latest_checkpoint(run_dir)
+    if env is None:
+        env = make_env(cfg, num_envs=num_envs, **env_overrides)
+    runner = build_runner(cfg, env, None, device)
+    runner.load(str(ckpt), map_location=device)
+    policy = runner.get_inference_policy(device)
+    return cfg, env, runner, policy

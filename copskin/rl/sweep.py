@@ -1,0 +1,85 @@
+"""``copskin sweep``: representations × seeds for one task, each run an independent command.
+
+Runs sequentially here (``copskin train ...`` in a subprocess per run, so a crash or a kill
+loses at most the run in progress, and a finished run is skipped on the next invocation);
+``--print`` writes the commands instead, one per line, for a cluster to launch in parallel.
+A run that already has checkpoints but fewer than the requested iterations is resumed.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+from copskin.tactile.representations import REPRESENTATIONS
+
+__all__ = ["sweep_commands", "add_arguments", "run"]
+
+
+def sweep_commands(task: str, obs: list[str], seeds: list[int], out: str, extra: list[str]) -> list[tuple[Path, list[str]]]:
+    """``[(run_dir, argv), ...]`` of the sweep (argv after ``copskin``)."""
+    from .config import RunConfig
+
+    cmds = []
+    arch = extra[extra.index("--arch") + 1] if "--arch" in extra else "gru"
+    hist = int(extra[extra.index("--history") + 1]) if "--history" in extra else (5 if arch == "mlp" else 1)
+    for o in obs:
+        if o not in REPRESENTATIONS:
+            raise ValueError(f"sweep --obs: expected names from {REPRESENTATIONS}, got {o!r}")
+        for s in seeds:
+            name = RunConfig(task=task, obs=o, arch=arch, history=hist, seed=s).name
+            run_dir = Path(out) / task.split(":")[-1] / name
+            cmds.append((run_dir, ["train", "--task", task, "--obs", o, "--seed", str(s), "--out", out, *extra]))
+    return cmds
+
+
+def _done_iterations(run_dir: Path) -> int:
+    from .runner import checkpoints
+
+    cps = checkpoints(run_dir)
+    return cps[-1][0] + 1 if cps else 0
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--task", default="balance")
+    p.add_argument("--obs", nargs="+", default=["cop", "vec", "taxel", "bin", "base"], help="representations")
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
+    p.add_argument("--iterations", type=int, required=True, help="iterations per run")
+    p.add_argument("--out", default="runs")
+    p.add_argument("--print", action="store_true", help="print the commands, run nothing")
+    p.add_argument("train_args", nargs="*", metavar="-- TRAIN_ARGS",
+                   help="further copskin train arguments after --, e.g. -- --arch mlp --history 5 --num-envs 64")
+
+
+def run(args) -> int:
+    from rich.console import Console
+
+    console = Console()
+    extra = list(args.train_args)
+    cmds = sweep_commands(args.task, args.obs, args.seeds, args.out, extra)
+    log = Path(args.out) / f"sweep_{args.task.split(':')[-1]}.jsonl"
+    for run_dir, argv in cmds:
+        done = _done_iterations(run_dir)
+        if done >= args.iterations:
+            console.print(f"[dim]skip {run_dir} ({done} iterations done)[/dim]")
+            continue
+        if done:
+            argv = ["train", "--resume", str(run_dir), "--iterations", str(args.iterations - done)]
+        else:
+            argv = argv + ["--iterations", str(args.iterations)]
+        cmd = [sys.executable, "-m", "copskin", *argv]
+        if args.print:
+            print(shlex.join(["copskin", *argv]))
+            continue
+        console.print(f"[bold]{shlex.join(['copskin', *argv])}[/bold]")
+        rc = subprocess.call(cmd)
+        log.parent.mkdir(parents=True, exist_ok=True)
+        with open(log, "a") as fh:
+            fh.write(json.dumps({"run": str(run_dir), "argv": argv, "rc": rc}) + "\n")
+        if rc != 0:
+            console.print(f"[red]run {run_dir} failed (exit {rc})[/red]")
+            return rc
+    return 0

@@ -1,0 +1,85 @@
+"""``copskin train``: one PPO training run (see :mod:`copskin.rl.runner` for the run directory).
+
+Examples::
+
+    copskin train --task balance --obs cop --arch gru --seed 0                 # CPU preset
+    copskin train --task insertion --obs vec --arch mlp --history 5 --seed 1 --preset gpu --device cuda
+    copskin train --resume runs/balance/cop-gru-s0 --iterations 200            # continue
+    torchrun --nproc_per_node 4 -m copskin train --task balance --preset gpu --device cuda --seed 0
+
+Under ``torchrun`` (``WORLD_SIZE > 1``) each process trains on ``cuda:LOCAL_RANK`` with its own
+``--num-envs`` environments (seeded ``seed + RANK``); rsl-rl averages the gradients.
+"""
+
+from __future__ import annotations
+
+from copskin.tactile.representations import REPRESENTATIONS
+
+from .config import ARCHS, PRESETS, preset
+
+__all__ = ["add_arguments", "run", "config_from_args"]
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--task", default="balance",
+                   help="balance | insertion | package.module:Class (a Task subclass)")
+    p.add_argument("--obs", default="cop", choices=REPRESENTATIONS, help="contact representation")
+    p.add_argument("--arch", default="gru", choices=ARCHS, help="gru (paper) or mlp on stacked observations")
+    p.add_argument("--history", type=int, default=None, help="stacked observations for --arch mlp (3, 5, 10, 20)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--num-envs", type=int, default=None, help="parallel environments (preset: cpu 128, gpu 4096)")
+    p.add_argument("--iterations", type=int, default=None, help="learning iterations (of this invocation)")
+    p.add_argument("--steps-per-env", type=int, default=None, help="override the task's steps per iteration")
+    p.add_argument("--device", default=None, help="cpu | cuda | cuda:K (torch device of the learner)")
+    p.add_argument("--preset", default="cpu", choices=PRESETS)
+    p.add_argument("--save-interval", type=int, default=None)
+    p.add_argument("--nthread", type=int, default=None, help="MuJoCo threads")
+    p.add_argument("--torch-threads", type=int, default=None)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="task config override (YAML value), e.g. --set ball=train --set episode_s=5")
+    p.add_argument("--out", default="runs", help="runs root: <out>/<task>/<obs>-<arch>-s<seed>")
+    p.add_argument("--run-dir", default=None, help="explicit run directory")
+    p.add_argument("--resume", default=None, metavar="RUN", help="continue a run directory")
+
+
+def config_from_args(args):
+    import yaml
+
+    over = {}
+    for k, attr in (("num_envs", "num_envs"), ("iterations", "iterations"), ("num_steps_per_env", "steps_per_env"),
+                    ("save_interval", "save_interval"), ("nthread", "nthread"), ("torch_threads", "torch_threads"),
+                    ("device", "device")):
+        v = getattr(args, attr, None)
+        if v is not None:
+            over[k] = v
+    task_over = {}
+    for kv in args.set:
+        if "=" not in kv:
+            raise ValueError(f"--set: expected KEY=VALUE, got {kv!r}")
+        k, v = kv.split("=", 1)
+        task_over[k.strip()] = yaml.safe_load(v)
+    return preset(args.preset, task=args.task, obs=args.obs, arch=args.arch, history=args.history, seed=args.seed,
+                  task_overrides=task_over, **over)
+
+
+def run(args) -> int:
+    from rich.console import Console
+
+    from .runner import train
+
+    console = Console()
+    if args.resume:
+        from .config import RunConfig
+        from pathlib import Path
+
+        cfg = RunConfig.load(Path(args.resume) / "run.yaml")
+        if args.device:
+            cfg.device = args.device
+        res = train(cfg, resume=args.resume, iterations=args.iterations, console=console)
+    else:
+        cfg = config_from_args(args)
+        res = train(cfg, out=args.out, run_dir=args.run_dir, console=console)
+    last = res["last"] or {}
+    console.print(f"run {res['run_dir']}: iteration {res['iteration']}, {res['env_steps']} env steps, "
+                  f"mean reward {last.get('mean_reward')}")
+    return 0

@@ -1,0 +1,61 @@
+import pytest
+
+from copskin.rl.config import RunConfig, preset
+
+
+def test_paper_setup_in_rsl_rl_format():
+    cfg = preset("cpu", task="balance", obs="cop")
+    d = cfg.rsl_rl_dict()
+    assert d["num_steps_per_env"] == 16
+    assert preset("gpu", task="insertion").rsl_rl_dict()["num_steps_per_env"] == 64
+    assert preset("gpu", task="insertion").num_envs == 4096
+    assert d["obs_groups"] == {"actor": ["actor"], "critic": ["critic"]}
+    alg = d["algorithm"]
+    assert alg["class_name"] == "PPO"
+    assert (alg["num_learning_epochs"], alg["num_mini_batches"]) == (5, 4)
+    assert (alg["gamma"], alg["lam"], alg["clip_param"], alg["entropy_coef"]) == (0.99, 0.95, 0.2, 0.005)
+    assert (alg["learning_rate"], alg["schedule"], alg["desired_kl"]) == (5e-4, "adaptive", 0.016)
+    for k in ("actor", "critic"):
+        m = d[k]
+        assert m["class_name"] == "RNNModel" and m["rnn_type"] == "gru"
+        assert (m["rnn_hidden_dim"], m["rnn_num_layers"], m["hidden_dims"]) == (256, 1, [256, 128])
+        assert m["activation"] == "elu" and m["obs_normalization"] is True
+    assert "distribution_cfg" in d["actor"] and "distribution_cfg" not in d["critic"]
+    mlp = preset("cpu", arch="mlp", history=10).rsl_rl_dict()
+    assert mlp["actor"]["class_name"] == "MLPModel" and mlp["actor"]["hidden_dims"] == [512, 256, 128]
+    assert "rnn_hidden_dim" not in mlp["critic"]
+
+
+def test_rsl_rl_builds_the_models_from_the_dict():
+    """rsl-rl's own resolver accepts the dict (names and arguments of its 5.x API)."""
+    import torch
+    from rsl_rl.utils import resolve_class
+    from tensordict import TensorDict
+
+    d = preset("cpu").rsl_rl_dict()
+    obs = TensorDict({"actor": torch.zeros(3, 10), "critic": torch.zeros(3, 14)}, batch_size=[3])
+    cls, kw = resolve_class(d["actor"])
+    actor = cls(obs, d["obs_groups"], "actor", 16, **kw)
+    assert actor.rnn.rnn.hidden_size == 256 and actor.is_recurrent
+    assert actor(obs).shape == (3, 16)
+    cls, kw = resolve_class(d["critic"])
+    assert cls(obs, d["obs_groups"], "critic", 1, **kw)(obs).shape == (3, 1)
+
+
+def test_yaml_round_trip(tmp_path):
+    cfg = preset("cpu", task="insertion", obs="taxel", arch="mlp", history=20, seed=3,
+                 task_overrides={"shape": "all", "episode_s": 5.0})
+    cfg.ppo.entropy_coef = 0.01
+    cfg.save(tmp_path / "run.yaml")
+    back = RunConfig.load(tmp_path / "run.yaml")
+    assert back == cfg
+    assert isinstance(back.actor.hidden_dims, tuple)
+
+
+@pytest.mark.parametrize("kw, word", [
+    (dict(obs="force"), "obs"), (dict(arch="lstm"), "arch"), (dict(arch="gru", history=3), "history"),
+    (dict(num_envs=0), "num_envs"), (dict(device="tpu"), "device"),
+])
+def test_bad_config_names_the_field(kw, word):
+    with pytest.raises(ValueError, match=word):
+        preset("cpu", **kw)
