@@ -73,14 +73,17 @@ def _names(obj) -> list[str]:
 
 def protocol_for(task: str, trials: int = 10, mask: float = 0.4) -> Protocol:
     """The paper's protocol for ``task``: ``balance`` → time-to-fall per evaluation ball (the
-    task module's ``EVAL_BALLS``); ``insertion`` → success per shape (``SHAPES``), nominal /
+    task module's ``EVAL_BALLS``, else its ``BALLS`` other than ``"train"``); ``insertion`` → success per shape (``SHAPES``), nominal /
     OOD init / ``mask`` masked taxels; any other task → time-to-fall on its nominal config."""
     short = task.split(":")[-1]
     if task == "balance":
         mod = _task_module(task)
         balls = getattr(mod, "EVAL_BALLS", None)
-        if balls is None:
-            raise ValueError("protocol balance: the balance task module defines no EVAL_BALLS (the evaluation balls)")
+        if balls is None and getattr(mod, "BALLS", None) is not None:
+            balls = [b for b in _names(mod.BALLS) if b != "train"]
+        if not balls:
+            raise ValueError("protocol balance: the balance task module defines no evaluation balls "
+                             "(EVAL_BALLS, or BALLS besides 'train')")
         return Protocol("time_to_fall", [Condition(b, "balls", {"ball": b}) for b in _names(balls)], trials)
     if task == "insertion":
         mod = _task_module(task)

@@ -83,3 +83,18 @@ def test_cli_parses_the_issue_arguments():
     assert (cfg.task, cfg.obs, cfg.arch, cfg.history, cfg.seed) == ("insertion", "taxel", "mlp", 10, 4)
     assert (cfg.num_envs, cfg.iterations, cfg.device, cfg.preset) == (32, 7, "cuda", "gpu")
     assert cfg.num_steps_per_env == 64 and cfg.task_overrides == {"shape": "all"}
+
+
+@pytest.mark.parametrize("obs", ["base", "bin", "mag", "vec", "pos", "taxel", "cop"])
+def test_every_representation_builds_and_acts(obs, small):
+    from copskin.rl.runner import build_runner, make_env
+    from copskin.tactile.representations import obs_dim
+
+    cfg = small(obs=obs, num_envs=2)
+    env = make_env(cfg)
+    runner = build_runner(cfg, env, None, "cpu")
+    counts = env.obs_pipe.taxel_counts
+    assert runner.alg.actor.obs_dim == 32 + obs_dim(obs, counts)
+    assert runner.alg.critic.obs_dim == env.obs_dims["critic"] > runner.alg.actor.obs_dim
+    a = runner.alg.act(env.get_observations())
+    assert a.shape == (2, 16) and bool(torch.isfinite(a).all())
