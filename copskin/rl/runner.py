@@ -232,6 +232,9 @@ def train(cfg: RunConfig, out: str | os.PathLike = "runs", run_dir=None, resume=
             cfg.save(run_dir / "run.yaml")
         base_env(env).cfg.save(run_dir / "task.yaml")
     runner = build_runner(cfg, env, str(run_dir), device)
+    import copskin
+
+    runner.add_git_repo_to_log(copskin.__file__)  # git/<repo>.diff: the code state of the run
     if ckpt is not None:
         runner.load(str(ckpt), map_location=device)
         runner.current_learning_iteration = start_it

@@ -58,3 +58,20 @@ def test_sweep_commands_and_skip(tmp_path, capsys):
     assert cmd[0] == f"copskin train --resume {part} --iterations 6"
     assert cmd[1].endswith("--num-envs 64 --iterations 10") and "--obs vec --seed 0" in cmd[1]
     assert len(cmd) == 3
+
+
+def test_cli_train_eval_plot(tmp_path, capsys):
+    """The verbs end to end through ``copskin.cli.main`` (paper-size networks, tiny batch)."""
+    from copskin.cli import main
+
+    assert main(["train", "--task", "drop", "--obs", "vec", "--seed", "2", "--num-envs", "4", "--iterations", "3",
+                 "--steps-per-env", "4", "--out", str(tmp_path), "--set", "episode_s=0.2"]) == 0
+    run_dir = tmp_path / "drop" / "vec-gru-s2"
+    assert (run_dir / "model_2.pt").exists()
+    assert RunConfig.load(run_dir / "run.yaml").task_overrides == {"episode_s": 0.2}
+    assert main(["eval", str(run_dir), "--trials", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "time-to-fall" in out and "| vec |" in out
+    assert main(["plot", str(run_dir), "--out", str(tmp_path / "c.png"), "--key", "mean_episode_length"]) == 0
+    assert (tmp_path / "c.png").exists()
+    assert list((run_dir / "git").glob("*.diff"))
