@@ -21,6 +21,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "export": ("copskin.rl.export", "export a policy to TorchScript and ONNX (+ sidecar), parity-checked"),
     "sweep": ("copskin.rl.sweep", "train representations x seeds, one independent command per run"),
     "plot": ("copskin.rl.plot", "training curves (mean reward vs env steps, mean +- std over seeds)"),
+    "env": ("copskin.tasks.env_cli", "run a task (balance, insertion) for a few seconds; --video FILE films it"),
 }
 
 
