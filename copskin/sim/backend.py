@@ -208,7 +208,7 @@ class BatchBackend:
             raise ValueError(f"BatchBackend.field name: {name!r} is not a per-simulation model field "
                              f"({exc})") from None
 
-    def set_field(self, name: str, values, ids=None, index=None) -> None:
+    def set_field(self, name: str, values, ids=None, index=None, set_const: bool = True) -> None:
         """Write per-simulation values into model field ``name``.
 
         ``values`` broadcast to ``field[ids][:, index]`` (``ids``: simulations, all if None;
@@ -232,7 +232,7 @@ class BatchBackend:
                 sub = arr[a]
                 sub[(slice(None),) + idx] = v
                 arr[a] = sub
-        if name in _SETCONST_FIELDS:
+        if set_const and name in _SETCONST_FIELDS:
             self.set_const(a)
 
     def set_const(self, ids=None) -> None:

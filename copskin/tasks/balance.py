@@ -34,8 +34,11 @@ scaled (``ball_offset_scale`` 0.3 → ±1.5 cm): the ball — up to 5× the plat
 must start inside the fingertips' support triangle (inscribed radius ≈ 2.4 cm about the plate centre), or the plate tips over at once; plate mass U(0.035, 0.055) kg (inertia scaled with it); plate position
 U(−0.5, 0.5) cm per horizontal axis; hand roll and pitch U(−0.02, 0.02) rad; hand joint
 angles U(−0.05, 0.05) rad; PD gains, observation noise and delays in the shared pipeline.
-At reset the plate is placed level just above the highest fingertip and the scene settles
-for ``reset_settle_s`` (0.1 s, targets held) before the episode starts.
+At reset the plate is placed level 0.2 mm above the highest fingertip (after the joint
+offsets and the hand tilt) and the ball at rest on it; the plate settles onto the tips in the
+first control step (a drop of at most a few mm). ``reset_settle_s > 0`` would let the plate
+settle first (the ball waits on the floor and is placed on the settled plate), at the price
+of that much physics per reset.
 
 Evaluation balls (``ball="tennis" | "baseball" | "moon" | "field_hockey"``) keep their real
 mass and friction (not randomized) and run with the evaluation cap ``eval_cap_s`` (20 s);
@@ -72,7 +75,7 @@ class BalanceConfig(TaskConfig):
     action: ActionConfig = None  # type: ignore[assignment]  (set in __post_init__: scale 0.05)
     episode_s: float = 10.0
     eval_cap_s: float = 20.0
-    reset_settle_s: float = 0.1
+    reset_settle_s: float = 0.0
     ball: str = "train"
     plate_half: float = 0.06
     plate_half_thickness: float = 0.0025
@@ -194,8 +197,9 @@ class BalanceTask(Task):
         roll, pitch = u(n, -c.hand_tilt, c.hand_tilt), u(n, -c.hand_tilt, c.hand_tilt)
         qr = torch.stack([torch.cos(roll / 2), torch.sin(roll / 2), 0 * roll, 0 * roll], -1)
         qp = torch.stack([torch.cos(pitch / 2), 0 * pitch, torch.sin(pitch / 2), 0 * pitch], -1)
+        # (a fixed base's small rotation leaves mj_setConst's constants as they are)
         b.set_field("body_quat", _quat_mul(_quat_mul(qr, qp), self.palm_quat0.expand(n, 4)), ids=ids,
-                    index=self.palm_id)
+                    index=self.palm_id, set_const=False)
         # hand joints
         q0 = self.q_support + u((n, 16), -c.joint_offset, c.joint_offset)
         q0 = torch.minimum(torch.maximum(q0, self.q_lower), self.q_upper)
@@ -203,19 +207,20 @@ class BalanceTask(Task):
         # masses and frictions
         if rnd:
             mp = u(n, *c.plate_mass)
-            b.set_field("body_mass", mp, ids=ids, index=self.plate_id)
+            b.set_field("body_mass", mp, ids=ids, index=self.plate_id, set_const=False)
             b.set_field("body_inertia", self.plate_inertia0 * (mp / self.plate_mass0).unsqueeze(-1), ids=ids,
-                        index=self.plate_id)
+                        index=self.plate_id, set_const=False)
             b.set_field("geom_friction", u(n, *c.plate_friction), ids=ids, index=(self.plate_geom, 0))
             hf = u(n, *c.hand_friction)
             b.set_field("geom_friction", hf.unsqueeze(-1).expand(n, len(self.hand_geoms)), ids=ids,
                         index=(self.hand_geoms, 0))
             if c.ball == "train":
                 mb = u(n, *c.ball_mass)
-                b.set_field("body_mass", mb, ids=ids, index=self.ball_id)
+                b.set_field("body_mass", mb, ids=ids, index=self.ball_id, set_const=False)
                 b.set_field("body_inertia", self.ball_inertia0 * (mb / self.ball_mass0).unsqueeze(-1), ids=ids,
-                            index=self.ball_id)
+                            index=self.ball_id, set_const=False)
                 b.set_field("geom_friction", u(n, *c.ball_friction), ids=ids, index=(self.ball_geom, 0))
+            b.set_const(ids)  # masses and inertias -> derived constants, once
         # the plate level just above the highest fingertip, the ball on it
         b.qpos[ids, self.plate_q:self.plate_q + 7] = torch.tensor([0, 0, 1.0, 1, 0, 0, 0], dtype=torch.float64)
         b.forward(ids)
@@ -225,7 +230,7 @@ class BalanceTask(Task):
         plate = torch.cat([pxy, (top + t + 2e-4).unsqueeze(-1),
                            torch.tensor([1.0, 0, 0, 0], dtype=torch.float64).expand(n, 4)], -1)
         b.qpos[ids, self.plate_q:self.plate_q + 7] = plate
-        # the ball waits on the floor, away from the hand, while the plate settles (post_settle)
+        # the ball waits on the floor, away from the hand, until post_settle puts it on the plate
         park = torch.tensor([0.3, 0.0, self.ball_spec.radius, 1.0, 0, 0, 0], dtype=torch.float64)
         b.qpos[ids, self.ball_q:self.ball_q + 7] = park
         b.qvel[ids] = 0.0

@@ -18,7 +18,8 @@ named weighted terms, auto-reset, divergence handling, logging — lives here):
 and may override ``episode_metrics(ids)`` (extra numbers logged when episodes of ``ids``
 end, e.g. time-to-fall or success), ``privileged_layout()`` and ``post_settle(ids)`` (runs
 after the optional reset settle, ``cfg.reset_settle_s``: the new state first runs that long
-with its targets held, so objects come to rest before the episode starts).
+with its targets held, so objects come to rest before the episode starts; each settle costs
+physics time for the reset environments).
 
 Step (one control period ``timestep × substeps``):
 
@@ -140,8 +141,9 @@ class Task:
         raise NotImplementedError
 
     def post_settle(self, ids: torch.Tensor) -> None:
-        """Optional: after the reset settle (``cfg.reset_settle_s > 0``), adjust the state of
-        ``ids`` (e.g. place an object on what has settled); a forward pass follows."""
+        """Optional: the last word on the reset state of ``ids``, after the settle phase if
+        ``cfg.reset_settle_s > 0`` (e.g. place an object on what has settled); a forward
+        pass follows."""
 
     def privileged(self) -> torch.Tensor:
         raise NotImplementedError
@@ -272,13 +274,13 @@ class Task:
             self.kp[ids] = self.cfg.kp * self.uniform((n, NUM_JOINTS), *self.cfg.kp_scale)
             self.kv[ids] = self.cfg.kv * self.uniform((n, NUM_JOINTS), *self.cfg.kv_scale)
             apply_to_batch(self.backend.batch, self.model, kp=self.kp.numpy(), kv=self.kv.numpy())
-        self.backend.forward(ids)
         settle = int(round(self.cfg.reset_settle_s / self.cfg.timestep))
         if settle > 0:  # let the reset state come to rest (targets held) before the episode starts
+            self.backend.forward(ids)
             # (a simulation that diverges here is flagged by the next step and reset again)
             self.backend.step(settle, ids=ids)
-            self.post_settle(ids)
-            self.backend.forward(ids)
+        self.post_settle(ids)
+        self.backend.forward(ids)
         self.episode_length_buf[ids] = 0
         for s in self._episode_sums.values():
             s[ids] = 0.0

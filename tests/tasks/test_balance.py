@@ -76,8 +76,9 @@ def test_reward_terms_by_hand_for_a_crafted_state():
     assert abs(float(v["plate_yaw"][0]) - math.tanh(0.2 / 0.5)) < 1e-12
     assert v["ball_fallen"].tolist() == [0.0, 1.0]
     assert abs(float(v["action_diff"][0]) - math.tanh(16 * 0.25 / 16.0)) < 1e-12
-    # and with the plate on the tips (after reset) the contact term counts the touching pads
+    # and with the plate on the tips (one step after a reset) the contact term counts the touching pads
     env.reset()
+    env.step(torch.zeros(2, 16))
     n_active = env.contact.active.sum(-1).double()
     v2 = {t.name: t.value for t in env.reward_terms()}
     assert torch.equal(v2["plate_contact"], n_active) and bool((n_active >= 2).all())
@@ -128,8 +129,9 @@ def test_hold_still_keeps_the_plate_on_the_fingertips():
         dp = env.plate_pos() - env.plate_default
         worst_dz = max(worst_dz, float(dp[:, 2].abs().max()))
         worst_dxy = max(worst_dxy, float(dp[:, :2].norm(dim=-1).max()))
-        # while the ball is over the support triangle the plate rests on the pads
-        inside = env.goal_offset()[:, :2].norm(dim=-1) < 0.018
+        # while the ball is over the support triangle the plate rests on the pads (from the
+        # first step on: a reset places the plate 0.2 mm above the highest tip)
+        inside = (env.goal_offset()[:, :2].norm(dim=-1) < 0.018) & (env.episode_length_buf > 0)
         n_supported += int(inside.sum())
         if inside.any():
             worst_dz_supported = max(worst_dz_supported, float(dp[inside, 2].abs().max()))
@@ -137,7 +139,7 @@ def test_hold_still_keeps_the_plate_on_the_fingertips():
     assert n_supported > 100
     # (the ±0.05 rad joint offsets alone move the tips by up to ~8 mm)
     assert worst_dz_supported < 0.01
-    assert n_touch >= 0.95 * n_supported  # a finger pad feels the plate (a bounce may lift it briefly)
+    assert n_touch >= 0.97 * n_supported  # a finger pad feels the plate (a bounce may lift it briefly)
     # a ball rolling past the support tips the plate, but it never leaves the hand
     assert worst_dz < 0.025 and worst_dxy < 0.02
     assert env.diverged_total == 0
