@@ -1,0 +1,65 @@
+"""``copskin env`` (video writing, the verb end to end) and the tasks' demo stage."""
+
+import io
+
+import numpy as np
+import pytest
+import torch
+
+torch.set_num_threads(1)
+
+
+def test_write_video_round_trip(tmp_path):
+    iio = pytest.importorskip("imageio.v2")
+    from copskin.tasks.env_cli import write_video
+
+    frames = [np.full((48, 64, 3), 10 * k, dtype=np.uint8) for k in range(12)]
+    out = write_video(frames, tmp_path / "clip.mp4", fps=20)
+    assert out == tmp_path / "clip.mp4"
+    back = [f for f in iio.get_reader(out)]  # (list() trips on its infinite len hint)
+    assert len(back) == 12 and back[0].shape == (48, 64, 3)
+    assert abs(float(back[7].mean()) - 70) < 3  # lossy, but the frame content survives
+    gif = write_video(frames, tmp_path / "clip.gif", fps=20)
+    assert len([f for f in iio.get_reader(gif)]) == 12
+
+
+def test_env_verb_prints_summary(capsys, monkeypatch):
+    from copskin import cli
+
+    assert "env" in cli.VERBS
+    rc = cli.main(["env", "balance", "--num-envs", "2", "--seconds", "0.5", "--policy", "random"])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "goal_distance" in text and "ball_fallen" in text and "observation dims" in text
+
+
+def test_env_verb_video(tmp_path):
+    from copskin.sim.render import gl_backend_error
+
+    if gl_backend_error() is not None:
+        pytest.skip("no offscreen GL backend")
+    from copskin import cli
+
+    out = tmp_path / "bal.mp4"
+    assert cli.main(["env", "balance", "--num-envs", "1", "--seconds", "0.5", "--video", str(out),
+                     "--size", "160", "120"]) == 0
+    iio = pytest.importorskip("imageio.v2")
+    frames = [f for f in iio.get_reader(out)]
+    assert len(frames) == 11 and frames[0].shape == (120, 160, 3)
+    assert frames[0].std() > 5  # a picture, not a blank frame
+
+
+def test_demo_stage(tmp_path):
+    from rich.console import Console
+
+    from copskin.tasks.demo_stage import demo_stage
+
+    buf = io.StringIO()
+    r = demo_stage(tmp_path, Console(file=buf, width=120), seconds=1.0, num_envs=4)
+    assert r["obs_dims"] == {"base": 32, "bin": 36, "mag": 36, "vec": 44, "pos": 44, "taxel": 392, "cop": 56}
+    assert set(r["reward_means"]) == {"goal_distance", "plate_contact", "ball_plate_velocity", "plate_position",
+                                      "plate_yaw", "ball_fallen", "action_diff"}
+    assert r["reward_means"]["action_diff"] == 0.0  # zero actions never change
+    assert sum(r["mean_tip_force_N"]) > 0.1         # the plate rests on the sensed tips
+    assert r["figure"].stat().st_size > 10_000
+    assert "time to fall" in buf.getvalue()
