@@ -62,6 +62,8 @@ Failure: the peg dropped (its grasp pivot more than ``drop_distance`` from where
 holds it, relative to the palm, or tilted more than ``drop_tilt``). Completion time: the
 time of the first success. Episode cap ``episode_s`` = 10 s (the paper gives none).
 
+``hand_lift=True`` (scripted checks only) puts the palm on a vertical servoed slide.
+
 Variants: ``init="ood"``: the peg starts ``ood_shift`` (10 mm) higher along its own axis in
 the grasp (the fingers hold it lower on the handle), so the hand must move it further down
 (the paper's OOD trials: "more movements are required to shift the peg downwards");
@@ -114,6 +116,7 @@ class InsertionConfig(TaskConfig):
     hand_tilt: float = 0.02
     hand_dof: float = 0.05
     grasp_file: str = ""
+    hand_lift: bool = False
 
     def validate(self) -> None:
         super().validate()
@@ -168,6 +171,27 @@ def peg_tilt(quat: torch.Tensor) -> torch.Tensor:
     return torch.arccos((1.0 - 2.0 * (q[..., 1] ** 2 + q[..., 2] ** 2)).clamp(-1.0, 1.0))
 
 
+#: stiffness (N/m) and damping (N·s/m) of the optional hand lift's position servo
+LIFT_KP, LIFT_KV = 5000.0, 150.0
+
+
+def add_hand_lift(spec) -> None:
+    """Give the palm a vertical slide joint ``palm/lift`` driven by a stiff position servo
+    (actuator ``palm/lift``, control = the joint's set point in m). For scripted checks only
+    (:mod:`.insertion_script`): the hand's base then moves with a real velocity, so the pads'
+    friction carries a held peg; the task's hand is fixed otherwise."""
+    import mujoco
+
+    palm = spec.body("palm")
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(palm.quat, dtype=float))
+    axis = R.reshape(3, 3).T @ np.array([0.0, 0.0, 1.0])  # world z in the palm's own frame
+    palm.add_joint(name="palm/lift", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis.tolist())
+    spec.add_actuator(name="palm/lift", target="palm/lift", trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                      gaintype=mujoco.mjtGain.mjGAIN_FIXED, gainprm=[LIFT_KP] + [0.0] * 9,
+                      biastype=mujoco.mjtBias.mjBIAS_AFFINE, biasprm=[0.0, -LIFT_KP, -LIFT_KV] + [0.0] * 7)
+
+
 class InsertionTask(Task):
     """The insertion task (module docstring)."""
 
@@ -188,6 +212,8 @@ class InsertionTask(Task):
             raise ValueError("InsertionConfig timestep/kp/kv: the stored grasps were found with timestep "
                              f"{self.scene_cfg.timestep}, kp {self.scene_cfg.kp}, kv {self.scene_cfg.kv}")
         spec = self.hand_spec(**hand_options(self.scene_cfg))
+        if self.cfg.hand_lift:
+            add_hand_lift(spec)
         return add_objects(spec, self.scene_cfg)
 
     def setup(self) -> None:
@@ -201,6 +227,10 @@ class InsertionTask(Task):
         N = self.num_envs
         self.shape_names = [self.cfg.shape_of_env(i) for i in range(N)]
         self.shape_index = torch.tensor([S.SHAPES.index(s) for s in self.shape_names])
+        self.lift = None
+        if self.cfg.hand_lift:
+            self.lift = (int(m.jnt_qposadr[m.joint("palm/lift").id]), m.actuator("palm/lift").id)
+            self.backend.ctrl[:, self.lift[1]] = self.lift_offset()
         select_shapes(self.backend.batch, m, ids, self.shape_names, masses=np.mean(self.cfg.peg_mass))
         self.palm_pos0 = torch.from_numpy(m.body_pos[ids.palm_body].copy())
         self.palm_quat0 = torch.from_numpy(m.body_quat[ids.palm_body].copy())
@@ -245,6 +275,12 @@ class InsertionTask(Task):
         #: per environment: the grasp pivot in the peg frame, and where the palm holds it (frame B)
         self.pivot_p = self.g_pivot[self.shape_index].clone()
         self.hold_b = self.g_pos_b[self.shape_index] + quat_rotate_t(self.g_quat_b[self.shape_index], self.pivot_p)
+
+    def lift_offset(self) -> float:
+        """The lift's set point (m) that holds the hand at its nominal height against gravity:
+        the hand's weight over the servo's stiffness."""
+        m = self.model
+        return float(m.body_subtreemass[self.ids.palm_body] * abs(m.opt.gravity[2]) / LIFT_KP)
 
     # ---- reset -----------------------------------------------------------------------------
     def reset_envs(self, ids: torch.Tensor) -> torch.Tensor:
@@ -307,6 +343,8 @@ class InsertionTask(Task):
         self.success_time[ids] = float("nan")
         self.pivot_p[ids] = pivot
         self.hold_b[ids] = pos_b + quat_rotate_t(quat_b, pivot)
+        if self.lift is not None:
+            b.ctrl[ids, self.lift[1]] = self.lift_offset()
         targets = self.g_targets[k]
         if rnd:
             targets = targets + self.uniform((n, 16), -cfg.hand_dof, cfg.hand_dof)
