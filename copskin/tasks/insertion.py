@@ -54,7 +54,8 @@ To get the average, the peg's own geoms get a coefficient below every partner's 
 each partner carries the pair's mean: hand geoms ``(μ_peg + μ_hand)/2``, hole geoms
 ``(μ_peg + μ_hole)/2``. The hand's DOF noise goes on the targets, not the angles: adding
 0.05 rad to a closed finger's angle would push its pad up to ~5 mm into the handle; the
-joints start at the stored grasp and follow the noisy targets in the first steps.
+joints start at the stored grasp and settle on the noisy targets during the shared reset
+settle (``reset_settle_s`` = 0.2 s, targets held) before the episode starts.
 
 Success: goal reached while the peg is held (≥ 2 fingertip modules in contact, so dropping
 the peg into the hole does not count); the episode then ends (``terminate_on_success``).
@@ -95,6 +96,7 @@ class InsertionConfig(TaskConfig):
     kv: float = 0.1
     action: ActionConfig = field(default_factory=lambda: ActionConfig(scale=0.03))
     episode_s: float = 10.0
+    reset_settle_s: float = 0.2
     shape: str = "all"
     init: str = "nominal"
     ood_shift: float = 0.010
@@ -232,6 +234,11 @@ class InsertionTask(Task):
             self.lift = (int(m.jnt_qposadr[m.joint("palm/lift").id]), m.actuator("palm/lift").id)
             self.backend.ctrl[:, self.lift[1]] = self.lift_offset()
         select_shapes(self.backend.batch, m, ids, self.shape_names, masses=np.mean(self.cfg.peg_mass))
+        # a renderer draws with the compiled model, not a simulation's: show environment 0's
+        # shape there (visual only; the simulations' collision bits are per simulation)
+        for s in S.SHAPES:
+            for g in np.concatenate([[ids.head_geoms[s]], ids.wall_geoms[s]]):
+                m.geom_rgba[g, 3] = 1.0 if s == self.shape_names[0] else 0.0
         self.palm_pos0 = torch.from_numpy(m.body_pos[ids.palm_body].copy())
         self.palm_quat0 = torch.from_numpy(m.body_quat[ids.palm_body].copy())
         g = [self.grasps[s].arrays() for s in S.SHAPES]
@@ -349,6 +356,16 @@ class InsertionTask(Task):
         if rnd:
             targets = targets + self.uniform((n, 16), -cfg.hand_dof, cfg.hand_dof)
         return targets
+
+    def camera(self, env: int = 0):
+        """An ``MjvCamera`` that films environment ``env``'s peg and hole from the side (the
+        thumb's side, so the fingers do not hide the head)."""
+        import mujoco
+
+        cam = mujoco.MjvCamera()
+        cam.lookat[:] = (self.hole_pos[env] + torch.tensor([0.0, 0.0, 0.03], dtype=torch.float64)).numpy()
+        cam.distance, cam.azimuth, cam.elevation = 0.3, 200.0, -12.0
+        return cam
 
     # ---- state -----------------------------------------------------------------------------
     def peg_pos(self) -> torch.Tensor:

@@ -69,11 +69,10 @@ def test_randomization_in_table_ranges(env):
     assert torch.all(ang <= 0.02 * math.sqrt(2) + 1e-9)
 
 
-def test_reset_pose_noise_and_pivot(env):
-    """A fresh reset: targets within the DOF noise of the grasp's, the peg tilted about the
-    grasp pivot (the pivot is where the palm holds it), the peg's tilt within the table's."""
-    ids = torch.arange(env.num_envs)
-    env._reset_idx(ids)
+def test_reset_pose_noise_and_pivot():
+    """A fresh reset (no settle): targets within the DOF noise of the grasp's, the peg tilted
+    about the grasp pivot (the pivot is where the palm holds it), the tilt within the table's."""
+    env = tasks.make("insertion", 6, "cop", 5, shape="all", reset_settle_s=0.0)
     k = env.shape_index
     dt = env.targets - env.g_targets[k].clamp(env.q_lower, env.q_upper)
     assert float(dt.abs().max()) <= 0.05 + 1e-9
@@ -84,6 +83,17 @@ def test_reset_pose_noise_and_pivot(env):
     stored_tilt = peg_tilt(quat_mul_t(env.palm_quat, env.g_quat_b[k]))
     assert torch.all(peg_tilt(q) <= stored_tilt + 0.2 * math.sqrt(2) + 0.02 * math.sqrt(2) + 1e-9)
     assert not bool(env.dropped().any())
+
+
+def test_reset_settle_keeps_the_grasp(env):
+    """After the 0.2 s reset settle under Table 7's noise the pads still hold the peg within a
+    few mm of the grasp pivot."""
+    env._reset_idx(torch.arange(env.num_envs))
+    q = env.peg_quat()
+    c = env.peg_pos() + quat_rotate_t(q, env.pivot_p)
+    held_at = env.palm_pos + quat_rotate_t(env.palm_quat, env.hold_b)
+    assert float((c - held_at).norm(dim=-1).max()) < 0.006
+    assert bool(env.held().all())
 
 
 def test_reward_terms_by_hand():
@@ -172,3 +182,15 @@ def test_bad_options():
         tasks.make_config("insertion", 2, shape="star")
     with pytest.raises(ValueError, match="init"):
         tasks.make_config("insertion", 2, init="far")
+
+
+def test_ood_start_is_held():
+    e = tasks.make("insertion", 6, "cop", 2, shape="all", init="ood")
+    c0 = e.peg_pos() + quat_rotate_t(e.peg_quat(), e.pivot_p) - e.palm_pos
+    for _ in range(10):
+        _, _, dones, _ = e.step(torch.zeros(6, 16))
+        assert not bool(dones.any())
+    c1 = e.peg_pos() + quat_rotate_t(e.peg_quat(), e.pivot_p) - e.palm_pos
+    assert float((c1 - c0).norm(dim=-1).max()) < 0.01
+    # the head starts about ood_shift higher above the floor than a nominal start
+    assert float(-e.goal_vector()[:, 2].min()) > S.HOLE_DEPTH + 0.008 + 0.005
