@@ -84,8 +84,10 @@ from . import shapes as S
 from .actions import ActionConfig
 from .base import RewardTerm, Task
 from .config import TaskConfig
+from .insertion_scene import LIFT_KP, add_hand_lift
+from .quat import peg_tilt, quat_mul_t, quat_rotate_t, rpy_quat_t
 
-__all__ = ["InsertionConfig", "InsertionTask", "peg_tilt", "quat_mul_t", "rpy_quat_t"]
+__all__ = ["InsertionConfig", "InsertionTask"]
 
 
 @dataclass
@@ -140,58 +142,6 @@ class InsertionConfig(TaskConfig):
     def shape_of_env(self, i: int) -> str:
         """Environment ``i``'s shape: ``shape``, or with ``"all"`` the shapes in turn (i mod 6)."""
         return S.SHAPES[i % len(S.SHAPES)] if self.shape == "all" else self.shape
-
-
-# ---- small torch rotation helpers (quaternions w, x, y, z) ------------------------------
-def quat_mul_t(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    w1, x1, y1, z1 = a.unbind(-1)
-    w2, x2, y2, z2 = b.unbind(-1)
-    return torch.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], -1)
-
-
-def rpy_quat_t(roll: torch.Tensor, pitch: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
-    """Quaternion of ``Rz(yaw) Ry(pitch) Rx(roll)`` (fixed axes x, y, z)."""
-    def axis(a, k):
-        q = torch.zeros(a.shape + (4,), dtype=a.dtype)
-        q[..., 0] = torch.cos(a / 2)
-        q[..., 1 + k] = torch.sin(a / 2)
-        return q
-    return quat_mul_t(axis(yaw, 2), quat_mul_t(axis(pitch, 1), axis(roll, 0)))
-
-
-def quat_rotate_t(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """Rotate vectors ``v (..., 3)`` by unit quaternions ``q (..., 4)``."""
-    w, u = q[..., :1], q[..., 1:]
-    t = 2.0 * torch.cross(u, v, dim=-1)
-    return v + w * t + torch.cross(u, t, dim=-1)
-
-
-def peg_tilt(quat: torch.Tensor) -> torch.Tensor:
-    """Angle (rad) between the peg's axis ``R e_z`` and world ``z``: ``acos(1 − 2(x² + y²))``."""
-    q = quat / quat.norm(dim=-1, keepdim=True)
-    return torch.arccos((1.0 - 2.0 * (q[..., 1] ** 2 + q[..., 2] ** 2)).clamp(-1.0, 1.0))
-
-
-#: stiffness (N/m) and damping (N·s/m) of the optional hand lift's position servo
-LIFT_KP, LIFT_KV = 5000.0, 150.0
-
-
-def add_hand_lift(spec) -> None:
-    """Give the palm a vertical slide joint ``palm/lift`` driven by a stiff position servo
-    (actuator ``palm/lift``, control = the joint's set point in m). For scripted checks only
-    (:mod:`.insertion_script`): the hand's base then moves with a real velocity, so the pads'
-    friction carries a held peg; the task's hand is fixed otherwise."""
-    import mujoco
-
-    palm = spec.body("palm")
-    R = np.zeros(9)
-    mujoco.mju_quat2Mat(R, np.asarray(palm.quat, dtype=float))
-    axis = R.reshape(3, 3).T @ np.array([0.0, 0.0, 1.0])  # world z in the palm's own frame
-    palm.add_joint(name="palm/lift", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis.tolist())
-    spec.add_actuator(name="palm/lift", target="palm/lift", trntype=mujoco.mjtTrn.mjTRN_JOINT,
-                      gaintype=mujoco.mjtGain.mjGAIN_FIXED, gainprm=[LIFT_KP] + [0.0] * 9,
-                      biastype=mujoco.mjtBias.mjBIAS_AFFINE, biasprm=[0.0, -LIFT_KP, -LIFT_KV] + [0.0] * 7)
 
 
 class InsertionTask(Task):

@@ -36,7 +36,7 @@ from copskin.robot.spatial import quat_from_matrix, rot_y
 from . import shapes as S
 
 __all__ = ["InsertionSceneConfig", "build_scene", "hand_options", "add_objects", "compile_scene", "shape_mass_properties", "select_shapes",
-           "palm_rotation", "SceneIds"]
+           "palm_rotation", "SceneIds", "add_hand_lift", "LIFT_KP", "LIFT_KV"]
 
 
 def palm_rotation() -> np.ndarray:
@@ -221,3 +221,24 @@ def select_shapes(batch, model, ids: SceneIds, shape_of_sim: Sequence[str], mass
             inertia[on, ids.peg_body] = scale[:, None] * i0
     batch.expand("body_iquat")[:, ids.peg_body] = (1.0, 0.0, 0.0, 0.0)
     batch.set_const()
+
+
+#: stiffness (N/m) and damping (N·s/m) of the optional hand lift's position servo
+LIFT_KP, LIFT_KV = 5000.0, 150.0
+
+
+def add_hand_lift(spec) -> None:
+    """Give the palm a vertical slide joint ``palm/lift`` driven by a stiff position servo
+    (actuator ``palm/lift``, control = the joint's set point in m). For scripted checks only
+    (:mod:`.insertion_script`, ``InsertionConfig.hand_lift``): the hand's base then moves with a real velocity, so the pads'
+    friction carries a held peg; the task's hand is fixed otherwise."""
+    import mujoco
+
+    palm = spec.body("palm")
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(palm.quat, dtype=float))
+    axis = R.reshape(3, 3).T @ np.array([0.0, 0.0, 1.0])  # world z in the palm's own frame
+    palm.add_joint(name="palm/lift", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis.tolist())
+    spec.add_actuator(name="palm/lift", target="palm/lift", trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                      gaintype=mujoco.mjtGain.mjGAIN_FIXED, gainprm=[LIFT_KP] + [0.0] * 9,
+                      biastype=mujoco.mjtBias.mjBIAS_AFFINE, biasprm=[0.0, -LIFT_KP, -LIFT_KV] + [0.0] * 7)

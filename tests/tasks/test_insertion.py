@@ -11,7 +11,7 @@ pytest.importorskip("mujoco")
 
 from copskin import tasks  # noqa: E402
 from copskin.tasks import shapes as S  # noqa: E402
-from copskin.tasks.insertion import peg_tilt, quat_rotate_t, rpy_quat_t, quat_mul_t  # noqa: E402
+from copskin.tasks.quat import peg_tilt, quat_mul_t, quat_rotate_t, rpy_quat_t  # noqa: E402
 
 torch.set_num_threads(1)
 
