@@ -54,13 +54,16 @@ To get the average, the peg's own geoms get a coefficient below every partner's 
 each partner carries the pair's mean: hand geoms ``(μ_peg + μ_hand)/2``, hole geoms
 ``(μ_peg + μ_hole)/2``. The hand's DOF noise goes on the targets, not the angles: adding
 0.05 rad to a closed finger's angle would push its pad up to ~5 mm into the handle; the
-joints start at the stored grasp and follow the noisy targets in the first steps.
+joints start at the stored grasp and settle on the noisy targets during the shared reset
+settle (``reset_settle_s`` = 0.2 s, targets held) before the episode starts.
 
 Success: goal reached while the peg is held (≥ 2 fingertip modules in contact, so dropping
 the peg into the hole does not count); the episode then ends (``terminate_on_success``).
 Failure: the peg dropped (its grasp pivot more than ``drop_distance`` from where the grasp
 holds it, relative to the palm, or tilted more than ``drop_tilt``). Completion time: the
 time of the first success. Episode cap ``episode_s`` = 10 s (the paper gives none).
+
+``hand_lift=True`` (scripted checks only) puts the palm on a vertical servoed slide.
 
 Variants: ``init="ood"``: the peg starts ``ood_shift`` (10 mm) higher along its own axis in
 the grasp (the fingers hold it lower on the handle), so the hand must move it further down
@@ -81,8 +84,10 @@ from . import shapes as S
 from .actions import ActionConfig
 from .base import RewardTerm, Task
 from .config import TaskConfig
+from .insertion_scene import LIFT_KP, add_hand_lift
+from .quat import peg_tilt, quat_mul_t, quat_rotate_t, rpy_quat_t
 
-__all__ = ["InsertionConfig", "InsertionTask", "peg_tilt", "quat_mul_t", "rpy_quat_t"]
+__all__ = ["InsertionConfig", "InsertionTask"]
 
 
 @dataclass
@@ -93,6 +98,7 @@ class InsertionConfig(TaskConfig):
     kv: float = 0.1
     action: ActionConfig = field(default_factory=lambda: ActionConfig(scale=0.03))
     episode_s: float = 10.0
+    reset_settle_s: float = 0.2
     shape: str = "all"
     init: str = "nominal"
     ood_shift: float = 0.010
@@ -114,6 +120,7 @@ class InsertionConfig(TaskConfig):
     hand_tilt: float = 0.02
     hand_dof: float = 0.05
     grasp_file: str = ""
+    hand_lift: bool = False
 
     def validate(self) -> None:
         super().validate()
@@ -137,37 +144,6 @@ class InsertionConfig(TaskConfig):
         return S.SHAPES[i % len(S.SHAPES)] if self.shape == "all" else self.shape
 
 
-# ---- small torch rotation helpers (quaternions w, x, y, z) ------------------------------
-def quat_mul_t(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    w1, x1, y1, z1 = a.unbind(-1)
-    w2, x2, y2, z2 = b.unbind(-1)
-    return torch.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], -1)
-
-
-def rpy_quat_t(roll: torch.Tensor, pitch: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
-    """Quaternion of ``Rz(yaw) Ry(pitch) Rx(roll)`` (fixed axes x, y, z)."""
-    def axis(a, k):
-        q = torch.zeros(a.shape + (4,), dtype=a.dtype)
-        q[..., 0] = torch.cos(a / 2)
-        q[..., 1 + k] = torch.sin(a / 2)
-        return q
-    return quat_mul_t(axis(yaw, 2), quat_mul_t(axis(pitch, 1), axis(roll, 0)))
-
-
-def quat_rotate_t(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """Rotate vectors ``v (..., 3)`` by unit quaternions ``q (..., 4)``."""
-    w, u = q[..., :1], q[..., 1:]
-    t = 2.0 * torch.cross(u, v, dim=-1)
-    return v + w * t + torch.cross(u, t, dim=-1)
-
-
-def peg_tilt(quat: torch.Tensor) -> torch.Tensor:
-    """Angle (rad) between the peg's axis ``R e_z`` and world ``z``: ``acos(1 − 2(x² + y²))``."""
-    q = quat / quat.norm(dim=-1, keepdim=True)
-    return torch.arccos((1.0 - 2.0 * (q[..., 1] ** 2 + q[..., 2] ** 2)).clamp(-1.0, 1.0))
-
-
 class InsertionTask(Task):
     """The insertion task (module docstring)."""
 
@@ -188,6 +164,8 @@ class InsertionTask(Task):
             raise ValueError("InsertionConfig timestep/kp/kv: the stored grasps were found with timestep "
                              f"{self.scene_cfg.timestep}, kp {self.scene_cfg.kp}, kv {self.scene_cfg.kv}")
         spec = self.hand_spec(**hand_options(self.scene_cfg))
+        if self.cfg.hand_lift:
+            add_hand_lift(spec)
         return add_objects(spec, self.scene_cfg)
 
     def setup(self) -> None:
@@ -201,7 +179,16 @@ class InsertionTask(Task):
         N = self.num_envs
         self.shape_names = [self.cfg.shape_of_env(i) for i in range(N)]
         self.shape_index = torch.tensor([S.SHAPES.index(s) for s in self.shape_names])
+        self.lift = None
+        if self.cfg.hand_lift:
+            self.lift = (int(m.jnt_qposadr[m.joint("palm/lift").id]), m.actuator("palm/lift").id)
+            self.backend.ctrl[:, self.lift[1]] = self.lift_offset()
         select_shapes(self.backend.batch, m, ids, self.shape_names, masses=np.mean(self.cfg.peg_mass))
+        # a renderer draws with the compiled model, not a simulation's: show environment 0's
+        # shape there (visual only; the simulations' collision bits are per simulation)
+        for s in S.SHAPES:
+            for g in np.concatenate([[ids.head_geoms[s]], ids.wall_geoms[s]]):
+                m.geom_rgba[g, 3] = 1.0 if s == self.shape_names[0] else 0.0
         self.palm_pos0 = torch.from_numpy(m.body_pos[ids.palm_body].copy())
         self.palm_quat0 = torch.from_numpy(m.body_quat[ids.palm_body].copy())
         g = [self.grasps[s].arrays() for s in S.SHAPES]
@@ -245,6 +232,12 @@ class InsertionTask(Task):
         #: per environment: the grasp pivot in the peg frame, and where the palm holds it (frame B)
         self.pivot_p = self.g_pivot[self.shape_index].clone()
         self.hold_b = self.g_pos_b[self.shape_index] + quat_rotate_t(self.g_quat_b[self.shape_index], self.pivot_p)
+
+    def lift_offset(self) -> float:
+        """The lift's set point (m) that holds the hand at its nominal height against gravity:
+        the hand's weight over the servo's stiffness."""
+        m = self.model
+        return float(m.body_subtreemass[self.ids.palm_body] * abs(m.opt.gravity[2]) / LIFT_KP)
 
     # ---- reset -----------------------------------------------------------------------------
     def reset_envs(self, ids: torch.Tensor) -> torch.Tensor:
@@ -307,10 +300,22 @@ class InsertionTask(Task):
         self.success_time[ids] = float("nan")
         self.pivot_p[ids] = pivot
         self.hold_b[ids] = pos_b + quat_rotate_t(quat_b, pivot)
+        if self.lift is not None:
+            b.ctrl[ids, self.lift[1]] = self.lift_offset()
         targets = self.g_targets[k]
         if rnd:
             targets = targets + self.uniform((n, 16), -cfg.hand_dof, cfg.hand_dof)
         return targets
+
+    def camera(self, env: int = 0):
+        """An ``MjvCamera`` that films environment ``env``'s peg and hole from the side (the
+        thumb's side, so the fingers do not hide the head)."""
+        import mujoco
+
+        cam = mujoco.MjvCamera()
+        cam.lookat[:] = (self.hole_pos[env] + torch.tensor([0.0, 0.0, 0.03], dtype=torch.float64)).numpy()
+        cam.distance, cam.azimuth, cam.elevation = 0.3, 200.0, -12.0
+        return cam
 
     # ---- state -----------------------------------------------------------------------------
     def peg_pos(self) -> torch.Tensor:
