@@ -16,6 +16,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "demo": ("copskin.demo", "the project's tour: sensors, CoP round trips, figures"),
     "sensors": ("copskin.analysis.sensor_plots", "describe the XELA sensor modules; --plot DIR writes figures"),
     "hand": ("copskin.sim.render", "the simulated Allegro hand with XELA pads; --render PNG draws it"),
+    "calibrate": ("copskin.calibration.cli", "taxel orientations from joint torques: collect | fit | delay"),
 }
 
 

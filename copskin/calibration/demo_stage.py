@@ -1,0 +1,47 @@
+"""The calibration stage of ``copskin demo``: a small simulated recording with hidden taxel
+rotations, the torque-based fit, and its before/after orientation error and torque residual."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["demo_stage"]
+
+
+def demo_stage(out_dir: Path, console, module: str = "index_tip", samples: int = 600, seed: int = 0) -> dict:
+    """Collect ``samples`` simulated presses on ``module`` (hidden offsets ≤ 30°, 2 mN·m torque
+    noise, 5 mN taxel noise, elastic-layer readings), fit, print and return the numbers; writes
+    ``calibration_loss.png`` and ``calibration_taxels.png`` to ``out_dir``."""
+    import torch
+    from rich.table import Table
+
+    from .collect import CollectConfig, collect
+    from .orientation import FitConfig, fit_orientations, orientation_errors_deg
+    from .plots import plot_loss, plot_taxel_errors
+    from .problem import prepare
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(1)
+    col = collect(CollectConfig(module=module, samples=samples, seed=seed))
+    prob = prepare(col.recording)
+    res = fit_orientations(prob, FitConfig(seed=seed))
+    e0 = orientation_errors_deg(res.nominal_rotations, col.true_rotations)
+    e1 = orientation_errors_deg(res.rotations, col.true_rotations)
+    table = Table(title=f"{module}: taxel orientations from joint torques ({prob.num_samples} simulated presses)")
+    for c in ("", "median (deg)", "p95 (deg)", "max (deg)", "torque RMS (mN·m)"):
+        table.add_column(c, justify="right" if c else "left")
+    table.add_row("nominal rotations", f"{np.median(e0):.2f}", f"{np.percentile(e0, 95):.2f}", f"{e0.max():.2f}",
+                  f"{res.rms_nominal * 1e3:.2f}")
+    table.add_row("fitted", f"{np.median(e1):.2f}", f"{np.percentile(e1, 95):.2f}", f"{e1.max():.2f}",
+                  f"{res.rms_after * 1e3:.2f}")
+    console.print(table)
+    console.print(f"fit {res.seconds:.2f} s; flagged taxels {res.flagged or 'none'}; torque noise 2.00 mN·m")
+    plot_loss(res, out_dir / "calibration_loss.png")
+    plot_taxel_errors(res, out_dir / "calibration_taxels.png", col.true_rotations)
+    return {"module": module, "samples": prob.num_samples, "nominal_median_deg": float(np.median(e0)),
+            "fitted_median_deg": float(np.median(e1)), "fitted_p95_deg": float(np.percentile(e1, 95)),
+            "rms_nominal": res.rms_nominal, "rms_after": res.rms_after, "flagged": res.flagged,
+            "fit_seconds": res.seconds}

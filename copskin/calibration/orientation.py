@@ -1,0 +1,267 @@
+"""Taxel orientations from joint torques: the R9+SVD fit (paper Sec. 3.3, App. A).
+
+Model, per contact frame ``t`` (a :class:`~copskin.calibration.problem.FitProblem`):
+
+* rotate the raw readings into the sensor frame with the current rotations,
+  ``f_S,ti = R_i f_T,ti`` with ``R_i = SVD⁺(P_i)`` (:func:`copskin.tactile.rotations.svd_project`,
+  roma's special Procrustes: finite gradients at the nominal start);
+* the paper's CoP force at the fixed, rotation-invariant point ``p_t``:
+  ``f_t = g (AᵀA + λ²I)⁻¹ Aᵀ b`` over the active taxels, ``A`` stacking ``M_i(p_t)`` (σ),
+  ``g`` an optional global force gain (1 by default);
+* predicted torques ``τ̂_t = C_t f_t`` with ``C_t = −J_Bᵀ R_BS`` (base frame, from MuJoCo);
+* loss: ``mean_t,k (τ̂_tk − τ_tk)²`` against the tared torques. Adam (lr 0.1, 100 full-batch
+  steps by default) on ``P`` (and, optionally, ``log σ``, ``λ`` and ``log g``).
+
+Least-squares initialisation (``init="lstsq"``): ``f_t`` is linear in the rotated readings, so
+``τ̂_t = Σ_i G_ti Q_i f_T,ti`` with ``G_ti = g C_t (AᵀA + λ²I)⁻¹ M_iᵀ`` is linear in free
+matrices ``Q_i``; solve for all ``9N`` entries (ridge ``ridge · mean diag`` toward the nominal
+rotations, which keeps unexcited taxels there) and project each ``Q_i`` onto SO(3).
+
+Confidence (per taxel): for a small rotation ``ω`` of taxel ``i``, ``δτ_t = −G_ti [u_ti]× ω``
+(``u = R_i f_T``), so the Gauss–Newton information is ``H_i = Σ_t (G_ti [u_ti]×)ᵀ(G_ti [u_ti]×)``
+and ``σ_ω = σ_τ / sqrt(λ_min(H_i))`` is the worst-axis standard error of its rotation (rad)
+given the residual torque noise ``σ_τ`` (per-taxel block only; couplings between taxels are
+ignored). A taxel is *flagged* when ``σ_ω`` exceeds ``flag_deg`` or it is active in fewer
+than ``min_samples`` frames: listed in the output, never dropped from the error reports.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+
+from copskin.tactile.cop import DEFAULT_LAM, DEFAULT_SIGMA_PER_PITCH, _normal_equations, _solve3, spread_model
+from copskin.tactile.rotations import geodesic_angle, svd_project
+from copskin.tactile.surface import DELTA_PER_PITCH
+
+from .problem import FitProblem
+
+__all__ = ["FitConfig", "FitResult", "fit_orientations", "predict_torques", "lstsq_rotations",
+           "taxel_confidence", "orientation_errors_deg", "INITS"]
+
+INITS = ("nominal", "lstsq")
+
+
+@dataclass
+class FitConfig:
+    """Options of :func:`fit_orientations` (saved with the result).
+
+    ``sigma_per_pitch``/``lam``: the mapping's spread and regularisation at the start;
+    ``learn_mapping``: fit ``σ`` and ``λ`` jointly; ``learn_gain``: fit a global force gain.
+    """
+
+    steps: int = 100
+    lr: float = 0.1
+    init: str = "nominal"
+    ridge: float = 1e-3
+    mapping: str = "cop"
+    loss: str = "mse"
+    sigma_per_pitch: float = DEFAULT_SIGMA_PER_PITCH
+    lam: float = DEFAULT_LAM
+    learn_mapping: bool = False
+    learn_gain: bool = True
+    rounds: int = 3
+    flag_deg: float = 2.0
+    min_samples: int = 20
+    seed: int = 0
+
+    def validate(self) -> None:
+        if int(self.steps) < 0:
+            raise ValueError(f"FitConfig steps: expected >= 0, got {self.steps}")
+        if not (self.lr > 0 and math.isfinite(self.lr)):
+            raise ValueError(f"FitConfig lr: expected a positive learning rate, got {self.lr}")
+        if int(self.rounds) < 1:
+            raise ValueError(f"FitConfig rounds: expected >= 1, got {self.rounds}")
+        if self.init not in INITS:
+            raise ValueError(f"FitConfig init: expected one of {INITS}, got {self.init!r}")
+        if not (self.sigma_per_pitch > 0 and self.lam >= 0 and self.ridge >= 0):
+            raise ValueError("FitConfig: expected sigma_per_pitch > 0, lam >= 0, ridge >= 0")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class FitResult:
+    """Fitted rotations ``(N, 3, 3)`` (numpy), the start (``init_rotations``) and the nominal
+    ones, the loss per step, torque RMS residuals (N·m) at the nominal rotations, at the start
+    and after the fit, the mapping parameters and the per-taxel confidence."""
+
+    rotations: np.ndarray
+    init_rotations: np.ndarray
+    nominal_rotations: np.ndarray
+    loss: list
+    rms_nominal: float
+    rms_init: float
+    rms_after: float
+    sigma: float
+    lam: float
+    gain: float
+    angle_std_deg: np.ndarray
+    active_samples: np.ndarray
+    flagged: list
+    seconds: float
+    config: FitConfig
+    counts: dict = field(default_factory=dict)
+
+    @property
+    def residual_drop(self) -> float:
+        return self.rms_nominal / max(self.rms_after, 1e-300)
+
+
+def predict_torques(problem: FitProblem, rotations: torch.Tensor, sigma: torch.Tensor, lam: torch.Tensor,
+                    gain: torch.Tensor, spread=None) -> torch.Tensor:
+    """``τ̂ (S, 4)`` for rotations ``(N, 3, 3)``; ``spread`` reuses ``spread_model``'s output."""
+    a = problem.array
+    f_s = torch.einsum("nij,tnj->tni", rotations, problem.forces_t)
+    if spread == "sum":
+        f = (f_s * problem.active.unsqueeze(-1)).sum(-2) * gain
+        return torch.einsum("tkj,tj->tk", problem.torque_maps, f)
+    if spread is None:
+        pos, nrm = a.geometry(torch.float64)
+        spread = spread_model(problem.points, pos, nrm, sigma.expand(problem.num_samples),
+                              DELTA_PER_PITCH * a.pitch)
+    w, b, n = spread
+    ata, atb = _normal_equations(w, b, n, problem.active.to(f_s.dtype), f_s, lam.expand(problem.num_samples))
+    f = _solve3(ata, atb) * gain
+    return torch.einsum("tkj,tj->tk", problem.torque_maps, f)
+
+
+def _design(problem: FitProblem, sigma: float, lam: float, gain: float, mapping: str = "cop") -> torch.Tensor:
+    """``G (S, N, 4, 3)``: torque per unit sensor-frame force of each taxel (linear model)."""
+    a = problem.array
+    if mapping == "sum":
+        return gain * problem.active[:, :, None, None] * problem.torque_maps[:, None]
+    pos, nrm = a.geometry(torch.float64)
+    S = problem.num_samples
+    w, b, n = spread_model(problem.points, pos, nrm, torch.full((S,), sigma, dtype=torch.float64),
+                           DELTA_PER_PITCH * a.pitch)
+    ata, _ = _normal_equations(w, b, n, problem.active.double(), torch.zeros_like(problem.forces_t),
+                               torch.full((S,), lam, dtype=torch.float64))
+    eye = torch.eye(3, dtype=torch.float64)
+    # M_iᵀ = w_i (n b_iᵀ + I − n nᵀ), masked to the active taxels
+    mt = (w * problem.active).unsqueeze(-1).unsqueeze(-1) * (
+        n[:, None, :, None] * b[:, :, None, :] + eye - (n[:, :, None] * n[:, None, :])[:, None])
+    k = torch.linalg.solve(ata, torch.eye(3, dtype=torch.float64).expand(S, 3, 3))
+    return gain * torch.einsum("tkj,tjl,tnlm->tnkm", problem.torque_maps, k, mt)
+
+
+def lstsq_rotations(problem: FitProblem, nominal: torch.Tensor, sigma: float, lam: float, gain: float = 1.0,
+                    ridge: float = 1e-3, mapping: str = "cop") -> torch.Tensor:
+    """Least-squares start: free ``Q_i`` from the linear model, projected onto SO(3)."""
+    G = _design(problem, sigma, lam, gain, mapping)  # (S, N, 4, 3)
+    S, N = G.shape[:2]
+    X = torch.einsum("tnka,tnb->tknab", G, problem.forces_t).reshape(S * 4, N * 9)
+    y = problem.tau.reshape(-1)
+    xtx = X.T @ X
+    mu = ridge * float(torch.diagonal(xtx).mean()) + 1e-30
+    q0 = nominal.reshape(-1)
+    sol = torch.linalg.solve(xtx + mu * torch.eye(N * 9, dtype=X.dtype), X.T @ y + mu * q0)
+    return svd_project(sol.reshape(N, 3, 3))
+
+
+def taxel_confidence(problem: FitProblem, rotations: torch.Tensor, sigma: float, lam: float, gain: float,
+                     noise: float, flag_deg: float, min_samples: int, mapping: str = "cop"):
+    """``(angle_std_deg (N,), active_samples (N,), flagged list)`` (see the module docstring)."""
+    G = _design(problem, sigma, lam, gain, mapping)
+    u = torch.einsum("nij,tnj->tni", rotations, problem.forces_t)
+    ux = torch.zeros(*u.shape, 3, dtype=u.dtype)
+    ux[..., 0, 1], ux[..., 0, 2], ux[..., 1, 2] = -u[..., 2], u[..., 1], -u[..., 0]
+    ux[..., 1, 0], ux[..., 2, 0], ux[..., 2, 1] = u[..., 2], -u[..., 1], u[..., 0]
+    D = torch.einsum("tnka,tnab->tnkb", G, ux)
+    H = torch.einsum("tnka,tnkb->nab", D, D)
+    lam_min = torch.linalg.eigvalsh(H)[:, 0].clamp_min(1e-300)
+    std = np.degrees((noise / torch.sqrt(lam_min)).numpy())
+    samples = problem.active.sum(0).numpy().astype(int)
+    flagged = [int(i) for i in np.nonzero((std > flag_deg) | (samples < min_samples))[0]]
+    return std, samples, flagged
+
+
+def orientation_errors_deg(estimate, truth) -> np.ndarray:
+    """Geodesic angle (deg) between two rotation stacks ``(N, 3, 3)``."""
+    a = torch.tensor(np.array(estimate, dtype=np.float64))
+    b = torch.tensor(np.array(truth, dtype=np.float64))
+    return np.degrees(geodesic_angle(a, b).numpy())
+
+
+def _loss(pred: torch.Tensor, tau: torch.Tensor, kind: str) -> torch.Tensor:
+    """``"mse"``: ``mean (τ̂ − τ)²``. ``"scale_free"``: the same after the best per-frame scale
+    ``s_t = τ̂_t·τ_t / ‖τ̂_t‖²`` (only the direction of each predicted torque counts)."""
+    if kind == "mse":
+        return ((pred - tau) ** 2).mean()
+    s = (pred * tau).sum(-1, keepdim=True) / (pred * pred).sum(-1, keepdim=True).clamp_min(1e-30)
+    return ((s * pred - tau) ** 2).mean()
+
+
+def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progress=None) -> FitResult:
+    """Fit the taxel rotations of ``problem`` (see the module docstring). ``progress``: an
+    optional callable ``(step, loss)``. Deterministic given the config (its ``seed`` seeds
+    torch's global generator for any stochastic kernels)."""
+    cfg = config or FitConfig()
+    cfg.validate()
+    torch.manual_seed(cfg.seed)
+    t0 = time.perf_counter()
+    a = problem.array
+    nominal = a.rotations.clone()
+    sigma0 = cfg.sigma_per_pitch * a.pitch
+    log_sigma = torch.tensor(math.log(sigma0), dtype=torch.float64, requires_grad=cfg.learn_mapping)
+    lam = torch.tensor(cfg.lam, dtype=torch.float64, requires_grad=cfg.learn_mapping)
+    log_gain = torch.tensor(0.0, dtype=torch.float64, requires_grad=cfg.learn_gain)
+
+    def rms(R):
+        with torch.no_grad():  # uses the current problem (its points) at call time
+            r = predict_torques(problem, R, log_sigma.exp(), lam.abs(), log_gain.exp(),
+                                "sum" if cfg.mapping == "sum" else None) - problem.tau
+            return float(torch.sqrt((r * r).mean()))
+
+    rms_nominal = rms(nominal)
+    init = nominal if cfg.init == "nominal" else lstsq_rotations(problem, nominal, sigma0, cfg.lam, 1.0, cfg.ridge,
+                                                                 cfg.mapping)
+    if cfg.learn_gain:  # start the gain at its least-squares value for the initial rotations
+        with torch.no_grad():
+            pred = predict_torques(problem, init, log_sigma.exp(), lam.abs(), torch.tensor(1.0, dtype=torch.float64),
+                                   "sum" if cfg.mapping == "sum" else None)
+            g0 = float((pred * problem.tau).sum() / (pred * pred).sum().clamp_min(1e-300))
+        if g0 > 0:
+            log_gain = torch.tensor(math.log(g0), dtype=torch.float64, requires_grad=True)
+    rms_init = rms(init)
+    raw = torch.nn.Parameter(init.clone())
+    params = [raw] + ([log_sigma, lam] if cfg.learn_mapping else []) + ([log_gain] if cfg.learn_gain else [])
+    losses = []
+    step = 0
+    for rnd in range(int(cfg.rounds)):
+        if rnd > 0:  # re-estimate the points with the refined CoP fit at the current rotations
+            problem = problem.with_points(problem.refined_points(svd_project(raw.detach()),
+                                                                 float(log_sigma.exp()), float(lam.abs())))
+        opt = torch.optim.Adam(params, lr=cfg.lr)
+        spread = "sum" if cfg.mapping == "sum" else None
+        if cfg.mapping == "cop" and not cfg.learn_mapping:
+            pos, nrm = a.geometry(torch.float64)
+            spread = spread_model(problem.points, pos, nrm, log_sigma.exp().detach().expand(problem.num_samples),
+                                  DELTA_PER_PITCH * a.pitch)
+        for _ in range(int(cfg.steps)):
+            opt.zero_grad()
+            pred = predict_torques(problem, svd_project(raw), log_sigma.exp(), lam.abs(), log_gain.exp(), spread)
+            loss = _loss(pred, problem.tau, cfg.loss)
+            loss.backward()
+            if not all(bool(torch.isfinite(p.grad).all()) for p in params):
+                raise ValueError(f"fit_orientations: non-finite gradient at step {step}")
+            opt.step()
+            losses.append(float(loss.detach()))
+            if progress is not None:
+                progress(step, losses[-1])
+            step += 1
+    with torch.no_grad():
+        R = svd_project(raw.detach())
+    rms_after = rms(R)
+    sigma_f, lam_f, gain_f = (float(x.detach()) for x in (log_sigma.exp(), lam.abs(), log_gain.exp()))
+    std, samples, flagged = taxel_confidence(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg.flag_deg,
+                                             cfg.min_samples, cfg.mapping)
+    return FitResult(rotations=R.numpy(), init_rotations=init.numpy(), nominal_rotations=nominal.numpy(),
+                     loss=losses, rms_nominal=rms_nominal, rms_init=rms_init, rms_after=rms_after,
+                     sigma=sigma_f, lam=lam_f, gain=gain_f, angle_std_deg=std, active_samples=samples,
+                     flagged=flagged, seconds=time.perf_counter() - t0, config=cfg, counts=dict(problem.counts))

@@ -1,0 +1,168 @@
+"""From a recording to the fixed quantities of the orientation fit.
+
+Frames (rows of the recording) are sorted by the raw taxel force norms ``‖f_i‖`` — rotation
+invariant, so this does not depend on the unknown rotations:
+
+* **idle**: every taxel below ``idle_threshold`` (no contact);
+* **contact**: some taxel above ``contact_threshold``; frames in between are ambiguous and used
+  for neither.
+
+**Tare** (paper_spec "Decisions": torques on a real hand include gravity): the recorded ``tau``
+is the actuators' torque ``τ = g(q) − Jᵀf`` at rest. Each contact frame's tare is the mean
+torque of the (up to) ``tare_neighbors`` idle frames nearest in joint space, within
+``tare_tolerance`` rad (max-norm), so ``τ_tared = τ − τ_tare ≈ −Jᵀ f``. A recording may give
+``tau_tare`` directly instead. A contact frame with no idle frame near its pose is an error.
+
+**CoP point** per contact frame, from the norms only: ``"gaussian"`` (default) the refined
+estimator's closed-form fit of ``log ‖f_i‖`` to the spread model, projected on the taxel
+surface — unbiased for a normal load; ``"paper"`` the paper's force-norm-weighted mean of the
+active taxels. Then ``C_t = −J_Bᵀ R_BS`` at that point (:mod:`.kinematics`).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from copskin.tactile.cop import DEFAULT_EPS, DEFAULT_SIGMA_PER_PITCH, _gaussian_point
+from copskin.tactile.geometry import SensorArray
+
+from .dataset import CalibrationRecording
+
+__all__ = ["FitProblem", "prepare", "tare_torques", "frame_classes", "cop_points", "POINT_METHODS"]
+
+POINT_METHODS = ("gaussian", "paper")
+
+
+@dataclass
+class FitProblem:
+    """Everything the fit needs, for the ``S`` contact frames (float64 tensors):
+    ``forces_t (S, N, 3)`` raw taxel forces (taxel frames), ``active (S, N)`` taxels above
+    ``ε``, ``points (S, 3)`` CoP points in ``S``, ``torque_maps (S, 4, 3)`` ``C_t``,
+    ``tau (S, 4)`` tared torques, the module's :class:`SensorArray` (nominal rotations), the
+    recording rows used (``rows``) and bookkeeping (frame counts)."""
+
+    forces_t: torch.Tensor
+    active: torch.Tensor
+    points: torch.Tensor
+    torque_maps: torch.Tensor
+    tau: torch.Tensor
+    array: SensorArray
+    rows: np.ndarray
+    counts: dict
+    q: np.ndarray | None = None
+    kinematics: object = None
+
+    def with_points(self, points: torch.Tensor) -> "FitProblem":
+        """The same problem with other CoP points (torque maps recomputed from the hand model)."""
+        C = self.kinematics.torque_maps(self.q, points.detach().numpy())
+        return FitProblem(self.forces_t, self.active, points.detach().clone(), torch.from_numpy(C), self.tau,
+                          self.array, self.rows, dict(self.counts), self.q, self.kinematics)
+
+    def refined_points(self, rotations: torch.Tensor, sigma: float, lam: float) -> torch.Tensor:
+        """CoP points ``(S, 3)`` by the tactile core's refined estimator on the readings rotated
+        into ``S`` with ``rotations (N, 3, 3)`` (sensor-frame Gauss–Newton fit of point and force)."""
+        from copskin.tactile.cop import CoPModel
+
+        model = CoPModel(self.array, sigma=sigma, lam=lam, method="refined", learnable=False)
+        f_s = torch.einsum("nij,tnj->tni", rotations.detach(), self.forces_t)
+        with torch.no_grad():
+            res = model.taxels_to_cop(f_s)
+        return torch.where(res.active.unsqueeze(-1), res.point, self.points)
+
+    @property
+    def num_samples(self) -> int:
+        return int(self.tau.shape[0])
+
+
+def frame_classes(forces_t: np.ndarray, idle_threshold: float, contact_threshold: float):
+    """``(idle (T,), contact (T,))`` bool masks from the largest taxel force norm per frame."""
+    peak = np.linalg.norm(forces_t, axis=-1).max(axis=-1)
+    return peak < idle_threshold, peak > contact_threshold
+
+
+def tare_torques(rec: CalibrationRecording, rows: np.ndarray, idle: np.ndarray, tolerance: float = 0.02,
+                 neighbors: int = 5) -> np.ndarray:
+    """Tare torques ``(len(rows), 4)`` for the frames ``rows`` (see the module docstring)."""
+    if rec.tau_tare is not None:
+        return rec.tau_tare[rows]
+    idle_rows = np.nonzero(idle)[0]
+    if len(idle_rows) == 0:
+        raise ValueError(f"{rec.source}: no idle (contact-free) frames to tare the joint torques from; record "
+                         f"the hand at rest at the calibration pose too, or give a 'tau_tare' dataset")
+    qi = rec.q[idle_rows]
+    out = np.empty((len(rows), 4))
+    for k, r in enumerate(rows):
+        d = np.abs(qi - rec.q[r]).max(axis=1)
+        order = np.argsort(d)[:neighbors]
+        order = order[d[order] <= tolerance]
+        if len(order) == 0:
+            raise ValueError(f"{rec.source}: contact frame {int(r)} is {d.min():.4f} rad from the nearest idle "
+                             f"frame (tolerance {tolerance} rad); no torque at the same pose without contact "
+                             f"to tare it with")
+        out[k] = rec.tau[idle_rows[order]].mean(axis=0)
+    return out
+
+
+def cop_points(forces_t: torch.Tensor, array: SensorArray, eps: float, sigma: float,
+               method: str = "gaussian") -> tuple[torch.Tensor, torch.Tensor]:
+    """Rotation-invariant CoP points ``(S, 3)`` and active masks ``(S, N)`` (see module doc)."""
+    if method not in POINT_METHODS:
+        raise ValueError(f"point method: expected one of {POINT_METHODS}, got {method!r}")
+    fn = forces_t.norm(dim=-1)
+    act = (fn > eps).to(forces_t.dtype)
+    pos = array.positions.to(forces_t)
+    wt = fn * act
+    if method == "paper":
+        return wt @ pos / wt.sum(-1, keepdim=True).clamp_min(1e-12), act > 0
+    peak = wt.argmax(-1)
+    p0 = pos[peak]
+    sig = torch.full(fn.shape[:-1], sigma, dtype=forces_t.dtype)
+    surf = (pos, array.normals.to(forces_t), array.pitch, array.shape_operators.to(forces_t))
+    return _gaussian_point(p0, pos, fn, act, sig, surf), act > 0
+
+
+def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps: float = DEFAULT_EPS,
+            idle_threshold: float | None = None, contact_threshold: float = 0.05,
+            point: str = "gaussian", sigma: float | None = None, tare_tolerance: float = 0.02,
+            min_contacts: int = 20, kinematics=None) -> FitProblem:
+    """Select, tare and precompute (see the module docstring). ``array``: the module's nominal
+    geometry (default ``copskin.tactile.xela.allegro_right()[rec.module]``)."""
+    from copskin.tactile.xela import allegro_right
+
+    from .kinematics import ModuleKinematics
+
+    rec.validate()
+    array = array if array is not None else allegro_right()[rec.module]
+    if array.num_taxels != rec.num_taxels:
+        raise ValueError(f"array: {array.num_taxels} taxels, but {rec.source} has {rec.num_taxels}")
+    idle_threshold = eps if idle_threshold is None else idle_threshold
+    if not contact_threshold >= idle_threshold:
+        raise ValueError(f"contact_threshold ({contact_threshold} N) must be >= idle_threshold ({idle_threshold} N)")
+    idle, contact = frame_classes(rec.taxel_forces, idle_threshold, contact_threshold)
+    rows = np.nonzero(contact)[0]
+    if len(rows) == 0:
+        raise ValueError(f"{rec.source}: no frame has a taxel force above {contact_threshold} N; the recording "
+                         f"holds no contact to calibrate from")
+    if len(rows) < min_contacts:
+        raise ValueError(f"{rec.source}: only {len(rows)} contact frames (need >= {min_contacts}); record "
+                         f"more contacts")
+    tau = rec.tau[rows] - tare_torques(rec, rows, idle, tare_tolerance)
+    f_t = torch.from_numpy(rec.taxel_forces[rows].copy())
+    sigma = DEFAULT_SIGMA_PER_PITCH * array.pitch if sigma is None else sigma
+    pts, act = cop_points(f_t, array, eps, sigma, point)
+    kin = kinematics if kinematics is not None else ModuleKinematics(rec.module)
+    C = kin.torque_maps(rec.q[rows], pts.numpy())
+    # identifiability: contacts that all land within one pitch cannot separate the taxels
+    spread = float(np.linalg.norm(pts.numpy() - pts.numpy().mean(0), axis=1).max())
+    if spread < 0.5 * array.pitch:
+        warnings.warn(f"{rec.source}: all {len(rows)} contacts lie within {spread * 1e3:.2f} mm of one point; "
+                      f"only the taxels there are excited and the others will be flagged", stacklevel=2)
+    counts = dict(frames=rec.num_frames, contact=int(len(rows)), idle=int(idle.sum()),
+                  ambiguous=int(rec.num_frames - len(rows) - idle.sum()), contact_spread_mm=spread * 1e3)
+    return FitProblem(forces_t=f_t, active=act, points=pts, torque_maps=torch.from_numpy(C),
+                      tau=torch.from_numpy(tau), array=array, rows=rows, counts=counts, q=rec.q[rows].copy(),
+                      kinematics=kin)
