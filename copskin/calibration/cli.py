@@ -83,7 +83,7 @@ def _fit(args) -> int:
     rec = load_recording(args.data)
     cfg = FitConfig(steps=args.steps, lr=args.lr, rounds=args.rounds, init=args.init,
                     learn_mapping=args.learn_mapping, learn_gain=not args.no_gain, seed=args.seed)
-    torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
+    torch.set_num_threads(1)
     prob = prepare(rec, point=args.point)
     res = fit_orientations(prob, cfg)
     truth = load_calibration(args.truth)["rotations"] if args.truth else None
@@ -113,6 +113,9 @@ def _fit(args) -> int:
                       f"{np.median(e1):.2f} / {np.percentile(e1, 95):.2f} / {e1.max():.2f}")
     table.add_row("fit time (s)", f"{res.seconds:.2f}")
     console.print(table)
+    extra["warnings"] = res.warnings()
+    for w in extra["warnings"]:
+        console.print(f"[yellow]warning: {w}[/yellow]")
     out = Path(args.out)
     save_calibration(out, rec.module, res.rotations, angle_std_deg=res.angle_std_deg,
                      active_samples=res.active_samples, flagged=res.flagged, extra=extra)

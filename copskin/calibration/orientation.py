@@ -112,6 +112,20 @@ class FitResult:
     def residual_drop(self) -> float:
         return self.rms_nominal / max(self.rms_after, 1e-300)
 
+    def warnings(self) -> list[str]:
+        """Reasons not to trust the fit: a small residual drop (the mapping does not explain the
+        torques: wrong σ/gain, a sensor response unlike the spread model, untared torques) or
+        most taxels flagged."""
+        out = []
+        if self.residual_drop < 3.0:
+            out.append(f"the torque residual dropped only {self.residual_drop:.1f}x (nominal "
+                       f"{self.rms_nominal * 1e3:.2f} -> {self.rms_after * 1e3:.2f} mN·m): the CoP mapping does not "
+                       f"explain the torques well, so the rotations absorb model error")
+        if len(self.flagged) > len(self.angle_std_deg) // 2:
+            out.append(f"{len(self.flagged)} of {len(self.angle_std_deg)} taxels are flagged (predicted std > "
+                       f"{self.config.flag_deg}° or < {self.config.min_samples} active frames)")
+        return out
+
 
 def predict_torques(problem: FitProblem, rotations: torch.Tensor, sigma: torch.Tensor, lam: torch.Tensor,
                     gain: torch.Tensor, spread=None) -> torch.Tensor:

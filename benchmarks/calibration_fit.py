@@ -1,0 +1,60 @@
+"""Orientation-fit benchmark: fit time for 2400 samples × 100 steps, and the orientation
+error against the number of steps and against the noise level.
+
+Data: :func:`copskin.calibration.synthetic.synthetic_recording` (no MuJoCo stepping; exact
+hand-model Jacobians), hidden offsets up to 30°, on the index tip. Two responses: the
+mapping's own (``mapping``: the fit's best case) and the elastic-layer kernel (``kernel``:
+an independent response, as the simulated collection uses). Times are medians of
+``--repeats`` runs on one torch thread; the ratio column is against the paper-default fit
+(100 steps, 1 round) in the same process.
+
+    PYTHONPATH=. python benchmarks/calibration_fit.py [--module index_tip] [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--module", default="index_tip")
+    ap.add_argument("--samples", type=int, default=2400)
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    from copskin.calibration.orientation import FitConfig, fit_orientations, orientation_errors_deg
+    from copskin.calibration.problem import prepare
+    from copskin.calibration.synthetic import synthetic_recording
+
+    def run(response, tau_noise, taxel_noise, **cfg):
+        rec, Rt, kin = synthetic_recording(args.module, T=args.samples, idle=100, response=response,
+                                           tau_noise=tau_noise, taxel_noise=taxel_noise)
+        prob = prepare(rec, kinematics=kin)
+        times, res = [], None
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            res = fit_orientations(prob, FitConfig(**cfg))
+            times.append(time.perf_counter() - t0)
+        e = orientation_errors_deg(res.rotations, Rt)
+        return float(np.median(times)), e, res
+
+    base, _, _ = run("mapping", 0.002, 0.005, steps=100, rounds=1)
+    print(f"{args.module}, {args.samples} samples; baseline fit (100 steps, 1 round): {base:.3f} s (median of {args.repeats})")
+    print("response  tau_noise  taxel_noise  steps rounds |  time s  ratio | median  p95   max (deg) | rms before→after (mN·m)")
+    rows = [("mapping", 0.002, 0.005, s, r) for s, r in ((25, 1), (50, 1), (100, 1), (100, 3), (200, 3))]
+    rows += [("mapping", tn, xn, 100, 3) for tn, xn in ((0.0, 0.0), (0.001, 0.002), (0.005, 0.01))]
+    rows += [("kernel", 0.002, 0.005, 100, 3)]
+    for resp, tn, xn, steps, rounds in rows:
+        t, e, res = run(resp, tn, xn, steps=steps, rounds=rounds)
+        print(f"{resp:8s}  {tn:9.3f}  {xn:11.3f}  {steps:5d} {rounds:6d} | {t:7.3f} {t / base:6.2f} | "
+              f"{np.median(e):6.2f} {np.percentile(e, 95):5.2f} {e.max():5.2f}     | "
+              f"{res.rms_nominal * 1e3:.2f} → {res.rms_after * 1e3:.2f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

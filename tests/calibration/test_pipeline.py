@@ -1,0 +1,48 @@
+"""End-to-end checks. The consistent-model case (readings from the mapping itself) bounds
+what the fit's machinery reaches; the MuJoCo-collected elastic-layer case measures it against
+an independent sensor response (see docs/calibration.md for the numbers)."""
+
+import numpy as np
+import pytest
+import torch
+
+from copskin.calibration.orientation import FitConfig, fit_orientations, orientation_errors_deg
+from copskin.calibration.problem import prepare
+from copskin.calibration.synthetic import synthetic_recording
+
+
+def test_demo_stage_small(tmp_path):
+    from rich.console import Console
+
+    from copskin.calibration.demo_stage import demo_stage
+
+    out = demo_stage(tmp_path, Console(file=open(tmp_path / "log.txt", "w")), samples=80)
+    assert out["rms_after"] < out["rms_nominal"]
+    assert (tmp_path / "calibration_taxels.png").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("module", ["index_tip", "index_middle"])
+def test_consistent_full_size(module):
+    torch.set_num_threads(1)
+    rec, Rt, kin = synthetic_recording(module, T=2400, idle=100, tau_noise=0.002, taxel_noise=0.005)
+    res = fit_orientations(prepare(rec, kinematics=kin), FitConfig())
+    e = orientation_errors_deg(res.rotations, Rt)
+    assert np.median(e) < 1.0 and np.percentile(e, 95) < 3.0, (np.median(e), np.percentile(e, 95))
+    assert res.residual_drop > 3.0
+    assert not res.warnings()
+
+
+@pytest.mark.slow
+def test_mujoco_elastic_full_size_is_reported_unreliable():
+    """2400 presses in MuJoCo, elastic-layer readings: the paper mapping does not explain them
+    and the fit says so (warnings, flagged taxels) instead of returning silent numbers."""
+    from copskin.calibration.collect import CollectConfig, collect
+
+    torch.set_num_threads(1)
+    col = collect(CollectConfig(samples=2400, seed=0))
+    res = fit_orientations(prepare(col.recording), FitConfig())
+    assert res.rms_after < res.rms_nominal
+    assert res.warnings()
+    e = orientation_errors_deg(res.rotations, col.true_rotations)
+    assert len(e) == 30 and np.isfinite(e).all()
