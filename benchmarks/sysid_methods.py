@@ -34,18 +34,30 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="small budgets (a smoke run)")
     ap.add_argument("--problems", default="index,all")
     ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--budgets", default=None, help="override, e.g. 'lsq:1000,cmaes:1000,bo:100'")
+    ap.add_argument("--figure-from", nargs="+", default=None, help="only draw the figure from these JSON files")
     args = ap.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if args.figure_from:
+        traces = {}
+        for f in args.figure_from:
+            traces.update(json.loads(Path(f).read_text())["traces"])
+        _figure(traces, out / "sysid_methods.png")
+        return
     from copskin.sysid.identify import fit
     from copskin.sysid.probes import make_plan
     from copskin.sysid.simulate import hidden_dynamics, simulate_recording
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     truth = hidden_dynamics(3.0, 0.1, seed=1)
     q = 0.1 if args.quick else 1.0
     budgets = {"index": [("lsq", "all", 300), ("cmaes", "all", 1000), ("bo", "all", 300), ("bo", "joint", 300)],
                "all": [("lsq", "all", 1500), ("cmaes", "all", 3000), ("bo", "all", 200)]}
+    if args.budgets:
+        over = {k: int(v) for k, v in (kv.split(":") for kv in args.budgets.split(","))}
+        budgets = {p: [(m, mode, over.get(m, b)) for m, mode, b in lst] for p, lst in budgets.items()}
     rows, traces = [], {}
+    name = "sysid_methods_" + args.problems.replace(",", "_")
     for problem in args.problems.split(","):
         plan = make_plan(joints=problem if problem != "all" else None, kp=3.0, kv=0.1)
         rec = simulate_recording(plan, truth, noise=1e-3, seed=2)
@@ -74,8 +86,8 @@ def main() -> None:
                   f"RMS {res.rms_before_mrad:.2f} -> {res.rms_after_mrad:.3f} mrad  "
                   f"err median {row['median_err_pct']:.2f} %  max kp {row['max_err_kp']:.2f} "
                   f"kv {row['max_err_kv']:.2f} friction {row['max_err_friction']:.2f} %", flush=True)
-            (out / "sysid_methods.json").write_text(json.dumps({"rows": rows, "traces": traces}, indent=1))
-    _figure(traces, out / "sysid_methods.png")
+            (out / f"{name}.json").write_text(json.dumps({"rows": rows, "traces": traces}, indent=1))
+    _figure(traces, out / f"{name}.png")
 
 
 def _figure(traces, path):
@@ -98,6 +110,7 @@ def _figure(traces, path):
         for c, xl in enumerate(("rollouts", "wall time (s)")):
             ax = axes[r, c]
             ax.set_yscale("log")
+            ax.set_xscale("log")
             ax.set_xlabel(xl)
             ax.set_ylabel("median |parameter error| (%)")
             ax.set_title(n, fontsize=10)

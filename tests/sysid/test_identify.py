@@ -27,14 +27,15 @@ def test_every_method_lowers_the_objective(tiny_recording, method, budget, mode)
     assert all(b1 <= b0 for b0, b1 in zip(best[:-1], best[1:]))  # running best never rises
 
 
-@pytest.mark.parametrize("method", ["cmaes", "bo"])
+@pytest.mark.parametrize("method", ["cmaes", "bo", "lsq"])
 def test_reproducible_from_the_seed(tiny_recording, method):
-    budget = 20 if method == "cmaes" else 12
+    budget = {"cmaes": 20, "bo": 12, "lsq": 20}[method]
     a = fit(tiny_recording, method=method, budget=budget, seed=5, threads=2)
     b = fit(tiny_recording, method=method, budget=budget, seed=5, threads=2)
     c = fit(tiny_recording, method=method, budget=budget, seed=6, threads=2)
     assert np.array_equal(a.values(), b.values()) and a.cost_after == b.cost_after
-    assert not np.array_equal(a.values(), c.values())
+    # the stochastic methods follow their seed; least squares does not depend on it
+    assert np.array_equal(a.values(), c.values()) == (method == "lsq")
 
 
 def test_fit_rejects_bad_settings(tiny_recording, short_plan):
