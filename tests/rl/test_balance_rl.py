@@ -1,0 +1,57 @@
+"""rl on the real ball-balancing task: a short run, the protocol, and the learning check."""
+
+import json
+import math
+
+import pytest
+import torch
+
+#: the easy variant of the learning check: a light ball starting near the plate centre on a level,
+#: unperturbed hand, 4 s episodes (every other randomization of the task stays on)
+EASY = {"ball_mass": [0.05, 0.06], "ball_offset_scale": 0.05, "hand_tilt": 0.0, "joint_offset": 0.0,
+        "episode_s": 4.0}
+
+
+def _easy_cfg(small, iterations, **kw):
+    cfg = small(task="balance", num_envs=64, iterations=iterations, save_interval=10, num_steps_per_env=16,
+                task_overrides=dict(EASY), **kw)
+    for m in (cfg.actor, cfg.critic):
+        m.rnn_hidden_dim, m.hidden_dims = 64, (64, 64)
+    cfg.actor.init_std = 0.3
+    return cfg
+
+
+def test_short_balance_run_and_protocol(tmp_path, small):
+    from copskin.rl.evaluate import evaluate_run
+    from copskin.rl.runner import train
+
+    res = train(small(task="balance", num_envs=8, iterations=2, num_steps_per_env=16), out=tmp_path, console=False)
+    rows = [json.loads(x) for x in (res["run_dir"] / "metrics.jsonl").read_text().splitlines()]
+    assert [r["env_steps"] for r in rows] == [128, 256]
+    assert all(math.isfinite(v) for r in rows for v in r["loss"].values())
+    # balls fall within the first second: finished episodes report the task's time-to-fall
+    assert any("episode/time_to_fall_s" in r["episode"] for r in rows)
+    ev = evaluate_run(res["run_dir"], trials=1)
+    names = [r["condition"] for r in ev["rows"]]
+    assert names == ["tennis", "baseball", "moon", "field_hockey", "overall"]
+    md = (res["run_dir"] / "eval" / "tables.md").read_text()
+    row = [line for line in md.splitlines() if line.startswith("| cop |")][0]
+    assert row.count("±") == len(names)
+    for r in ev["rows"]:
+        assert 0 < r["time_to_fall_mean"] <= 20.0
+
+
+@pytest.mark.slow
+def test_easy_variant_learns_over_untrained(tmp_path, small):
+    """20 iterations (≈ 20k env steps) improve the deterministic time-to-fall over the untrained
+    policy by ≥ 0.2 s on 16 seeded evaluation episodes. Measured (seed 0): untrained 0.76 s,
+    after 1 iteration 0.86 s, after 20 iterations 1.07 s; zero action 1.36 s (not yet beaten:
+    holding still is a strong early baseline on this task, see docs/rl.md)."""
+    from copskin.rl.checks import compare, improved
+    from copskin.rl.runner import train
+
+    res = train(_easy_cfg(small, 21), out=tmp_path, console=False)
+    cmp = compare(res["run_dir"], trials=16, checkpoint=res["run_dir"] / "model_20.pt")
+    print(cmp)
+    assert cmp["trained"]["duration_s"] - cmp["untrained"]["duration_s"] >= 0.2
+    assert not improved(cmp, margin=5.0)  # the margin test itself is not vacuous
