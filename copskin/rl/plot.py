@@ -19,11 +19,12 @@ __all__ = ["load_curve", "group_curves", "plot_runs", "add_arguments", "run"]
 
 
 def load_curve(run_dir, key: str = "mean_reward") -> tuple[np.ndarray, np.ndarray]:
-    """``(env_steps, values)`` of one run's ``metrics.jsonl`` (iterations with a value)."""
+    """``(env_steps, values)`` of one run's ``metrics.jsonl`` (iterations with a value, in
+    iteration order; a repeated iteration keeps its last line)."""
     path = Path(run_dir) / "metrics.jsonl"
     if not path.exists():
         raise ValueError(f"plot run: expected {path} (a training run directory)")
-    steps, vals = [], []
+    by_it: dict[int, dict] = {}
     for line in path.read_text().splitlines():
         if not line.strip():
             continue
@@ -31,12 +32,17 @@ def load_curve(run_dir, key: str = "mean_reward") -> tuple[np.ndarray, np.ndarra
             row = json.loads(line)
         except json.JSONDecodeError:  # a line cut by a crash
             continue
+        # a run killed after its last checkpoint and resumed logs those iterations again:
+        # the later line (the resumed run's) wins
+        by_it[int(row["iteration"])] = row
+    steps, vals = [], []
+    for it in sorted(by_it):
+        row = by_it[it]
         v = row.get(key) if key in row else row.get("episode", {}).get(key)
         if v is not None:
             steps.append(row["env_steps"])
             vals.append(v)
-    order = np.argsort(steps, kind="stable")
-    return np.asarray(steps, dtype=float)[order], np.asarray(vals, dtype=float)[order]
+    return np.asarray(steps, dtype=float), np.asarray(vals, dtype=float)
 
 
 def _label(run_dir) -> str:

@@ -186,6 +186,30 @@ def _instrument(runner, run_dir: Path, progress, bar: dict, wall0: float, env_st
     return state, (metrics, text)
 
 
+def _drop_unsaved_metrics(run_dir: Path, start_it: int) -> None:
+    """Before a resume at ``start_it``: metrics lines of iterations ≥ ``start_it`` (logged by a
+    run that died after its last checkpoint) move to ``metrics.discarded.jsonl``."""
+    from copskin.tactile.geometry import atomic_write_text
+
+    path = run_dir / "metrics.jsonl"
+    if not path.exists():
+        return
+    keep, drop = [], []
+    for line in path.read_text().splitlines():
+        try:
+            it = int(json.loads(line)["iteration"])
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+            drop.append(line)
+            continue
+        (keep if it < start_it else drop).append(line)
+    if drop:
+        with open(run_dir / "metrics.discarded.jsonl", "a") as fh:
+            fh.write("\n".join(drop) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        atomic_write_text(path, "".join(x + "\n" for x in keep))
+
+
 def train(cfg: RunConfig, out: str | os.PathLike = "runs", run_dir=None, resume=None, console=None,
           iterations: int | None = None) -> dict:
     """Train (or continue) a run; returns ``{"run_dir", "iteration", "env_steps", "last": metrics row}``.
@@ -225,6 +249,8 @@ def train(cfg: RunConfig, out: str | os.PathLike = "runs", run_dir=None, resume=
         meta = torch.load(ckpt, map_location="cpu", weights_only=False)
         start_it, env_steps0, wall_s0 = int(meta["iter"]) + 1, int(meta.get("env_steps", 0)), float(meta.get("wall_s", 0))
         del meta
+        if rank == 0:
+            _drop_unsaved_metrics(run_dir, start_it)
     torch.manual_seed(cfg.seed * 1000003 + start_it + rank)
     env = make_env(cfg, seed_offset=rank + 7919 * start_it)
     if rank == 0:

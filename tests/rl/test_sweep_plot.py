@@ -37,6 +37,17 @@ def test_curves_mean_std_over_seeds(tmp_path):
         plot_runs([tmp_path / "missing"], tmp_path / "x.png")
 
 
+def test_resumed_iterations_replace_the_killed_ones(tmp_path):
+    from copskin.rl.plot import load_curve
+
+    d = _fake_run(tmp_path, "vec", 0, [5.0, 6.0, 7.0])
+    with open(d / "metrics.jsonl", "a") as fh:  # killed after iteration 3, resumed from iteration 1
+        fh.write("\n" + json.dumps({"iteration": 2, "env_steps": 300, "mean_reward": 1.0}) + "\n")
+    s, v = load_curve(d)
+    np.testing.assert_array_equal(s, [200, 300, 400])
+    np.testing.assert_array_equal(v, [5.0, 1.0, 7.0])
+
+
 def test_sweep_commands_and_skip(tmp_path, capsys):
     from copskin.cli import main
     from copskin.rl.sweep import sweep_commands

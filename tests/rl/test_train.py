@@ -47,7 +47,11 @@ def test_resume_continues_iterations_and_learning_rate(tmp_path, small):
     assert runner.alg.learning_rate == pytest.approx(lr_saved)
     assert runner.alg.optimizer.param_groups[0]["lr"] == pytest.approx(lr_saved)
 
+    # a run that died after its last checkpoint logged an iteration that resume discards
+    with open(run_dir / "metrics.jsonl", "a") as fh:
+        fh.write(json.dumps({"iteration": 2, "env_steps": 192, "mean_reward": 0.0}) + "\n")
     res = train(cfg, resume=run_dir, iterations=2, console=False)
+    assert '"iteration": 2' in (run_dir / "metrics.discarded.jsonl").read_text()
     assert res["iteration"] == 3
     rows = _rows(run_dir)
     assert [r["iteration"] for r in rows] == [0, 1, 2, 3]
