@@ -102,3 +102,13 @@ def test_every_representation_builds_and_acts(obs, small):
     assert runner.alg.critic.obs_dim == env.obs_dims["critic"] > runner.alg.actor.obs_dim
     a = runner.alg.act(env.get_observations())
     assert a.shape == (2, 16) and bool(torch.isfinite(a).all())
+
+
+def test_torchrun_environment_reaches_the_runner(tmp_path, small, monkeypatch):
+    """Under torchrun (WORLD_SIZE > 1) train() asks for cuda:LOCAL_RANK before building anything."""
+    monkeypatch.setenv("WORLD_SIZE", "2")
+    monkeypatch.setenv("LOCAL_RANK", "1")
+    monkeypatch.setenv("RANK", "1")
+    with pytest.raises(ValueError, match="needs --device cuda"):
+        train(small(device="cpu"), out=tmp_path, console=False)
+    assert not (tmp_path / "drop").exists()
