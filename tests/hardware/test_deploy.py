@@ -1,0 +1,97 @@
+"""The deployment loop: an exported (briefly trained) balance policy drives the emulated hand
+from emulated XELA frames, with the training observation layout."""
+
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("mujoco")
+pytest.importorskip("rsl_rl")
+pytest.importorskip("onnxruntime")
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    from copskin.rl.config import preset
+    from copskin.rl.export import export_run
+    from copskin.rl.runner import train
+
+    out = tmp_path_factory.mktemp("deploy")
+    cfg = preset("cpu", task="balance", obs="cop", arch="gru", num_envs=4, iterations=1,
+                 save_interval=1, num_steps_per_env=4)
+    cfg.actor.rnn_hidden_dim = cfg.critic.rnn_hidden_dim = 16
+    cfg.actor.hidden_dims = cfg.critic.hidden_dims = (16, 16)
+    run_dir = train(cfg, out=out, console=False)["run_dir"]
+    return export_run(run_dir, out=out / "export", steps=10)["dir"]
+
+
+def test_observation_layout_matches_training(exported):
+    from copskin.hardware.deploy import ObservationBuilder, load_sidecar
+
+    side = load_sidecar(exported / "policy.onnx")
+    b = ObservationBuilder(side)
+    assert b.layout == side["observation"]["layout"] and b.dim == 16 + 16 + 24
+    # a 1 N press along the normal of index_tip taxel 12 shows up in its cop entries
+    from copskin.tactile.xela import allegro_right
+    tip = allegro_right()["index_tip"]
+    forces = {m: np.zeros((30, 3)) for m in b.modules}
+    forces["index_tip"][12] = tip.normals_np[12]
+    obs = b.build(np.zeros(16), np.zeros(16), forces)
+    k = b.layout.index("index_tip/px")
+    np.testing.assert_allclose(obs[k:k + 3], tip.positions_np[12], atol=1e-6)
+    f = b.layout.index("index_tip/fx")
+    assert np.linalg.norm(obs[f:f + 3]) == pytest.approx(1.0, rel=1e-3)
+    m = b.layout.index("middle_tip/fx")
+    assert np.abs(obs[m:m + 6]).max() == 0  # an untouched module reads zeros
+    bad = dict(side, observation=dict(side["observation"], layout=side["observation"]["layout"][:-1] + ["x"]))
+    with pytest.raises(ValueError, match="layout"):
+        ObservationBuilder(bad)
+
+
+@pytest.mark.parametrize("fmt", ["onnx", "pt"])
+def test_onnx_and_torchscript_agree(exported, fmt):
+    from copskin.hardware.deploy import Policy
+
+    a, b = Policy(exported / "policy.onnx"), Policy(exported / f"policy.{fmt}")
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        obs = rng.standard_normal(56).astype(np.float32)
+        np.testing.assert_allclose(a.act(obs), b.act(obs), atol=1e-5)
+
+
+def test_deploy_loop_on_the_emulator(exported, tmp_path):
+    from copskin.cli import main
+    from copskin.hardware.recorder import read_recording
+
+    rec = tmp_path / "deploy.h5"
+    assert main(["deploy", "--policy", str(exported / "policy.onnx"), "--hand", "emulator",
+                 "--steps", "30", "--record", str(rec)]) == 0
+    r = read_recording(rec)
+    assert r["q"].shape == (30, 16) and r["obs"].shape == (30, 56)
+    assert np.all(np.isfinite(r["q_target"]))
+    # the emulated probe presses index_tip: the policy saw the touch
+    from copskin.hardware.deploy import ObservationBuilder, load_sidecar
+    names = ObservationBuilder(load_sidecar(exported / "policy.onnx")).layout
+    fx = names.index("index_tip/fx")
+    assert np.abs(r["obs"][-5:, fx:fx + 3]).max() > 0.1
+    # targets move by at most the safety layer's per-tick limit
+    assert np.abs(np.diff(r["q_target"], axis=0)).max() <= 0.05 + 1e-9
+
+
+def test_watchdog_holds_on_stale_tactile_data(exported):
+    from copskin.hardware.deploy import Policy, run_loop, load_sidecar
+    from copskin.hardware.hand import IdealHand, SafetyConfig, SafetyLayer
+
+    class NoFrames:
+        def latest(self):
+            return None
+
+    side = load_sidecar(exported / "policy.onnx")
+    hand = IdealHand()
+    safety = SafetyLayer(SafetyConfig(max_age=0.1))
+    q0 = hand.read().q.copy()
+    stats = run_loop(Policy(exported / "policy.onnx"), side, NoFrames(), hand, safety, steps=5)
+    assert stats.holds == 5 and safety.counters["holds"] == 5
+    np.testing.assert_allclose(hand.read().q, q0, atol=1e-6)
