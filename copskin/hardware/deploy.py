@@ -171,22 +171,28 @@ class ObservationBuilder:
 
 @dataclass
 class DeployStats:
-    """What a run did: ticks, holds, latencies (frame arrival → command, s), achieved rate."""
+    """What a run did: ticks, holds, achieved rate, and two latencies (s): ``latencies`` from
+    the arrival of the frame used to the command (includes the frame's wait for the tick),
+    ``compute`` from the tick's reads to the command (observation, CoP, policy, pipeline)."""
 
     steps: int = 0
     holds: int = 0
     overruns: int = 0
     latencies: list = field(default_factory=list)
+    compute: list = field(default_factory=list)
     started: float = 0.0
     ended: float = 0.0
 
     def summary(self) -> dict:
         lat = np.array(self.latencies) if self.latencies else np.array([np.nan])
+        comp = np.array(self.compute) if self.compute else np.array([np.nan])
         dur = max(self.ended - self.started, 1e-9)
         return {"steps": self.steps, "holds": self.holds, "overruns": self.overruns,
                 "rate_hz": self.steps / dur if self.steps else 0.0,
                 "latency_median_ms": float(np.nanmedian(lat) * 1e3),
-                "latency_p99_ms": float(np.nanpercentile(lat, 99) * 1e3)}
+                "latency_p99_ms": float(np.nanpercentile(lat, 99) * 1e3),
+                "compute_median_ms": float(np.nanmedian(comp) * 1e3),
+                "compute_p99_ms": float(np.nanpercentile(comp, 99) * 1e3)}
 
 
 def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | None,
@@ -213,6 +219,7 @@ def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | N
             stats.overruns += 1
             next_tick = now
         next_tick += dt
+        t_read = time.monotonic()
         state = hand.read()
         frame = client.latest()
         now = time.monotonic()
@@ -225,8 +232,10 @@ def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | N
                                              float(act["scale_rad"]), float(act["ema_alpha"]))
         safe, held = safety.filter(new_targets.numpy(), state.q, now - state.time, tactile_age)
         hand.command(safe)
+        t_cmd = time.monotonic()
+        stats.compute.append(t_cmd - t_read)
         if frame is not None:
-            stats.latencies.append(time.monotonic() - frame.arrival)
+            stats.latencies.append(t_cmd - frame.arrival)
         targets = torch.as_tensor(safe)
         inc = torch.zeros(16, dtype=torch.float64) if held else new_inc
         prev_action = a
@@ -321,6 +330,7 @@ def run(args: argparse.Namespace) -> int:
         hand.close()
     s = stats.summary()
     console.print(f"{s['steps']} ticks at {s['rate_hz']:.1f} Hz, {s['holds']} holds, {s['overruns']} overruns; "
-                  f"frame arrival → command {s['latency_median_ms']:.2f} ms median, {s['latency_p99_ms']:.2f} ms p99; "
+                  f"frame arrival → command {s['latency_median_ms']:.2f} ms median, {s['latency_p99_ms']:.2f} ms p99 "
+                  f"(tick compute {s['compute_median_ms']:.2f} / {s['compute_p99_ms']:.2f} ms); "
                   f"safety {safety.counters}")
     return 0
