@@ -55,7 +55,7 @@ class Backend(Protocol):
     qvel: torch.Tensor
     ctrl: torch.Tensor
 
-    def step(self, nstep: int) -> torch.Tensor: ...  # -> diverged mask (N,) bool
+    def step(self, nstep: int, ids: torch.Tensor | None = None) -> torch.Tensor: ...  # -> diverged mask (N,)
 
     def reset(self, ids: torch.Tensor | None = None) -> None: ...  # to the model's defaults, no forward
 
@@ -63,7 +63,10 @@ class Backend(Protocol):
 
     def read(self, name: str) -> torch.Tensor: ...
 
-    def set_field(self, name: str, values, ids: torch.Tensor | None = None) -> None: ...
+    def set_field(self, name: str, values, ids: torch.Tensor | None = None, index=None,
+                  set_const: bool = True) -> None: ...
+
+    def set_const(self, ids: torch.Tensor | None = None) -> None: ...
 
 
 def _ids_np(ids, n: int) -> np.ndarray | None:

@@ -9,8 +9,8 @@
 
 ``overrides`` set fields of the task's config (a :class:`~copskin.tasks.config.TaskConfig`
 subclass); names of :class:`~copskin.tasks.observations.ObsConfig` fields (``modules``,
-``normal_only``, ``taxel_mask``, ``joint_delay``, ``contact_delay``, ``noise``) go to its
-``observation`` part. The shared pipeline: :mod:`.actions`, :mod:`.observations`,
+``normal_only``, ``taxel_mask``, ``joint_delay``, ``contact_delay``, ``noise`` — a
+``NoiseConfig`` or a bool) go to its ``observation`` part. The shared pipeline: :mod:`.actions`, :mod:`.observations`,
 :mod:`.noise`, :mod:`.delay`, :mod:`.base` (the hooks a task implements).
 """
 
@@ -64,6 +64,10 @@ def make_config(name: str, num_envs: int = 64, obs: str = "cop", seed: int = 0, 
     if obs_kw:
         if "modules" in obs_kw:
             obs_kw["modules"] = tuple(obs_kw["modules"])
+        if isinstance(obs_kw.get("noise"), bool):  # noise=False: no observation noise
+            from .noise import NoiseConfig
+
+            obs_kw["noise"] = NoiseConfig(enabled=obs_kw["noise"])
         cfg.observation = dataclasses.replace(cfg.observation, **obs_kw)
     cfg.validate()
     return cfg

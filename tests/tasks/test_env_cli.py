@@ -34,15 +34,25 @@ def test_env_verb_prints_summary(capsys, monkeypatch):
 
 
 def test_env_verb_video(tmp_path):
-    from copskin.sim.render import gl_backend_error
+    # in a subprocess: MuJoCo reads MUJOCO_GL once, at its first import
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
 
-    if gl_backend_error() is not None:
-        pytest.skip("no offscreen GL backend")
-    from copskin import cli
-
+    root = Path(__file__).resolve().parents[2]
     out = tmp_path / "bal.mp4"
-    assert cli.main(["env", "balance", "--num-envs", "1", "--seconds", "0.5", "--video", str(out),
-                     "--size", "160", "120"]) == 0
+    for backend in ("egl", "osmesa"):
+        env = dict(os.environ, MUJOCO_GL=backend, PYTHONPATH=str(root))
+        code = "from copskin.sim.render import gl_backend_error as e; import sys; sys.exit(1 if e() else 0)"
+        if subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, timeout=60).returncode == 0:
+            break
+    else:
+        pytest.skip("no offscreen GL backend")
+    proc = subprocess.run([sys.executable, "-m", "copskin.cli", "env", "balance", "--num-envs", "1", "--seconds",
+                           "0.5", "--video", str(out), "--size", "160", "120"],
+                          env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
     iio = pytest.importorskip("imageio.v2")
     frames = [f for f in iio.get_reader(out)]
     assert len(frames) == 11 and frames[0].shape == (120, 160, 3)

@@ -153,3 +153,30 @@ def test_config_yaml_round_trip(tmp_path):
     path = cfg.save(tmp_path / "cfg.yaml")
     back = DropConfig.load(path)
     assert back == cfg and back.observation.modules == cfg.observation.modules
+
+
+def test_taxel_mask_drops_raw_taxels_for_every_representation():
+    from copskin import tasks
+
+    full = tasks.make("balance", num_envs=4, obs="taxel", seed=0, noise=False)
+    masked = tasks.make("balance", num_envs=4, obs="taxel", seed=0, noise=False, taxel_mask=0.4)
+    assert masked.cfg.observation.taxel_mask == 0.4 and not masked.cfg.observation.noise.enabled
+    for env in (full, masked):
+        for _ in range(3):  # past the contact delay
+            env.step(torch.zeros(4, 16))
+    t_full = full.obs_pipe.contact_encoding().reshape(4, 4, 30, 3)
+    t_mask = masked.obs_pipe.contact_encoding().reshape(4, 4, 30, 3)
+    act_f = full.obs_pipe.a_buf.get() > 0.5
+    act_m = masked.obs_pipe.a_buf.get() > 0.5
+    assert bool(act_f.any()) and bool(act_m.any())
+    assert not bool((t_full.norm(dim=-1) == 0)[act_f].any())  # cop_to_taxels spreads over every taxel
+    zero_mask = (t_mask.norm(dim=-1) == 0)[act_m]
+    assert zero_mask.sum(-1).tolist() == [12] * int(act_m.sum())   # round(0.4 · 30) dropped per module
+    # the cop encoding is recomputed from the masked taxels: it moves, and stays finite
+    cop_m = tasks.make("balance", num_envs=4, obs="cop", seed=0, noise=False, taxel_mask=0.4)
+    cop_f = tasks.make("balance", num_envs=4, obs="cop", seed=0, noise=False)
+    for env in (cop_m, cop_f):
+        for _ in range(3):
+            env.step(torch.zeros(4, 16))
+    a, b = cop_m.obs_pipe.contact_encoding(), cop_f.obs_pipe.contact_encoding()
+    assert torch.isfinite(a).all() and not torch.allclose(a, b)
