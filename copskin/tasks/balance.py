@@ -204,23 +204,22 @@ class BalanceTask(Task):
         q0 = self.q_support + u((n, 16), -c.joint_offset, c.joint_offset)
         q0 = torch.minimum(torch.maximum(q0, self.q_lower), self.q_upper)
         b.qpos[ids.unsqueeze(1), self.qpos_ids.unsqueeze(0)] = q0
-        # masses and frictions
-        if rnd:
-            mp = u(n, *c.plate_mass)
-            b.set_field("body_mass", mp, ids=ids, index=self.plate_id, set_const=False)
-            b.set_field("body_inertia", self.plate_inertia0 * (mp / self.plate_mass0).unsqueeze(-1), ids=ids,
-                        index=self.plate_id, set_const=False)
-            b.set_field("geom_friction", u(n, *c.plate_friction), ids=ids, index=(self.plate_geom, 0))
-            hf = u(n, *c.hand_friction)
-            b.set_field("geom_friction", hf.unsqueeze(-1).expand(n, len(self.hand_geoms)), ids=ids,
-                        index=(self.hand_geoms, 0))
-            if c.ball == "train":
-                mb = u(n, *c.ball_mass)
-                b.set_field("body_mass", mb, ids=ids, index=self.ball_id, set_const=False)
-                b.set_field("body_inertia", self.ball_inertia0 * (mb / self.ball_mass0).unsqueeze(-1), ids=ids,
-                            index=self.ball_id, set_const=False)
-                b.set_field("geom_friction", u(n, *c.ball_friction), ids=ids, index=(self.ball_geom, 0))
-            b.set_const(ids)  # masses and inertias -> derived constants, once
+        # masses and frictions (the ranges' midpoints without randomization)
+        mp = u(n, *c.plate_mass)
+        b.set_field("body_mass", mp, ids=ids, index=self.plate_id, set_const=False)
+        b.set_field("body_inertia", self.plate_inertia0 * (mp / self.plate_mass0).unsqueeze(-1), ids=ids,
+                    index=self.plate_id, set_const=False)
+        b.set_field("geom_friction", u(n, *c.plate_friction), ids=ids, index=(self.plate_geom, 0))
+        hf = u(n, *c.hand_friction)
+        b.set_field("geom_friction", hf.unsqueeze(-1).expand(n, len(self.hand_geoms)), ids=ids,
+                    index=(self.hand_geoms, 0))
+        if c.ball == "train":
+            mb = u(n, *c.ball_mass)
+            b.set_field("body_mass", mb, ids=ids, index=self.ball_id, set_const=False)
+            b.set_field("body_inertia", self.ball_inertia0 * (mb / self.ball_mass0).unsqueeze(-1), ids=ids,
+                        index=self.ball_id, set_const=False)
+            b.set_field("geom_friction", u(n, *c.ball_friction), ids=ids, index=(self.ball_geom, 0))
+        b.set_const(ids)  # masses and inertias -> derived constants, once
         # the plate level just above the highest fingertip, the ball on it
         b.qpos[ids, self.plate_q:self.plate_q + 7] = torch.tensor([0, 0, 1.0, 1, 0, 0, 0], dtype=torch.float64)
         b.forward(ids)
