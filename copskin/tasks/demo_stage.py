@@ -68,7 +68,7 @@ def demo_stage(out_dir: Path, console, seconds: float = 3.0, num_envs: int = 8, 
     fig_path = out_dir / "balance.png"
     _figure(np.array(path), force, env.control_dt, fig_path)
     return {"obs_dims": dims, "reward_means": sums, "falls": falls, "time_to_fall_s": ttf_mean,
-            "mean_tip_force_N": mean_tip.tolist(), "figure": fig_path}
+            "mean_tip_force_N": mean_tip.tolist(), "figure": str(fig_path)}
 
 
 def _figure(path: np.ndarray, force: np.ndarray, dt: float, out: Path) -> None:

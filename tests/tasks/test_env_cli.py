@@ -71,5 +71,7 @@ def test_demo_stage(tmp_path):
                                       "plate_yaw", "ball_fallen", "action_diff"}
     assert r["reward_means"]["action_diff"] == 0.0  # zero actions never change
     assert sum(r["mean_tip_force_N"]) > 0.1         # the plate rests on the sensed tips
-    assert r["figure"].stat().st_size > 10_000
+    from pathlib import Path
+
+    assert Path(r["figure"]).stat().st_size > 10_000
     assert "time to fall" in buf.getvalue()
