@@ -194,3 +194,13 @@ def test_ood_start_is_held():
     assert float((c1 - c0).norm(dim=-1).max()) < 0.01
     # the head starts about ood_shift higher above the floor than a nominal start
     assert float(-e.goal_vector()[:, 2].min()) > S.HOLE_DEPTH + 0.008 + 0.005
+
+
+def test_config_yaml_round_trip(tmp_path):
+    from copskin.tasks.insertion import InsertionConfig
+
+    cfg = tasks.make_config("insertion", 8, "vec", 4, shape="ellipse", init="ood", taxel_mask=0.4)
+    path = cfg.save(tmp_path / "insertion.yaml")
+    back = InsertionConfig.load(path)
+    assert back == cfg
+    assert back.action.scale == 0.03 and (back.kp, back.kv) == (3.0, 0.1)
