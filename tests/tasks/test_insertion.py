@@ -204,3 +204,15 @@ def test_config_yaml_round_trip(tmp_path):
     back = InsertionConfig.load(path)
     assert back == cfg
     assert back.action.scale == 0.03 and (back.kp, back.kv) == (3.0, 0.1)
+
+
+def test_taxel_mask_reaches_every_representation():
+    """Same state, noise off: masking 40 % of the raw taxels changes the cop encoding of the
+    touching fingertips; masking all of them leaves no contact at all."""
+    kw = dict(shape="square", randomize=False)
+    obs = {f: tasks.make("insertion", 1, "cop", 0, taxel_mask=f, **kw).get_observations()["actor"][0]
+           for f in (0.0, 0.4, 1.0)}
+    assert torch.equal(obs[0.0][:32], obs[0.4][:32])  # joints and previous actions
+    assert obs[0.0][32:].abs().sum() > 0
+    assert not torch.allclose(obs[0.0][32:], obs[0.4][32:])
+    assert float(obs[1.0][32:].abs().max()) == 0.0
