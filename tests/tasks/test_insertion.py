@@ -216,3 +216,17 @@ def test_taxel_mask_reaches_every_representation():
     assert obs[0.0][32:].abs().sum() > 0
     assert not torch.allclose(obs[0.0][32:], obs[0.4][32:])
     assert float(obs[1.0][32:].abs().max()) == 0.0
+
+
+@pytest.mark.slow
+def test_random_actions_do_not_diverge():
+    """Random actions drop pegs and reset often; no simulation diverges (the issue's check at
+    64 × 1000 was run by hand, see docs/insertion.md; this is a shorter version)."""
+    e = tasks.make("insertion", 16, "cop", 0, shape="all", nthread=2)
+    g = torch.Generator().manual_seed(0)
+    ended = 0
+    for _ in range(200):
+        _, _, dones, _ = e.step(torch.rand(16, 16, generator=g) * 2 - 1)
+        ended += int(dones.sum())
+    assert e.diverged_total == 0
+    assert ended > 0  # resets were exercised
