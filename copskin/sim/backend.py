@@ -55,7 +55,7 @@ class Backend(Protocol):
     qvel: torch.Tensor
     ctrl: torch.Tensor
 
-    def step(self, nstep: int) -> torch.Tensor: ...  # -> diverged mask (N,) bool
+    def step(self, nstep: int, ids: torch.Tensor | None = None) -> torch.Tensor: ...  # -> diverged mask (N,)
 
     def reset(self, ids: torch.Tensor | None = None) -> None: ...  # to the model's defaults, no forward
 
@@ -63,7 +63,10 @@ class Backend(Protocol):
 
     def read(self, name: str) -> torch.Tensor: ...
 
-    def set_field(self, name: str, values, ids: torch.Tensor | None = None) -> None: ...
+    def set_field(self, name: str, values, ids: torch.Tensor | None = None, index=None,
+                  set_const: bool = True) -> None: ...
+
+    def set_const(self, ids: torch.Tensor | None = None) -> None: ...
 
 
 def _ids_np(ids, n: int) -> np.ndarray | None:
@@ -208,7 +211,7 @@ class BatchBackend:
             raise ValueError(f"BatchBackend.field name: {name!r} is not a per-simulation model field "
                              f"({exc})") from None
 
-    def set_field(self, name: str, values, ids=None, index=None) -> None:
+    def set_field(self, name: str, values, ids=None, index=None, set_const: bool = True) -> None:
         """Write per-simulation values into model field ``name``.
 
         ``values`` broadcast to ``field[ids][:, index]`` (``ids``: simulations, all if None;
@@ -232,7 +235,7 @@ class BatchBackend:
                 sub = arr[a]
                 sub[(slice(None),) + idx] = v
                 arr[a] = sub
-        if name in _SETCONST_FIELDS:
+        if set_const and name in _SETCONST_FIELDS:
             self.set_const(a)
 
     def set_const(self, ids=None) -> None:
