@@ -194,3 +194,39 @@ def test_ood_start_is_held():
     assert float((c1 - c0).norm(dim=-1).max()) < 0.01
     # the head starts about ood_shift higher above the floor than a nominal start
     assert float(-e.goal_vector()[:, 2].min()) > S.HOLE_DEPTH + 0.008 + 0.005
+
+
+def test_config_yaml_round_trip(tmp_path):
+    from copskin.tasks.insertion import InsertionConfig
+
+    cfg = tasks.make_config("insertion", 8, "vec", 4, shape="ellipse", init="ood", taxel_mask=0.4)
+    path = cfg.save(tmp_path / "insertion.yaml")
+    back = InsertionConfig.load(path)
+    assert back == cfg
+    assert back.action.scale == 0.03 and (back.kp, back.kv) == (3.0, 0.1)
+
+
+def test_taxel_mask_reaches_every_representation():
+    """Same state, noise off: masking 40 % of the raw taxels changes the cop encoding of the
+    touching fingertips; masking all of them leaves no contact at all."""
+    kw = dict(shape="square", randomize=False)
+    obs = {f: tasks.make("insertion", 1, "cop", 0, taxel_mask=f, **kw).get_observations()["actor"][0]
+           for f in (0.0, 0.4, 1.0)}
+    assert torch.equal(obs[0.0][:32], obs[0.4][:32])  # joints and previous actions
+    assert obs[0.0][32:].abs().sum() > 0
+    assert not torch.allclose(obs[0.0][32:], obs[0.4][32:])
+    assert float(obs[1.0][32:].abs().max()) == 0.0
+
+
+@pytest.mark.slow
+def test_random_actions_do_not_diverge():
+    """Random actions drop pegs and reset often; no simulation diverges (the issue's check at
+    64 × 1000 was run by hand, see docs/insertion.md; this is a shorter version)."""
+    e = tasks.make("insertion", 16, "cop", 0, shape="all", nthread=2)
+    g = torch.Generator().manual_seed(0)
+    ended = 0
+    for _ in range(200):
+        _, _, dones, _ = e.step(torch.rand(16, 16, generator=g) * 2 - 1)
+        ended += int(dones.sum())
+    assert e.diverged_total == 0
+    assert ended > 0  # resets were exercised
