@@ -35,23 +35,26 @@ def main() -> None:
         rec, Rt, kin = synthetic_recording(args.module, T=args.samples, idle=100, response=response,
                                            tau_noise=tau_noise, taxel_noise=taxel_noise)
         prob = prepare(rec, kinematics=kin)
-        times, res = [], None
+        times, cpu, res = [], [], None
         for _ in range(args.repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = fit_orientations(prob, FitConfig(**cfg))
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
         e = orientation_errors_deg(res.rotations, Rt)
+        run.cpu = float(np.median(cpu))
         return float(np.median(times)), e, res
 
     base, _, _ = run("mapping", 0.002, 0.005, steps=100, rounds=1)
-    print(f"{args.module}, {args.samples} samples; baseline fit (100 steps, 1 round): {base:.3f} s (median of {args.repeats})")
-    print("response  tau_noise  taxel_noise  steps rounds |  time s  ratio | median  p95   max (deg) | rms before→after (mN·m)")
+    print(f"{args.module}, {args.samples} samples; baseline fit (100 steps, 1 round): {base:.3f} s wall, "
+          f"{run.cpu:.3f} s CPU (median of {args.repeats})")
+    print("response  tau_noise  taxel_noise  steps rounds |  wall s  cpu s  ratio | median  p95   max (deg) | rms before→after (mN·m)")
     rows = [("mapping", 0.002, 0.005, s, r) for s, r in ((25, 1), (50, 1), (100, 1), (100, 3), (200, 3))]
     rows += [("mapping", tn, xn, 100, 3) for tn, xn in ((0.0, 0.0), (0.001, 0.002), (0.005, 0.01))]
     rows += [("kernel", 0.002, 0.005, 100, 3)]
     for resp, tn, xn, steps, rounds in rows:
         t, e, res = run(resp, tn, xn, steps=steps, rounds=rounds)
-        print(f"{resp:8s}  {tn:9.3f}  {xn:11.3f}  {steps:5d} {rounds:6d} | {t:7.3f} {t / base:6.2f} | "
+        print(f"{resp:8s}  {tn:9.3f}  {xn:11.3f}  {steps:5d} {rounds:6d} | {t:7.3f} {run.cpu:6.3f} {t / base:6.2f} | "
               f"{np.median(e):6.2f} {np.percentile(e, 95):5.2f} {e.max():5.2f}     | "
               f"{res.rms_nominal * 1e3:.2f} → {res.rms_after * 1e3:.2f}", flush=True)
 

@@ -51,7 +51,11 @@ class FitConfig:
     """Options of :func:`fit_orientations` (saved with the result).
 
     ``sigma_per_pitch``/``lam``: the mapping's spread and regularisation at the start;
-    ``learn_mapping``: fit ``σ`` and ``λ`` jointly; ``learn_gain``: fit a global force gain.
+    ``learn_mapping``: fit ``σ`` and ``λ`` jointly; ``learn_gain``: fit a global force gain
+    (started at its least-squares value); ``rounds``: re-estimate the CoP points with the
+    refined estimator at the current rotations between rounds of ``steps`` Adam steps;
+    ``mapping``: ``"cop"`` (the paper's CoP force) or ``"sum"`` (``f = g Σ_i R_i f_T,i``, a
+    force-conserving alternative); ``loss``: ``"mse"`` or ``"scale_free"`` (see ``_loss``).
     """
 
     steps: int = 100
@@ -76,6 +80,10 @@ class FitConfig:
             raise ValueError(f"FitConfig lr: expected a positive learning rate, got {self.lr}")
         if int(self.rounds) < 1:
             raise ValueError(f"FitConfig rounds: expected >= 1, got {self.rounds}")
+        if self.mapping not in ("cop", "sum"):
+            raise ValueError(f"FitConfig mapping: expected 'cop' (the paper's CoP force) or 'sum', got {self.mapping!r}")
+        if self.loss not in ("mse", "scale_free"):
+            raise ValueError(f"FitConfig loss: expected 'mse' or 'scale_free', got {self.loss!r}")
         if self.init not in INITS:
             raise ValueError(f"FitConfig init: expected one of {INITS}, got {self.init!r}")
         if not (self.sigma_per_pitch > 0 and self.lam >= 0 and self.ridge >= 0):
@@ -129,10 +137,14 @@ class FitResult:
 
 def predict_torques(problem: FitProblem, rotations: torch.Tensor, sigma: torch.Tensor, lam: torch.Tensor,
                     gain: torch.Tensor, spread=None) -> torch.Tensor:
-    """``τ̂ (S, 4)`` for rotations ``(N, 3, 3)``; ``spread`` reuses ``spread_model``'s output."""
+    """``τ̂ (S, 4)`` for rotations ``(N, 3, 3)``; ``spread``: ``None`` (compute the spread model),
+    ``spread_model``'s output to reuse, ``"sum"`` (force-sum mapping) or a precomputed linear
+    design matrix ``X (4S, 9N)`` of :func:`_design_matrix` (``τ̂ = g X vec(R)``)."""
     a = problem.array
+    if isinstance(spread, torch.Tensor):  # the design matrix X (4S, 9N): τ̂ = g X vec(R)
+        return gain * (spread @ rotations.reshape(-1)).reshape(problem.num_samples, 4)
     f_s = torch.einsum("nij,tnj->tni", rotations, problem.forces_t)
-    if spread == "sum":
+    if isinstance(spread, str) and spread == "sum":
         f = (f_s * problem.active.unsqueeze(-1)).sum(-2) * gain
         return torch.einsum("tkj,tj->tk", problem.torque_maps, f)
     if spread is None:
@@ -164,12 +176,19 @@ def _design(problem: FitProblem, sigma: float, lam: float, gain: float, mapping:
     return gain * torch.einsum("tkj,tjl,tnlm->tnkm", problem.torque_maps, k, mt)
 
 
+def _design_matrix(problem: FitProblem, sigma: float, lam: float, mapping: str = "cop") -> torch.Tensor:
+    """``X (4S, 9N)`` with ``τ̂ = X vec(Q)`` for free per-taxel matrices ``Q (N, 3, 3)`` at gain 1:
+    ``X[(t, k), (i, a, b)] = G_ti[k, a] f_T,ti[b]``."""
+    G = _design(problem, sigma, lam, 1.0, mapping)
+    S, N = G.shape[:2]
+    return torch.einsum("tnka,tnb->tknab", G, problem.forces_t).reshape(S * 4, N * 9)
+
+
 def lstsq_rotations(problem: FitProblem, nominal: torch.Tensor, sigma: float, lam: float, gain: float = 1.0,
                     ridge: float = 1e-3, mapping: str = "cop") -> torch.Tensor:
     """Least-squares start: free ``Q_i`` from the linear model, projected onto SO(3)."""
-    G = _design(problem, sigma, lam, gain, mapping)  # (S, N, 4, 3)
-    S, N = G.shape[:2]
-    X = torch.einsum("tnka,tnb->tknab", G, problem.forces_t).reshape(S * 4, N * 9)
+    X = gain * _design_matrix(problem, sigma, lam, mapping)
+    N = problem.array.num_taxels
     y = problem.tau.reshape(-1)
     xtx = X.T @ X
     mu = ridge * float(torch.diagonal(xtx).mean()) + 1e-30
@@ -254,9 +273,9 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
         opt = torch.optim.Adam(params, lr=cfg.lr)
         spread = "sum" if cfg.mapping == "sum" else None
         if cfg.mapping == "cop" and not cfg.learn_mapping:
-            pos, nrm = a.geometry(torch.float64)
-            spread = spread_model(problem.points, pos, nrm, log_sigma.exp().detach().expand(problem.num_samples),
-                                  DELTA_PER_PITCH * a.pitch)
+            # σ, λ fixed: the CoP force is linear in the rotated readings, f = Σ_i K M_iᵀ f_S,i;
+            # precompute the per-taxel torque maps once per round (same numbers, ~5x faster steps)
+            spread = _design_matrix(problem, float(log_sigma.exp()), float(lam.abs()))
         for _ in range(int(cfg.steps)):
             opt.zero_grad()
             pred = predict_torques(problem, svd_project(raw), log_sigma.exp(), lam.abs(), log_gain.exp(), spread)
