@@ -87,7 +87,9 @@ from .config import TaskConfig
 from .insertion_scene import LIFT_KP, add_hand_lift
 from .quat import peg_tilt, quat_mul_t, quat_rotate_t, rpy_quat_t
 
-__all__ = ["InsertionConfig", "InsertionTask"]
+__all__ = ["InsertionConfig", "InsertionTask", "SHAPES"]
+
+SHAPES = S.SHAPES
 
 
 @dataclass
@@ -368,6 +370,11 @@ class InsertionTask(Task):
             RewardTerm("rotation_deviation", -1.0, 1.0 - torch.exp(-0.5 * (theta / 0.6) ** 2)),
             RewardTerm("hand_pose_deviation", -1.0, 1.0 - torch.exp(-0.5 * (dq / 0.2) ** 2)),
         ]
+
+    def success(self) -> torch.Tensor:
+        """``(N,)`` bool: the episode has succeeded (goal reached while held), as of the last
+        reward evaluation (the rsl-rl evaluation protocol reads it at termination)."""
+        return self.success_flag.clone()
 
     def dropped(self) -> torch.Tensor:
         """The peg left the grasp: its grasp pivot is ``drop_distance`` from where the palm holds

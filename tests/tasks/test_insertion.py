@@ -116,6 +116,8 @@ def test_reward_terms_by_hand():
     terms = {t.name: t for t in e.reward_terms()}
     np.testing.assert_allclose(terms["goal_distance"].value, [math.exp(-0.5 * (0.01 / 0.015)), 1.0], atol=1e-9)
     np.testing.assert_allclose(terms["goal_reached"].value, [0.0, 1.0])
+    # success = reached while held (>= 2 tip pads touching)
+    assert e.success().tolist() == [False, bool(e.held()[1])]
     np.testing.assert_allclose(terms["rotation_deviation"].value, [1 - math.exp(-0.5 * (0.3 / 0.6) ** 2), 0.0],
                                atol=1e-9)
     np.testing.assert_allclose(terms["hand_pose_deviation"].value, [1 - math.exp(-0.5 * (0.1 / 0.2) ** 2), 0.0],
@@ -230,3 +232,21 @@ def test_random_actions_do_not_diverge():
         ended += int(dones.sum())
     assert e.diverged_total == 0
     assert ended > 0  # resets were exercised
+
+
+def test_goal_reached_without_the_hand_is_no_success():
+    """The peg dropped into the hole with the fingers open: the goal-reached reward is paid
+    (Table 6 as printed), the episode does not count as a success."""
+    e = tasks.make("insertion", 1, "cop", 0, shape="circle", randomize=False)
+    b = e.backend
+    b.qpos[0, e.qpos_ids] = e.q_lower.clamp(min=-0.1)  # fingers extended, away from the peg
+    b.qpos[0, e.qpos_ids[12]] = e.q_lower[12]
+    b.qvel[:] = 0
+    b.qpos[0, e.qa:e.qa + 3] = e.hole_pos[0]
+    b.qpos[0, e.qa + 3:e.qa + 7] = torch.tensor([1.0, 0.0, 0.0, 0.0], dtype=torch.float64)
+    b.forward()
+    e._refresh_contact()
+    e.reached_once[:] = False
+    terms = {t.name: t for t in e.reward_terms()}
+    assert float(terms["goal_reached"].value[0]) == 1.0
+    assert not bool(e.held()[0]) and not bool(e.success()[0])
