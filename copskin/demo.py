@@ -132,6 +132,7 @@ def _figures(console, out: Path) -> list[str]:
 STAGES = (
     ("the hand in MuJoCo", "copskin.sim.demo_stage"),
     ("a balancing task", "copskin.tasks.demo_stage"),
+    ("peg-in-hole insertion", "copskin.tasks.insertion_demo"),
     ("calibration of taxel orientations", "copskin.calibration.demo_stage"),
     ("actuator identification", "copskin.sysid.demo_stage"),
     ("a short training run", "copskin.rl.demo_stage"),
