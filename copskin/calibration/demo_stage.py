@@ -1,5 +1,7 @@
 """The calibration stage of ``copskin demo``: a small simulated recording with hidden taxel
-rotations, the torque-based fit, and its before/after orientation error and torque residual."""
+rotations, the torque-based fit, and its before/after orientation error and torque residual;
+plus the same fit on readings from the CoP mapping's own model, for contrast (≈ 25 s on the
+shared 2-core machine with 600 samples)."""
 
 from __future__ import annotations
 
@@ -37,11 +39,26 @@ def demo_stage(out_dir: Path, console, module: str = "index_tip", samples: int =
                   f"{res.rms_nominal * 1e3:.2f}")
     table.add_row("fitted", f"{np.median(e1):.2f}", f"{np.percentile(e1, 95):.2f}", f"{e1.max():.2f}",
                   f"{res.rms_after * 1e3:.2f}")
+    # the same fit on readings made by the CoP mapping itself (synthetic contacts, exact Jacobians):
+    # what the fit reaches when the sensor behaves like the mapping
+    from .synthetic import synthetic_recording
+
+    srec, s_true, kin = synthetic_recording(module, T=prob.num_samples, idle=60, tau_noise=0.002,
+                                            taxel_noise=0.005, seed=seed)
+    sres = fit_orientations(prepare(srec, kinematics=kin), FitConfig(seed=seed))
+    es = orientation_errors_deg(sres.rotations, s_true)
+    table.add_row("[dim]consistency check*[/dim]", f"{np.median(es):.2f}", f"{np.percentile(es, 95):.2f}",
+                  f"{es.max():.2f}", f"{sres.rms_nominal * 1e3:.2f} → {sres.rms_after * 1e3:.2f}")
     console.print(table)
+    console.print("* readings from the CoP mapping's own model: the fit is exact there; on the elastic-layer "
+                  "readings of the MuJoCo presses it absorbs the mapping's model error (docs/calibration.md)")
+    for w in res.warnings():
+        console.print(f"[yellow]warning: {w}[/yellow]")
     console.print(f"fit {res.seconds:.2f} s; flagged taxels {res.flagged or 'none'}; torque noise 2.00 mN·m")
     plot_loss(res, out_dir / "calibration_loss.png")
     plot_taxel_errors(res, out_dir / "calibration_taxels.png", col.true_rotations)
     return {"module": module, "samples": prob.num_samples, "nominal_median_deg": float(np.median(e0)),
             "fitted_median_deg": float(np.median(e1)), "fitted_p95_deg": float(np.percentile(e1, 95)),
             "rms_nominal": res.rms_nominal, "rms_after": res.rms_after, "flagged": res.flagged,
-            "fit_seconds": res.seconds}
+            "fit_seconds": res.seconds, "warnings": res.warnings(),
+            "consistency_median_deg": float(np.median(es)), "consistency_p95_deg": float(np.percentile(es, 95))}
