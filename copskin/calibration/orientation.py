@@ -121,11 +121,18 @@ class FitResult:
         return self.rms_nominal / max(self.rms_after, 1e-300)
 
     def warnings(self) -> list[str]:
-        """Reasons not to trust the fit: a small residual drop (the mapping does not explain the
-        torques: wrong σ/gain, a sensor response unlike the spread model, untared torques) or
-        most taxels flagged."""
+        """Reasons not to trust the fit: a residual well above the idle frames' torque noise (or,
+        without idle noise, a drop below 3×) — the mapping does not explain the torques: wrong
+        σ/gain, a sensor response unlike the spread model, untared torques — or most taxels
+        flagged."""
         out = []
-        if self.residual_drop < 3.0:
+        noise = self.counts.get("idle_tau_rms")
+        if noise:
+            if self.rms_after > 1.5 * noise:
+                out.append(f"the torque residual after the fit ({self.rms_after * 1e3:.2f} mN·m) is "
+                           f"{self.rms_after / noise:.1f}x the torque noise of the idle frames ({noise * 1e3:.2f} "
+                           f"mN·m): the CoP mapping does not explain the torques, so the rotations absorb model error")
+        elif self.residual_drop < 3.0:
             out.append(f"the torque residual dropped only {self.residual_drop:.1f}x (nominal "
                        f"{self.rms_nominal * 1e3:.2f} -> {self.rms_after * 1e3:.2f} mN·m): the CoP mapping does not "
                        f"explain the torques well, so the rotations absorb model error")

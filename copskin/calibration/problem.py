@@ -107,6 +107,16 @@ def tare_torques(rec: CalibrationRecording, rows: np.ndarray, idle: np.ndarray, 
     return out
 
 
+def _idle_noise(rec: CalibrationRecording, idle: np.ndarray, tolerance: float) -> float | None:
+    """RMS (N·m) of idle frames' torques about their tare: the torque noise floor the fit can
+    reach (slightly low: a frame is among its own tare neighbours). None with < 10 idle frames."""
+    rows = np.nonzero(idle)[0]
+    if len(rows) < 10 or rec.tau_tare is not None:
+        return None
+    dev = rec.tau[rows] - tare_torques(rec, rows, idle, tolerance, neighbors=10)
+    return float(np.sqrt((dev ** 2).mean() * 10.0 / 9.0))
+
+
 def cop_points(forces_t: torch.Tensor, array: SensorArray, eps: float, sigma: float,
                method: str = "gaussian") -> tuple[torch.Tensor, torch.Tensor]:
     """Rotation-invariant CoP points ``(S, 3)`` and active masks ``(S, N)`` (see module doc)."""
@@ -162,7 +172,8 @@ def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps:
         warnings.warn(f"{rec.source}: all {len(rows)} contacts lie within {spread * 1e3:.2f} mm of one point; "
                       f"only the taxels there are excited and the others will be flagged", stacklevel=2)
     counts = dict(frames=rec.num_frames, contact=int(len(rows)), idle=int(idle.sum()),
-                  ambiguous=int(rec.num_frames - len(rows) - idle.sum()), contact_spread_mm=spread * 1e3)
+                  ambiguous=int(rec.num_frames - len(rows) - idle.sum()), contact_spread_mm=spread * 1e3,
+                  idle_tau_rms=_idle_noise(rec, idle, tare_tolerance))
     return FitProblem(forces_t=f_t, active=act, points=pts, torque_maps=torch.from_numpy(C),
                       tau=torch.from_numpy(tau), array=array, rows=rows, counts=counts, q=rec.q[rows].copy(),
                       kinematics=kin)
