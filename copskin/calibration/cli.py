@@ -145,4 +145,10 @@ def _delay(args) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    return {"collect": _collect, "fit": _fit, "delay": _delay}[args.action](args)
+    try:
+        return {"collect": _collect, "fit": _fit, "delay": _delay}[args.action](args)
+    except ValueError as exc:  # bad input: say what is wrong, no traceback
+        import sys
+
+        print(f"copskin calibrate {args.action}: error: {exc}", file=sys.stderr)
+        return 2

@@ -18,3 +18,8 @@ def test_collect_fit_delay_cli(tmp_path, capsys):
     assert (tmp_path / "rot_loss.png").stat().st_size > 1000
     assert main(["calibrate", "delay", str(data)]) == 0
     assert "tactile delay" in capsys.readouterr().out
+
+
+def test_cli_bad_input_is_a_clear_error(tmp_path, capsys):
+    assert main(["calibrate", "fit", str(tmp_path / "missing.h5")]) == 2
+    assert "no such file" in capsys.readouterr().err
