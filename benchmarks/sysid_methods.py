@@ -51,7 +51,7 @@ def main() -> None:
 
     truth = hidden_dynamics(3.0, 0.1, seed=1)
     q = 0.1 if args.quick else 1.0
-    budgets = {"index": [("lsq", "all", 300), ("cmaes", "all", 1000), ("bo", "all", 300), ("bo", "joint", 300)],
+    budgets = {"index": [("lsq", "all", 300), ("cmaes", "all", 1000), ("bo", "all", 300)],
                "all": [("lsq", "all", 1500), ("cmaes", "all", 3000), ("bo", "all", 200)]}
     if args.budgets:
         over = {k: int(v) for k, v in (kv.split(":") for kv in args.budgets.split(","))}
