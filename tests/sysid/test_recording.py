@@ -80,3 +80,22 @@ def test_segment_outside_recording_raises(tmp_path, noisy_recording):
     _hw_like(tmp_path / "cut.h5", noisy_recording, mutate=short, extra_row=False)
     with pytest.raises(ValueError, match="outside the recorded time"):
         read_recording(tmp_path / "cut.h5")
+
+
+def test_reads_what_the_hardware_recorder_writes(tmp_path, noisy_recording):
+    """A probe playback logged by copskin.hardware.recorder (Unix time, float32) reads back."""
+    import yaml
+
+    recorder = pytest.importorskip("copskin.hardware.recorder")
+    rec = noisy_recording
+    t0 = 1.7e9
+    fields = {"time": recorder.Field((), "float64", "s"), "q": recorder.Field((16,), "float32", "rad"),
+              "q_target": recorder.Field((16,), "float32", "rad")}
+    attrs = {"kp": rec.kp, "kv": rec.kv, "plan_start": t0,
+             "probe_segments": yaml.safe_dump([s.to_dict() for s in rec.segments])}
+    with recorder.Recorder(tmp_path / "hw.h5", fields, attrs=attrs) as w:
+        for i in range(len(rec.time)):
+            w.append(time=t0 + rec.time[i], q=rec.q[i], q_target=rec.q_target[i])
+    got = read_recording(tmp_path / "hw.h5")
+    assert len(got.time) == len(rec.time) and got.segments == rec.segments
+    assert np.allclose(got.time, rec.time, atol=1e-6) and np.allclose(got.q, rec.q, atol=1e-6)
