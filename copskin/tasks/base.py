@@ -101,6 +101,11 @@ class Task:
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long)
         self.gen = torch.Generator().manual_seed(int(cfg.seed))
 
+        from copskin.sysid.actuators import dynamics_for_gains
+
+        # the identified actuator model for these gains when an actuators.yaml exists
+        self.dynamics, self.actuator_source = dynamics_for_gains(cfg.kp, cfg.kv, paths=cfg.actuators)
+        nominal = self.dynamics.per_joint()
         self.spec = self.build_scene()
         self.model = allegro.compile_model(self.spec)
         outs = ("sensordata", "site_xpos", "site_xmat", "xpos", "xquat") + tuple(self.outputs)
@@ -120,8 +125,10 @@ class Task:
         N = self.num_envs
         z = lambda: torch.zeros((N, NUM_JOINTS), dtype=torch.float64)  # noqa: E731
         self.targets, self.increment, self.actions, self.prev_actions = z(), z(), z(), z()
-        self.kp = torch.full((N, NUM_JOINTS), float(cfg.kp), dtype=torch.float64)
-        self.kv = torch.full((N, NUM_JOINTS), float(cfg.kv), dtype=torch.float64)
+        self.kp_nominal = torch.as_tensor(nominal["kp"], dtype=torch.float64)
+        self.kv_nominal = torch.as_tensor(nominal["kv"], dtype=torch.float64)
+        self.kp = self.kp_nominal.expand(N, NUM_JOINTS).clone()
+        self.kv = self.kv_nominal.expand(N, NUM_JOINTS).clone()
         self.obs_pipe = ObservationPipeline(cfg.observation, N, self.control_dt, self.gen)
         self.diverged_total = 0
         self._episode_sums: dict[str, torch.Tensor] = {}
@@ -162,13 +169,11 @@ class Task:
 
     # ---- helpers for tasks ---------------------------------------------------------------
     def hand_spec(self, **hand_overrides):
-        """The hand as an ``MjSpec`` with the task's timestep, nominal PD gains and sensors on
-        the observed modules; ``hand_overrides`` go to :class:`~copskin.robot.allegro.HandConfig`."""
+        """The hand as an ``MjSpec`` with the task's timestep, actuator model (identified for its
+        gains when an ``actuators.yaml`` exists, else nominal) and sensors on the observed modules; ``hand_overrides`` go to :class:`~copskin.robot.allegro.HandConfig`."""
         from copskin.robot import allegro
-        from copskin.robot.dynamics import HandDynamics
 
-        kw = dict(timestep=self.cfg.timestep, dynamics=HandDynamics(kp=self.cfg.kp, kv=self.cfg.kv),
-                  modules=tuple(self.cfg.observation.modules))
+        kw = dict(timestep=self.cfg.timestep, dynamics=self.dynamics, modules=tuple(self.cfg.observation.modules))
         kw.update(hand_overrides)
         return allegro.build(allegro.HandConfig(**kw))
 
@@ -271,8 +276,8 @@ class Task:
         if self.cfg.randomize:
             n = len(ids)
             # one factor per joint and episode (Table 7: P ×U(0.8, 1.2), D ×U(0.7, 1.3))
-            self.kp[ids] = self.cfg.kp * self.uniform((n, NUM_JOINTS), *self.cfg.kp_scale)
-            self.kv[ids] = self.cfg.kv * self.uniform((n, NUM_JOINTS), *self.cfg.kv_scale)
+            self.kp[ids] = self.kp_nominal * self.uniform((n, NUM_JOINTS), *self.cfg.kp_scale)
+            self.kv[ids] = self.kv_nominal * self.uniform((n, NUM_JOINTS), *self.cfg.kv_scale)
             apply_to_batch(self.backend.batch, self.model, kp=self.kp.numpy(), kv=self.kv.numpy())
         settle = int(round(self.cfg.reset_settle_s / self.cfg.timestep))
         if settle > 0:  # let the reset state come to rest (targets held) before the episode starts

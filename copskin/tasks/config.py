@@ -32,7 +32,11 @@ class TaskConfig:
     randomization (gains, task terms, noise) off; reward_dt: multiply the weighted reward sum
     by the control period (False: weights multiply the terms per control step, as printed);
     max_qvel: |q̇| (rad/s, m/s) above which a simulation counts as diverged;
-    reset_settle_s: physics time (s, targets held) a reset state runs before its episode starts.
+    reset_settle_s: physics time (s, targets held) a reset state runs before its episode starts;
+    actuators: an ``actuators.yaml`` (``copskin sysid fit``), a folder of them or a list; the
+    first identified for exactly ``kp``/``kv`` becomes the nominal actuator model (per-joint
+    stiffness, damping, friction, armature), else ``$COPSKIN_ACTUATORS`` is searched, else the
+    nominal model is used (paper_spec Decisions).
     """
 
     num_envs: int = 64
@@ -50,6 +54,7 @@ class TaskConfig:
     reward_dt: bool = False
     max_qvel: float = 200.0
     reset_settle_s: float = 0.0
+    actuators: str | None = None
     action: ActionConfig = field(default_factory=ActionConfig)
     observation: ObsConfig = field(default_factory=ObsConfig)
 

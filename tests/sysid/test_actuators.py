@@ -54,3 +54,23 @@ def test_bad_files_raise(tmp_path):
         find_actuator_file(3.0, 0.1, paths=p)
     with pytest.raises(ValueError, match="neither"):
         find_actuator_file(3.0, 0.1, paths=tmp_path / "missing")
+
+
+def test_balance_task_runs_with_the_identified_actuators(tmp_path):
+    """`tasks.make` loads the actuators.yaml identified for its gains as the nominal model:
+    the compiled model and the randomization centre carry the identified per-joint values."""
+    pytest.importorskip("mujoco")
+    from copskin import tasks
+    from copskin.robot.dynamics import joint_dof_ids
+
+    ident = HandDynamics(kp=np.linspace(5.0, 7.0, 16), kv=np.full(16, 0.2), frictionloss=np.full(16, 0.03))
+    save_actuators(tmp_path / "balancing.yaml", ActuatorFile(6.0, 0.15, ident, (), ("kp", "kv", "frictionloss"), 0.005))
+    env = tasks.make("balance", num_envs=2, obs="cop", seed=0, actuators=str(tmp_path), randomize=False)
+    assert env.actuator_source == tmp_path / "balancing.yaml"
+    act, dof = joint_dof_ids(env.model)
+    assert np.allclose(env.model.actuator_gainprm[act, 0], np.linspace(5.0, 7.0, 16))
+    assert np.allclose(env.model.dof_frictionloss[dof], 0.03)
+    assert np.allclose(env.kp_nominal.numpy(), np.linspace(5.0, 7.0, 16))
+    (tmp_path / "empty").mkdir()
+    nominal = tasks.make("balance", num_envs=2, obs="cop", seed=0, actuators=str(tmp_path / "empty"), randomize=False)
+    assert nominal.actuator_source is None and np.allclose(nominal.model.actuator_gainprm[act, 0], 6.0)
