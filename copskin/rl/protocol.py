@@ -7,9 +7,11 @@ a metric kind:
   for a task reason (the ball fell); a trial that reaches the episode cap scores the cap
   (``episode_s`` of the task config is the evaluation cap). Conditions: one per evaluation
   ball (``ball=<name>``); summary: ``overall``.
-- ``success`` (insertion): per trial, success (the task's ``success()`` flag at the step the
-  episode ended, or — for a task without one — a task termination that is not a
-  divergence) and the completion time (s) of successful trials. Conditions: one per shape,
+- ``success`` (insertion): per trial, success (the task's ``last_success`` for the episode
+  that ended — insertion keeps it across its auto-reset —, or its ``success()`` flag at the
+  step the episode ended, or — for a task with neither — a task termination that is not a
+  divergence) and the completion time (s; the task's ``last_time``, else the end time) of
+  successful trials. Conditions: one per shape,
   in three groups: ``nominal``, ``ood`` (``init="ood"``) and ``masked``
   (``taxel_mask=0.4``: 40 % of the raw taxels dropped every step); summary: each group overall.
 
@@ -103,14 +105,19 @@ def rollout(policy, env, max_steps: int | None = None) -> dict[str, torch.Tensor
 
     Returns per environment ``(E,)`` tensors: ``steps`` (control steps of the first episode),
     ``time_s`` (steps × control period), ``terminated`` (a task reason), ``time_out``,
-    ``diverged``, ``success`` (the task's ``success()`` at the end step when the task has one,
-    else ``terminated & ~diverged``), ``reward`` (the episode's summed reward)."""
+    ``diverged``, ``success`` (the task's per-env ``last_success`` after the episode ended, or
+    its ``success()`` at the end step, else ``terminated & ~diverged``), ``completion_s`` (the
+    task's ``last_time`` or the end time, for successes; NaN otherwise), ``reward`` (the
+    episode's summed reward)."""
     from .runner import base_env
 
     task = base_env(env)
     E = task.num_envs
     cap = int(max_steps if max_steps is not None else task.max_episode_length)
-    has_success = callable(getattr(task, "success", None))
+    # per-env outcome of the episode that just ended, kept by the task across its auto-reset
+    # (insertion: ``last_success`` / ``last_time``), else a ``success()`` flag read before the reset
+    has_last = isinstance(getattr(task, "last_success", None), torch.Tensor)
+    has_success = not has_last and callable(getattr(task, "success", None))
     flag = {"success": torch.zeros(E, dtype=torch.bool)}
     if has_success:
         orig_terminated = task.terminated
@@ -122,6 +129,7 @@ def rollout(policy, env, max_steps: int | None = None) -> dict[str, torch.Tensor
         task.terminated = terminated
     out = {k: torch.zeros(E, dtype=torch.bool) for k in ("terminated", "time_out", "diverged", "success", "done")}
     steps = torch.zeros(E, dtype=torch.long)
+    completion = torch.full((E,), float("nan"), dtype=torch.float64)
     reward = torch.zeros(E, dtype=torch.float64)
     policy.reset()
     obs = env.get_observations()
@@ -140,7 +148,12 @@ def rollout(policy, env, max_steps: int | None = None) -> dict[str, torch.Tensor
                     out["diverged"] |= d & div
                     out["terminated"] |= d & term & ~div
                     out["time_out"] |= d & extras["time_outs"].bool()
-                    succ = flag["success"] if has_success else term & ~div
+                    if has_last:
+                        succ = task.last_success.bool().clone()
+                        completion = torch.where(d & succ, task.last_time.to(torch.float64), completion)
+                    else:
+                        succ = flag["success"] if has_success else term & ~div
+                        completion = torch.where(d & succ, steps.double() * task.control_dt, completion)
                     out["success"] |= d & succ & ~div
                     out["done"] |= d
                 policy.reset(dones)
@@ -154,6 +167,7 @@ def rollout(policy, env, max_steps: int | None = None) -> dict[str, torch.Tensor
     res = {k: v for k, v in out.items() if k != "done"}
     res["steps"] = steps
     res["time_s"] = steps.double() * task.control_dt
+    res["completion_s"] = torch.where(res["success"], completion, float("nan"))
     res["reward"] = reward
     return res
 
@@ -181,7 +195,7 @@ def summarize(kind: str, trials: dict[str, dict[str, list]], groups: dict[str, s
                      fell=sum(x for r in recs for x in r["terminated"]) / max(n, 1))
         else:
             succ = [x for r in recs for x in r["success"]]
-            ct = [ti for r in recs for ti, ok in zip(r["time_s"], r["success"]) if ok]
+            ct = [ti for r in recs for ti, ok in zip(r.get("completion_s", r["time_s"]), r["success"]) if ok]
             m, s = _mean_std(ct)
             d.update(success_rate=sum(succ) / max(n, 1), completion_mean=m, completion_std=s)
         return d
