@@ -30,8 +30,8 @@ def demo_config(task: str = "balance", iterations: int = 8, num_envs: int = 32, 
 
 def demo_stage(out_dir, console, task: str = "balance", iterations: int = 8, num_envs: int = 32,
                trials: int = 4, **overrides) -> dict:
-    """Train (``out_dir/runs``), compare, evaluate; print rich tables; return
-    ``{"run_dir", "train", "compare", "eval"}``."""
+    """Train (``out_dir/runs``), compare, evaluate; print rich tables; return a JSON-ready
+    summary ``{"run_dir", "iterations", "env_steps", "wall_s", "compare", "eval_rows"}``."""
     from rich.markdown import Markdown
     from rich.table import Table
 
@@ -59,4 +59,5 @@ def demo_stage(out_dir, console, task: str = "balance", iterations: int = 8, num
     console.print(t)
     ev = evaluate_run(run_dir, trials=trials)
     console.print(Markdown(markdown_tables([ev])))
-    return {"run_dir": run_dir, "train": res, "compare": cmp, "eval": ev}
+    return {"run_dir": str(run_dir), "iterations": res["iteration"] + 1, "env_steps": res["env_steps"],
+            "wall_s": last.get("wall_s"), "compare": cmp, "eval_rows": ev["rows"]}

@@ -25,4 +25,7 @@ def test_demo_stage_runs_on_a_real_task(tmp_path):
     out = demo_stage(tmp_path, console, task="drop", iterations=2, num_envs=8, trials=2, num_steps_per_env=8)
     text = console.export_text()
     assert "trained vs untrained vs zero action" in text and "time-to-fall" in text
-    assert out["train"]["iteration"] == 1 and len(out["eval"]["rows"]) == 2
+    assert out["iterations"] == 2 and out["env_steps"] == 128 and len(out["eval_rows"]) == 2
+    import json
+
+    json.dumps(out)  # the demo's summary.json takes it as is
