@@ -150,12 +150,14 @@ def _instrument(runner, run_dir: Path, progress, bar: dict, wall0: float, env_st
     """Wrap the runner's per-iteration log: rsl-rl's text → train.log, a JSON line →
     metrics.jsonl, and a progress-bar advance."""
     logger = runner.logger
+    state = {"last": None}
+    if logger.disable_logs:  # torchrun ranks other than 0: rsl-rl logs nothing there, neither do we
+        return state, ()
     orig = logger.log
     metrics = open(run_dir / "metrics.jsonl", "a", buffering=1)
     text = open(run_dir / "train.log", "a", buffering=1)
     logger.tot_timesteps = env_steps0
     logger.tot_time = wall_s0
-    state = {"last": None}
 
     def log(**kw):
         episode = _episode_means(logger.ep_extras)
@@ -288,9 +290,10 @@ def train(cfg: RunConfig, out: str | os.PathLike = "runs", run_dir=None, resume=
         for f in files:
             f.close()
     last = state["last"]
-    atomic_write_text(run_dir / "status.json", json.dumps(
-        {"iteration": runner.current_learning_iteration, "env_steps": int(runner.logger.tot_timesteps),
-         "wall_s": float(runner.logger.tot_time), "last": last}, indent=1))
+    if rank == 0:
+        atomic_write_text(run_dir / "status.json", json.dumps(
+            {"iteration": runner.current_learning_iteration, "env_steps": int(runner.logger.tot_timesteps),
+             "wall_s": float(runner.logger.tot_time), "last": last}, indent=1))
     return {"run_dir": run_dir, "iteration": runner.current_learning_iteration,
             "env_steps": int(runner.logger.tot_timesteps), "last": last, "config": cfg}
 
