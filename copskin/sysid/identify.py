@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
@@ -29,7 +29,7 @@ import numpy as np
 from copskin.robot.dynamics import HandDynamics
 from copskin.robot.hand_data import JOINT_NAMES
 
-from .probes import resolve_joints
+from .probes import DictConfig, resolve_joints
 from .recording import SysidRecording
 from .replay import Replay
 from .space import ParameterSpace, default_bounds
@@ -46,7 +46,7 @@ def nominal_dynamics(kp: float, kv: float) -> HandDynamics:
 
 
 @dataclass
-class FitConfig:
+class FitConfig(DictConfig):
     """Settings of :func:`fit` (saved in the actuator file)."""
 
     method: str = "lsq"
@@ -74,19 +74,6 @@ class FitConfig:
         if int(self.sweeps) < 1:
             raise ValueError(f"sweeps: expected >= 1, got {self.sweeps}")
 
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        for k, v in d.items():
-            if isinstance(v, tuple):
-                d[k] = list(v)
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "FitConfig":
-        bad = set(d) - {f.name for f in fields(cls)}
-        if bad:
-            raise ValueError(f"FitConfig: unknown field(s) {sorted(bad)}")
-        return cls(**d)
 
 
 class Objective:

@@ -69,8 +69,27 @@ def rest_pose(rest=None) -> np.ndarray:
     return r
 
 
+class DictConfig:
+    """Mixin for dataclass configs: ``to_dict`` (tuples as lists, YAML-ready) and a strict
+    ``from_dict`` that names unknown fields."""
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        for k, v in d.items():
+            if isinstance(v, tuple):
+                d[k] = list(v)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict):
+        bad = set(d) - {f.name for f in fields(cls)}
+        if bad:
+            raise ValueError(f"{cls.__name__}: unknown field(s) {sorted(bad)}")
+        return cls(**d)
+
+
 @dataclass
-class ProbeConfig:
+class ProbeConfig(DictConfig):
     """Settings of :func:`make_plan` (angles rad, times s, rates Hz)."""
 
     joints: Sequence[str] | str | None = None
@@ -110,19 +129,6 @@ class ProbeConfig:
         if self.chirp_f1 > 0.25 * self.rate:
             raise ValueError(f"chirp_f1: expected at most rate/4 = {0.25 * self.rate} Hz, got {self.chirp_f1}")
 
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        for k, v in d.items():
-            if isinstance(v, tuple):
-                d[k] = list(v)
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "ProbeConfig":
-        bad = set(d) - {f.name for f in fields(cls)}
-        if bad:
-            raise ValueError(f"ProbeConfig: unknown field(s) {sorted(bad)}")
-        return cls(**d)
 
 
 @dataclass(frozen=True)
