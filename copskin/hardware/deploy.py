@@ -125,13 +125,20 @@ class ObservationBuilder:
         self.cop = MultiCoPModel([arrays[m] for m in self.modules], normal_only=False)
         single = ([f"q/{j}" for j in JOINT_NAMES] + [f"prev_action/{j}" for j in JOINT_NAMES]
                   + layout(self.rep, self.modules, counts))
-        self.layout = single if self.history == 1 and not str(obs["layout"][0]).startswith("t-") else \
-            [f"t-{self.history - 1 - k}/{n}" for k in range(self.history) for n in single]
-        if self.layout != list(obs["layout"]):
-            diff = next(i for i, (a, b) in enumerate(zip(self.layout + [None] * len(obs["layout"]), obs["layout"])) if a != b)
-            raise ValueError(f"sidecar observation.layout: entry {diff} is {obs['layout'][diff]!r}, this build "
-                             f"makes {self.layout[diff] if diff < len(self.layout) else None!r}; the export does "
-                             "not match the training code of this copskin")
+        # training stacks observations exactly when an MLP runs on history > 1 (copskin.rl.runner)
+        stacked = sidecar.get("arch") == "mlp" and self.history > 1
+        if not stacked:
+            self.history = 1
+        self.layout = [f"t-{self.history - 1 - k}/{n}" for k in range(self.history) for n in single] \
+            if stacked else single
+        expected = list(obs["layout"])
+        if self.layout != expected:
+            n = max(len(self.layout), len(expected))
+            pad = lambda names: names + [None] * (n - len(names))  # noqa: E731
+            diff = next(i for i, (a, b) in enumerate(zip(pad(self.layout), pad(expected))) if a != b)
+            raise ValueError(f"sidecar observation.layout: entry {diff} is {pad(expected)[diff]!r}, this build "
+                             f"makes {pad(self.layout)[diff]!r}; the export does not match the training code "
+                             "of this copskin")
         self._past: collections.deque = collections.deque(maxlen=self.history)
 
     @property
