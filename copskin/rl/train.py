@@ -37,13 +37,28 @@ def add_arguments(p) -> None:
     p.add_argument("--torch-threads", type=int, default=None)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="task config override (YAML value), e.g. --set ball=train --set episode_s=5")
+    p.add_argument("--rl", action="append", default=[], metavar="KEY=VALUE",
+                   help="run config override, dotted (YAML value), e.g. --rl ppo.learning_rate=3e-4 "
+                        "--rl actor.init_std=0.5")
     p.add_argument("--out", default="runs", help="runs root: <out>/<task>/<obs>-<arch>-s<seed>")
     p.add_argument("--run-dir", default=None, help="explicit run directory")
     p.add_argument("--resume", default=None, metavar="RUN", help="continue a run directory")
 
 
-def config_from_args(args):
+def _pairs(items, flag: str) -> dict:
     import yaml
+
+    out = {}
+    for kv in items:
+        if "=" not in kv:
+            raise ValueError(f"{flag}: expected KEY=VALUE, got {kv!r}")
+        k, v = kv.split("=", 1)
+        out[k.strip()] = yaml.safe_load(v)
+    return out
+
+
+def config_from_args(args):
+    from .config import set_dotted
 
     over = {}
     for k, attr in (("num_envs", "num_envs"), ("iterations", "iterations"), ("num_steps_per_env", "steps_per_env"),
@@ -52,14 +67,13 @@ def config_from_args(args):
         v = getattr(args, attr, None)
         if v is not None:
             over[k] = v
-    task_over = {}
-    for kv in args.set:
-        if "=" not in kv:
-            raise ValueError(f"--set: expected KEY=VALUE, got {kv!r}")
-        k, v = kv.split("=", 1)
-        task_over[k.strip()] = yaml.safe_load(v)
-    return preset(args.preset, task=args.task, obs=args.obs, arch=args.arch, history=args.history, seed=args.seed,
-                  task_overrides=task_over, **over)
+    task_over = _pairs(args.set, "--set")
+    cfg = preset(args.preset, task=args.task, obs=args.obs, arch=args.arch, history=args.history, seed=args.seed,
+                 task_overrides=task_over, **over)
+    for k, v in _pairs(getattr(args, "rl", []), "--rl").items():
+        set_dotted(cfg, k, v)
+    cfg.validate()
+    return cfg
 
 
 def run(args) -> int:

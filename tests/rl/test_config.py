@@ -59,3 +59,23 @@ def test_yaml_round_trip(tmp_path):
 def test_bad_config_names_the_field(kw, word):
     with pytest.raises(ValueError, match=word):
         preset("cpu", **kw)
+
+
+def test_dotted_run_overrides_from_the_command_line():
+    import argparse
+
+    from copskin.rl import train as train_cli
+
+    p = argparse.ArgumentParser()
+    train_cli.add_arguments(p)
+    args = p.parse_args(["--obs", "vec", "--rl", "ppo.learning_rate=3e-4", "--rl", "actor.init_std=0.5",
+                         "--rl", "critic.hidden_dims=[64, 32]", "--set", "reward_dt=true"])
+    cfg = train_cli.config_from_args(args)
+    assert cfg.ppo.learning_rate == 3e-4 and cfg.actor.init_std == 0.5 and cfg.critic.init_std == 1.0
+    assert cfg.critic.hidden_dims == (64, 32) and cfg.task_overrides == {"reward_dt": True}
+    with pytest.raises(ValueError, match="no field 'learning_rat'"):
+        train_cli.config_from_args(p.parse_args(["--rl", "ppo.learning_rat=1"]))
+    with pytest.raises(ValueError, match="expected a str"):
+        train_cli.config_from_args(p.parse_args(["--rl", "ppo.schedule=3"]))
+    with pytest.raises(ValueError, match="num_envs"):
+        train_cli.config_from_args(p.parse_args(["--rl", "num_envs=0"]))

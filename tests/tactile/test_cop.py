@@ -128,7 +128,10 @@ def test_no_contact_gives_zeros_and_finite_gradients(grid, gen, method):
         assert float(field.detach().abs().max()) == 0.0
     (res.force.sum() + res.point.sum()).backward()
     assert bool(torch.isfinite(forces.grad).all())
-    assert bool(torch.isfinite(m.log_sigma.grad).all()) if m.log_sigma.grad is not None else True
+    # inactive frames do not depend on σ: its gradient is absent or exactly zero
+    g = m.log_sigma.grad
+    assert g is None or (bool(torch.isfinite(g).all()) and float(g.abs().max()) == 0.0)
+    assert float(forces.grad.abs().max()) == 0.0
 
 
 @pytest.mark.parametrize("method", METHODS)
