@@ -5,8 +5,10 @@ on the four fingertips in a solved support pose, a ball on the plate. Blind: the
 joint angles, its previous action and touch of the four fingertips. Control 20 Hz (5 ms × 10),
 PD gains P 6.0 / D 0.15, action scale 0.05.
 
-Rewards (paper Table 6; ``r = Σ w_k · term_k`` per control step, weights as printed, penalties
-subtracted; not scaled by the control period):
+Rewards (paper Table 6; ``r = dt · Σ w_k · term_k`` per control step, weights as printed,
+penalties subtracted, every term scaled by the control period dt = 0.05 s as IsaacLab's reward
+manager does — ``reward_dt=True`` is this task's default: unscaled, the −200 fall penalty put the
+critic's targets in the hundreds and its loss near 1.6e4 through the first 60 iterations):
 
 =====================  ==========================================================  =======
 term                   value                                                       weight
@@ -33,7 +35,11 @@ plate U(0.0, 0.01), hand U(1.8, 1.9); ball initial position: the table's U(−5,
 scaled (``ball_offset_scale`` 0.3 → ±1.5 cm): the ball — up to 5× the plate's mass —
 must start inside the fingertips' support triangle (inscribed radius ≈ 2.4 cm about the plate centre), or the plate tips over at once; plate mass U(0.035, 0.055) kg (inertia scaled with it); plate position
 U(−0.5, 0.5) cm per horizontal axis; hand roll and pitch U(−0.02, 0.02) rad; hand joint
-angles U(−0.05, 0.05) rad; PD gains, observation noise and delays in the shared pipeline.
+angles U(−0.05, 0.05) rad — a perturbation of the initial joint *state*: the PD targets start at
+the nominal support pose, so the servos pull the fingers back within the first ~0.1 s
+(``joint_offset_targets=True`` makes the targets carry the offsets too: the offset pose is then
+held, the plate rests tilted by up to ~5° for the whole episode, and even a privileged PD
+controller on the true ball state balances the frictionless ball in few episodes); PD gains, observation noise and delays in the shared pipeline.
 At reset the plate is placed level 0.2 mm above the highest fingertip (after the joint
 offsets and the hand tilt) and the ball at rest on it; the plate settles onto the tips in the
 first control step (a drop of at most a few mm). ``reset_settle_s > 0`` would let the plate
@@ -89,6 +95,8 @@ class BalanceConfig(TaskConfig):
     hand_friction: tuple[float, float] = (1.8, 1.9)
     hand_tilt: float = 0.02
     joint_offset: float = 0.05
+    joint_offset_targets: bool = False
+    reward_dt: bool = True
 
     def __post_init__(self):
         if self.action is None:
@@ -235,7 +243,9 @@ class BalanceTask(Task):
         b.qvel[ids] = 0.0
         off = c.ball_offset * c.ball_offset_scale
         self._ball_offset[ids] = u((n, 2), -off, off) if rnd else torch.zeros(n, 2, dtype=torch.float64)
-        return q0
+        if c.joint_offset_targets:
+            return q0
+        return self.q_support.expand(n, 16).clone()
 
     def post_settle(self, ids: torch.Tensor) -> None:
         """Put the ball at rest on the settled plate, at its drawn offset in the plate's frame."""
