@@ -65,15 +65,19 @@ def pca(x: np.ndarray, k: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return mean, vt[:k], var[:k] / var.sum()
 
 
-def plot_clusters(ds: LatentSet, path, times_s=(0.5, 1.5, 3.0, 4.5), label_name: str = "mass (kg)"):
-    """PCA scatter of the latents at several times, coloured by label, and the silhouette
-    over time; PNG at ``path``."""
+def plot_clusters(ds: LatentSet, path, times_s=(0.5, 1.5, 3.0, 4.5), label_name: str = "mass (kg)",
+                  silhouette_pca: np.ndarray | None = None):
+    """PCA scatter of the latents at several times (``times_s``, s; clamped to the recorded
+    steps), coloured by label, and the silhouette over time (and ``silhouette_pca``, the
+    silhouette in the PCA plane, if given); PNG at ``path``. Only alive steps are drawn."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from copskin.analysis.sensor_plots import _save
 
+    if not ds.alive.any():
+        raise ValueError("ds.alive: no alive step to plot")
     mean, comp, ratio = pca(ds.latents[ds.alive], 2)
     sil = silhouette_over_time(ds)
     steps = [min(int(round(t / ds.dt)), ds.latents.shape[1] - 1) for t in times_s]
@@ -86,11 +90,19 @@ def plot_clusters(ds: LatentSet, path, times_s=(0.5, 1.5, 3.0, 4.5), label_name:
         for g, c in zip(groups, colors):
             m = ds.labels[alive] == g
             ax.scatter(z[m, 0], z[m, 1], s=6, color=c, label=f"{g:g}")
-        ax.set_title(f"t = {step * ds.dt:.1f} s, s = {sil[step]:.2f}", fontsize=9)
+        s_txt = "–" if not np.isfinite(sil[step]) else f"{sil[step]:.2f}"
+        ax.set_title(f"t = {step * ds.dt:.2f} s, s = {s_txt} ({int(alive.sum())} alive)", fontsize=9)
+        if not alive.any():
+            ax.text(0.5, 0.5, "no trajectory alive", ha="center", va="center", transform=ax.transAxes, fontsize=8)
         ax.set_xlabel(f"PC1 ({ratio[0]:.0%})")
         ax.set_ylabel(f"PC2 ({ratio[1]:.0%})")
     axes[0].legend(title=label_name, fontsize=7, title_fontsize=7)
-    axes[-1].plot(np.arange(len(sil)) * ds.dt, sil, color="k")
+    t = np.arange(len(sil)) * ds.dt
+    axes[-1].plot(t, sil, color="k", label="latent")
+    if silhouette_pca is not None:
+        axes[-1].plot(t, silhouette_pca, color="tab:orange", lw=1, label="PC1–2")
+        axes[-1].legend(fontsize=7)
+    axes[-1].set_xlim(0, t[-1] if len(t) > 1 else 1)
     axes[-1].set_xlabel("t (s)")
     axes[-1].set_ylabel("silhouette")
     axes[-1].set_ylim(-0.2, 1.0)

@@ -102,8 +102,12 @@ def plot_probe(probe: Probe, rollout: LatentSet, path, index: int = 0):
 
     from copskin.analysis.sensor_plots import _save
 
+    if not 0 <= index < rollout.num_trajectories:
+        raise ValueError(f"index: expected a trajectory in [0, {rollout.num_trajectories}), got {index}")
     alive = rollout.alive[index]
-    t = np.arange(alive.sum()) * rollout.dt
+    if not alive.any():
+        raise ValueError(f"index: trajectory {index} has no alive step")
+    t = np.flatnonzero(alive) * rollout.dt
     pred = probe.predict(rollout.latents[index][alive])
     true = rollout.states[index][alive]
     names = rollout.state_names
@@ -111,7 +115,8 @@ def plot_probe(probe: Probe, rollout: LatentSet, path, index: int = 0):
     for i, (ax, name) in enumerate(zip(axes[0], names)):
         ax.plot(t, true[:, i], color="k", lw=1.5, label="true")
         ax.plot(t, pred[:, i], color="tab:orange", lw=1.2, label="probe")
-        ax.set_title(name, fontsize=9)
+        unit = "m/s" if name.split("_")[-1].startswith("v") else "m" if name.startswith("ball_") else ""
+        ax.set_title(f"{name} ({unit})" if unit else name, fontsize=9)
         ax.set_xlabel("t (s)")
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(f"linear probe of the policy latent (ridge α = {probe.alpha:g})", fontsize=10)

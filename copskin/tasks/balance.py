@@ -273,6 +273,34 @@ class BalanceTask(Task):
         qc = self.plate_quat() * torch.tensor([1.0, -1, -1, -1], dtype=torch.float64)
         return _quat_rotate(qc, self.ball_pos() - self.plate_pos())
 
+    def goal_velocity(self) -> torch.Tensor:
+        """Time derivative of :meth:`goal_offset` ``(N, 3)`` (m/s): the ball's velocity relative
+        to the plate centre, in the plate's (moving) frame,
+        ``d/dt [Rᵀ (p_b − p_p)] = Rᵀ (v_b − v_p) − ω_p × r``, with ``r`` the plate-frame offset and
+        ``ω_p`` the plate's angular velocity in its own frame (MuJoCo's free-joint qvel)."""
+        qc = self.plate_quat() * torch.tensor([1.0, -1, -1, -1], dtype=torch.float64)
+        rel = _quat_rotate(qc, self.ball_linvel() - self.plate_linvel())
+        w_local = self.backend.qvel[:, self.plate_v + 3:self.plate_v + 6]
+        return rel - torch.cross(w_local, self.goal_offset(), dim=-1)
+
+    def probe_state(self) -> dict[str, torch.Tensor]:
+        """What the latent analysis decodes (paper §5): the ball's position and velocity in the
+        plate's xy-plane, plate frame, relative to the plate centre; ``{name: (N,)}`` in m, m/s."""
+        p, v = self.goal_offset(), self.goal_velocity()
+        return {"ball_x": p[:, 0], "ball_y": p[:, 1], "ball_vx": v[:, 0], "ball_vy": v[:, 1]}
+
+    def task_variables(self) -> dict[str, torch.Tensor]:
+        """Per-episode task variables of every environment, read from the simulated model
+        ``{name: (N,)}``: ball/plate mass (kg), ball/plate/hand sliding friction, and the ball's
+        drawn initial offset on the plate (m, plate frame)."""
+        b = self.backend
+        return {"ball_mass": torch.as_tensor(b.field("body_mass")[:, self.ball_id].copy()),
+                "plate_mass": torch.as_tensor(b.field("body_mass")[:, self.plate_id].copy()),
+                "ball_friction": torch.as_tensor(b.field("geom_friction")[:, self.ball_geom, 0].copy()),
+                "plate_friction": torch.as_tensor(b.field("geom_friction")[:, self.plate_geom, 0].copy()),
+                "hand_friction": torch.as_tensor(b.field("geom_friction")[:, int(self.hand_geoms[0]), 0].copy()),
+                "ball_x0": self._ball_offset[:, 0].clone(), "ball_y0": self._ball_offset[:, 1].clone()}
+
     def ball_fallen(self) -> torch.Tensor:
         return self.ball_pos()[:, 2] < self.plate_top0 - self.ball_spec.radius
 

@@ -214,3 +214,41 @@ def test_bad_options():
         tasks.make("balance", num_envs=1, shape="hexagon")
     with pytest.raises(ValueError, match="representation"):
         tasks.make("balance", num_envs=1, obs="depth")
+
+
+def test_goal_velocity_is_the_derivative_of_the_plate_frame_offset():
+    """The latent analysis's ball velocity: d/dt of the plate-frame offset, checked against a
+    finite difference over one physics step (positions advance by h · v_{t+1} in MuJoCo), on a
+    tilted hand so that the ball rolls and the plate rotates."""
+    env = tasks.make("balance", num_envs=8, obs="cop", seed=0, hand_tilt=0.2, ball_offset_scale=0.9)
+    for _ in range(4):
+        env.step(torch.zeros(8, 16))
+    h = env.cfg.timestep
+    p0 = env.goal_offset().clone()
+    env.backend.step(1)
+    fd = (env.goal_offset() - p0) / h
+    v = env.goal_velocity()
+    scale = float(v.abs().max())
+    assert scale > 0.1                                   # the ball does move
+    assert float((fd - v).abs().max()) < 0.03 * scale
+    # the plate's rotation matters: its relative velocity alone is far off
+    qc = env.plate_quat() * torch.tensor([1.0, -1, -1, -1], dtype=torch.float64)
+    from copskin.tasks.balance import _quat_rotate
+
+    naive = _quat_rotate(qc, env.ball_linvel() - env.plate_linvel())
+    assert float((fd - naive).abs().max()) > 0.2 * scale
+    st = env.probe_state()
+    assert list(st) == ["ball_x", "ball_y", "ball_vx", "ball_vy"]
+    torch.testing.assert_close(st["ball_vy"], v[:, 1])
+
+
+def test_task_variables_read_the_simulated_draws():
+    env = tasks.make("balance", num_envs=6, obs="cop", seed=3, ball_mass=(0.12, 0.12))
+    var = env.task_variables()
+    assert all(v.shape == (6,) for v in var.values())
+    torch.testing.assert_close(var["ball_mass"], torch.full((6,), 0.12, dtype=torch.float64))
+    assert torch.all((var["plate_mass"] >= 0.035) & (var["plate_mass"] <= 0.055))
+    assert torch.all((var["hand_friction"] >= 1.8) & (var["hand_friction"] <= 1.9))
+    assert len(torch.unique(var["plate_mass"])) == 6
+    # the drawn offset is where the ball starts, in the plate frame
+    torch.testing.assert_close(env.goal_offset()[:, :2], torch.stack([var["ball_x0"], var["ball_y0"]], -1))

@@ -1,0 +1,78 @@
+"""``copskin analyze probe|mass RUN [RUN ...]``: what a trained policy learned.
+
+``probe``: linear probing of the policy latent for the ball's x/y position and velocity
+(RMSE, r², a rollout figure); ``mass``: PCA clusters of the latent by ball mass and the
+silhouette over time. Defaults follow the paper (:mod:`.experiments`); outputs go to
+``RUN/analysis/``. Several runs (e.g. a GRU run and its MLP/history variants: the MLP's latent
+is its last hidden layer) are analysed one after the other; ``probe`` then also writes the
+combined table to ``--out`` (default: the first run's parent directory).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
+    p = sub.add_parser("probe", help="linear probe of the latent: ball x/y position and velocity (RMSE, r²)")
+    p.add_argument("runs", nargs="+", metavar="RUN", help="run directories (run.yaml + model_<k>.pt)")
+    p.add_argument("--train", type=int, default=1000, help="training trajectories (default 1000, as the paper)")
+    p.add_argument("--test", type=int, default=100, help="test trajectories (default 100)")
+    p.add_argument("--seconds", type=float, default=5.0, help="trajectory length in s (default 5)")
+    p.add_argument("--critic", action="store_true", help="also probe the critic's recurrent state")
+    p.add_argument("--rollout", type=int, default=None, help="test trajectory to plot (default: the longest)")
+    _common(p)
+    m = sub.add_parser("mass", help="latent clusters by ball mass: PCA scatter and silhouette over time")
+    m.add_argument("runs", nargs="+", metavar="RUN", help="run directories (run.yaml + model_<k>.pt)")
+    m.add_argument("--masses", type=float, nargs="+", default=[0.05, 0.15, 0.25], help="ball masses in kg")
+    m.add_argument("--trajectories", type=int, default=100, help="trajectories per mass (default 100)")
+    m.add_argument("--seconds", type=float, default=5.0, help="trajectory length in s (default 5)")
+    m.add_argument("--times", type=float, nargs="+", default=[0.5, 1.5, 3.0, 4.5], help="scatter times (s)")
+    _common(m)
+
+
+def _common(p) -> None:
+    p.add_argument("--batch", type=int, default=100, help="environments simulated at once (default 100)")
+    p.add_argument("--checkpoint", default=None, help="a checkpoint file (single run; default: the newest)")
+    p.add_argument("--out", default=None, help="output directory (single run; default RUN/analysis)")
+    p.add_argument("--reuse", action="store_true", help="reuse saved latents collected with the same settings")
+
+
+def run(args) -> int:
+    from rich.console import Console
+
+    from copskin.tactile.geometry import atomic_write_text
+
+    from .experiments import MassAnalysis, ProbeAnalysis, probe_markdown, run_mass, run_probe
+
+    console = Console()
+    runs = [Path(r) for r in args.runs]
+    if len(runs) > 1 and args.checkpoint is not None:
+        raise ValueError("analyze --checkpoint: expected exactly one RUN")
+    single_out = args.out if len(runs) == 1 else None
+    if args.action == "probe":
+        results = []
+        for r in runs:
+            cfg = ProbeAnalysis(train=args.train, test=args.test, seconds=args.seconds, batch=args.batch,
+                                checkpoint=args.checkpoint, critic=args.critic, rollout=args.rollout, reuse=args.reuse)
+            res = run_probe(r, cfg, out=single_out, console=console)
+            results.append(res)
+            console.print(f"  wrote {Path(res['files']['probe.json']).parent}/probe.{{json,md,png}}")
+        md = probe_markdown(results)
+        console.print(md)
+        if len(runs) > 1:
+            out = Path(args.out) if args.out else runs[0].parent
+            atomic_write_text(out / "analysis_probe.md", md)
+            console.print(f"  combined table: {out / 'analysis_probe.md'}")
+        return 0
+    for r in runs:
+        cfg = MassAnalysis(masses=tuple(args.masses), trajectories=args.trajectories, seconds=args.seconds,
+                           batch=args.batch, times=tuple(args.times), checkpoint=args.checkpoint, reuse=args.reuse)
+        res = run_mass(r, cfg, out=single_out, console=console)
+        at = ", ".join(f"t={t} s: {'–' if v is None or v != v else f'{v:.2f}'}" for t, v in res["silhouette_at"].items())
+        console.print(f"{r.name}: silhouette of the mass grouping {at}; "
+                      f"mean over time {res['silhouette_mean'] if res['silhouette_mean'] is None else round(res['silhouette_mean'], 3)}")
+        console.print(f"  wrote {Path(res['files']['mass.json']).parent}/mass.{{json,png}}")
+    return 0
