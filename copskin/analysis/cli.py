@@ -30,6 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     m.add_argument("--trajectories", type=int, default=100, help="trajectories per mass (default 100)")
     m.add_argument("--seconds", type=float, default=5.0, help="trajectory length in s (default 5)")
     m.add_argument("--times", type=float, nargs="+", default=[0.5, 1.5, 3.0, 4.5], help="scatter times (s)")
+    m.add_argument("--min-alive", type=int, default=5,
+                   help="silhouette only at steps where every mass has at least this many alive trajectories")
     _common(m)
 
 
@@ -69,7 +71,8 @@ def run(args) -> int:
         return 0
     for r in runs:
         cfg = MassAnalysis(masses=tuple(args.masses), trajectories=args.trajectories, seconds=args.seconds,
-                           batch=args.batch, times=tuple(args.times), checkpoint=args.checkpoint, reuse=args.reuse)
+                           batch=args.batch, times=tuple(args.times), checkpoint=args.checkpoint, reuse=args.reuse,
+                           min_alive=args.min_alive)
         res = run_mass(r, cfg, out=single_out, console=console)
         at = ", ".join(f"t={t} s: {'–' if v is None or v != v else f'{v:.2f}'}" for t, v in res["silhouette_at"].items())
         console.print(f"{r.name}: silhouette of the mass grouping {at}; "

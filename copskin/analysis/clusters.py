@@ -40,18 +40,26 @@ def silhouette(points: np.ndarray, labels: np.ndarray) -> float:
     return float(s.mean())
 
 
-def silhouette_over_time(ds: LatentSet, min_per_group: int = 2) -> np.ndarray:
-    """``(T,)`` silhouette of the latents at each step, grouped by ``ds.labels``; NaN where
-    fewer than two groups have ``min_per_group`` alive trajectories."""
+def silhouette_over_time(ds: LatentSet, min_per_group: int = 2, require_all: bool = False) -> np.ndarray:
+    """``(T,)`` silhouette of the latents at each step, grouped by ``ds.labels``, over the
+    trajectories alive at that step (groups with fewer than ``min_per_group`` alive
+    trajectories are left out). NaN where fewer than two groups remain, or (``require_all``)
+    where any group of the whole set has fewer than ``min_per_group`` alive trajectories."""
     if ds.labels is None:
         raise ValueError("ds.labels: the cluster analysis needs a label per trajectory (e.g. mass)")
+    if int(min_per_group) < 2:
+        raise ValueError(f"min_per_group: expected >= 2 (a silhouette needs pairs), got {min_per_group}")
+    all_groups = np.unique(ds.labels)
     out = np.full(ds.latents.shape[1], np.nan)
     for t in range(ds.latents.shape[1]):
         alive = ds.alive[:, t]
         labels = ds.labels[alive]
         groups, counts = np.unique(labels, return_counts=True)
-        keep = np.isin(labels, groups[counts >= min_per_group])
-        if len(np.unique(labels[keep])) >= 2:
+        full = groups[counts >= min_per_group]
+        if require_all and len(full) < len(all_groups):
+            continue
+        keep = np.isin(labels, full)
+        if len(full) >= 2:
             out[t] = silhouette(ds.latents[alive, t][keep], labels[keep])
     return out
 
@@ -66,7 +74,7 @@ def pca(x: np.ndarray, k: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def plot_clusters(ds: LatentSet, path, times_s=(0.5, 1.5, 3.0, 4.5), label_name: str = "mass (kg)",
-                  silhouette_pca: np.ndarray | None = None):
+                  silhouette_pca: np.ndarray | None = None, sil: np.ndarray | None = None):
     """PCA scatter of the latents at several times (``times_s``, s; clamped to the recorded
     steps), coloured by label, and the silhouette over time (and ``silhouette_pca``, the
     silhouette in the PCA plane, if given); PNG at ``path``. Only alive steps are drawn."""
@@ -79,7 +87,7 @@ def plot_clusters(ds: LatentSet, path, times_s=(0.5, 1.5, 3.0, 4.5), label_name:
     if not ds.alive.any():
         raise ValueError("ds.alive: no alive step to plot")
     mean, comp, ratio = pca(ds.latents[ds.alive], 2)
-    sil = silhouette_over_time(ds)
+    sil = silhouette_over_time(ds) if sil is None else np.asarray(sil)
     steps = [min(int(round(t / ds.dt)), ds.latents.shape[1] - 1) for t in times_s]
     fig, axes = plt.subplots(1, len(steps) + 1, figsize=(3.2 * (len(steps) + 1), 3.0))
     groups = np.unique(ds.labels)

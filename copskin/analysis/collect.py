@@ -18,7 +18,8 @@ a zeroed recurrent state. At control step ``t`` (``t = 0 … T−1``, time ``t �
    its **last hidden layer** (the input of the output layer), read by a forward pre-hook;
 3. the environment steps; a ``done`` (the ball fell, a time-out, a divergence) ends the
    trajectory: ``alive[t' > t] = False`` (the environment auto-resets and runs on as padding,
-   zeros in the saved arrays, never read by an analysis).
+   zeros in the saved arrays, never read by an analysis; once every trajectory of a chunk
+   has ended, the chunk stops early).
 
 The episode cap is raised to ``seconds + 1`` s so a trajectory ends only by a task reason.
 Per trajectory, ``variables`` holds ``task.task_variables()`` read at ``t = 0`` (for balance:
@@ -31,6 +32,7 @@ evaluation seed).
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -160,7 +162,7 @@ def collect_latents(run_dir, cfg: CollectConfig | None = None, console=None, des
         progress = Progress(TextColumn(f"{description} {run_dir.name}"), BarColumn(), MofNCompleteColumn(),
                             TextColumn("steps"), TimeRemainingColumn(), console=console, transient=False)
     try:
-        with progress if progress is not None else _null():
+        with progress if progress is not None else contextlib.nullcontext():
             bar = progress.add_task(description, total=chunks * T) if progress is not None else None
             for c in range(chunks):
                 obs, _ = env.reset()
@@ -199,6 +201,16 @@ def collect_latents(run_dir, cfg: CollectConfig | None = None, console=None, des
                             critic.reset(dones)
                         if bar is not None:
                             progress.update(bar, advance=1)
+                        if not live.any():  # every trajectory of the chunk ended: the rest is padding
+                            if bar is not None:
+                                progress.update(bar, advance=T - 1 - t)
+                            break
+                pad = T - len(z_c)
+                z_c += [torch.zeros_like(z_c[0])] * pad
+                s_c += [torch.zeros_like(s_c[0])] * pad
+                a_c += [torch.zeros_like(a_c[0])] * pad
+                if critic is not None:
+                    zc_c += [torch.zeros_like(zc_c[0])] * pad
                 lat.append(torch.stack(z_c, 1).numpy())
                 states.append(torch.stack(s_c, 1).numpy())
                 alive.append(torch.stack(a_c, 1).numpy())
@@ -217,11 +229,3 @@ def collect_latents(run_dir, cfg: CollectConfig | None = None, console=None, des
             "collect": cfg.to_dict(), "seed": int(rcfg.seed) + int(cfg.seed_offset)}
     return LatentSet(cut(lat), cut(states), names, dt, cut(alive), None, meta,
                      {k: cut(v) for k, v in variables.items()}, cut(crit) if crit else None)
-
-
-class _null:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False

@@ -154,7 +154,7 @@ def run_probe(run_dir, cfg: ProbeAnalysis | None = None, out=None, console=None)
     plot_probe(probe, test, out / "probe.png", index=idx)
     res = {"run": str(run_dir), "checkpoint": train.meta.get("checkpoint"), "latent": train.meta.get("latent"),
            "latent_dim": int(train.latents.shape[-1]), "state_frame": train.meta.get("state_frame"),
-           "alpha": probe.alpha, "scores": scores,
+           "alpha": probe.alpha, "cv_r2": {f"{a:g}": v for a, v in probe.cv_r2.items()}, "scores": scores,
            "train": _summary(train), "test": _summary(test), "plotted_rollout": idx,
            "paper": PAPER_PROBE, "config": json.loads(json.dumps(asdict(cfg)))}
     if cfg.critic and train.critic_latents is not None:
@@ -208,12 +208,15 @@ class MassAnalysis:
     checkpoint: str | None = None
     reuse: bool = False
     overrides: dict = field(default_factory=dict)
+    min_alive: int = 5
 
     def validate(self) -> None:
         if len(self.masses) < 2 or any(not m > 0 for m in self.masses) or len(set(self.masses)) != len(self.masses):
             raise ValueError(f"MassAnalysis masses: expected >= 2 distinct positive masses (kg), got {self.masses}")
         if int(self.trajectories) < 2:
             raise ValueError(f"MassAnalysis trajectories: expected >= 2 per mass, got {self.trajectories}")
+        if int(self.min_alive) < 2:
+            raise ValueError(f"MassAnalysis min_alive: expected >= 2 alive trajectories per mass, got {self.min_alive}")
         if not self.times or any(not t >= 0 for t in self.times):
             raise ValueError(f"MassAnalysis times: expected non-negative times (s), got {self.times}")
 
@@ -254,13 +257,13 @@ def run_mass(run_dir, cfg: MassAnalysis | None = None, out=None, console=None) -
         ds.save(path)
     if not ds.alive.any():
         raise ValueError("mass: no alive steps were collected")
-    sil = silhouette_over_time(ds)
+    sil = silhouette_over_time(ds, int(cfg.min_alive), require_all=True)
     mean, comp, ratio = pca(ds.latents[ds.alive], 2)
     proj = LatentSet((ds.latents - mean) @ comp.T, ds.states, ds.state_names, ds.dt, ds.alive, ds.labels)
-    sil_pca = silhouette_over_time(proj)
+    sil_pca = silhouette_over_time(proj, int(cfg.min_alive), require_all=True)
     last = (ds.latents.shape[1] - 1) * ds.dt
     times = [t for t in cfg.times if t <= last + 1e-9] or [0.0, last / 2, last]
-    plot_clusters(ds, out / "mass.png", times_s=tuple(times), silhouette_pca=sil_pca)
+    plot_clusters(ds, out / "mass.png", times_s=tuple(times), silhouette_pca=sil_pca, sil=sil)
     alive_by_mass = {f"{m:g}": ds.alive[ds.labels == m].sum(0).tolist() for m in cfg.masses}
     at = {f"{t:g}": float(sil[min(int(round(t / ds.dt)), len(sil) - 1)]) for t in times}
     res = {"run": str(run_dir), "checkpoint": ds.meta.get("checkpoint"), "latent": ds.meta.get("latent"),

@@ -11,7 +11,7 @@ per state.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -54,14 +54,36 @@ class Probe:
     bias: np.ndarray
     alpha: float
     state_names: tuple[str, ...]
+    cv_r2: dict = field(default_factory=dict)  # alpha -> mean held-out r² of the CV folds
 
     def predict(self, latents: np.ndarray) -> np.ndarray:
         """``(..., H)`` latents → ``(..., S)`` predicted states."""
         return ((np.asarray(latents, np.float64) - self.mean) / self.scale) @ self.weight + self.bias
 
 
+def _fold_stats(x: np.ndarray, y: np.ndarray, f: np.ndarray, folds: int):
+    """Per fold ``k``: count, ``Σx``, ``Σy``, ``Σxxᵀ``, ``Σxyᵀ``, ``Σy²`` (one pass over the data)."""
+    out = []
+    for k in range(folds):
+        xk, yk = x[f == k], y[f == k]
+        out.append((len(xk), xk.sum(0), yk.sum(0), xk.T @ xk, xk.T @ yk, (yk ** 2).sum(0)))
+    return out
+
+
+def _ridge_from_stats(n, sx, sy, sxx, sxy, alpha):
+    """:func:`ridge_fit` from sufficient statistics (centring done algebraically)."""
+    xm, ym = sx / n, sy / n
+    cxx = sxx - n * np.outer(xm, xm)
+    cxy = sxy - n * np.outer(xm, ym)
+    w = np.linalg.solve(cxx + alpha * np.eye(len(xm)), cxy)
+    return w, ym - xm @ w
+
+
 def fit_probe(train: LatentSet, alphas=DEFAULT_ALPHAS, folds: int = 5, seed: int = 0) -> Probe:
-    """Fit a ridge probe on ``train``, choosing ``alpha`` by trajectory-wise k-fold CV (mean r²)."""
+    """Fit a ridge probe on ``train``, choosing ``alpha`` by trajectory-wise k-fold CV (mean over
+    folds and states of the held-out fold's r²). The folds' Gram matrices are computed once
+    and combined per split, so the cost is one pass over the data plus a ``H × H`` solve per
+    (alpha, fold)."""
     if folds < 2 or folds > train.num_trajectories:
         raise ValueError(f"folds: expected 2..{train.num_trajectories} (trajectories), got {folds}")
     if not alphas or any(not a > 0 for a in alphas):
@@ -73,16 +95,28 @@ def fit_probe(train: LatentSet, alphas=DEFAULT_ALPHAS, folds: int = 5, seed: int
     fold_of = np.empty(train.num_trajectories, int)
     fold_of[order] = np.arange(train.num_trajectories) % folds
     f = fold_of[traj]
-    best, best_score = alphas[0], -np.inf
+    stats = _fold_stats(xs, y, f, folds)
+    total = [sum(s[i] for s in stats) for i in range(6)]
+    best, best_score, cv = alphas[0], -np.inf, {}
     for a in alphas:
         scores = []
         for k in range(folds):
-            w, c = ridge_fit(xs[f != k], y[f != k], a)
-            scores.append(r2_score(xs[f == k] @ w + c, y[f == k]).mean())
-        if np.mean(scores) > best_score:
-            best, best_score = a, float(np.mean(scores))
-    w, c = ridge_fit(xs, y, best)
-    return Probe(mean, scale, w, c, float(best), train.state_names)
+            nk, sxk, syk, sxxk, sxyk, syyk = stats[k]
+            if nk == 0:
+                continue
+            w, c = _ridge_from_stats(total[0] - nk, total[1] - sxk, total[2] - syk, total[3] - sxxk,
+                                     total[4] - sxyk, a)
+            # held-out residuals from the fold's statistics: Σ(xw + c − y)² expanded
+            pred_sq = np.einsum("hs,hg,gs->s", w, sxxk, w) + 2 * c * (sxk @ w) + nk * c ** 2
+            cross = np.einsum("hs,hs->s", w, sxyk) + c * syk
+            ss_res = pred_sq - 2 * cross + syyk
+            ss_tot = syyk - syk ** 2 / nk
+            scores.append((1.0 - ss_res / np.maximum(ss_tot, 1e-300)).mean())
+        cv[float(a)] = float(np.mean(scores)) if scores else -np.inf
+        if cv[float(a)] > best_score:
+            best, best_score = a, cv[float(a)]
+    w, c = _ridge_from_stats(*total[:5], best)
+    return Probe(mean, scale, w, c, float(best), train.state_names, cv)
 
 
 def probe_scores(probe: Probe, test: LatentSet) -> dict[str, dict[str, float]]:

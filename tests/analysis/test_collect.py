@@ -147,7 +147,7 @@ def test_analyze_probe_and_mass_end_to_end(balance_run, tmp_path):
     assert f"| | r² | {res['scores']['ball_x']['r2']:.2f} |" in md
 
     assert main(["analyze", "mass", str(balance_run), "--masses", "0.05", "0.25", "--trajectories", "4",
-                 "--seconds", "1", "--batch", "4", "--times", "0", "0.4", "--out", str(out)]) == 0
+                 "--seconds", "1", "--batch", "4", "--times", "0", "0.4", "--min-alive", "2", "--out", str(out)]) == 0
     assert (out / "mass.png").stat().st_size > 10_000
     m = json.loads((out / "mass.json").read_text())
     ds = LatentSet.load(out / "latents_mass.npz")

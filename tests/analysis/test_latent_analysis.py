@@ -5,7 +5,7 @@ import pytest
 
 from copskin.analysis.clusters import pca, plot_clusters, silhouette, silhouette_over_time
 from copskin.analysis.latents import LatentSet
-from copskin.analysis.probe import fit_probe, plot_probe, probe_scores
+from copskin.analysis.probe import fit_probe, plot_probe, probe_scores, r2_score, ridge_fit
 
 NAMES = ("ball_x", "ball_y", "ball_vx", "ball_vy")
 
@@ -99,3 +99,30 @@ def test_latent_set_round_trip_and_checks(tmp_path):
     bad[0, 1, 2] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         LatentSet(bad, np.zeros((2, 3, 1)), ("a",), 0.05)
+
+
+def test_cross_validation_matches_explicit_splits():
+    """The sufficient-statistics CV equals refitting on each explicit split, and the final probe
+    is the ridge fit on all standardised training steps; dead steps are left out."""
+    ds = _synthetic(12, 15, 10, 0.7, seed=7)
+    ds.alive[3, 9:] = False
+    ds.alive[8, 2:] = False
+    folds = 3
+    probe = fit_probe(ds, alphas=(0.1, 10.0, 300.0), folds=folds, seed=5)
+    x, y = ds.latents[ds.alive].astype(np.float64), ds.states[ds.alive]
+    traj = np.nonzero(ds.alive)[0]
+    xs = (x - x.mean(0)) / (x.std(0) + 1e-8)
+    order = np.random.default_rng(5).permutation(12)
+    fold_of = np.empty(12, int)
+    fold_of[order] = np.arange(12) % folds
+    f = fold_of[traj]
+    for a in (0.1, 10.0, 300.0):
+        naive = []
+        for k in range(folds):
+            w, c = ridge_fit(xs[f != k], y[f != k], a)
+            naive.append(r2_score(xs[f == k] @ w + c, y[f == k]).mean())
+        assert probe.cv_r2[a] == pytest.approx(np.mean(naive), abs=1e-9)
+    assert probe.alpha == max(probe.cv_r2, key=probe.cv_r2.get)
+    w, c = ridge_fit(xs, y, probe.alpha)
+    np.testing.assert_allclose(probe.weight, w, atol=1e-9)
+    np.testing.assert_allclose(probe.bias, c, atol=1e-9)
