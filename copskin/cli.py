@@ -25,7 +25,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "sysid": ("copskin.sysid.cli", "actuator identification: probe plans, simulated recordings, fit actuators.yaml"),
     "emulate": ("copskin.hardware.emulator", "serve emulated XELA frames over WebSocket (loopback by default)"),
     "deploy": ("copskin.hardware.deploy", "run an exported policy on a hand (emulated or real) at the policy rate, safely"),
-    "analyze": ("copskin.analysis.cli", "what a policy learned: probe (linear probe of the latent) | mass (clusters)"),
+    "analyze": ("copskin.analysis.cli", "what a policy learned: probe (linear probe of the latent) | mass (clusters) | collect"),
     "calibrate": ("copskin.calibration.cli", "taxel orientations from joint torques: collect | fit | delay"),
 }
 

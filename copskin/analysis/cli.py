@@ -2,7 +2,8 @@
 
 ``probe``: linear probing of the policy latent for the ball's x/y position and velocity
 (RMSE, r², a rollout figure); ``mass``: PCA clusters of the latent by ball mass and the
-silhouette over time. Defaults follow the paper (:mod:`.experiments`); outputs go to
+silhouette over time; ``collect``: only the latent collection, into one ``.npz`` (``--out``
+is then the file, default ``RUN/analysis/latents.npz``). Defaults follow the paper (:mod:`.experiments`); outputs go to
 ``RUN/analysis/``. Several runs (e.g. a GRU run and its MLP/history variants: the MLP's latent
 is its last hidden layer) are analysed one after the other; ``probe`` then also writes the
 combined table to ``--out`` (default: the first run's parent directory).
@@ -33,6 +34,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     m.add_argument("--min-alive", type=int, default=5,
                    help="silhouette only at steps where every mass has at least this many alive trajectories")
     _common(m)
+    c = sub.add_parser("collect", help="only collect latents of a run into a LatentSet .npz (for your own analysis)")
+    c.add_argument("runs", nargs=1, metavar="RUN", help="a run directory (run.yaml + model_<k>.pt)")
+    c.add_argument("--trajectories", type=int, default=100, help="trajectories (default 100)")
+    c.add_argument("--seconds", type=float, default=5.0, help="trajectory length in s (default 5)")
+    c.add_argument("--mass", type=float, default=None, help="fix the ball mass (kg); default: randomized as in training")
+    c.add_argument("--critic", action="store_true", help="also record the critic's recurrent state")
+    c.add_argument("--seed-offset", type=int, default=None, help="environment seed = run seed + this (default 20000)")
+    _common(c)
 
 
 def _common(p) -> None:
@@ -54,6 +63,19 @@ def run(args) -> int:
     if len(runs) > 1 and args.checkpoint is not None:
         raise ValueError("analyze --checkpoint: expected exactly one RUN")
     single_out = args.out if len(runs) == 1 else None
+    if args.action == "collect":
+        from .collect import COLLECT_SEED_OFFSET, CollectConfig, collect_latents
+
+        cc = CollectConfig(args.trajectories, args.seconds, args.batch,
+                           COLLECT_SEED_OFFSET if args.seed_offset is None else args.seed_offset,
+                           {} if args.mass is None else {"ball_mass": (args.mass, args.mass)}, args.critic,
+                           args.checkpoint)
+        ds = collect_latents(runs[0], cc, console=console)
+        path = ds.save(Path(args.out) if args.out else runs[0] / "analysis" / "latents.npz")
+        console.print(f"{ds.num_trajectories} trajectories × {ds.latents.shape[1]} steps, latent "
+                      f"{ds.meta['latent']} ({ds.latents.shape[-1]}-D), {int(ds.alive.sum())} alive steps, "
+                      f"{ds.variables['fell'].mean():.0%} fell → {path}")
+        return 0
     if args.action == "probe":
         results = []
         for r in runs:

@@ -160,6 +160,12 @@ def test_analyze_probe_and_mass_end_to_end(balance_run, tmp_path):
         assert s is None or -1 <= s <= 1
     assert m["alive_by_mass"]["0.05"] == ds.alive[:4].sum(0).tolist()
 
+    assert main(["analyze", "collect", str(balance_run), "--trajectories", "2", "--seconds", "0.5", "--mass", "0.2",
+                 "--out", str(out / "c.npz")]) == 0
+    c = LatentSet.load(out / "c.npz")
+    assert c.latents.shape == (2, 10, 32) and np.all(c.variables["ball_mass"] == 0.2)
+    assert c.meta["collect"]["overrides"] == {"ball_mass": [0.2, 0.2]} and c.meta["run"] == str(balance_run)
+
 
 def test_bad_settings_are_rejected(tmp_path):
     with pytest.raises(ValueError, match="trajectories"):
