@@ -51,8 +51,8 @@ COLLECT_SEED_OFFSET = 20_000
 class CollectConfig:
     """How to collect: ``trajectories`` of ``seconds`` each, ``batch`` environments at a time,
     environment seed ``run seed + seed_offset``, ``overrides`` for the task (e.g. a fixed ball
-    mass), ``critic``: also record the critic's recurrent state, ``checkpoint``: a file (default
-    the run's newest)."""
+    mass), ``critic``: also record the critic's recurrent state (recurrent critics only; an MLP
+    critic records nothing), ``checkpoint``: a file (default the run's newest)."""
 
     trajectories: int = 100
     seconds: float = 5.0
