@@ -29,13 +29,18 @@ from pathlib import Path
 
 from copskin.tactile.representations import REPRESENTATIONS
 
-__all__ = ["PPOConfig", "ModelConfig", "RunConfig", "preset", "PRESETS", "STEPS_PER_ENV", "ARCHS", "HISTORIES", "set_dotted"]
+__all__ = ["PPOConfig", "ModelConfig", "RunConfig", "preset", "PRESETS", "STEPS_PER_ENV", "INIT_STD", "ARCHS", "HISTORIES", "set_dotted"]
 
 ARCHS = ("gru", "mlp")
 #: the paper's stacked-observation lengths for the MLP baseline (any N >= 1 is accepted)
 HISTORIES = (3, 5, 10, 20)
 #: steps per environment per iteration by task (paper App. E); other tasks default to 16
 STEPS_PER_ENV = {"insertion": 64, "balance": 16}
+#: the actor's initial action std by task (the paper gives none; rsl-rl's default is 1.0). Balance:
+#: with the action scale 0.05 rad, exploration noise of std 1.0 drops the ball in 0.84 s even when
+#: its mean is the privileged controller of copskin.tasks.balance_control (7.6 s noise-free; 6.5 s
+#: at std 0.2, 1.6 s at 0.5; 32 episodes, docs/rl.md), so returns barely tell a good mean from a bad one
+INIT_STD = {"balance": 0.3}
 PRESETS = ("cpu", "gpu")
 
 
@@ -262,7 +267,9 @@ def preset(name: str, task: str = "balance", obs: str = "cop", arch: str = "gru"
     base = dict(num_envs=128, iterations=1500, device="cpu", save_interval=50) if name == "cpu" else \
         dict(num_envs=4096, iterations=3000, device="cuda", save_interval=100, nthread=16)
     base.update(overrides)
+    actor = model()
+    actor.init_std = INIT_STD.get(task, actor.init_std)
     cfg = RunConfig(task=task, obs=obs, arch=arch, history=int(history), seed=int(seed), preset=name,
-                    actor=model(), critic=model(), **base)
+                    actor=actor, critic=model(), **base)
     cfg.validate()
     return cfg
