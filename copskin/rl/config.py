@@ -80,7 +80,8 @@ class ModelConfig:
     """One network (actor or critic). ``rnn_hidden_dim = 0`` means no recurrent layer
     (rsl-rl ``MLPModel``); otherwise ``RNNModel`` with one ``rnn_type`` layer stack in front of
     the MLP ``hidden_dims``. ``init_std`` is the actor's initial Gaussian action std (the
-    critic has no distribution)."""
+    critic has no distribution); ``output_gain`` < 1 scales the actor's initial output layer
+    (:class:`copskin.rl.distribution.ScaledGaussian`: initial mean action ≈ 0)."""
 
     hidden_dims: tuple[int, ...] = (256, 128)
     activation: str = "elu"
@@ -89,12 +90,15 @@ class ModelConfig:
     rnn_hidden_dim: int = 256
     rnn_num_layers: int = 1
     init_std: float = 1.0
+    output_gain: float = 1.0
 
     @property
     def recurrent(self) -> bool:
         return self.rnn_hidden_dim > 0
 
     def validate(self, name: str) -> None:
+        if not 0.0 < float(self.output_gain) <= 1.0:
+            raise ValueError(f"{name} output_gain: expected 0 < gain <= 1, got {self.output_gain}")
         if not self.hidden_dims or any(int(h) < 1 for h in self.hidden_dims):
             raise ValueError(f"{name} hidden_dims: expected positive layer sizes, got {self.hidden_dims}")
         if self.rnn_hidden_dim < 0 or (self.recurrent and self.rnn_num_layers < 1):
@@ -113,6 +117,9 @@ class ModelConfig:
         if actor:
             d["distribution_cfg"] = {"class_name": "GaussianDistribution", "init_std": float(self.init_std),
                                      "std_type": "scalar"}
+            if self.output_gain != 1.0:
+                d["distribution_cfg"].update(class_name="copskin.rl.distribution:ScaledGaussian",
+                                             output_gain=float(self.output_gain))
         return d
 
 

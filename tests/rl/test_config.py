@@ -79,3 +79,30 @@ def test_dotted_run_overrides_from_the_command_line():
         train_cli.config_from_args(p.parse_args(["--rl", "ppo.schedule=3"]))
     with pytest.raises(ValueError, match="num_envs"):
         train_cli.config_from_args(p.parse_args(["--rl", "num_envs=0"]))
+
+
+@pytest.mark.parametrize("arch", ["gru", "mlp"])
+def test_scaled_output_layer_starts_near_the_zero_action(arch):
+    import torch
+    from rsl_rl.utils import resolve_class
+    from tensordict import TensorDict
+
+    torch.manual_seed(0)
+    obs = TensorDict({"actor": torch.randn(64, 10), "critic": torch.randn(64, 14)}, batch_size=[64])
+    mean_abs = {}
+    for gain in (1.0, 0.01):
+        cfg = preset("cpu", arch=arch)
+        cfg.actor.output_gain = gain
+        d = cfg.rsl_rl_dict()
+        cls, kw = resolve_class(d["actor"])
+        torch.manual_seed(1)
+        actor = cls(obs, d["obs_groups"], "actor", 16, **kw)
+        with torch.no_grad():
+            mean_abs[gain] = float(actor(obs).abs().mean())  # the deterministic (mean) action
+        assert float(actor.distribution.std_param.detach().mean()) == pytest.approx(cfg.actor.init_std)
+    # same seed, same hidden layers: the mean action shrinks by the gain (bias zeroed)
+    assert mean_abs[1.0] > 0.02 and mean_abs[0.01] / mean_abs[1.0] < 0.02
+    c = preset("cpu")
+    c.actor.output_gain = 0.0
+    with pytest.raises(ValueError, match="output_gain"):
+        c.validate()
