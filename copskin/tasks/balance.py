@@ -94,6 +94,7 @@ class BalanceConfig(TaskConfig):
     ball_offset_scale: float = 0.3
     hand_friction: tuple[float, float] = (1.8, 1.9)
     hand_tilt: float = 0.02
+    hand_tilt_bias: tuple[float, float] = (0.0, 0.0)
     joint_offset: float = 0.05
     joint_offset_targets: bool = False
     reward_dt: bool = True
@@ -203,6 +204,7 @@ class BalanceTask(Task):
                                              dtype=torch.float64))
         # hand tilt (roll about x, pitch about y) of the fixed base
         roll, pitch = u(n, -c.hand_tilt, c.hand_tilt), u(n, -c.hand_tilt, c.hand_tilt)
+        roll, pitch = roll + float(c.hand_tilt_bias[0]), pitch + float(c.hand_tilt_bias[1])
         qr = torch.stack([torch.cos(roll / 2), torch.sin(roll / 2), 0 * roll, 0 * roll], -1)
         qp = torch.stack([torch.cos(pitch / 2), 0 * pitch, torch.sin(pitch / 2), 0 * pitch], -1)
         # (a fixed base's small rotation leaves mj_setConst's constants as they are)

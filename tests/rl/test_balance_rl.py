@@ -6,10 +6,12 @@ import math
 import pytest
 import torch
 
-#: the easy variant of the learning check: a light ball starting near the plate centre on a level,
-#: unperturbed hand, 4 s episodes (every other randomization of the task stays on)
-EASY = {"ball_mass": [0.05, 0.06], "ball_offset_scale": 0.05, "hand_tilt": 0.0, "joint_offset": 0.0,
-        "episode_s": 4.0}
+#: the easy variant of the learning check: a light ball starting near the plate centre, no joint
+#: offsets, the hand rolled by a consistent 0.02 ± 0.005 rad (the plate tilts the same way every
+#: episode: holding still drops the ball in ≈ 1 s, a learnable counter-tilt keeps it longer),
+#: 4 s episodes; every other randomization, noise and delay of the task stays on
+EASY = {"ball_mass": [0.05, 0.06], "ball_offset_scale": 0.05, "hand_tilt": 0.005, "hand_tilt_bias": [0.02, 0.0],
+        "joint_offset": 0.0, "episode_s": 4.0}
 
 
 def _easy_cfg(small, iterations, **kw):
@@ -17,7 +19,6 @@ def _easy_cfg(small, iterations, **kw):
                 task_overrides=dict(EASY), **kw)
     for m in (cfg.actor, cfg.critic):
         m.rnn_hidden_dim, m.hidden_dims = 64, (64, 64)
-    cfg.actor.init_std = 0.3
     return cfg
 
 
@@ -42,16 +43,16 @@ def test_short_balance_run_and_protocol(tmp_path, small):
 
 
 @pytest.mark.slow
-def test_easy_variant_learns_over_untrained(tmp_path, small):
-    """20 iterations (≈ 20k env steps) improve the deterministic time-to-fall over the untrained
-    policy by ≥ 0.2 s on 16 seeded evaluation episodes. Measured (seed 0): untrained 0.76 s,
-    after 1 iteration 0.86 s, after 20 iterations 1.07 s; zero action 1.36 s (not yet beaten:
-    holding still is a strong early baseline on this task, see docs/rl.md)."""
+def test_easy_variant_learns_over_untrained_and_zero_action(tmp_path, small):
+    """40 iterations (≈ 41 k env steps, ≈ 4 min here) beat both the untrained policy and holding
+    still by ≥ 0.2 s of deterministic time-to-fall on 16 seeded evaluation episodes. Measured
+    (seed 0): untrained 0.83 s, zero action 0.97 s; trained 1.11 s after 20 iterations, 1.29 s
+    after 40, 1.26 s after 60 (docs/rl.md)."""
     from copskin.rl.checks import compare, improved
     from copskin.rl.runner import train
 
-    res = train(_easy_cfg(small, 21), out=tmp_path, console=False)
-    cmp = compare(res["run_dir"], trials=16, checkpoint=res["run_dir"] / "model_20.pt")
+    res = train(_easy_cfg(small, 41), out=tmp_path, console=False)
+    cmp = compare(res["run_dir"], trials=16, checkpoint=res["run_dir"] / "model_40.pt")
     print(cmp)
-    assert cmp["trained"]["duration_s"] - cmp["untrained"]["duration_s"] >= 0.2
+    assert improved(cmp, margin=0.2), cmp
     assert not improved(cmp, margin=5.0)  # the margin test itself is not vacuous

@@ -54,3 +54,14 @@ def test_exploration_noise_of_std_one_drops_even_the_controllers_ball():
     assert t[0.2] > t[1.0] + 1.0, t
     from copskin.rl.config import INIT_STD, preset
     assert preset("cpu", task="balance").actor.init_std == INIT_STD["balance"] == 0.3
+
+
+def test_hand_tilt_bias_tilts_the_hand_consistently():
+    torch.set_num_threads(1)
+    kw = dict(randomize=False, episode_s=4.0)
+    env = tasks.make("balance", num_envs=2, obs="cop", seed=3, hand_tilt_bias=(0.02, 0.0), **kw)
+    level = tasks.make("balance", num_envs=2, obs="cop", seed=3, **kw)
+    t_tilt = rollout(ZeroPolicy(16), env)["time_s"]
+    t_level = rollout(ZeroPolicy(16), level)["time_s"]
+    # held still, the tilted plate sheds the ball sooner (measured 0.80 s against 1.05 s)
+    assert float(t_tilt.max()) < float(t_level.min()) - 0.15
