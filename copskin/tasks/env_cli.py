@@ -42,6 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _camera(task):
     import mujoco
 
+    if callable(getattr(task, "camera", None)):  # a task that knows where to look (insertion)
+        return task.camera(0)
     cam = mujoco.MjvCamera()
     if hasattr(task, "plate_default"):
         cam.lookat[:] = task.plate_default.numpy()

@@ -75,3 +75,15 @@ def test_demo_stage(tmp_path):
 
     assert Path(r["figure"]).stat().st_size > 10_000
     assert "time to fall" in buf.getvalue()
+
+
+def test_video_camera_follows_the_task():
+    from copskin import tasks
+    from copskin.tasks.env_cli import _camera
+
+    ins = tasks.make("insertion", num_envs=1, obs="cop", seed=0)
+    ins.reset()
+    cam, own = _camera(ins), ins.camera(0)
+    assert list(cam.lookat) == list(own.lookat) and cam.distance == own.distance
+    bal = tasks.make("balance", num_envs=1, obs="cop", seed=0)
+    assert list(_camera(bal).lookat) == bal.plate_default.tolist()
