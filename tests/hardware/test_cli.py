@@ -44,7 +44,9 @@ def test_emulate_subprocess_serves_the_client(tmp_path):
             assert cl.wait_for(lambda s: s.accepted >= 150, 15.0)
             st = cl.stats()
             f = cl.latest()
-        assert st.total_rejected == 0 and 50 < st.rate_hz < 200
+        # 100 Hz scheduled; a starved subprocess streams slower (24.6 Hz measured at load ≈ 6), so
+        # the bounds catch a stall or a runaway, not the exact rate
+        assert st.total_rejected == 0 and 10 < st.rate_hz < 200
         # scripted presses on the four fingertips only, up to 1.5 N of normal load
         total = np.abs(f.forces).sum(-1)
         tips = np.zeros(368, bool)
