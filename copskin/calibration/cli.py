@@ -18,7 +18,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     c.add_argument("--max-offset-deg", type=float, default=30.0, help="hidden rotation offsets up to this angle")
     c.add_argument("--tau-noise", type=float, default=0.002, help="joint torque noise (N·m, std)")
     c.add_argument("--taxel-noise", type=float, default=0.005, help="taxel force noise (N, std per axis)")
-    c.add_argument("--response", default="kernel", choices=("kernel", "boussinesq"), help="elastic-layer kernel")
+    c.add_argument("--response", default="kernel", choices=("cop", "kernel", "boussinesq"),
+                   help="readings from MuJoCo's contact: 'cop' (the CoP mapping cop_to_taxels, the paper's "
+                        "simulation) or an elastic-layer kernel (independent response; default kernel)")
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--nthread", type=int, default=2)
     f = sub.add_parser("fit", help="fit taxel orientations from a recording")
@@ -53,7 +55,8 @@ def _collect(args) -> int:
         raise SystemExit(f"--finger {args.finger}: module {args.module} sits on the {finger_of_module(args.module)} finger")
     cfg = CollectConfig(module=args.module, samples=args.samples, max_offset_deg=args.max_offset_deg,
                         tau_noise=args.tau_noise, taxel_noise=args.taxel_noise, seed=args.seed,
-                        nthread=args.nthread, layer=ElasticLayer(kind=args.response))
+                        nthread=args.nthread, response="cop" if args.response == "cop" else "elastic",
+                        layer=ElasticLayer(kind="kernel" if args.response == "cop" else args.response))
     with Progress(console=console, transient=True) as prog:
         task = prog.add_task("simulated presses", total=cfg.samples)
         res = collect(cfg, progress=lambda done, total: prog.update(task, completed=done, total=total))

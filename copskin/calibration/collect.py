@@ -13,8 +13,10 @@ three force motors (gravity-compensated). One ``mujoco.batch`` simulation per sa
 
 Once the probes rest (``duration``), each sample records the finger's ``q``, the actuators'
 torques (``actuator_force``, gravity included) plus Gaussian noise ``tau_noise``, and taxel
-readings made from MuJoCo's own contact (the module's netforce sensor: force on the pad and
-point, in ``S``) by the elastic-layer response (:mod:`.response`, *not* the CoP mapping),
+readings made from MuJoCo's own contact (the module's netforce sensor: full force on the pad
+and point, in ``S``) by ``response``: ``"cop"`` — the CoP mapping ``cop_to_taxels`` (σ =
+``sigma_per_pitch``), as the paper's simulation makes taxel-level observations — or
+``"elastic"`` — the independent elastic-layer response (:mod:`.response`, ``layer``); then
 rotated into hidden "true" taxel frames ``R_i = ΔR_i R_i,nominal`` (``ΔR_i`` about random axes
 by ``U(0, max_offset_deg)``) plus Gaussian noise ``taxel_noise`` per axis. Samples whose probe
 touched anything but the module, or had not come to rest, are rejected and replaced.
@@ -31,10 +33,16 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import torch
 
+from copskin.tactile.cop import DEFAULT_SIGMA_PER_PITCH
+
 from .dataset import CalibrationRecording, finger_joints, finger_of_module
 from .response import ElasticLayer, elastic_taxel_forces
 
-__all__ = ["CollectConfig", "CollectResult", "collect", "collect_spec"]
+__all__ = ["CollectConfig", "CollectResult", "collect", "collect_spec", "RESPONSES"]
+
+#: how readings are made from MuJoCo's contact: the CoP mapping (the paper's simulation
+#: pipeline) or the independent elastic-layer response
+RESPONSES = ("cop", "elastic")
 
 
 @dataclass
@@ -63,6 +71,8 @@ class CollectConfig:
     rate: float = 20.0
     seed: int = 0
     nthread: int = 2
+    response: str = "elastic"
+    sigma_per_pitch: float = DEFAULT_SIGMA_PER_PITCH
     layer: ElasticLayer = field(default_factory=ElasticLayer)
 
     def validate(self) -> None:
@@ -82,6 +92,10 @@ class CollectConfig:
             raise ValueError("CollectConfig tau_noise, taxel_noise: expected >= 0")
         if len(tuple(self.pose)) != 4:
             raise ValueError(f"CollectConfig pose: expected 4 joint angles (rad), got {self.pose}")
+        if self.response not in RESPONSES:
+            raise ValueError(f"CollectConfig response: expected one of {RESPONSES}, got {self.response!r}")
+        if not self.sigma_per_pitch > 0:
+            raise ValueError(f"CollectConfig sigma_per_pitch: expected > 0, got {self.sigma_per_pitch}")
         self.layer.validate()
 
     def to_dict(self) -> dict:
@@ -265,7 +279,13 @@ def collect(cfg: CollectConfig | None = None, progress=None) -> CollectResult:
     contact = np.linalg.norm(force_s, axis=1) > 0
     f_sensor = np.zeros((len(q), array.num_taxels, 3))
     normal = pad_normals(kind, point_s)
-    if contact.any():
+    if contact.any() and cfg.response == "cop":  # the paper's pipeline: cop_to_taxels of the simulated CoP
+        from copskin.tactile.cop import cop_to_taxels
+
+        f_sensor[contact] = cop_to_taxels(torch.from_numpy(force_s[contact]), torch.from_numpy(point_s[contact]),
+                                          array.positions, array.normals, cfg.sigma_per_pitch * array.pitch,
+                                          array.pitch).numpy()
+    elif contact.any():
         f_sensor[contact] = elastic_taxel_forces(torch.from_numpy(force_s[contact]), torch.from_numpy(point_s[contact]),
                                                  torch.from_numpy(normal[contact]), array, cfg.layer).numpy()
     true_rot = (random_rotation((array.num_taxels,), math.radians(cfg.max_offset_deg), g) @ array.rotations).numpy()

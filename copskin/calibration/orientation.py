@@ -56,6 +56,10 @@ class FitConfig:
     refined estimator at the current rotations between rounds of ``steps`` Adam steps;
     ``mapping``: ``"cop"`` (the paper's CoP force) or ``"sum"`` (``f = g Σ_i R_i f_T,i``, a
     force-conserving alternative); ``loss``: ``"mse"`` or ``"scale_free"`` (see ``_loss``).
+    ``joint``: Levenberg–Marquardt iterations of the errors-in-variables refinement
+    (:mod:`.joint`) after the Adam rounds (0: the Adam fit alone); ``gains``: its readings'
+    gains (``"none"``, ``"global"``, ``"taxel"``); ``tau_noise``/``taxel_noise``: its noise
+    levels (N·m, N; ``None``: measured from the idle frames).
     """
 
     steps: int = 100
@@ -72,6 +76,10 @@ class FitConfig:
     flag_deg: float = 2.0
     min_samples: int = 20
     seed: int = 0
+    joint: int = 30
+    gains: str = "global"
+    tau_noise: float | None = None
+    taxel_noise: float | None = None
 
     def validate(self) -> None:
         if int(self.steps) < 0:
@@ -86,6 +94,11 @@ class FitConfig:
             raise ValueError(f"FitConfig loss: expected 'mse' or 'scale_free', got {self.loss!r}")
         if self.init not in INITS:
             raise ValueError(f"FitConfig init: expected one of {INITS}, got {self.init!r}")
+        if int(self.joint) < 0:
+            raise ValueError(f"FitConfig joint: expected >= 0 Levenberg–Marquardt iterations, got {self.joint}")
+        from .joint import JointConfig
+
+        JointConfig(gains=self.gains, tau_noise=self.tau_noise, taxel_noise=self.taxel_noise).validate()
         if not (self.sigma_per_pitch > 0 and self.lam >= 0 and self.ridge >= 0):
             raise ValueError("FitConfig: expected sigma_per_pitch > 0, lam >= 0, ridge >= 0")
 
@@ -115,6 +128,9 @@ class FitResult:
     seconds: float
     config: FitConfig
     counts: dict = field(default_factory=dict)
+    taxel_gains: np.ndarray | None = None
+    joint: dict = field(default_factory=dict)
+    adam_rotations: np.ndarray | None = None
 
     @property
     def residual_drop(self) -> float:
@@ -136,6 +152,12 @@ class FitResult:
             out.append(f"the torque residual dropped only {self.residual_drop:.1f}x (nominal "
                        f"{self.rms_nominal * 1e3:.2f} -> {self.rms_after * 1e3:.2f} mN·m): the CoP mapping does not "
                        f"explain the torques well, so the rotations absorb model error")
+        chi2 = self.joint.get("chi2")
+        if chi2 is not None and chi2 > 1.5:
+            out.append(f"the joint refinement's reduced chi-square is {chi2:.2f} (1 when the mapping explains "
+                       f"readings and torques to their noise): the sensor's response is not the CoP mapping's")
+        if self.joint.get("skipped"):
+            out.append(f"the joint refinement was skipped: {self.joint['skipped']}")
         if len(self.flagged) > len(self.angle_std_deg) // 2:
             out.append(f"{len(self.flagged)} of {len(self.angle_std_deg)} taxels are flagged (predicted std > "
                        f"{self.config.flag_deg}° or < {self.config.min_samples} active frames)")
@@ -299,9 +321,46 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
         R = svd_project(raw.detach())
     rms_after = rms(R)
     sigma_f, lam_f, gain_f = (float(x.detach()) for x in (log_sigma.exp(), lam.abs(), log_gain.exp()))
+    R_adam, joint, taxel_gains = R, {}, None
+    if int(cfg.joint) > 0 and cfg.mapping == "cop":
+        R, taxel_gains, gain_f, problem, joint, rms_after = _joint_stage(problem, R, sigma_f, lam_f, gain_f,
+                                                                         rms_after, cfg)
     std, samples, flagged = taxel_confidence(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg.flag_deg,
                                              cfg.min_samples, cfg.mapping)
+    if joint.get("angle_std_deg") is not None:  # the joint model's covariance (all couplings kept)
+        std = np.asarray(joint.pop("angle_std_deg"))
+        flagged = [int(i) for i in np.nonzero((std > cfg.flag_deg) | (samples < cfg.min_samples))[0]]
     return FitResult(rotations=R.numpy(), init_rotations=init.numpy(), nominal_rotations=nominal.numpy(),
                      loss=losses, rms_nominal=rms_nominal, rms_init=rms_init, rms_after=rms_after,
                      sigma=sigma_f, lam=lam_f, gain=gain_f, angle_std_deg=std, active_samples=samples,
-                     flagged=flagged, seconds=time.perf_counter() - t0, config=cfg, counts=dict(problem.counts))
+                     flagged=flagged, seconds=time.perf_counter() - t0, config=cfg, counts=dict(problem.counts),
+                     taxel_gains=taxel_gains, joint=joint, adam_rotations=R_adam.numpy())
+
+
+def _joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float, gain: float, rms_adam: float,
+                 cfg: FitConfig):
+    """The errors-in-variables refinement from the Adam fit (:func:`copskin.calibration.joint.refine_joint`).
+    Returns ``(rotations, taxel gains (N,), global gain, problem at the refined points, summary,
+    torque RMS)``; the torque RMS is the paper's CoP predictor at the refined rotations, gains and
+    points (the same predictor as the nominal residual). Skipped, and said so, when the noise
+    levels are neither given nor measurable (no idle frames)."""
+    from .joint import JointConfig, refine_joint
+
+    sf = cfg.taxel_noise or problem.counts.get("idle_taxel_std")
+    st = cfg.tau_noise or problem.counts.get("idle_tau_rms") or rms_adam
+    if not sf:
+        return R, None, gain, problem, {"skipped": "the taxel noise is unknown (no idle frames); give "
+                                                  "--taxel-noise"}, rms_adam
+    jc = JointConfig(iterations=int(cfg.joint), gains=cfg.gains, tau_noise=st, taxel_noise=sf,
+                     sigma_per_pitch=sigma / problem.array.pitch)
+    jr = refine_joint(problem, R, gain, jc)
+    problem = problem.with_points(jr.points)
+    Rj, s = jr.rotations, jr.gains
+    with torch.no_grad():
+        r = predict_torques(problem, s[:, None, None] * Rj, torch.tensor(sigma, dtype=torch.float64),
+                            torch.tensor(lam, dtype=torch.float64), torch.tensor(1.0, dtype=torch.float64)) - problem.tau
+    summary = dict(iterations=jr.iterations, cost=[float(c) for c in jr.cost], tau_noise=jr.tau_noise,
+                   taxel_noise=jr.taxel_noise, rms_tau=jr.rms_tau, rms_taxel=jr.rms_taxel, chi2=jr.chi2,
+                   gains=cfg.gains, rms_adam=rms_adam, angle_std_deg=jr.angle_std_deg.tolist())
+    g = float(s.mean()) if cfg.gains == "global" else 1.0
+    return Rj, s.numpy(), g, problem, summary, float(torch.sqrt((r * r).mean()))

@@ -117,6 +117,17 @@ def _idle_noise(rec: CalibrationRecording, idle: np.ndarray, tolerance: float) -
     return float(np.sqrt((dev ** 2).mean() * 10.0 / 9.0))
 
 
+def _idle_taxel_std(rec: CalibrationRecording, idle: np.ndarray) -> float | None:
+    """Reading noise (N, per axis): RMS of the idle frames' readings about each taxel axis's
+    mean over them (the tare offsets). None with < 10 idle frames."""
+    rows = np.nonzero(idle)[0]
+    if len(rows) < 10:
+        return None
+    f = rec.taxel_forces[rows]
+    dev = f - f.mean(axis=0, keepdims=True)
+    return float(np.sqrt((dev ** 2).mean() * len(rows) / (len(rows) - 1)))
+
+
 def cop_points(forces_t: torch.Tensor, array: SensorArray, eps: float, sigma: float,
                method: str = "gaussian") -> tuple[torch.Tensor, torch.Tensor]:
     """Rotation-invariant CoP points ``(S, 3)`` and active masks ``(S, N)`` (see module doc)."""
@@ -173,7 +184,7 @@ def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps:
                       f"only the taxels there are excited and the others will be flagged", stacklevel=2)
     counts = dict(frames=rec.num_frames, contact=int(len(rows)), idle=int(idle.sum()),
                   ambiguous=int(rec.num_frames - len(rows) - idle.sum()), contact_spread_mm=spread * 1e3,
-                  idle_tau_rms=_idle_noise(rec, idle, tare_tolerance))
+                  idle_tau_rms=_idle_noise(rec, idle, tare_tolerance), idle_taxel_std=_idle_taxel_std(rec, idle))
     return FitProblem(forces_t=f_t, active=act, points=pts, torque_maps=torch.from_numpy(C),
                       tau=torch.from_numpy(tau), array=array, rows=rows, counts=counts, q=rec.q[rows].copy(),
                       kinematics=kin)

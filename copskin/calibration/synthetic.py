@@ -53,7 +53,7 @@ def synthetic_recording(module="index_tip", T=600, idle=60, response="mapping", 
     tau = np.einsum("tkj,tj->tk", kin.torque_maps(q[:T], p.numpy()), F.numpy())
     grav = np.array([0.0, -0.036, -0.015, -0.003])  # a constant "gravity" torque that the tare removes
     tau = np.concatenate([tau, np.zeros((idle, 4))]) + grav + tau_noise * rng.standard_normal((T + idle, 4))
-    ft = np.concatenate([ft, 0.004 * rng.standard_normal((idle, arr.num_taxels, 3))])
+    ft = np.concatenate([ft, (taxel_noise or 0.004) * rng.standard_normal((idle, arr.num_taxels, 3))])
     rec = CalibrationRecording(q=q, tau=tau, taxel_forces=ft, time=np.arange(T + idle) * 0.05, module=module,
                                finger=finger_of_module(module))
     return rec, Rt.numpy(), kin

@@ -1,0 +1,265 @@
+"""Joint (errors-in-variables) refinement of the orientation fit: taxel rotations, reading
+gains, and every frame's contact force and point, by maximum likelihood.
+
+The paper's fit (:mod:`.orientation`) treats the CoP force computed from the readings as exact
+and the torques as noisy. Both are measurements. Model of contact frame ``t`` (``S`` frames)
+and taxel ``i`` (``N`` taxels), everything in the sensor frame ``S`` unless named:
+
+* torques (tared, N·m): ``τ_t = C(p_t) f_t + e_τ``, ``e_τ ~ N(0, σ_τ² I₄)``, with
+  ``C(p) = −J_B(p)ᵀ R_BS`` — affine in ``p`` for a point fixed to the module's link
+  (``J(p) = J_v(o) − [p − o]× J_ω``), so ``C(p) = C₀ + Σ_k (p − p₀)_k D_k`` is exact from four
+  MuJoCo Jacobians per frame;
+* readings (raw, taxel frames, N): ``s_i R_i a_ti = M_i(p_t) f_t + e_ti``,
+  ``e_ti ~ N(0, σ_f² I₃)``, with ``M_i(p) f = w_i (b_i (n·f) + f − n (n·f))`` the CoP mapping's
+  spread (:func:`copskin.tactile.cop.cop_to_taxels`, σ fixed) and ``s_i`` the readings' gains:
+  ``"none"`` (all 1), ``"global"`` (one ``s``), ``"taxel"`` (one per taxel: the free similarity
+  ``Q_i = s_i R_i``).
+
+Unknowns: ``R_i ∈ SO(3)`` and ``log s_i`` (global, per taxel), ``f_t ∈ R³`` and ``p_t ∈ R³``
+(local, per frame; the point is free in 3D: the simulator's contact point sits below the taxel
+surface by the pads' penetration). Cost
+``Φ = ½ Σ_t ‖(C(p_t) f_t − τ_t)/σ_τ‖² + ½ Σ_t,i ‖(s_i R_i a_ti − M_i(p_t) f_t)/σ_f‖²``
+(all taxels: the noise model holds for unloaded taxels too), minimised by Levenberg–Marquardt
+with the Schur complement on the local blocks (as in bundle adjustment): per frame a 6×6 block
+``V_t``, globally a ``(3N + g) × (3N + g)`` reduced system; rotations update on the left,
+``R_i ← exp([δω_i]×) R_i`` (``∂(R_i a)/∂ω_i = −[R_i a]×``). ``∂M_i f/∂p`` by central
+differences (step ``1e-6`` m).
+
+Noise levels: ``σ_τ`` the idle frames' torque RMS about their tare, ``σ_f`` the idle frames'
+reading std (both measured from the recording, :func:`.problem.prepare`), unless given.
+Uncertainty: the rotation block of ``A⁻¹`` (reduced Gauss–Newton matrix, all couplings kept)
+scaled by the reduced χ², worst axis → ``angle_std_deg``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import roma
+import torch
+
+from copskin.tactile.cop import DEFAULT_SIGMA_PER_PITCH, _apply_m, spread_model
+from copskin.tactile.surface import DELTA_PER_PITCH
+
+from .problem import FitProblem
+
+__all__ = ["JointConfig", "JointResult", "refine_joint", "GAINS"]
+
+GAINS = ("none", "global", "taxel")
+_FD = 1e-6  # m, central-difference step of ∂M f/∂p
+
+
+@dataclass
+class JointConfig:
+    """Options of :func:`refine_joint`: ``iterations`` (LM steps, at most), ``gains`` (see the
+    module docstring), ``tau_noise``/``taxel_noise`` (N·m, N; ``None``: measured from the idle
+    frames), ``sigma_per_pitch`` (the mapping's spread), ``damping`` (LM start), ``tol``
+    (stop when the relative cost decrease of an accepted step is below it)."""
+
+    iterations: int = 30
+    gains: str = "global"
+    tau_noise: float | None = None
+    taxel_noise: float | None = None
+    sigma_per_pitch: float = DEFAULT_SIGMA_PER_PITCH
+    damping: float = 1e-3
+    tol: float = 1e-10
+
+    def validate(self) -> None:
+        if int(self.iterations) < 0:
+            raise ValueError(f"JointConfig iterations: expected >= 0, got {self.iterations}")
+        if self.gains not in GAINS:
+            raise ValueError(f"JointConfig gains: expected one of {GAINS}, got {self.gains!r}")
+        for name in ("tau_noise", "taxel_noise"):
+            v = getattr(self, name)
+            if v is not None and not (v > 0 and math.isfinite(v)):
+                raise ValueError(f"JointConfig {name}: expected a positive noise level or None, got {v}")
+        if not self.sigma_per_pitch > 0:
+            raise ValueError(f"JointConfig sigma_per_pitch: expected > 0, got {self.sigma_per_pitch}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class JointResult:
+    """``rotations (N, 3, 3)``, ``gains (N,)`` (readings' gains ``s_i``), per-frame ``forces``
+    and ``points`` ``(S, 3)``, the cost per accepted iteration, the noise levels used, the RMS
+    torque and reading residuals of the joint model, the reduced χ² and ``angle_std_deg (N,)``."""
+
+    rotations: torch.Tensor
+    gains: torch.Tensor
+    forces: torch.Tensor
+    points: torch.Tensor
+    cost: list
+    tau_noise: float
+    taxel_noise: float
+    rms_tau: float
+    rms_taxel: float
+    chi2: float
+    angle_std_deg: np.ndarray
+    iterations: int
+
+
+def _torque_basis(problem: FitProblem, p0: torch.Tensor):
+    """``C₀ (S, 4, 3)`` at ``p0`` and ``D (S, 3, 4, 3)``: ``C(p) = C₀ + Σ_k (p − p₀)_k D_k``."""
+    kin, q = problem.kinematics, problem.q
+    if kin is None or q is None:
+        raise ValueError("refine_joint problem: needs the hand kinematics and joint angles (use prepare())")
+    h = 0.01
+    p = p0.detach().numpy()
+    C0 = kin.torque_maps(q, p)
+    D = np.stack([(kin.torque_maps(q, p + h * np.eye(3)[k]) - C0) / h for k in range(3)], 1)
+    return torch.from_numpy(C0), torch.from_numpy(D)
+
+
+def _skew(u: torch.Tensor) -> torch.Tensor:
+    """``[u]× (..., 3, 3)``."""
+    z = torch.zeros_like(u[..., 0])
+    return torch.stack([torch.stack([z, -u[..., 2], u[..., 1]], -1),
+                        torch.stack([u[..., 2], z, -u[..., 0]], -1),
+                        torch.stack([-u[..., 1], u[..., 0], z], -1)], -2)
+
+
+def _gain_map(N: int, gains: str) -> torch.Tensor:
+    """``E (4N, P)``: the free parameters ``φ`` → per-taxel ``θ_i = (ω_i, log s_i)``."""
+    cols = 3 * N + {"none": 0, "global": 1, "taxel": N}[gains]
+    E = torch.zeros(4 * N, cols, dtype=torch.float64)
+    for i in range(N):
+        for k in range(3):
+            E[4 * i + k, 3 * i + k] = 1.0
+        if gains == "global":
+            E[4 * i + 3, 3 * N] = 1.0
+        elif gains == "taxel":
+            E[4 * i + 3, 3 * N + i] = 1.0
+    return E
+
+
+def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0,
+                 config: JointConfig | None = None, forces: torch.Tensor | None = None,
+                 progress=None) -> JointResult:
+    """Maximum-likelihood refinement from ``rotations (N, 3, 3)`` and a global ``gain`` (see the
+    module docstring). ``forces (S, 3)``: the start of the per-frame forces (default: least
+    squares of the torques, ``f = C⁺ τ``); points start at ``problem.points``."""
+    cfg = config or JointConfig()
+    cfg.validate()
+    arr = problem.array
+    pos, nrm = arr.geometry(torch.float64)
+    S, N = problem.num_samples, arr.num_taxels
+    sigma = torch.full((S,), cfg.sigma_per_pitch * arr.pitch, dtype=torch.float64)
+    delta = DELTA_PER_PITCH * arr.pitch
+    st = cfg.tau_noise or problem.counts.get("idle_tau_rms")
+    sf = cfg.taxel_noise or problem.counts.get("idle_taxel_std")
+    if not st or not sf:
+        raise ValueError("refine_joint: the torque and taxel noise levels are unknown (no idle frames in the "
+                         "recording); give JointConfig tau_noise and taxel_noise")
+    a = problem.forces_t
+    tau = problem.tau
+    p0 = problem.points.clone()
+    C0, D = _torque_basis(problem, p0)
+    E = _gain_map(N, cfg.gains)
+    eye3 = torch.eye(3, dtype=torch.float64)
+
+    R = rotations.detach().clone().to(torch.float64)
+    ls = torch.full((N,), math.log(gain) if gain > 0 else 0.0, dtype=torch.float64)
+    if cfg.gains == "none":
+        ls.zero_()
+    p = p0.clone()
+    if forces is None:  # f = C⁺ τ at the start points
+        forces = torch.linalg.lstsq(C0, tau.unsqueeze(-1)).solution.squeeze(-1)
+    f = forces.detach().clone()
+
+    def residuals(R, ls, f, p):
+        C = C0 + torch.einsum("sk,skij->sij", p - p0, D)
+        rt = (torch.einsum("sij,sj->si", C, f) - tau) / st
+        u = torch.einsum("nij,snj->sni", R, a)
+        w, b, n = spread_model(p, pos, nrm, sigma, delta)
+        w = w * torch.exp(-ls)  # the gain divides the model, not the readings: the noise stays σ_f
+        rf = (u - _apply_m(w, b, n, f)) / sf
+        return rt, rf, C, u, (w, b, n)
+
+    def cost_of(rt, rf):
+        return 0.5 * float((rt * rt).sum() + (rf * rf).sum())
+
+    def linearise(ls, f, p, rt, rf, C, u, wbn):
+        """Gauss–Newton blocks: ``V (S, 6, 6)``, ``g_l (S, 6)``, ``U (N, 4, 4)``, ``g_θ (N, 4)``,
+        ``W (S, 4N, 6)`` from the local torque rows ``(S, 4, 6)``, local taxel rows
+        ``(S, N, 3, 6)`` and global taxel rows ``(S, N, 3, 4)``."""
+        w, b, n = wbn
+        Jt = torch.cat([C, torch.einsum("skij,sj->sik", D, f)], -1) / st
+        nn = n[:, :, None] * n[:, None, :]
+        M = w[..., None, None] * (b[..., :, None] * n[:, None, None, :] + eye3 - nn[:, None])
+        dm = []
+        for k in range(3):
+            e = torch.zeros(3, dtype=torch.float64)
+            e[k] = _FD
+            dm.append((_apply_m(*spread_model(p + e, pos, nrm, sigma, delta), f)
+                       - _apply_m(*spread_model(p - e, pos, nrm, sigma, delta), f)) / (2 * _FD))
+        g = torch.exp(-ls)[None, :, None, None]  # wbn's w already carries it; the differences not
+        Jf = -torch.cat([M, g * torch.stack(dm, -1)], -1) / sf
+        Jg = torch.cat([-_skew(u), (u - sf * rf).unsqueeze(-1)], -1) / sf  # ∂r/∂ℓ = +M f / s
+        V = Jt.transpose(-1, -2) @ Jt + torch.einsum("snak,snal->skl", Jf, Jf)
+        gl = torch.einsum("sak,sa->sk", Jt, rt) + torch.einsum("snak,sna->sk", Jf, rf)
+        U = torch.einsum("snak,snal->nkl", Jg, Jg)
+        gth = torch.einsum("snak,sna->nk", Jg, rf)
+        W = torch.einsum("snak,snal->snkl", Jg, Jf).reshape(S, 4 * N, 6)
+        return V, gl, U, gth, W
+
+    rt, rf, C, u, wbn = residuals(R, ls, f, p)
+    cost = [cost_of(rt, rf)]
+    mu = float(cfg.damping)
+    its = 0
+    A = None
+    for its in range(1, int(cfg.iterations) + 1):
+        V, gl, U, gth, W = linearise(ls, f, p, rt, rf, C, u, wbn)
+        accepted = False
+        for _ in range(12):
+            Vd = V + mu * torch.diag_embed(torch.diagonal(V, dim1=-2, dim2=-1)) + 1e-12 * torch.eye(6, dtype=torch.float64)
+            Vinv = torch.linalg.inv(Vd)
+            WV = W @ Vinv  # (S, 4N, 6)
+            Ud = U + mu * torch.diag_embed(torch.diagonal(U, dim1=-2, dim2=-1))
+            A = torch.block_diag(*Ud) - torch.einsum("sak,sbk->ab", WV, W)
+            bvec = gth.reshape(-1) - torch.einsum("sak,sk->a", WV, gl)
+            Ap = E.T @ A @ E
+            Ap = Ap + 1e-12 * torch.eye(Ap.shape[0], dtype=torch.float64) * float(torch.diagonal(Ap).mean())
+            dphi = -torch.linalg.solve(Ap, E.T @ bvec)
+            dth = (E @ dphi).reshape(N, 4)
+            dx = -torch.einsum("skl,sl->sk", Vinv, gl + torch.einsum("sak,a->sk", W, E @ dphi))
+            R_new = roma.rotvec_to_rotmat(dth[:, :3]) @ R
+            ls_new = ls + dth[:, 3]
+            f_new, p_new = f + dx[:, :3], p + dx[:, 3:]
+            rt_n, rf_n, C_n, u_n, wbn_n = residuals(R_new, ls_new, f_new, p_new)
+            c_new = cost_of(rt_n, rf_n)
+            if math.isfinite(c_new) and c_new < cost[-1]:
+                accepted = True
+                break
+            mu *= 4.0
+        if not accepted:
+            break
+        rel = (cost[-1] - c_new) / max(cost[-1], 1e-300)
+        R, ls, f, p = R_new, ls_new, f_new, p_new
+        rt, rf, C, u, wbn = rt_n, rf_n, C_n, u_n, wbn_n
+        cost.append(c_new)
+        mu = max(mu / 3.0, 1e-9)
+        if progress is not None:
+            progress(its, c_new)
+        if rel < cfg.tol:
+            break
+    # uncertainty at the solution: undamped reduced Gauss–Newton matrix
+    dof = max(rt.numel() + rf.numel() - 6 * S - E.shape[1], 1)
+    chi2 = 2.0 * cost[-1] / dof
+    std = np.full(N, np.nan)
+    if A is not None:
+        V, _, U, _, W = linearise(ls, f, p, rt, rf, C, u, wbn)
+        Vinv = torch.linalg.inv(V + 1e-12 * torch.eye(6, dtype=torch.float64))
+        A = torch.block_diag(*U) - torch.einsum("sak,skl,sbl->ab", W, Vinv, W)
+        Ap = E.T @ A @ E
+        cov = torch.linalg.pinv(Ap, hermitian=True) * chi2
+        rot_idx = torch.arange(3 * N).reshape(N, 3)
+        blocks = torch.stack([cov[idx][:, idx] for idx in rot_idx])
+        std = np.degrees(np.sqrt(np.clip(torch.linalg.eigvalsh(blocks)[:, -1].numpy(), 0.0, None)))
+    return JointResult(rotations=R, gains=ls.exp(), forces=f, points=p, cost=cost, tau_noise=float(st),
+                       taxel_noise=float(sf), rms_tau=float(torch.sqrt((rt * rt).mean())) * float(st),
+                       rms_taxel=float(torch.sqrt((rf * rf).mean())) * float(sf), chi2=chi2,
+                       angle_std_deg=std, iterations=its)
