@@ -29,7 +29,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     f.add_argument("--truth", default=None, help="true rotations YAML (from collect) to report errors against")
     f.add_argument("--steps", type=int, default=100)
     f.add_argument("--lr", type=float, default=0.1)
-    f.add_argument("--rounds", type=int, default=3)
+    f.add_argument("--rounds", type=int, default=1, help="Adam rounds, points re-estimated between them")
+    f.add_argument("--joint", type=int, default=20,
+                   help="Levenberg–Marquardt iterations of the errors-in-variables refinement (0: Adam only)")
+    f.add_argument("--gains", default="global", choices=("none", "global", "taxel"),
+                   help="readings' gains fitted by the joint refinement")
+    f.add_argument("--tau-noise", type=float, default=None, help="torque noise (N·m; default: from idle frames)")
+    f.add_argument("--taxel-noise", type=float, default=None, help="reading noise (N; default: from idle frames)")
     f.add_argument("--init", default="nominal", choices=("nominal", "lstsq"))
     f.add_argument("--point", default="gaussian", choices=("gaussian", "paper"))
     f.add_argument("--learn-mapping", action="store_true", help="also fit σ and λ")
@@ -85,14 +91,17 @@ def _fit(args) -> int:
     console = Console()
     rec = load_recording(args.data)
     cfg = FitConfig(steps=args.steps, lr=args.lr, rounds=args.rounds, init=args.init,
-                    learn_mapping=args.learn_mapping, learn_gain=not args.no_gain, seed=args.seed)
+                    learn_mapping=args.learn_mapping, learn_gain=not args.no_gain, seed=args.seed, joint=args.joint,
+                    gains=args.gains, tau_noise=args.tau_noise, taxel_noise=args.taxel_noise)
     torch.set_num_threads(1)
     prob = prepare(rec, point=args.point)
     res = fit_orientations(prob, cfg)
     truth = load_calibration(args.truth)["rotations"] if args.truth else None
     extra = {"mapping": {"sigma": res.sigma, "lam": res.lam, "gain": res.gain, "point": args.point},
              "residual_Nm": {"rms_nominal": res.rms_nominal, "rms_init": res.rms_init, "rms_after": res.rms_after,
-                             "drop": res.residual_drop},
+                             "drop": res.residual_drop, "excess_drop": _finite_or_none(res.excess_drop)},
+             "joint": {k: v for k, v in res.joint.items() if k != "cost"},
+             "taxel_gains": None if res.taxel_gains is None else [float(x) for x in res.taxel_gains],
              "recording": {"path": str(args.data), **res.counts}, "fit": cfg.to_dict(), "seconds": res.seconds}
     table = Table(title=f"{rec.module}: orientation fit on {prob.num_samples} contact frames")
     table.add_column("quantity")
@@ -100,6 +109,10 @@ def _fit(args) -> int:
     table.add_row("torque RMS, nominal rotations (mN·m)", f"{res.rms_nominal * 1e3:.3f}")
     table.add_row("torque RMS, after the fit (mN·m)", f"{res.rms_after * 1e3:.3f}")
     table.add_row("residual drop", f"{res.residual_drop:.1f}×")
+    if res.excess_drop is not None:
+        table.add_row("drop of the residual above the idle torque noise", f"{res.excess_drop:.1f}×")
+    if res.joint.get("chi2") is not None:
+        table.add_row("joint refinement: reduced χ² / iterations", f"{res.joint['chi2']:.3f} / {res.joint['iterations']}")
     table.add_row("force gain / σ (pitch)", f"{res.gain:.3f} / {res.sigma / prob.array.pitch:.3f}")
     table.add_row("median predicted std (deg)", f"{np.median(res.angle_std_deg):.2f}")
     table.add_row("flagged taxels", str(res.flagged) if res.flagged else "none")
@@ -128,6 +141,12 @@ def _fit(args) -> int:
     p2 = plot_taxel_errors(res, plots / f"{stem}_taxels.png", truth)
     console.print(f"wrote {out}, {p1}, {p2}")
     return 0
+
+
+def _finite_or_none(x):
+    import math
+
+    return None if x is None or not math.isfinite(x) else float(x)
 
 
 def _delay(args) -> int:

@@ -116,7 +116,8 @@ class CollectConfig:
 @dataclass
 class CollectResult:
     """The recording, the hidden true rotations ``(N, 3, 3)``, the ground-truth contacts
-    (``force_s``, ``point_s`` per recording row, zero on idle rows) and counts."""
+    (``force_s``, ``point_s`` per recording row, zero on idle rows), counts, and the torques
+    before the noise was added (``tau_clean (T, 4)``, for evaluation)."""
 
     recording: CalibrationRecording
     true_rotations: np.ndarray
@@ -124,6 +125,7 @@ class CollectResult:
     point_s: np.ndarray
     rejected: int
     config: CollectConfig
+    tau_clean: np.ndarray | None = None
 
 
 def collect_spec(cfg: CollectConfig):
@@ -291,9 +293,10 @@ def collect(cfg: CollectConfig | None = None, progress=None) -> CollectResult:
     true_rot = (random_rotation((array.num_taxels,), math.radians(cfg.max_offset_deg), g) @ array.rotations).numpy()
     readings = sensor_to_taxel(torch.from_numpy(f_sensor), torch.from_numpy(true_rot)).numpy()
     readings = readings + cfg.taxel_noise * rng.standard_normal(readings.shape)
+    tau_clean = tau.copy()
     tau = tau + cfg.tau_noise * rng.standard_normal(tau.shape)
     rec = CalibrationRecording(q=q, tau=tau, taxel_forces=readings, time=np.arange(len(q)) / cfg.rate,
                                module=cfg.module, finger=finger_of_module(cfg.module),
                                attrs={"source": "copskin calibrate collect (simulation)"}).validate()
     del JOINT_NAMES
-    return CollectResult(rec, true_rot, force_s, point_s, rejected, cfg)
+    return CollectResult(rec, true_rot, force_s, point_s, rejected, cfg, tau_clean)

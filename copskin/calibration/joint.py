@@ -58,13 +58,13 @@ class JointConfig:
     frames), ``sigma_per_pitch`` (the mapping's spread), ``damping`` (LM start), ``tol``
     (stop when the relative cost decrease of an accepted step is below it)."""
 
-    iterations: int = 30
+    iterations: int = 20
     gains: str = "global"
     tau_noise: float | None = None
     taxel_noise: float | None = None
     sigma_per_pitch: float = DEFAULT_SIGMA_PER_PITCH
     damping: float = 1e-3
-    tol: float = 1e-10
+    tol: float = 1e-7
 
     def validate(self) -> None:
         if int(self.iterations) < 0:
@@ -84,7 +84,9 @@ class JointConfig:
 
 @dataclass
 class JointResult:
-    """``rotations (N, 3, 3)``, ``gains (N,)`` (readings' gains ``s_i``), per-frame ``forces``
+    """``rotations (N, 3, 3)``, ``gains (N,)`` (correction gains ``s_i`` that multiply the
+    readings, ``s_i R_i a ≈ M f``: ``1/s_i`` is the taxel's sensitivity relative to the
+    mapping), per-frame ``forces``
     and ``points`` ``(S, 3)``, the cost per accepted iteration, the noise levels used, the RMS
     torque and reading residuals of the joint model, the reduced χ² and ``angle_std_deg (N,)``."""
 
@@ -199,11 +201,13 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         g = torch.exp(-ls)[None, :, None, None]  # wbn's w already carries it; the differences not
         Jf = -torch.cat([M, g * torch.stack(dm, -1)], -1) / sf
         Jg = torch.cat([-_skew(u), (u - sf * rf).unsqueeze(-1)], -1) / sf  # ∂r/∂ℓ = +M f / s
-        V = Jt.transpose(-1, -2) @ Jt + torch.einsum("snak,snal->skl", Jf, Jf)
-        gl = torch.einsum("sak,sa->sk", Jt, rt) + torch.einsum("snak,sna->sk", Jf, rf)
-        U = torch.einsum("snak,snal->nkl", Jg, Jg)
-        gth = torch.einsum("snak,sna->nk", Jg, rf)
-        W = torch.einsum("snak,snal->snkl", Jg, Jf).reshape(S, 4 * N, 6)
+        Jf2 = Jf.reshape(S, 3 * N, 6)
+        V = Jt.transpose(-1, -2) @ Jt + Jf2.transpose(-1, -2) @ Jf2
+        gl = (Jt.transpose(-1, -2) @ rt.unsqueeze(-1) + Jf2.transpose(-1, -2) @ rf.reshape(S, 3 * N, 1)).squeeze(-1)
+        Jgn = Jg.permute(1, 0, 2, 3).reshape(N, 3 * S, 4)
+        U = Jgn.transpose(-1, -2) @ Jgn
+        gth = (Jgn.transpose(-1, -2) @ rf.permute(1, 0, 2).reshape(N, 3 * S, 1)).squeeze(-1)
+        W = (Jg.reshape(S * N, 3, 4).transpose(-1, -2) @ Jf.reshape(S * N, 3, 6)).reshape(S, 4 * N, 6)
         return V, gl, U, gth, W
 
     rt, rf, C, u, wbn = residuals(R, ls, f, p)
@@ -219,13 +223,14 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
             Vinv = torch.linalg.inv(Vd)
             WV = W @ Vinv  # (S, 4N, 6)
             Ud = U + mu * torch.diag_embed(torch.diagonal(U, dim1=-2, dim2=-1))
-            A = torch.block_diag(*Ud) - torch.einsum("sak,sbk->ab", WV, W)
-            bvec = gth.reshape(-1) - torch.einsum("sak,sk->a", WV, gl)
+            WV2 = WV.permute(1, 0, 2).reshape(4 * N, S * 6)
+            A = torch.block_diag(*Ud) - WV2 @ W.permute(1, 0, 2).reshape(4 * N, S * 6).T
+            bvec = gth.reshape(-1) - WV2 @ gl.reshape(-1)
             Ap = E.T @ A @ E
             Ap = Ap + 1e-12 * torch.eye(Ap.shape[0], dtype=torch.float64) * float(torch.diagonal(Ap).mean())
             dphi = -torch.linalg.solve(Ap, E.T @ bvec)
             dth = (E @ dphi).reshape(N, 4)
-            dx = -torch.einsum("skl,sl->sk", Vinv, gl + torch.einsum("sak,a->sk", W, E @ dphi))
+            dx = -(Vinv @ (gl.unsqueeze(-1) + W.transpose(-1, -2) @ (E @ dphi).view(1, -1, 1))).squeeze(-1)
             R_new = roma.rotvec_to_rotmat(dth[:, :3]) @ R
             ls_new = ls + dth[:, 3]
             f_new, p_new = f + dx[:, :3], p + dx[:, 3:]
@@ -253,7 +258,7 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
     if A is not None:
         V, _, U, _, W = linearise(ls, f, p, rt, rf, C, u, wbn)
         Vinv = torch.linalg.inv(V + 1e-12 * torch.eye(6, dtype=torch.float64))
-        A = torch.block_diag(*U) - torch.einsum("sak,skl,sbl->ab", W, Vinv, W)
+        A = torch.block_diag(*U) - (W @ Vinv).permute(1, 0, 2).reshape(4 * N, S * 6) @ W.permute(1, 0, 2).reshape(4 * N, S * 6).T
         Ap = E.T @ A @ E
         cov = torch.linalg.pinv(Ap, hermitian=True) * chi2
         rot_idx = torch.arange(3 * N).reshape(N, 3)

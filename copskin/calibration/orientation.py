@@ -72,11 +72,11 @@ class FitConfig:
     lam: float = DEFAULT_LAM
     learn_mapping: bool = False
     learn_gain: bool = True
-    rounds: int = 3
+    rounds: int = 1
     flag_deg: float = 2.0
     min_samples: int = 20
     seed: int = 0
-    joint: int = 30
+    joint: int = 20
     gains: str = "global"
     tau_noise: float | None = None
     taxel_noise: float | None = None
@@ -131,10 +131,25 @@ class FitResult:
     taxel_gains: np.ndarray | None = None
     joint: dict = field(default_factory=dict)
     adam_rotations: np.ndarray | None = None
+    tau_hat_nominal: np.ndarray | None = None
+    tau_hat: np.ndarray | None = None
 
     @property
     def residual_drop(self) -> float:
         return self.rms_nominal / max(self.rms_after, 1e-300)
+
+    @property
+    def excess_drop(self) -> float | None:
+        """Drop of the residual *above the torque noise floor* ``σ_τ`` (the idle frames' torque
+        RMS): ``sqrt(rms_nominal² − σ²) / sqrt(rms_after² − σ²)`` — the part of the residual the
+        rotations can explain; ``inf`` when the fit reaches the floor, ``None`` without idle
+        frames. The raw drop cannot exceed ``rms_nominal / σ`` (2× on a phalanx patch at 2 mN·m)."""
+        s = self.counts.get("idle_tau_rms")
+        if not s:
+            return None
+        ex_after = self.rms_after ** 2 - s ** 2
+        ex_nom = max(self.rms_nominal ** 2 - s ** 2, 0.0)
+        return math.inf if ex_after <= 0 else math.sqrt(ex_nom / ex_after)
 
     def warnings(self) -> list[str]:
         """Reasons not to trust the fit: a residual well above the idle frames' torque noise (or,
@@ -274,12 +289,16 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
     lam = torch.tensor(cfg.lam, dtype=torch.float64, requires_grad=cfg.learn_mapping)
     log_gain = torch.tensor(0.0, dtype=torch.float64, requires_grad=cfg.learn_gain)
 
-    def rms(R):
+    def predict(R):
         with torch.no_grad():  # uses the current problem (its points) at call time
-            r = predict_torques(problem, R, log_sigma.exp(), lam.abs(), log_gain.exp(),
-                                "sum" if cfg.mapping == "sum" else None) - problem.tau
-            return float(torch.sqrt((r * r).mean()))
+            return predict_torques(problem, R, log_sigma.exp(), lam.abs(), log_gain.exp(),
+                                   "sum" if cfg.mapping == "sum" else None)
 
+    def rms(R):
+        r = predict(R) - problem.tau
+        return float(torch.sqrt((r * r).mean()))
+
+    tau_hat_nominal = predict(nominal).numpy()
     rms_nominal = rms(nominal)
     init = nominal if cfg.init == "nominal" else lstsq_rotations(problem, nominal, sigma0, cfg.lam, 1.0, cfg.ridge,
                                                                  cfg.mapping)
@@ -321,10 +340,11 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
         R = svd_project(raw.detach())
     rms_after = rms(R)
     sigma_f, lam_f, gain_f = (float(x.detach()) for x in (log_sigma.exp(), lam.abs(), log_gain.exp()))
-    R_adam, joint, taxel_gains = R, {}, None
+    R_adam, joint, taxel_gains, tau_hat = R, {}, None, predict(R).numpy()
     if int(cfg.joint) > 0 and cfg.mapping == "cop":
-        R, taxel_gains, gain_f, problem, joint, rms_after = _joint_stage(problem, R, sigma_f, lam_f, gain_f,
-                                                                         rms_after, cfg)
+        R, taxel_gains, gain_f, problem, joint, tau_hat = _joint_stage(problem, R, sigma_f, lam_f, gain_f,
+                                                                       rms_after, cfg)
+        rms_after = float(np.sqrt(((tau_hat - problem.tau.numpy()) ** 2).mean()))
     std, samples, flagged = taxel_confidence(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg.flag_deg,
                                              cfg.min_samples, cfg.mapping)
     if joint.get("angle_std_deg") is not None:  # the joint model's covariance (all couplings kept)
@@ -334,33 +354,37 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
                      loss=losses, rms_nominal=rms_nominal, rms_init=rms_init, rms_after=rms_after,
                      sigma=sigma_f, lam=lam_f, gain=gain_f, angle_std_deg=std, active_samples=samples,
                      flagged=flagged, seconds=time.perf_counter() - t0, config=cfg, counts=dict(problem.counts),
-                     taxel_gains=taxel_gains, joint=joint, adam_rotations=R_adam.numpy())
+                     taxel_gains=taxel_gains, joint=joint, adam_rotations=R_adam.numpy(),
+                     tau_hat_nominal=tau_hat_nominal, tau_hat=tau_hat)
 
 
 def _joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float, gain: float, rms_adam: float,
                  cfg: FitConfig):
     """The errors-in-variables refinement from the Adam fit (:func:`copskin.calibration.joint.refine_joint`).
     Returns ``(rotations, taxel gains (N,), global gain, problem at the refined points, summary,
-    torque RMS)``; the torque RMS is the paper's CoP predictor at the refined rotations, gains and
-    points (the same predictor as the nominal residual). Skipped, and said so, when the noise
+    predicted torques (S, 4))``: the paper's CoP predictor at the refined rotations, gains and
+    points (the same predictor as the nominal residual's). Skipped, and said so, when the noise
     levels are neither given nor measurable (no idle frames)."""
     from .joint import JointConfig, refine_joint
 
     sf = cfg.taxel_noise or problem.counts.get("idle_taxel_std")
     st = cfg.tau_noise or problem.counts.get("idle_tau_rms") or rms_adam
     if not sf:
-        return R, None, gain, problem, {"skipped": "the taxel noise is unknown (no idle frames); give "
-                                                  "--taxel-noise"}, rms_adam
+        skipped = {"skipped": "the taxel noise is unknown (no idle frames); give --taxel-noise"}
+        with torch.no_grad():
+            tau_hat = predict_torques(problem, R, torch.tensor(sigma, dtype=torch.float64),
+                                      torch.tensor(lam, dtype=torch.float64), torch.tensor(gain, dtype=torch.float64))
+        return R, None, gain, problem, skipped, tau_hat.numpy()
     jc = JointConfig(iterations=int(cfg.joint), gains=cfg.gains, tau_noise=st, taxel_noise=sf,
                      sigma_per_pitch=sigma / problem.array.pitch)
     jr = refine_joint(problem, R, gain, jc)
     problem = problem.with_points(jr.points)
     Rj, s = jr.rotations, jr.gains
     with torch.no_grad():
-        r = predict_torques(problem, s[:, None, None] * Rj, torch.tensor(sigma, dtype=torch.float64),
-                            torch.tensor(lam, dtype=torch.float64), torch.tensor(1.0, dtype=torch.float64)) - problem.tau
+        tau_hat = predict_torques(problem, s[:, None, None] * Rj, torch.tensor(sigma, dtype=torch.float64),
+                                  torch.tensor(lam, dtype=torch.float64), torch.tensor(1.0, dtype=torch.float64))
     summary = dict(iterations=jr.iterations, cost=[float(c) for c in jr.cost], tau_noise=jr.tau_noise,
                    taxel_noise=jr.taxel_noise, rms_tau=jr.rms_tau, rms_taxel=jr.rms_taxel, chi2=jr.chi2,
                    gains=cfg.gains, rms_adam=rms_adam, angle_std_deg=jr.angle_std_deg.tolist())
     g = float(s.mean()) if cfg.gains == "global" else 1.0
-    return Rj, s.numpy(), g, problem, summary, float(torch.sqrt((r * r).mean()))
+    return Rj, s.numpy(), g, problem, summary, tau_hat.numpy()

@@ -1,0 +1,100 @@
+"""The errors-in-variables refinement (copskin/calibration/joint.py): exact on noise-free
+consistent data, recovers reading gains, and meets the issue's check on MuJoCo-collected
+presses whose readings come from the CoP mapping (the paper's simulated observations)."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from copskin.calibration.joint import JointConfig, refine_joint
+from copskin.calibration.orientation import FitConfig, fit_orientations, orientation_errors_deg
+from copskin.calibration.problem import prepare
+from copskin.calibration.synthetic import synthetic_recording
+
+
+def test_exact_on_noise_free_consistent_data():
+    """Readings from cop_to_taxels at the true points, torques −Jᵀf: the likelihood's minimum
+    is the truth, reached from the nominal rotations (offsets up to 30°)."""
+    rec, Rt, kin = synthetic_recording("index_tip", T=200, idle=20)
+    prob = prepare(rec, kinematics=kin)
+    jr = refine_joint(prob, prob.array.rotations, 1.0, JointConfig(gains="none", tau_noise=1e-3, taxel_noise=1e-3))
+    e = orientation_errors_deg(jr.rotations.numpy(), Rt)
+    assert e.max() < 0.01, e.max()
+    assert jr.rms_tau < 1e-5 and jr.rms_taxel < 1e-5
+
+
+@pytest.mark.parametrize("gains", ["global", "taxel"])
+def test_recovers_reading_gains(gains):
+    rec, Rt, kin = synthetic_recording("index_middle", T=300, idle=40, tau_noise=0.002, taxel_noise=0.005, seed=3)
+    g = torch.Generator().manual_seed(1)
+    true = (torch.full((16,), 1.25) if gains == "global" else 0.8 + 0.4 * torch.rand(16, generator=g)).numpy()
+    rec.taxel_forces = rec.taxel_forces * true[None, :, None]
+    res = fit_orientations(prepare(rec, kinematics=kin), FitConfig(gains=gains))
+    # correction gains multiply the readings: s_i = 1 / the taxel's sensitivity
+    assert np.abs(res.taxel_gains * true - 1).max() < (0.01 if gains == "global" else 0.03)
+    e = orientation_errors_deg(res.rotations, Rt)
+    assert np.median(e) < 0.5 and np.percentile(e, 95) < 3.0, e
+    # without the gains the rotations cannot absorb the scale: a worse torque fit
+    res0 = fit_orientations(prepare(rec, kinematics=kin), FitConfig(gains="none"))
+    assert res0.joint["chi2"] > res.joint["chi2"] + 0.05
+
+
+def test_bad_config_and_unknown_noise():
+    with pytest.raises(ValueError, match="gains"):
+        FitConfig(gains="per-axis").validate()
+    with pytest.raises(ValueError, match="taxel_noise"):
+        JointConfig(taxel_noise=-1.0).validate()
+    rec, Rt, kin = synthetic_recording("index_tip", T=60, idle=20)
+    prob = prepare(rec, kinematics=kin)
+    prob.counts["idle_taxel_std"] = None  # as with too few idle frames to measure it
+    with pytest.raises(ValueError, match="noise levels are unknown"):
+        refine_joint(prob, prob.array.rotations, 1.0, JointConfig())
+    res = fit_orientations(prob, FitConfig(steps=5))  # the fit says it skipped the refinement
+    assert any("skipped" in w for w in res.warnings())
+
+
+def clean_drop(col, res):
+    """Residual drop against the torques *before* the 2 mN·m noise was added (same frames,
+    same tare): what the rotations explain, not hidden by the noise floor."""
+    import dataclasses
+
+    clean = prepare(dataclasses.replace(col.recording, tau=col.tau_clean))
+    r0 = res.tau_hat_nominal - clean.tau.numpy()
+    r1 = res.tau_hat - clean.tau.numpy()
+    return float(np.sqrt((r0 ** 2).mean() / (r1 ** 2).mean()))
+
+
+def _check(col, res, med=0.5, p95=3.0, drop=10.0):
+    e = orientation_errors_deg(res.rotations, col.true_rotations)
+    assert np.median(e) <= med and np.percentile(e, 95) <= p95, (np.median(e), np.percentile(e, 95))
+    noise = res.counts["idle_tau_rms"]
+    assert res.rms_after < 1.15 * noise, (res.rms_after, noise)  # at the noise floor
+    assert clean_drop(col, res) >= drop, clean_drop(col, res)
+    assert res.residual_drop > 1.5 and not res.warnings(), res.warnings()
+    assert abs(res.gain - 1.0) < 0.02
+    return e
+
+
+@pytest.mark.parametrize("module", ["index_tip", "index_middle"])
+def test_mujoco_cop_readings_short(module):
+    """400 MuJoCo presses, readings by cop_to_taxels of MuJoCo's contact, 2 mN·m + 5 mN noise."""
+    from copskin.calibration.collect import CollectConfig, collect
+
+    col = collect(CollectConfig(module=module, samples=400, seed=2, response="cop"))
+    res = fit_orientations(prepare(col.recording), FitConfig())
+    _check(col, res)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("module", ["index_tip", "index_middle"])
+def test_mujoco_cop_readings_full_size(module):
+    """The issue's check at full size: 2400 presses (measured: tip 0.13 / 0.20°, phalanx
+    0.08 / 0.15°, docs/calibration.md)."""
+    from copskin.calibration.collect import CollectConfig, collect
+
+    col = collect(CollectConfig(module=module, samples=2400, seed=0, response="cop"))
+    res = fit_orientations(prepare(col.recording), FitConfig())
+    e = _check(col, res, med=0.3, p95=0.5)
+    assert math.isfinite(float(e.max()))
