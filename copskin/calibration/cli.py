@@ -1,4 +1,4 @@
-"""``copskin calibrate collect | fit | delay`` (registered in :data:`copskin.cli.VERBS`)."""
+"""``copskin calibrate collect | fit | export | align | delay`` (registered in :data:`copskin.cli.VERBS`)."""
 
 from __future__ import annotations
 
@@ -42,6 +42,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     f.add_argument("--no-gain", action="store_true", help="keep the force gain at 1")
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--plots", default=None, help="folder for the figures (default: next to --out)")
+    e = sub.add_parser("export", help="one module's calibration recording from a whole-hand hardware recording")
+    e.add_argument("recording", help="whole-hand recording (copskin.recording/1, docs/recording.md)")
+    e.add_argument("--finger", required=True, help="the module's finger (index, middle, ring, thumb)")
+    e.add_argument("--module", required=True, help="module to calibrate, e.g. index_tip")
+    e.add_argument("--out", default="data.h5")
+    e.add_argument("--rotations", default=None,
+                   help="the rotations the recording's sensor-frame taxels were made with: a "
+                        "copskin.xela_calibration/1 or copskin.taxel_rotations/1 YAML (default: nominal)")
+    a = sub.add_parser("align", help="fit the mapping's σ, λ to paired data (readings and CoP of the same contacts)")
+    a.add_argument("paired", help="copskin.recording/1 file: 'taxels' (T, 368, 3) sensor-frame readings and, "
+                                  "unless --cop is given, the reference 'cop_force'/'cop_point' (T, 18, 3)")
+    a.add_argument("--cop", default=None, help="row-aligned copskin.recording/1 file with the reference CoP "
+                                               "(e.g. the simulator's replay of the same rollout)")
+    a.add_argument("--modules", nargs="*", default=None, help="modules to align (default: every module in contact)")
+    a.add_argument("--normal-only", action="store_true", help="compare the surface-normal force only")
+    a.add_argument("--steps", type=int, default=200)
+    a.add_argument("--min-contacts", type=int, default=20)
+    a.add_argument("--out", default="alignment.yaml")
     d = sub.add_parser("delay", help="sensor delay: tactile onset vs joint-torque onset in a recording")
     d.add_argument("data", help="calibration recording (HDF5)")
     d.add_argument("--max-lag", type=float, default=0.5, help="largest delay searched (s)")
@@ -143,6 +161,81 @@ def _fit(args) -> int:
     return 0
 
 
+def _export(args) -> int:
+    from .dataset import save_recording
+    from .export import export_whole_hand
+
+    rec = export_whole_hand(args.recording, args.finger, args.module, rotations=args.rotations)
+    out = save_recording(rec, args.out)
+    print(f"wrote {out}: {rec.num_frames} frames of {args.module} ({rec.num_taxels} taxels, taxel frames; "
+          f"rotations undone: {args.rotations or 'nominal'})")
+    return 0
+
+
+def _align(args) -> int:
+    import numpy as np
+    import torch
+    import yaml
+    from rich.console import Console
+    from rich.table import Table
+
+    from copskin.hardware.protocol import Layout
+    from copskin.hardware.recorder import read_recording
+    from copskin.tactile.geometry import atomic_write_text
+    from copskin.tactile.xela import allegro_right
+
+    from .alignment import align_mapping
+
+    torch.set_num_threads(1)
+    paired = read_recording(args.paired)
+    ref = read_recording(args.cop) if args.cop else paired
+    for name, rec, src in (("taxels", paired, args.paired), ("cop_force", ref, args.cop or args.paired),
+                           ("cop_point", ref, args.cop or args.paired)):
+        if name not in rec.data:
+            raise ValueError(f"{src}: no {name!r} dataset")
+    if paired.rows != ref.rows:
+        raise ValueError(f"--cop {args.cop}: {ref.rows} rows, but {args.paired} has {paired.rows}; the files "
+                         f"must be row-aligned (the same rollout)")
+    layout, arrays = Layout.allegro_right(), allegro_right()
+    taxels = np.asarray(paired["taxels"], dtype=np.float64)
+    cf, cp = np.asarray(ref["cop_force"], dtype=np.float64), np.asarray(ref["cop_point"], dtype=np.float64)
+    if taxels.shape[1:] != (layout.num_taxels, 3) or cf.shape[1:] != (len(layout.names), 3) or cp.shape != cf.shape:
+        raise ValueError(f"expected taxels (T, {layout.num_taxels}, 3) and cop_force/cop_point (T, "
+                         f"{len(layout.names)}, 3); got {taxels.shape}, {cf.shape}, {cp.shape}")
+    modules = args.modules or [m for k, m in enumerate(layout.names) if (np.linalg.norm(cf[:, k], axis=1) > 0).any()]
+    table = Table(title=f"mapping alignment ({'normal-only' if args.normal_only else 'full'} force)")
+    for c in ("module", "contacts", "σ (pitch)", "λ", "force RMSE (N)", "point RMSE (mm)"):
+        table.add_column(c, justify="left" if c == "module" else "right")
+    out = {"schema": "copskin.mapping_alignment/1", "paired": str(args.paired), "cop": str(args.cop or args.paired),
+           "normal_only": bool(args.normal_only), "modules": {}, "skipped": {}}
+    for m in modules:
+        if m not in layout.names:
+            raise ValueError(f"--modules: unknown module {m!r}; expected names from {layout.names}")
+        k = layout.names.index(m)
+        keep = np.linalg.norm(cf[:, k], axis=1) > 0
+        if keep.sum() < args.min_contacts:
+            out["skipped"][m] = f"{int(keep.sum())} contact rows (< {args.min_contacts})"
+            continue
+        arr = arrays[m]
+        r = align_mapping(arr, torch.from_numpy(taxels[keep][:, layout.slice(m)]), torch.from_numpy(cf[keep, k]),
+                          torch.from_numpy(cp[keep, k]), normal_only=args.normal_only, steps=args.steps)
+        out["modules"][m] = {"contacts": int(keep.sum()), "sigma": r.sigma, "sigma_per_pitch": r.sigma / arr.pitch,
+                             "lam": r.lam, "eps": r.eps, "force_rmse_N": [r.force_rmse_before, r.force_rmse_after],
+                             "point_rmse_m": [r.point_rmse_before, r.point_rmse_after]}
+        table.add_row(m, str(int(keep.sum())), f"{r.sigma / arr.pitch:.3f}", f"{r.lam:.4f}",
+                      f"{r.force_rmse_before:.4f} → {r.force_rmse_after:.4f}",
+                      f"{r.point_rmse_before * 1e3:.2f} → {r.point_rmse_after * 1e3:.2f}")
+    if not out["modules"]:
+        raise ValueError(f"{args.paired}: no module has >= {args.min_contacts} contact rows to align")
+    console = Console()
+    console.print(table)
+    for m, why in out["skipped"].items():
+        console.print(f"[yellow]skipped {m}: {why}[/yellow]")
+    atomic_write_text(args.out, yaml.safe_dump(out, sort_keys=False))
+    console.print(f"wrote {args.out}")
+    return 0
+
+
 def _finite_or_none(x):
     import math
 
@@ -168,7 +261,8 @@ def _delay(args) -> int:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        return {"collect": _collect, "fit": _fit, "delay": _delay}[args.action](args)
+        return {"collect": _collect, "fit": _fit, "export": _export, "align": _align,
+                "delay": _delay}[args.action](args)
     except ValueError as exc:  # bad input: say what is wrong, no traceback
         import sys
 
