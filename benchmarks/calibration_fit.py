@@ -4,9 +4,10 @@ error against the number of steps and against the noise level.
 Data: :func:`copskin.calibration.synthetic.synthetic_recording` (no MuJoCo stepping; exact
 hand-model Jacobians), hidden offsets up to 30°, on the index tip. Two responses: the
 mapping's own (``mapping``: the fit's best case) and the elastic-layer kernel (``kernel``:
-an independent response, as the simulated collection uses). Times are medians of
-``--repeats`` runs on one torch thread; the ratio column is against the paper-default fit
-(100 steps, 1 round) in the same process.
+an independent response). Times are medians of ``--repeats`` runs on one torch thread; the
+ratio column is against the paper's recipe (100 Adam steps, 1 round, no joint refinement) in
+the same process. ``joint``: Levenberg–Marquardt iterations of the errors-in-variables
+refinement (the default fit: 100 steps, 1 round, joint 20).
 
     PYTHONPATH=. python benchmarks/calibration_fit.py [--module index_tip] [--repeats 3]
 """
@@ -45,19 +46,21 @@ def main() -> None:
         run.cpu = float(np.median(cpu))
         return float(np.median(times)), e, res
 
-    base, _, _ = run("mapping", 0.002, 0.005, steps=100, rounds=1)
-    print(f"{args.module}, {args.samples} samples; baseline fit (100 steps, 1 round): {base:.3f} s wall, "
-          f"{run.cpu:.3f} s CPU (median of {args.repeats})")
-    print("response  tau_noise  taxel_noise  steps rounds |  wall s  cpu s  ratio | median  p95   max (deg) | rms before→after (mN·m)")
-    rows = [("mapping", 0.002, 0.005, s, r) for s, r in ((25, 1), (50, 1), (100, 1), (100, 3), (200, 3))]
-    rows += [("mapping", tn, xn, 100, 3) for tn, xn in ((0.0, 0.0), (0.001, 0.002), (0.005, 0.01))]
-    rows += [("kernel", 0.002, 0.005, 100, 3)]
-    for resp, tn, xn, steps, rounds in rows:
-        t, e, res = run(resp, tn, xn, steps=steps, rounds=rounds)
-        print(f"{resp:8s}  {tn:9.3f}  {xn:11.3f}  {steps:5d} {rounds:6d} | {t:7.3f} {run.cpu:6.3f} {t / base:6.2f} | "
-              f"{np.median(e):6.2f} {np.percentile(e, 95):5.2f} {e.max():5.2f}     | "
+    base, _, _ = run("mapping", 0.002, 0.005, steps=100, rounds=1, joint=0)
+    print(f"{args.module}, {args.samples} samples; baseline fit (100 Adam steps, 1 round, no joint refinement): "
+          f"{base:.3f} s wall, {run.cpu:.3f} s CPU (median of {args.repeats})")
+    print("response  tau_noise  taxel_noise  steps rounds joint |  wall s  cpu s  ratio | median  p95   max (deg) | rms before→after (mN·m)")
+    rows = [("mapping", 0.002, 0.005, s, r, 0) for s, r in ((25, 1), (50, 1), (100, 1), (200, 1), (100, 3))]
+    rows += [("mapping", 0.002, 0.005, 100, 1, j) for j in (2, 5, 10, 20)]
+    rows += [("mapping", tn, xn, 100, 1, 20) for tn, xn in ((0.0, 0.0), (0.001, 0.0025), (0.005, 0.005),
+                                                           (0.002, 0.01), (0.002, 0.02), (0.005, 0.02))]
+    rows += [("kernel", 0.002, 0.005, 100, 1, 0), ("kernel", 0.002, 0.005, 100, 1, 20)]
+    for resp, tn, xn, steps, rounds, joint in rows:
+        extra = {} if tn > 0 else {"tau_noise": 1e-4, "taxel_noise": 1e-4}  # noise-free: any small weights
+        t, e, res = run(resp, tn, xn, steps=steps, rounds=rounds, joint=joint, **extra)
+        print(f"{resp:8s}  {tn:9.3f}  {xn:11.4f}  {steps:5d} {rounds:6d} {joint:5d} | {t:7.3f} {run.cpu:6.3f} "
+              f"{t / base:6.2f} | {np.median(e):6.3f} {np.percentile(e, 95):5.3f} {e.max():5.3f}  | "
               f"{res.rms_nominal * 1e3:.2f} → {res.rms_after * 1e3:.2f}", flush=True)
-
 
 if __name__ == "__main__":
     main()

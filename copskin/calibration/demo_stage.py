@@ -1,7 +1,9 @@
 """The calibration stage of ``copskin demo``: a small simulated recording with hidden taxel
-rotations, the torque-based fit, and its before/after orientation error and torque residual;
-plus the same fit on readings from the CoP mapping's own model, for contrast (≈ 25 s on the
-shared 2-core machine with 600 samples)."""
+rotations (MuJoCo presses, readings by the CoP mapping from MuJoCo's contact, as the paper's
+simulation makes them), the torque-based fit (Adam + the joint refinement), and its
+before/after orientation error and torque residual; plus the same fit on readings from an
+independent elastic-layer response, for contrast (≈ 25 s on the shared 2-core machine with
+600 samples)."""
 
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ __all__ = ["demo_stage"]
 
 def demo_stage(out_dir: Path, console, module: str = "index_tip", samples: int = 600, seed: int = 0) -> dict:
     """Collect ``samples`` simulated presses on ``module`` (hidden offsets ≤ 30°, 2 mN·m torque
-    noise, 5 mN taxel noise, elastic-layer readings), fit, print and return the numbers; writes
+    noise, 5 mN taxel noise, readings by ``cop_to_taxels``), fit, print and return the numbers; writes
     ``calibration_loss.png`` and ``calibration_taxels.png`` to ``out_dir``."""
     import torch
     from rich.table import Table
@@ -27,7 +29,7 @@ def demo_stage(out_dir: Path, console, module: str = "index_tip", samples: int =
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
-    col = collect(CollectConfig(module=module, samples=samples, seed=seed))
+    col = collect(CollectConfig(module=module, samples=samples, seed=seed, response="cop"))
     prob = prepare(col.recording)
     res = fit_orientations(prob, FitConfig(seed=seed))
     e0 = orientation_errors_deg(res.nominal_rotations, col.true_rotations)
@@ -39,19 +41,19 @@ def demo_stage(out_dir: Path, console, module: str = "index_tip", samples: int =
                   f"{res.rms_nominal * 1e3:.2f}")
     table.add_row("fitted", f"{np.median(e1):.2f}", f"{np.percentile(e1, 95):.2f}", f"{e1.max():.2f}",
                   f"{res.rms_after * 1e3:.2f}")
-    # the same fit on readings made by the CoP mapping itself (synthetic contacts, exact Jacobians):
-    # what the fit reaches when the sensor behaves like the mapping
+    # the same fit on readings made by an independent elastic-layer response (synthetic contacts,
+    # exact Jacobians): what the fit does when the sensor does not behave like the mapping
     from .synthetic import synthetic_recording
 
-    srec, s_true, kin = synthetic_recording(module, T=prob.num_samples, idle=60, tau_noise=0.002,
-                                            taxel_noise=0.005, seed=seed)
+    srec, s_true, kin = synthetic_recording(module, T=prob.num_samples, idle=60, response="kernel",
+                                            tau_noise=0.002, taxel_noise=0.005, seed=seed)
     sres = fit_orientations(prepare(srec, kinematics=kin), FitConfig(seed=seed))
     es = orientation_errors_deg(sres.rotations, s_true)
-    table.add_row("[dim]consistency check*[/dim]", f"{np.median(es):.2f}", f"{np.percentile(es, 95):.2f}",
+    table.add_row("[dim]elastic-layer readings*[/dim]", f"{np.median(es):.2f}", f"{np.percentile(es, 95):.2f}",
                   f"{es.max():.2f}", f"{sres.rms_nominal * 1e3:.2f} → {sres.rms_after * 1e3:.2f}")
     console.print(table)
-    console.print("* readings from the CoP mapping's own model: the fit is exact there; on the elastic-layer "
-                  "readings of the MuJoCo presses it absorbs the mapping's model error (docs/calibration.md)")
+    console.print("* readings from an independent elastic-layer response instead of the CoP mapping: the fit "
+                  "absorbs the mapping's model error there and warns (docs/calibration.md)")
     for w in res.warnings():
         console.print(f"[yellow]warning: {w}[/yellow]")
     console.print(f"fit {res.seconds:.2f} s; flagged taxels {res.flagged or 'none'}; torque noise 2.00 mN·m")
@@ -61,4 +63,4 @@ def demo_stage(out_dir: Path, console, module: str = "index_tip", samples: int =
             "fitted_median_deg": float(np.median(e1)), "fitted_p95_deg": float(np.percentile(e1, 95)),
             "rms_nominal": res.rms_nominal, "rms_after": res.rms_after, "flagged": res.flagged,
             "fit_seconds": res.seconds, "warnings": res.warnings(),
-            "consistency_median_deg": float(np.median(es)), "consistency_p95_deg": float(np.percentile(es, 95))}
+            "elastic_median_deg": float(np.median(es)), "elastic_p95_deg": float(np.percentile(es, 95))}

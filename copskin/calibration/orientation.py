@@ -59,7 +59,9 @@ class FitConfig:
     ``joint``: Levenberg–Marquardt iterations of the errors-in-variables refinement
     (:mod:`.joint`) after the Adam rounds (0: the Adam fit alone); ``gains``: its readings'
     gains (``"none"``, ``"global"``, ``"taxel"``); ``tau_noise``/``taxel_noise``: its noise
-    levels (N·m, N; ``None``: measured from the idle frames).
+    levels (N·m, N; ``None``: measured from the idle frames); ``joint_chi2_max``: the joint
+    result is used only when its reduced χ² is at most this (the mapping explains readings and
+    torques to their noise); otherwise the Adam rotations are kept and a warning says why.
     """
 
     steps: int = 100
@@ -78,6 +80,7 @@ class FitConfig:
     seed: int = 0
     joint: int = 20
     gains: str = "global"
+    joint_chi2_max: float = 1.5
     tau_noise: float | None = None
     taxel_noise: float | None = None
 
@@ -94,6 +97,8 @@ class FitConfig:
             raise ValueError(f"FitConfig loss: expected 'mse' or 'scale_free', got {self.loss!r}")
         if self.init not in INITS:
             raise ValueError(f"FitConfig init: expected one of {INITS}, got {self.init!r}")
+        if not self.joint_chi2_max > 0:
+            raise ValueError(f"FitConfig joint_chi2_max: expected > 0, got {self.joint_chi2_max}")
         if int(self.joint) < 0:
             raise ValueError(f"FitConfig joint: expected >= 0 Levenberg–Marquardt iterations, got {self.joint}")
         from .joint import JointConfig
@@ -168,11 +173,13 @@ class FitResult:
                        f"{self.rms_nominal * 1e3:.2f} -> {self.rms_after * 1e3:.2f} mN·m): the CoP mapping does not "
                        f"explain the torques well, so the rotations absorb model error")
         chi2 = self.joint.get("chi2")
-        if chi2 is not None and chi2 > 1.5:
+        if chi2 is not None and chi2 > 1.5 and not self.joint.get("rejected"):
             out.append(f"the joint refinement's reduced chi-square is {chi2:.2f} (1 when the mapping explains "
                        f"readings and torques to their noise): the sensor's response is not the CoP mapping's")
         if self.joint.get("skipped"):
             out.append(f"the joint refinement was skipped: {self.joint['skipped']}")
+        if self.joint.get("rejected"):
+            out.append(f"the joint refinement was not used (the Adam rotations are returned): {self.joint['rejected']}")
         if len(self.flagged) > len(self.angle_std_deg) // 2:
             out.append(f"{len(self.flagged)} of {len(self.angle_std_deg)} taxels are flagged (predicted std > "
                        f"{self.config.flag_deg}° or < {self.config.min_samples} active frames)")
@@ -317,13 +324,13 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
     for rnd in range(int(cfg.rounds)):
         if rnd > 0:  # re-estimate the points with the refined CoP fit at the current rotations
             problem = problem.with_points(problem.refined_points(svd_project(raw.detach()),
-                                                                 float(log_sigma.exp()), float(lam.abs())))
+                                                                 float(log_sigma.detach().exp()), float(lam.detach().abs())))
         opt = torch.optim.Adam(params, lr=cfg.lr)
         spread = "sum" if cfg.mapping == "sum" else None
         if cfg.mapping == "cop" and not cfg.learn_mapping:
             # σ, λ fixed: the CoP force is linear in the rotated readings, f = Σ_i K M_iᵀ f_S,i;
             # precompute the per-taxel torque maps once per round (same numbers, ~5x faster steps)
-            spread = _design_matrix(problem, float(log_sigma.exp()), float(lam.abs()))
+            spread = _design_matrix(problem, float(log_sigma.detach().exp()), float(lam.detach().abs()))
         for _ in range(int(cfg.steps)):
             opt.zero_grad()
             pred = predict_torques(problem, svd_project(raw), log_sigma.exp(), lam.abs(), log_gain.exp(), spread)
@@ -342,9 +349,15 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
     sigma_f, lam_f, gain_f = (float(x.detach()) for x in (log_sigma.exp(), lam.abs(), log_gain.exp()))
     R_adam, joint, taxel_gains, tau_hat = R, {}, None, predict(R).numpy()
     if int(cfg.joint) > 0 and cfg.mapping == "cop":
-        R, taxel_gains, gain_f, problem, joint, tau_hat = _joint_stage(problem, R, sigma_f, lam_f, gain_f,
-                                                                       rms_after, cfg)
-        rms_after = float(np.sqrt(((tau_hat - problem.tau.numpy()) ** 2).mean()))
+        out = _joint_stage(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg)
+        if out[4].get("chi2") is not None and out[4]["chi2"] > cfg.joint_chi2_max:
+            joint = out[4]  # keep the Adam fit; say why
+            joint["rejected"] = (f"its reduced chi-square is {joint['chi2']:.2f} > {cfg.joint_chi2_max}: the CoP "
+                                 f"mapping does not explain the readings, so their consistency cannot be trusted")
+            joint.pop("angle_std_deg", None)
+        else:
+            R, taxel_gains, gain_f, problem, joint, tau_hat = out
+            rms_after = float(np.sqrt(((tau_hat - problem.tau.numpy()) ** 2).mean()))
     std, samples, flagged = taxel_confidence(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg.flag_deg,
                                              cfg.min_samples, cfg.mapping)
     if joint.get("angle_std_deg") is not None:  # the joint model's covariance (all couplings kept)

@@ -98,3 +98,17 @@ def test_mujoco_cop_readings_full_size(module):
     res = fit_orientations(prepare(col.recording), FitConfig())
     e = _check(col, res, med=0.3, p95=0.5)
     assert math.isfinite(float(e.max()))
+
+
+def test_joint_result_not_used_when_the_mapping_does_not_explain_the_readings():
+    """Elastic-layer readings (an independent response): the joint model's χ² is far above 1,
+    so the fit keeps the Adam rotations and says why."""
+    rec, Rt, kin = synthetic_recording("index_tip", T=300, idle=40, response="kernel", tau_noise=0.002,
+                                       taxel_noise=0.005)
+    prob = prepare(rec, kinematics=kin)
+    res = fit_orientations(prob, FitConfig())
+    assert res.joint["chi2"] > 1.5 and "rejected" in res.joint
+    assert np.allclose(res.rotations, res.adam_rotations)
+    assert any("not used" in w for w in res.warnings())
+    with pytest.raises(ValueError, match="joint_chi2_max"):
+        FitConfig(joint_chi2_max=0).validate()
