@@ -32,10 +32,12 @@ def main() -> None:
     from copskin.calibration.problem import prepare
     from copskin.calibration.synthetic import synthetic_recording
 
-    def run(response, tau_noise, taxel_noise, **cfg):
+    def run(response, data_tau_noise, data_taxel_noise, **cfg):
+        # frames are classed by the largest taxel norm: the contact threshold must clear the noise
+        prep = {"contact_threshold": 0.1} if data_taxel_noise > 0.015 else {}
         rec, Rt, kin = synthetic_recording(args.module, T=args.samples, idle=100, response=response,
-                                           tau_noise=tau_noise, taxel_noise=taxel_noise)
-        prob = prepare(rec, kinematics=kin)
+                                           tau_noise=data_tau_noise, taxel_noise=data_taxel_noise)
+        prob = prepare(rec, kinematics=kin, **prep)
         times, cpu, res = [], [], None
         for _ in range(args.repeats):
             t0, c0 = time.perf_counter(), time.process_time()

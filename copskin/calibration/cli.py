@@ -30,10 +30,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     f.add_argument("--steps", type=int, default=100)
     f.add_argument("--lr", type=float, default=0.1)
     f.add_argument("--rounds", type=int, default=1, help="Adam rounds, points re-estimated between them")
-    f.add_argument("--joint", type=int, default=20,
+    f.add_argument("--joint", type=int, default=30,
                    help="Levenberg–Marquardt iterations of the errors-in-variables refinement (0: Adam only)")
     f.add_argument("--gains", default="global", choices=("none", "global", "taxel"),
                    help="readings' gains fitted by the joint refinement")
+    f.add_argument("--contact-threshold", type=float, default=0.05,
+                   help="a frame is a contact when its largest taxel norm exceeds this (N), idle below it; "
+                        "set it well above the reading noise")
     f.add_argument("--tau-noise", type=float, default=None, help="torque noise (N·m; default: from idle frames)")
     f.add_argument("--taxel-noise", type=float, default=None, help="reading noise (N; default: from idle frames)")
     f.add_argument("--init", default="nominal", choices=("nominal", "lstsq"))
@@ -112,7 +115,7 @@ def _fit(args) -> int:
                     learn_mapping=args.learn_mapping, learn_gain=not args.no_gain, seed=args.seed, joint=args.joint,
                     gains=args.gains, tau_noise=args.tau_noise, taxel_noise=args.taxel_noise)
     torch.set_num_threads(1)
-    prob = prepare(rec, point=args.point)
+    prob = prepare(rec, point=args.point, contact_threshold=args.contact_threshold)
     res = fit_orientations(prob, cfg)
     truth = load_calibration(args.truth)["rotations"] if args.truth else None
     extra = {"mapping": {"sigma": res.sigma, "lam": res.lam, "gain": res.gain, "point": args.point},

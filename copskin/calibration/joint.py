@@ -9,20 +9,24 @@ and taxel ``i`` (``N`` taxels), everything in the sensor frame ``S`` unless name
   ``C(p) = −J_B(p)ᵀ R_BS`` — affine in ``p`` for a point fixed to the module's link
   (``J(p) = J_v(o) − [p − o]× J_ω``), so ``C(p) = C₀ + Σ_k (p − p₀)_k D_k`` is exact from four
   MuJoCo Jacobians per frame;
-* readings (raw, taxel frames, N): ``s_i R_i a_ti = M_i(p_t) f_t + e_ti``,
-  ``e_ti ~ N(0, σ_f² I₃)``, with ``M_i(p) f = w_i (b_i (n·f) + f − n (n·f))`` the CoP mapping's
-  spread (:func:`copskin.tactile.cop.cop_to_taxels`, σ fixed) and ``s_i`` the readings' gains:
-  ``"none"`` (all 1), ``"global"`` (one ``s``), ``"taxel"`` (one per taxel: the free similarity
-  ``Q_i = s_i R_i``).
+* readings (raw, taxel frames, N): ``R_i a_ti = M_i(p_t) f_t / s_i + e_ti``,
+  ``e_ti ~ N(0, σ_f² I₃)`` (the gain divides the model, so the noise on the raw readings keeps
+  its level), with ``M_i(p) f = w_i (b_i (n·f) + f − n (n·f))`` the CoP mapping's spread
+  (:func:`copskin.tactile.cop.cop_to_taxels`, σ fixed) and ``s_i`` the readings' correction
+  gains (``s_i R_i a ≈ M f``): ``"none"`` (all 1), ``"global"`` (one ``s``), ``"taxel"`` (one
+  per taxel: the free similarity ``Q_i = s_i R_i``).
 
 Unknowns: ``R_i ∈ SO(3)`` and ``log s_i`` (global, per taxel), ``f_t ∈ R³`` and ``p_t ∈ R³``
 (local, per frame; the point is free in 3D: the simulator's contact point sits below the taxel
 surface by the pads' penetration). Cost
-``Φ = ½ Σ_t ‖(C(p_t) f_t − τ_t)/σ_τ‖² + ½ Σ_t,i ‖(s_i R_i a_ti − M_i(p_t) f_t)/σ_f‖²``
-(all taxels: the noise model holds for unloaded taxels too), minimised by Levenberg–Marquardt
+``Φ = ½ Σ_t ‖(C(p_t) f_t − τ_t)/σ_τ‖² + ½ Σ_t,i ‖(R_i a_ti − M_i(p_t) f_t / s_i)/σ_f‖²``
+(all taxels: the noise model holds for unloaded taxels too) plus a weak Gaussian prior on each
+point about its start, ``½ Σ_t ‖(p_t − p_t⁰)/σ_p‖²`` with ``σ_p`` one pitch (it changes nothing
+where the data pin the point — ≈ 0.1 mm — but stops weak contacts from explaining their readings
+as "no contact" with the point metres away and a long lever), minimised by Levenberg–Marquardt
 with the Schur complement on the local blocks (as in bundle adjustment): per frame a 6×6 block
 ``V_t``, globally a ``(3N + g) × (3N + g)`` reduced system; rotations update on the left,
-``R_i ← exp([δω_i]×) R_i`` (``∂(R_i a)/∂ω_i = −[R_i a]×``). ``∂M_i f/∂p`` by central
+``R_i ← exp([δω_i]×) R_i`` (``∂(R_i a)/∂ω_i = −[R_i a]×``), gains as ``log s_i``. ``∂M_i f/∂p`` by central
 differences (step ``1e-6`` m).
 
 Noise levels: ``σ_τ`` the idle frames' torque RMS about their tare, ``σ_f`` the idle frames'
@@ -56,15 +60,17 @@ class JointConfig:
     """Options of :func:`refine_joint`: ``iterations`` (LM steps, at most), ``gains`` (see the
     module docstring), ``tau_noise``/``taxel_noise`` (N·m, N; ``None``: measured from the idle
     frames), ``sigma_per_pitch`` (the mapping's spread), ``damping`` (LM start), ``tol``
-    (stop when the relative cost decrease of an accepted step is below it)."""
+    (stop when the relative cost decrease of an accepted step is below it),
+    ``point_prior_pitch`` (std of the points' Gaussian prior about their start, in pitches)."""
 
-    iterations: int = 20
+    iterations: int = 30
     gains: str = "global"
     tau_noise: float | None = None
     taxel_noise: float | None = None
     sigma_per_pitch: float = DEFAULT_SIGMA_PER_PITCH
     damping: float = 1e-3
     tol: float = 1e-7
+    point_prior_pitch: float = 1.0
 
     def validate(self) -> None:
         if int(self.iterations) < 0:
@@ -75,6 +81,8 @@ class JointConfig:
             v = getattr(self, name)
             if v is not None and not (v > 0 and math.isfinite(v)):
                 raise ValueError(f"JointConfig {name}: expected a positive noise level or None, got {v}")
+        if not self.point_prior_pitch > 0:
+            raise ValueError(f"JointConfig point_prior_pitch: expected > 0, got {self.point_prior_pitch}")
         if not self.sigma_per_pitch > 0:
             raise ValueError(f"JointConfig sigma_per_pitch: expected > 0, got {self.sigma_per_pitch}")
 
@@ -181,8 +189,11 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         rf = (u - _apply_m(w, b, n, f)) / sf
         return rt, rf, C, u, (w, b, n)
 
-    def cost_of(rt, rf):
-        return 0.5 * float((rt * rt).sum() + (rf * rf).sum())
+    sp = float(cfg.point_prior_pitch) * arr.pitch
+
+    def cost_of(rt, rf, p):
+        rp = (p - p0) / sp
+        return 0.5 * float((rt * rt).sum() + (rf * rf).sum() + (rp * rp).sum())
 
     def linearise(ls, f, p, rt, rf, C, u, wbn):
         """Gauss–Newton blocks: ``V (S, 6, 6)``, ``g_l (S, 6)``, ``U (N, 4, 4)``, ``g_θ (N, 4)``,
@@ -208,10 +219,12 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         U = Jgn.transpose(-1, -2) @ Jgn
         gth = (Jgn.transpose(-1, -2) @ rf.permute(1, 0, 2).reshape(N, 3 * S, 1)).squeeze(-1)
         W = (Jg.reshape(S * N, 3, 4).transpose(-1, -2) @ Jf.reshape(S * N, 3, 6)).reshape(S, 4 * N, 6)
+        V[:, 3:, 3:] += torch.eye(3, dtype=torch.float64) / sp ** 2  # the point prior
+        gl[:, 3:] += (p - p0) / sp ** 2
         return V, gl, U, gth, W
 
     rt, rf, C, u, wbn = residuals(R, ls, f, p)
-    cost = [cost_of(rt, rf)]
+    cost = [cost_of(rt, rf, p)]
     mu = float(cfg.damping)
     its = 0
     A = None
@@ -235,7 +248,7 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
             ls_new = ls + dth[:, 3]
             f_new, p_new = f + dx[:, :3], p + dx[:, 3:]
             rt_n, rf_n, C_n, u_n, wbn_n = residuals(R_new, ls_new, f_new, p_new)
-            c_new = cost_of(rt_n, rf_n)
+            c_new = cost_of(rt_n, rf_n, p_new)
             if math.isfinite(c_new) and c_new < cost[-1]:
                 accepted = True
                 break
@@ -252,7 +265,7 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         if rel < cfg.tol:
             break
     # uncertainty at the solution: undamped reduced Gauss–Newton matrix
-    dof = max(rt.numel() + rf.numel() - 6 * S - E.shape[1], 1)
+    dof = max(rt.numel() + rf.numel() + 3 * S - 6 * S - E.shape[1], 1)
     chi2 = 2.0 * cost[-1] / dof
     std = np.full(N, np.nan)
     if A is not None:

@@ -78,7 +78,7 @@ class FitConfig:
     flag_deg: float = 2.0
     min_samples: int = 20
     seed: int = 0
-    joint: int = 20
+    joint: int = 30
     gains: str = "global"
     joint_chi2_max: float = 1.5
     tau_noise: float | None = None

@@ -4,8 +4,10 @@ Frames (rows of the recording) are sorted by the raw taxel force norms ``‖f_i�
 invariant, so this does not depend on the unknown rotations:
 
 * **idle**: every taxel below ``idle_threshold`` (no contact);
-* **contact**: some taxel above ``contact_threshold``; frames in between are ambiguous and used
-  for neither.
+* **contact**: some taxel above ``contact_threshold``; frames in between (when
+  ``idle_threshold`` is set lower; by default it equals ``contact_threshold``, so there are
+  none) are ambiguous and used for neither. The idle frames also measure the reading noise,
+  so the default keeps them untruncated up to the contact threshold, which must clear the noise.
 
 **Tare** (paper_spec "Decisions": torques on a real hand include gravity): the recorded ``tau``
 is the actuators' torque ``τ = g(q) − Jᵀf`` at rest. Each contact frame's tare is the mean
@@ -160,7 +162,7 @@ def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps:
     array = array if array is not None else allegro_right()[rec.module]
     if array.num_taxels != rec.num_taxels:
         raise ValueError(f"array: {array.num_taxels} taxels, but {rec.source} has {rec.num_taxels}")
-    idle_threshold = eps if idle_threshold is None else idle_threshold
+    idle_threshold = contact_threshold if idle_threshold is None else idle_threshold
     if not contact_threshold >= idle_threshold:
         raise ValueError(f"contact_threshold ({contact_threshold} N) must be >= idle_threshold ({idle_threshold} N)")
     idle, contact = frame_classes(rec.taxel_forces, idle_threshold, contact_threshold)
