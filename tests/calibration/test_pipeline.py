@@ -22,9 +22,10 @@ def test_demo_stage_small(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("module, med, p95", [("index_tip", 1.0, 3.0), ("index_middle", 3.0, 6.5)])
+@pytest.mark.parametrize("module, med, p95", [("index_tip", 0.3, 0.5), ("index_middle", 0.3, 0.5)])
 def test_consistent_full_size(module, med, p95):
-    """Measured: tip 0.98 / 1.80°, phalanx 2.43 / 5.28° (weaker torque excitation on link 2)."""
+    """Measured with the joint refinement: tip 0.11 / 0.15°, phalanx 0.14 / 0.18° (Adam alone,
+    3 rounds: 0.98 / 1.80° and 2.43 / 5.28°)."""
     torch.set_num_threads(1)
     rec, Rt, kin = synthetic_recording(module, T=2400, idle=100, tau_noise=0.002, taxel_noise=0.005)
     res = fit_orientations(prepare(rec, kinematics=kin), FitConfig())
