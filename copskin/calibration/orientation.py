@@ -375,8 +375,8 @@ def _joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float,
                  cfg: FitConfig):
     """The errors-in-variables refinement from the Adam fit (:func:`copskin.calibration.joint.refine_joint`).
     Returns ``(rotations, taxel gains (N,), global gain, problem at the refined points, summary,
-    predicted torques (S, 4))``: the paper's CoP predictor at the refined rotations, gains and
-    points (the same predictor as the nominal residual's). Skipped, and said so, when the noise
+    predicted torques (S, 4))``: the paper's CoP predictor (the same as the nominal residual's)
+    at the refined rotations, gains and points (see the comment below for far-off points). Skipped, and said so, when the noise
     levels are neither given nor measurable (no idle frames)."""
     from .joint import JointConfig, refine_joint
 
@@ -391,12 +391,19 @@ def _joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float,
     jc = JointConfig(iterations=int(cfg.joint), gains=cfg.gains, tau_noise=st, taxel_noise=sf,
                      sigma_per_pitch=sigma / problem.array.pitch)
     jr = refine_joint(problem, R, gain, jc)
-    problem = problem.with_points(jr.points)
     Rj, s = jr.rotations, jr.gains
+    # the torque check at the joint points, except where one lies more than a quarter pitch off the
+    # taxel surface (a weak contact the data do not pin; the paper's CoP force is ill-conditioned
+    # there): the tactile core's refined point at the calibrated rotations and gains instead
+    pts = jr.points
+    off = (pts - problem.array.project_to_surface(pts)).norm(dim=-1) > 0.25 * problem.array.pitch
+    if bool(off.any()):
+        pts = torch.where(off.unsqueeze(-1), problem.refined_points(s[:, None, None] * Rj, sigma, lam), pts)
+    problem = problem.with_points(pts)
     with torch.no_grad():
         tau_hat = predict_torques(problem, s[:, None, None] * Rj, torch.tensor(sigma, dtype=torch.float64),
                                   torch.tensor(lam, dtype=torch.float64), torch.tensor(1.0, dtype=torch.float64))
-    summary = dict(iterations=jr.iterations, cost=[float(c) for c in jr.cost], tau_noise=jr.tau_noise,
+    summary = dict(off_surface_points=int(off.sum()), iterations=jr.iterations, cost=[float(c) for c in jr.cost], tau_noise=jr.tau_noise,
                    taxel_noise=jr.taxel_noise, rms_tau=jr.rms_tau, rms_taxel=jr.rms_taxel, chi2=jr.chi2,
                    gains=cfg.gains, rms_adam=rms_adam, angle_std_deg=jr.angle_std_deg.tolist())
     g = float(s.mean()) if cfg.gains == "global" else 1.0
