@@ -7,7 +7,7 @@ mapping's own (``mapping``: the fit's best case) and the elastic-layer kernel (`
 an independent response). Times are medians of ``--repeats`` runs on one torch thread; the
 ratio column is against the paper's recipe (100 Adam steps, 1 round, no joint refinement) in
 the same process. ``joint``: Levenberg–Marquardt iterations of the errors-in-variables
-refinement (the default fit: 100 steps, 1 round, joint 20).
+refinement (the default fit: 100 steps, 1 round, joint 30).
 
     PYTHONPATH=. python benchmarks/calibration_fit.py [--module index_tip] [--repeats 3]
 """
@@ -53,10 +53,10 @@ def main() -> None:
           f"{base:.3f} s wall, {run.cpu:.3f} s CPU (median of {args.repeats})")
     print("response  tau_noise  taxel_noise  steps rounds joint |  wall s  cpu s  ratio | median  p95   max (deg) | rms before→after (mN·m)")
     rows = [("mapping", 0.002, 0.005, s, r, 0) for s, r in ((25, 1), (50, 1), (100, 1), (200, 1), (100, 3))]
-    rows += [("mapping", 0.002, 0.005, 100, 1, j) for j in (2, 5, 10, 20)]
-    rows += [("mapping", tn, xn, 100, 1, 20) for tn, xn in ((0.0, 0.0), (0.001, 0.0025), (0.005, 0.005),
+    rows += [("mapping", 0.002, 0.005, 100, 1, j) for j in (2, 5, 10, 30)]
+    rows += [("mapping", tn, xn, 100, 1, 30) for tn, xn in ((0.0, 0.0), (0.001, 0.0025), (0.005, 0.005),
                                                            (0.002, 0.01), (0.002, 0.02), (0.005, 0.02))]
-    rows += [("kernel", 0.002, 0.005, 100, 1, 0), ("kernel", 0.002, 0.005, 100, 1, 20)]
+    rows += [("kernel", 0.002, 0.005, 100, 1, 0), ("kernel", 0.002, 0.005, 100, 1, 30)]
     for resp, tn, xn, steps, rounds, joint in rows:
         extra = {} if tn > 0 else {"tau_noise": 1e-4, "taxel_noise": 1e-4}  # noise-free: any small weights
         t, e, res = run(resp, tn, xn, steps=steps, rounds=rounds, joint=joint, **extra)

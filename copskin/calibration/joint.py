@@ -49,9 +49,14 @@ from copskin.tactile.surface import DELTA_PER_PITCH
 
 from .problem import FitProblem
 
-__all__ = ["JointConfig", "JointResult", "refine_joint", "GAINS"]
+__all__ = ["JointConfig", "JointResult", "refine_joint", "GAINS", "MODELS"]
 
 GAINS = ("none", "global", "taxel")
+#: the readings' model: ``"cop"`` — the CoP mapping's spread ``M_i(p) f``; ``"parallel"`` —
+#: every taxel reads a scaled copy of the contact force, ``R_i a_i = κ_i F`` with unknown
+#: ``κ_i`` (an elastic layer whose kernel keeps the load's direction): only the part of each
+#: rotated reading across the force direction is a residual
+MODELS = ("cop", "parallel")
 _FD = 1e-6  # m, central-difference step of ∂M f/∂p
 
 
@@ -71,6 +76,7 @@ class JointConfig:
     damping: float = 1e-3
     tol: float = 1e-7
     point_prior_pitch: float = 1.0
+    model: str = "cop"
 
     def validate(self) -> None:
         if int(self.iterations) < 0:
@@ -81,6 +87,8 @@ class JointConfig:
             v = getattr(self, name)
             if v is not None and not (v > 0 and math.isfinite(v)):
                 raise ValueError(f"JointConfig {name}: expected a positive noise level or None, got {v}")
+        if self.model not in MODELS:
+            raise ValueError(f"JointConfig model: expected one of {MODELS}, got {self.model!r}")
         if not self.point_prior_pitch > 0:
             raise ValueError(f"JointConfig point_prior_pitch: expected > 0, got {self.point_prior_pitch}")
         if not self.sigma_per_pitch > 0:
@@ -168,7 +176,8 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
     tau = problem.tau
     p0 = problem.points.clone()
     C0, D = _torque_basis(problem, p0)
-    E = _gain_map(N, cfg.gains)
+    parallel = cfg.model == "parallel"
+    E = _gain_map(N, "none" if parallel else cfg.gains)  # κ absorbs any reading gain
     eye3 = torch.eye(3, dtype=torch.float64)
 
     R = rotations.detach().clone().to(torch.float64)
@@ -184,6 +193,10 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         C = C0 + torch.einsum("sk,skij->sij", p - p0, D)
         rt = (torch.einsum("sij,sj->si", C, f) - tau) / st
         u = torch.einsum("nij,snj->sni", R, a)
+        if parallel:  # the component of each rotated reading across the force direction
+            d = f / f.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+            rf = (u - (u * d.unsqueeze(1)).sum(-1, keepdim=True) * d.unsqueeze(1)) / sf
+            return rt, rf, C, u, None
         w, b, n = spread_model(p, pos, nrm, sigma, delta)
         w = w * torch.exp(-ls)  # the gain divides the model, not the readings: the noise stays σ_f
         rf = (u - _apply_m(w, b, n, f)) / sf
@@ -195,12 +208,9 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         rp = (p - p0) / sp
         return 0.5 * float((rt * rt).sum() + (rf * rf).sum() + (rp * rp).sum())
 
-    def linearise(ls, f, p, rt, rf, C, u, wbn):
-        """Gauss–Newton blocks: ``V (S, 6, 6)``, ``g_l (S, 6)``, ``U (N, 4, 4)``, ``g_θ (N, 4)``,
-        ``W (S, 4N, 6)`` from the local torque rows ``(S, 4, 6)``, local taxel rows
-        ``(S, N, 3, 6)`` and global taxel rows ``(S, N, 3, 4)``."""
+    def cop_rows(ls, f, p, rf, u, wbn):
+        """Taxel rows of the CoP model: local ``(S, N, 3, 6)``, global ``(S, N, 3, 4)``."""
         w, b, n = wbn
-        Jt = torch.cat([C, torch.einsum("skij,sj->sik", D, f)], -1) / st
         nn = n[:, :, None] * n[:, None, :]
         M = w[..., None, None] * (b[..., :, None] * n[:, None, None, :] + eye3 - nn[:, None])
         dm = []
@@ -212,6 +222,25 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         g = torch.exp(-ls)[None, :, None, None]  # wbn's w already carries it; the differences not
         Jf = -torch.cat([M, g * torch.stack(dm, -1)], -1) / sf
         Jg = torch.cat([-_skew(u), (u - sf * rf).unsqueeze(-1)], -1) / sf  # ∂r/∂ℓ = +M f / s
+        return Jf, Jg
+
+    def linearise(ls, f, p, rt, rf, C, u, wbn):
+        """Gauss–Newton blocks: ``V (S, 6, 6)``, ``g_l (S, 6)``, ``U (N, 4, 4)``, ``g_θ (N, 4)``,
+        ``W (S, 4N, 6)`` from the local torque rows ``(S, 4, 6)``, local taxel rows
+        ``(S, N, 3, 6)`` and global taxel rows ``(S, N, 3, 4)``."""
+        Jt = torch.cat([C, torch.einsum("skij,sj->sik", D, f)], -1) / st
+        if parallel:
+            fn = f.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+            d = f / fn
+            P = eye3 - d[:, :, None] * d[:, None, :]  # (S, 3, 3)
+            du = (u * d.unsqueeze(1)).sum(-1)  # (S, N)
+            uP = torch.einsum("sna,sab->snb", u, P)  # uᵀP
+            dF = -(du[..., None, None] * P.unsqueeze(1) + d[:, None, :, None] * uP.unsqueeze(-2)) / fn[:, :, None, None]
+            Jf = torch.cat([dF, torch.zeros(S, N, 3, 3, dtype=torch.float64)], -1) / sf
+            Jg = torch.cat([-torch.einsum("sab,snbc->snac", P, _skew(u)),
+                            torch.zeros(S, N, 3, 1, dtype=torch.float64)], -1) / sf
+        else:
+            Jf, Jg = cop_rows(ls, f, p, rf, u, wbn)
         Jf2 = Jf.reshape(S, 3 * N, 6)
         V = Jt.transpose(-1, -2) @ Jt + Jf2.transpose(-1, -2) @ Jf2
         gl = (Jt.transpose(-1, -2) @ rt.unsqueeze(-1) + Jf2.transpose(-1, -2) @ rf.reshape(S, 3 * N, 1)).squeeze(-1)
@@ -265,7 +294,8 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         if rel < cfg.tol:
             break
     # uncertainty at the solution: undamped reduced Gauss–Newton matrix
-    dof = max(rt.numel() + rf.numel() + 3 * S - 6 * S - E.shape[1], 1)
+    n_f = rf.numel() * 2 // 3 if parallel else rf.numel()  # across-force part: 2 per taxel
+    dof = max(rt.numel() + n_f + 3 * S - 6 * S - E.shape[1], 1)
     chi2 = 2.0 * cost[-1] / dof
     std = np.full(N, np.nan)
     if A is not None:

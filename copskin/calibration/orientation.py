@@ -62,6 +62,9 @@ class FitConfig:
     levels (N·m, N; ``None``: measured from the idle frames); ``joint_chi2_max``: the joint
     result is used only when its reduced χ² is at most this (the mapping explains readings and
     torques to their noise); otherwise the Adam rotations are kept and a warning says why.
+    ``joint_model``: the readings' model of the refinement (:data:`copskin.calibration.joint.MODELS`):
+    ``"cop"``, ``"parallel"``, or ``"auto"`` — the CoP mapping first, the parallel model when
+    the mapping's χ² exceeds ``joint_chi2_max``.
     """
 
     steps: int = 100
@@ -81,6 +84,7 @@ class FitConfig:
     joint: int = 30
     gains: str = "global"
     joint_chi2_max: float = 1.5
+    joint_model: str = "auto"
     tau_noise: float | None = None
     taxel_noise: float | None = None
 
@@ -97,6 +101,8 @@ class FitConfig:
             raise ValueError(f"FitConfig loss: expected 'mse' or 'scale_free', got {self.loss!r}")
         if self.init not in INITS:
             raise ValueError(f"FitConfig init: expected one of {INITS}, got {self.init!r}")
+        if self.joint_model not in ("auto", "cop", "parallel"):
+            raise ValueError(f"FitConfig joint_model: expected 'auto', 'cop' or 'parallel', got {self.joint_model!r}")
         if not self.joint_chi2_max > 0:
             raise ValueError(f"FitConfig joint_chi2_max: expected > 0, got {self.joint_chi2_max}")
         if int(self.joint) < 0:
@@ -349,15 +355,27 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
     sigma_f, lam_f, gain_f = (float(x.detach()) for x in (log_sigma.exp(), lam.abs(), log_gain.exp()))
     R_adam, joint, taxel_gains, tau_hat = R, {}, None, predict(R).numpy()
     if int(cfg.joint) > 0 and cfg.mapping == "cop":
-        out = _joint_stage(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg)
+        models = ("cop", "parallel") if cfg.joint_model == "auto" else (cfg.joint_model,)
+        tried = {}
+        for model in models:
+            out = _joint_stage(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg, model)
+            tried[model] = out[4].get("chi2")
+            if out[4].get("chi2") is None or out[4]["chi2"] <= cfg.joint_chi2_max:
+                break
+        out[4]["chi2_by_model"] = tried
         if out[4].get("chi2") is not None and out[4]["chi2"] > cfg.joint_chi2_max:
             joint = out[4]  # keep the Adam fit; say why
-            joint["rejected"] = (f"its reduced chi-square is {joint['chi2']:.2f} > {cfg.joint_chi2_max}: the CoP "
-                                 f"mapping does not explain the readings, so their consistency cannot be trusted")
+            joint["rejected"] = (f"its reduced chi-square is {joint['chi2']:.2f} > {cfg.joint_chi2_max} "
+                                 f"(models tried: {tried}): neither the CoP mapping nor the parallel model "
+                                 f"explains the readings, so their consistency cannot be trusted")
             joint.pop("angle_std_deg", None)
         else:
             R, taxel_gains, gain_f, problem, joint, tau_hat = out
             rms_after = float(np.sqrt(((tau_hat - problem.tau.numpy()) ** 2).mean()))
+            if joint.get("model") == "parallel":  # its torque check: the force-sum predictor, before and after
+                tau_hat_nominal, tau_hat = (_sum_predict(problem, X) for X in (nominal, R))
+                rms_nominal, rms_after = (float(np.sqrt(((t - problem.tau.numpy()) ** 2).mean()))
+                                          for t in (tau_hat_nominal, tau_hat))
     std, samples, flagged = taxel_confidence(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg.flag_deg,
                                              cfg.min_samples, cfg.mapping)
     if joint.get("angle_std_deg") is not None:  # the joint model's covariance (all couplings kept)
@@ -371,8 +389,31 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
                      tau_hat_nominal=tau_hat_nominal, tau_hat=tau_hat)
 
 
+def _sum_predict(problem: FitProblem, R: torch.Tensor, ridge: float = 1e-3) -> np.ndarray:
+    """Force-sum predictor with a gain field: ``τ̂_t = C_t g(p_t) Σ_i R_i f_T,i``, ``g(p) = Σ_j c_j
+    φ_j(p)`` with ``φ_j`` the normalised Gaussian weights (σ 0.75 pitch) of the taxels at the point,
+    ``c`` by least squares (ridge toward their mean). Exact for a response that keeps the load's
+    direction (``f_i = κ_i(p) F``: the sum is ``F Σ_i κ_i(p)``) once ``g ≈ 1/Σ_i κ_i``, which the
+    field learns — from the torques, no force sensor, on any skin."""
+    with torch.no_grad():
+        a = problem.array
+        pos = a.positions.to(torch.float64)
+        f_sum = torch.einsum("nij,tnj->ti", R, problem.forces_t)  # (S, 3)
+        v = torch.einsum("tkj,tj->tk", problem.torque_maps, f_sum)  # (S, 4): τ per unit gain
+        d2 = ((problem.points[:, None, :] - pos[None]) ** 2).sum(-1)
+        phi = torch.exp(-d2 / (2 * (0.75 * a.pitch) ** 2))
+        phi = phi / phi.sum(-1, keepdim=True).clamp_min(1e-300)  # (S, N)
+        X = (phi[:, None, :] * v[:, :, None]).reshape(-1, a.num_taxels)  # (4S, N)
+        y = problem.tau.reshape(-1)
+        xtx = X.T @ X
+        g0 = float((X.sum(-1) * y).sum() / (X.sum(-1) ** 2).sum().clamp_min(1e-300))
+        mu = ridge * float(torch.diagonal(xtx).mean())
+        c = torch.linalg.solve(xtx + mu * torch.eye(a.num_taxels, dtype=X.dtype), X.T @ y + mu * g0)
+        return (X @ c).reshape(-1, 4).numpy()
+
+
 def _joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float, gain: float, rms_adam: float,
-                 cfg: FitConfig):
+                 cfg: FitConfig, model: str = "cop"):
     """The errors-in-variables refinement from the Adam fit (:func:`copskin.calibration.joint.refine_joint`).
     Returns ``(rotations, taxel gains (N,), global gain, problem at the refined points, summary,
     predicted torques (S, 4))``: the paper's CoP predictor (the same as the nominal residual's)
@@ -388,8 +429,10 @@ def _joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float,
             tau_hat = predict_torques(problem, R, torch.tensor(sigma, dtype=torch.float64),
                                       torch.tensor(lam, dtype=torch.float64), torch.tensor(gain, dtype=torch.float64))
         return R, None, gain, problem, skipped, tau_hat.numpy()
-    jc = JointConfig(iterations=int(cfg.joint), gains=cfg.gains, tau_noise=st, taxel_noise=sf,
-                     sigma_per_pitch=sigma / problem.array.pitch)
+    parallel = model == "parallel"
+    jc = JointConfig(iterations=int(cfg.joint), gains="none" if parallel else cfg.gains, tau_noise=st,
+                     taxel_noise=sf, sigma_per_pitch=sigma / problem.array.pitch, model=model,
+                     point_prior_pitch=0.02 if parallel else 1.0)
     jr = refine_joint(problem, R, gain, jc)
     Rj, s = jr.rotations, jr.gains
     # the torque check at the joint points, except where one lies more than a quarter pitch off the
@@ -403,8 +446,8 @@ def _joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float,
     with torch.no_grad():
         tau_hat = predict_torques(problem, s[:, None, None] * Rj, torch.tensor(sigma, dtype=torch.float64),
                                   torch.tensor(lam, dtype=torch.float64), torch.tensor(1.0, dtype=torch.float64))
-    summary = dict(off_surface_points=int(off.sum()), iterations=jr.iterations, cost=[float(c) for c in jr.cost], tau_noise=jr.tau_noise,
+    summary = dict(model=model, off_surface_points=int(off.sum()), iterations=jr.iterations, cost=[float(c) for c in jr.cost], tau_noise=jr.tau_noise,
                    taxel_noise=jr.taxel_noise, rms_tau=jr.rms_tau, rms_taxel=jr.rms_taxel, chi2=jr.chi2,
                    gains=cfg.gains, rms_adam=rms_adam, angle_std_deg=jr.angle_std_deg.tolist())
-    g = float(s.mean()) if cfg.gains == "global" else 1.0
+    g = float(s.mean()) if cfg.gains == "global" and not parallel else 1.0
     return Rj, s.numpy(), g, problem, summary, tau_hat.numpy()

@@ -87,7 +87,7 @@ def frame_classes(forces_t: np.ndarray, idle_threshold: float, contact_threshold
 
 
 def tare_torques(rec: CalibrationRecording, rows: np.ndarray, idle: np.ndarray, tolerance: float = 0.02,
-                 neighbors: int = 5) -> np.ndarray:
+                 neighbors: int = 1000) -> np.ndarray:
     """Tare torques ``(len(rows), 4)`` for the frames ``rows`` (see the module docstring)."""
     if rec.tau_tare is not None:
         return rec.tau_tare[rows]

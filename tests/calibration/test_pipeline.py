@@ -1,6 +1,7 @@
 """End-to-end checks. The consistent-model case (readings from the mapping itself) bounds
-what the fit's machinery reaches; the MuJoCo-collected elastic-layer case measures it against
-an independent sensor response (see docs/calibration.md for the numbers)."""
+what the fit's machinery reaches; the MuJoCo-collected Boussinesq case is a response neither
+joint model describes (the kernel response: tests/calibration/test_joint.py; numbers in
+docs/calibration.md)."""
 
 import numpy as np
 import pytest
@@ -37,15 +38,17 @@ def test_consistent_full_size(module, med, p95):
 
 
 @pytest.mark.slow
-def test_mujoco_elastic_full_size_is_reported_unreliable():
-    """2400 presses in MuJoCo, elastic-layer readings: the paper mapping does not explain them
-    and the fit says so (warnings, flagged taxels) instead of returning silent numbers."""
+def test_mujoco_boussinesq_full_size_is_reported_unreliable():
+    """2400 presses in MuJoCo, Boussinesq–Cerruti readings: neither the CoP mapping nor the
+    parallel model explains them and the fit says so (warnings, flagged taxels) instead of
+    returning silent numbers."""
     from copskin.calibration.collect import CollectConfig, collect
+    from copskin.calibration.response import ElasticLayer
 
     torch.set_num_threads(1)
-    col = collect(CollectConfig(samples=2400, seed=0))
+    col = collect(CollectConfig(samples=2400, seed=0, layer=ElasticLayer(kind="boussinesq")))
     res = fit_orientations(prepare(col.recording), FitConfig())
     assert res.rms_after < res.rms_nominal
-    assert res.warnings()
+    assert res.warnings() and "rejected" in res.joint
     e = orientation_errors_deg(res.rotations, col.true_rotations)
     assert len(e) == 30 and np.isfinite(e).all()
