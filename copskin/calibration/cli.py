@@ -32,6 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     f.add_argument("--rounds", type=int, default=1, help="Adam rounds, points re-estimated between them")
     f.add_argument("--joint", type=int, default=30,
                    help="Levenberg–Marquardt iterations of the errors-in-variables refinement (0: Adam only)")
+    f.add_argument("--joint-model", default="auto", choices=("auto", "cop", "parallel"),
+                   help="readings' model of the joint refinement: the CoP mapping, parallel copies of the load, "
+                        "or auto (the first whose chi-square fits)")
     f.add_argument("--gains", default="global", choices=("none", "global", "taxel"),
                    help="readings' gains fitted by the joint refinement")
     f.add_argument("--contact-threshold", type=float, default=0.05,
@@ -113,7 +116,8 @@ def _fit(args) -> int:
     rec = load_recording(args.data)
     cfg = FitConfig(steps=args.steps, lr=args.lr, rounds=args.rounds, init=args.init,
                     learn_mapping=args.learn_mapping, learn_gain=not args.no_gain, seed=args.seed, joint=args.joint,
-                    gains=args.gains, tau_noise=args.tau_noise, taxel_noise=args.taxel_noise)
+                    gains=args.gains, tau_noise=args.tau_noise, taxel_noise=args.taxel_noise,
+                    joint_model=args.joint_model)
     torch.set_num_threads(1)
     prob = prepare(rec, point=args.point, contact_threshold=args.contact_threshold)
     res = fit_orientations(prob, cfg)
@@ -133,7 +137,8 @@ def _fit(args) -> int:
     if res.excess_drop is not None:
         table.add_row("drop of the residual above the idle torque noise", f"{res.excess_drop:.1f}×")
     if res.joint.get("chi2") is not None:
-        table.add_row("joint refinement: reduced χ² / iterations", f"{res.joint['chi2']:.3f} / {res.joint['iterations']}")
+        table.add_row("joint refinement: model / reduced χ² / iterations",
+                      f"{res.joint.get('model')} / {res.joint['chi2']:.3f} / {res.joint['iterations']}")
     table.add_row("force gain / σ (pitch)", f"{res.gain:.3f} / {res.sigma / prob.array.pitch:.3f}")
     table.add_row("median predicted std (deg)", f"{np.median(res.angle_std_deg):.2f}")
     table.add_row("flagged taxels", str(res.flagged) if res.flagged else "none")
