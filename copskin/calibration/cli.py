@@ -1,4 +1,4 @@
-"""``copskin calibrate collect | fit | delay`` (registered in :data:`copskin.cli.VERBS`)."""
+"""``copskin calibrate collect | fit | export | align | delay`` (registered in :data:`copskin.cli.VERBS`)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     c.add_argument("--max-offset-deg", type=float, default=30.0, help="hidden rotation offsets up to this angle")
     c.add_argument("--tau-noise", type=float, default=0.002, help="joint torque noise (N·m, std)")
     c.add_argument("--taxel-noise", type=float, default=0.005, help="taxel force noise (N, std per axis)")
-    c.add_argument("--response", default="kernel", choices=("kernel", "boussinesq"), help="elastic-layer kernel")
+    c.add_argument("--response", default="kernel", choices=("cop", "kernel", "boussinesq"),
+                   help="readings from MuJoCo's contact: 'cop' (the CoP mapping cop_to_taxels, the paper's "
+                        "simulation) or an elastic-layer kernel (independent response; default kernel)")
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--nthread", type=int, default=2)
     f = sub.add_parser("fit", help="fit taxel orientations from a recording")
@@ -27,13 +29,43 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     f.add_argument("--truth", default=None, help="true rotations YAML (from collect) to report errors against")
     f.add_argument("--steps", type=int, default=100)
     f.add_argument("--lr", type=float, default=0.1)
-    f.add_argument("--rounds", type=int, default=3)
+    f.add_argument("--rounds", type=int, default=1, help="Adam rounds, points re-estimated between them")
+    f.add_argument("--joint", type=int, default=30,
+                   help="Levenberg–Marquardt iterations of the errors-in-variables refinement (0: Adam only)")
+    f.add_argument("--joint-model", default="auto", choices=("auto", "cop", "parallel"),
+                   help="readings' model of the joint refinement: the CoP mapping, parallel copies of the load, "
+                        "or auto (the first whose chi-square fits)")
+    f.add_argument("--gains", default="global", choices=("none", "global", "taxel"),
+                   help="readings' gains fitted by the joint refinement")
+    f.add_argument("--contact-threshold", type=float, default=0.05,
+                   help="a frame is a contact when its largest taxel norm exceeds this (N), idle below it; "
+                        "set it well above the reading noise")
+    f.add_argument("--tau-noise", type=float, default=None, help="torque noise (N·m; default: from idle frames)")
+    f.add_argument("--taxel-noise", type=float, default=None, help="reading noise (N; default: from idle frames)")
     f.add_argument("--init", default="nominal", choices=("nominal", "lstsq"))
     f.add_argument("--point", default="gaussian", choices=("gaussian", "paper"))
     f.add_argument("--learn-mapping", action="store_true", help="also fit σ and λ")
     f.add_argument("--no-gain", action="store_true", help="keep the force gain at 1")
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--plots", default=None, help="folder for the figures (default: next to --out)")
+    e = sub.add_parser("export", help="one module's calibration recording from a whole-hand hardware recording")
+    e.add_argument("recording", help="whole-hand recording (copskin.recording/1, docs/recording.md)")
+    e.add_argument("--finger", required=True, help="the module's finger (index, middle, ring, thumb)")
+    e.add_argument("--module", required=True, help="module to calibrate, e.g. index_tip")
+    e.add_argument("--out", default="data.h5")
+    e.add_argument("--rotations", default=None,
+                   help="the rotations the recording's sensor-frame taxels were made with: a "
+                        "copskin.xela_calibration/1 or copskin.taxel_rotations/1 YAML (default: nominal)")
+    a = sub.add_parser("align", help="fit the mapping's σ, λ to paired data (readings and CoP of the same contacts)")
+    a.add_argument("paired", help="copskin.recording/1 file: 'taxels' (T, 368, 3) sensor-frame readings and, "
+                                  "unless --cop is given, the reference 'cop_force'/'cop_point' (T, 18, 3)")
+    a.add_argument("--cop", default=None, help="row-aligned copskin.recording/1 file with the reference CoP "
+                                               "(e.g. the simulator's replay of the same rollout)")
+    a.add_argument("--modules", nargs="*", default=None, help="modules to align (default: every module in contact)")
+    a.add_argument("--normal-only", action="store_true", help="compare the surface-normal force only")
+    a.add_argument("--steps", type=int, default=200)
+    a.add_argument("--min-contacts", type=int, default=20)
+    a.add_argument("--out", default="alignment.yaml")
     d = sub.add_parser("delay", help="sensor delay: tactile onset vs joint-torque onset in a recording")
     d.add_argument("data", help="calibration recording (HDF5)")
     d.add_argument("--max-lag", type=float, default=0.5, help="largest delay searched (s)")
@@ -53,7 +85,8 @@ def _collect(args) -> int:
         raise SystemExit(f"--finger {args.finger}: module {args.module} sits on the {finger_of_module(args.module)} finger")
     cfg = CollectConfig(module=args.module, samples=args.samples, max_offset_deg=args.max_offset_deg,
                         tau_noise=args.tau_noise, taxel_noise=args.taxel_noise, seed=args.seed,
-                        nthread=args.nthread, layer=ElasticLayer(kind=args.response))
+                        nthread=args.nthread, response="cop" if args.response == "cop" else "elastic",
+                        layer=ElasticLayer(kind="kernel" if args.response == "cop" else args.response))
     with Progress(console=console, transient=True) as prog:
         task = prog.add_task("simulated presses", total=cfg.samples)
         res = collect(cfg, progress=lambda done, total: prog.update(task, completed=done, total=total))
@@ -82,14 +115,18 @@ def _fit(args) -> int:
     console = Console()
     rec = load_recording(args.data)
     cfg = FitConfig(steps=args.steps, lr=args.lr, rounds=args.rounds, init=args.init,
-                    learn_mapping=args.learn_mapping, learn_gain=not args.no_gain, seed=args.seed)
+                    learn_mapping=args.learn_mapping, learn_gain=not args.no_gain, seed=args.seed, joint=args.joint,
+                    gains=args.gains, tau_noise=args.tau_noise, taxel_noise=args.taxel_noise,
+                    joint_model=args.joint_model)
     torch.set_num_threads(1)
-    prob = prepare(rec, point=args.point)
+    prob = prepare(rec, point=args.point, contact_threshold=args.contact_threshold)
     res = fit_orientations(prob, cfg)
     truth = load_calibration(args.truth)["rotations"] if args.truth else None
     extra = {"mapping": {"sigma": res.sigma, "lam": res.lam, "gain": res.gain, "point": args.point},
              "residual_Nm": {"rms_nominal": res.rms_nominal, "rms_init": res.rms_init, "rms_after": res.rms_after,
-                             "drop": res.residual_drop},
+                             "drop": res.residual_drop, "excess_drop": _finite_or_none(res.excess_drop)},
+             "joint": {k: v for k, v in res.joint.items() if k != "cost"},
+             "taxel_gains": None if res.taxel_gains is None else [float(x) for x in res.taxel_gains],
              "recording": {"path": str(args.data), **res.counts}, "fit": cfg.to_dict(), "seconds": res.seconds}
     table = Table(title=f"{rec.module}: orientation fit on {prob.num_samples} contact frames")
     table.add_column("quantity")
@@ -97,6 +134,11 @@ def _fit(args) -> int:
     table.add_row("torque RMS, nominal rotations (mN·m)", f"{res.rms_nominal * 1e3:.3f}")
     table.add_row("torque RMS, after the fit (mN·m)", f"{res.rms_after * 1e3:.3f}")
     table.add_row("residual drop", f"{res.residual_drop:.1f}×")
+    if res.excess_drop is not None:
+        table.add_row("drop of the residual above the idle torque noise", f"{res.excess_drop:.1f}×")
+    if res.joint.get("chi2") is not None:
+        table.add_row("joint refinement: model / reduced χ² / iterations",
+                      f"{res.joint.get('model')} / {res.joint['chi2']:.3f} / {res.joint['iterations']}")
     table.add_row("force gain / σ (pitch)", f"{res.gain:.3f} / {res.sigma / prob.array.pitch:.3f}")
     table.add_row("median predicted std (deg)", f"{np.median(res.angle_std_deg):.2f}")
     table.add_row("flagged taxels", str(res.flagged) if res.flagged else "none")
@@ -127,6 +169,87 @@ def _fit(args) -> int:
     return 0
 
 
+def _export(args) -> int:
+    from .dataset import save_recording
+    from .export import export_whole_hand
+
+    rec = export_whole_hand(args.recording, args.finger, args.module, rotations=args.rotations)
+    out = save_recording(rec, args.out)
+    print(f"wrote {out}: {rec.num_frames} frames of {args.module} ({rec.num_taxels} taxels, taxel frames; "
+          f"rotations undone: {args.rotations or 'nominal'})")
+    return 0
+
+
+def _align(args) -> int:
+    import numpy as np
+    import torch
+    import yaml
+    from rich.console import Console
+    from rich.table import Table
+
+    from copskin.hardware.protocol import Layout
+    from copskin.hardware.recorder import read_recording
+    from copskin.tactile.geometry import atomic_write_text
+    from copskin.tactile.xela import allegro_right
+
+    from .alignment import align_mapping
+
+    torch.set_num_threads(1)
+    paired = read_recording(args.paired)
+    ref = read_recording(args.cop) if args.cop else paired
+    for name, rec, src in (("taxels", paired, args.paired), ("cop_force", ref, args.cop or args.paired),
+                           ("cop_point", ref, args.cop or args.paired)):
+        if name not in rec.data:
+            raise ValueError(f"{src}: no {name!r} dataset")
+    if paired.rows != ref.rows:
+        raise ValueError(f"--cop {args.cop}: {ref.rows} rows, but {args.paired} has {paired.rows}; the files "
+                         f"must be row-aligned (the same rollout)")
+    layout, arrays = Layout.allegro_right(), allegro_right()
+    taxels = np.asarray(paired["taxels"], dtype=np.float64)
+    cf, cp = np.asarray(ref["cop_force"], dtype=np.float64), np.asarray(ref["cop_point"], dtype=np.float64)
+    if taxels.shape[1:] != (layout.num_taxels, 3) or cf.shape[1:] != (len(layout.names), 3) or cp.shape != cf.shape:
+        raise ValueError(f"expected taxels (T, {layout.num_taxels}, 3) and cop_force/cop_point (T, "
+                         f"{len(layout.names)}, 3); got {taxels.shape}, {cf.shape}, {cp.shape}")
+    modules = args.modules or [m for k, m in enumerate(layout.names) if (np.linalg.norm(cf[:, k], axis=1) > 0).any()]
+    table = Table(title=f"mapping alignment ({'normal-only' if args.normal_only else 'full'} force)")
+    for c in ("module", "contacts", "σ (pitch)", "λ", "force RMSE (N)", "point RMSE (mm)"):
+        table.add_column(c, justify="left" if c == "module" else "right")
+    out = {"schema": "copskin.mapping_alignment/1", "paired": str(args.paired), "cop": str(args.cop or args.paired),
+           "normal_only": bool(args.normal_only), "modules": {}, "skipped": {}}
+    for m in modules:
+        if m not in layout.names:
+            raise ValueError(f"--modules: unknown module {m!r}; expected names from {layout.names}")
+        k = layout.names.index(m)
+        keep = np.linalg.norm(cf[:, k], axis=1) > 0
+        if keep.sum() < args.min_contacts:
+            out["skipped"][m] = f"{int(keep.sum())} contact rows (< {args.min_contacts})"
+            continue
+        arr = arrays[m]
+        r = align_mapping(arr, torch.from_numpy(taxels[keep][:, layout.slice(m)]), torch.from_numpy(cf[keep, k]),
+                          torch.from_numpy(cp[keep, k]), normal_only=args.normal_only, steps=args.steps)
+        out["modules"][m] = {"contacts": int(keep.sum()), "sigma": r.sigma, "sigma_per_pitch": r.sigma / arr.pitch,
+                             "lam": r.lam, "eps": r.eps, "force_rmse_N": [r.force_rmse_before, r.force_rmse_after],
+                             "point_rmse_m": [r.point_rmse_before, r.point_rmse_after]}
+        table.add_row(m, str(int(keep.sum())), f"{r.sigma / arr.pitch:.3f}", f"{r.lam:.4f}",
+                      f"{r.force_rmse_before:.4f} → {r.force_rmse_after:.4f}",
+                      f"{r.point_rmse_before * 1e3:.2f} → {r.point_rmse_after * 1e3:.2f}")
+    if not out["modules"]:
+        raise ValueError(f"{args.paired}: no module has >= {args.min_contacts} contact rows to align")
+    console = Console()
+    console.print(table)
+    for m, why in out["skipped"].items():
+        console.print(f"[yellow]skipped {m}: {why}[/yellow]")
+    atomic_write_text(args.out, yaml.safe_dump(out, sort_keys=False))
+    console.print(f"wrote {args.out}")
+    return 0
+
+
+def _finite_or_none(x):
+    import math
+
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
 def _delay(args) -> int:
     import numpy as np
 
@@ -146,7 +269,8 @@ def _delay(args) -> int:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        return {"collect": _collect, "fit": _fit, "delay": _delay}[args.action](args)
+        return {"collect": _collect, "fit": _fit, "export": _export, "align": _align,
+                "delay": _delay}[args.action](args)
     except ValueError as exc:  # bad input: say what is wrong, no traceback
         import sys
 

@@ -56,6 +56,15 @@ class FitConfig:
     refined estimator at the current rotations between rounds of ``steps`` Adam steps;
     ``mapping``: ``"cop"`` (the paper's CoP force) or ``"sum"`` (``f = g Σ_i R_i f_T,i``, a
     force-conserving alternative); ``loss``: ``"mse"`` or ``"scale_free"`` (see ``_loss``).
+    ``joint``: Levenberg–Marquardt iterations of the errors-in-variables refinement
+    (:mod:`.joint`) after the Adam rounds (0: the Adam fit alone); ``gains``: its readings'
+    gains (``"none"``, ``"global"``, ``"taxel"``); ``tau_noise``/``taxel_noise``: its noise
+    levels (N·m, N; ``None``: measured from the idle frames); ``joint_chi2_max``: the joint
+    result is used only when its reduced χ² is at most this (the mapping explains readings and
+    torques to their noise); otherwise the Adam rotations are kept and a warning says why.
+    ``joint_model``: the readings' model of the refinement (:data:`copskin.calibration.joint.MODELS`):
+    ``"cop"``, ``"parallel"``, or ``"auto"`` — the CoP mapping first, the parallel model when
+    the mapping's χ² exceeds ``joint_chi2_max``.
     """
 
     steps: int = 100
@@ -68,10 +77,16 @@ class FitConfig:
     lam: float = DEFAULT_LAM
     learn_mapping: bool = False
     learn_gain: bool = True
-    rounds: int = 3
+    rounds: int = 1
     flag_deg: float = 2.0
     min_samples: int = 20
     seed: int = 0
+    joint: int = 30
+    gains: str = "global"
+    joint_chi2_max: float = 1.5
+    joint_model: str = "auto"
+    tau_noise: float | None = None
+    taxel_noise: float | None = None
 
     def validate(self) -> None:
         if int(self.steps) < 0:
@@ -86,6 +101,15 @@ class FitConfig:
             raise ValueError(f"FitConfig loss: expected 'mse' or 'scale_free', got {self.loss!r}")
         if self.init not in INITS:
             raise ValueError(f"FitConfig init: expected one of {INITS}, got {self.init!r}")
+        if self.joint_model not in ("auto", "cop", "parallel"):
+            raise ValueError(f"FitConfig joint_model: expected 'auto', 'cop' or 'parallel', got {self.joint_model!r}")
+        if not self.joint_chi2_max > 0:
+            raise ValueError(f"FitConfig joint_chi2_max: expected > 0, got {self.joint_chi2_max}")
+        if int(self.joint) < 0:
+            raise ValueError(f"FitConfig joint: expected >= 0 Levenberg–Marquardt iterations, got {self.joint}")
+        from .joint import JointConfig
+
+        JointConfig(gains=self.gains, tau_noise=self.tau_noise, taxel_noise=self.taxel_noise).validate()
         if not (self.sigma_per_pitch > 0 and self.lam >= 0 and self.ridge >= 0):
             raise ValueError("FitConfig: expected sigma_per_pitch > 0, lam >= 0, ridge >= 0")
 
@@ -115,10 +139,28 @@ class FitResult:
     seconds: float
     config: FitConfig
     counts: dict = field(default_factory=dict)
+    taxel_gains: np.ndarray | None = None
+    joint: dict = field(default_factory=dict)
+    adam_rotations: np.ndarray | None = None
+    tau_hat_nominal: np.ndarray | None = None
+    tau_hat: np.ndarray | None = None
 
     @property
     def residual_drop(self) -> float:
         return self.rms_nominal / max(self.rms_after, 1e-300)
+
+    @property
+    def excess_drop(self) -> float | None:
+        """Drop of the residual *above the torque noise floor* ``σ_τ`` (the idle frames' torque
+        RMS): ``sqrt(rms_nominal² − σ²) / sqrt(rms_after² − σ²)`` — the part of the residual the
+        rotations can explain; ``inf`` when the fit reaches the floor, ``None`` without idle
+        frames. The raw drop cannot exceed ``rms_nominal / σ`` (2× on a phalanx patch at 2 mN·m)."""
+        s = self.counts.get("idle_tau_rms")
+        if not s:
+            return None
+        ex_after = self.rms_after ** 2 - s ** 2
+        ex_nom = max(self.rms_nominal ** 2 - s ** 2, 0.0)
+        return math.inf if ex_after <= 0 else math.sqrt(ex_nom / ex_after)
 
     def warnings(self) -> list[str]:
         """Reasons not to trust the fit: a residual well above the idle frames' torque noise (or,
@@ -136,6 +178,14 @@ class FitResult:
             out.append(f"the torque residual dropped only {self.residual_drop:.1f}x (nominal "
                        f"{self.rms_nominal * 1e3:.2f} -> {self.rms_after * 1e3:.2f} mN·m): the CoP mapping does not "
                        f"explain the torques well, so the rotations absorb model error")
+        chi2 = self.joint.get("chi2")
+        if chi2 is not None and chi2 > 1.5 and not self.joint.get("rejected"):
+            out.append(f"the joint refinement's reduced chi-square is {chi2:.2f} (1 when the mapping explains "
+                       f"readings and torques to their noise): the sensor's response is not the CoP mapping's")
+        if self.joint.get("skipped"):
+            out.append(f"the joint refinement was skipped: {self.joint['skipped']}")
+        if self.joint.get("rejected"):
+            out.append(f"the joint refinement was not used (the Adam rotations are returned): {self.joint['rejected']}")
         if len(self.flagged) > len(self.angle_std_deg) // 2:
             out.append(f"{len(self.flagged)} of {len(self.angle_std_deg)} taxels are flagged (predicted std > "
                        f"{self.config.flag_deg}° or < {self.config.min_samples} active frames)")
@@ -252,12 +302,16 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
     lam = torch.tensor(cfg.lam, dtype=torch.float64, requires_grad=cfg.learn_mapping)
     log_gain = torch.tensor(0.0, dtype=torch.float64, requires_grad=cfg.learn_gain)
 
-    def rms(R):
+    def predict(R):
         with torch.no_grad():  # uses the current problem (its points) at call time
-            r = predict_torques(problem, R, log_sigma.exp(), lam.abs(), log_gain.exp(),
-                                "sum" if cfg.mapping == "sum" else None) - problem.tau
-            return float(torch.sqrt((r * r).mean()))
+            return predict_torques(problem, R, log_sigma.exp(), lam.abs(), log_gain.exp(),
+                                   "sum" if cfg.mapping == "sum" else None)
 
+    def rms(R):
+        r = predict(R) - problem.tau
+        return float(torch.sqrt((r * r).mean()))
+
+    tau_hat_nominal = predict(nominal).numpy()
     rms_nominal = rms(nominal)
     init = nominal if cfg.init == "nominal" else lstsq_rotations(problem, nominal, sigma0, cfg.lam, 1.0, cfg.ridge,
                                                                  cfg.mapping)
@@ -276,13 +330,13 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
     for rnd in range(int(cfg.rounds)):
         if rnd > 0:  # re-estimate the points with the refined CoP fit at the current rotations
             problem = problem.with_points(problem.refined_points(svd_project(raw.detach()),
-                                                                 float(log_sigma.exp()), float(lam.abs())))
+                                                                 float(log_sigma.detach().exp()), float(lam.detach().abs())))
         opt = torch.optim.Adam(params, lr=cfg.lr)
         spread = "sum" if cfg.mapping == "sum" else None
         if cfg.mapping == "cop" and not cfg.learn_mapping:
             # σ, λ fixed: the CoP force is linear in the rotated readings, f = Σ_i K M_iᵀ f_S,i;
             # precompute the per-taxel torque maps once per round (same numbers, ~5x faster steps)
-            spread = _design_matrix(problem, float(log_sigma.exp()), float(lam.abs()))
+            spread = _design_matrix(problem, float(log_sigma.detach().exp()), float(lam.detach().abs()))
         for _ in range(int(cfg.steps)):
             opt.zero_grad()
             pred = predict_torques(problem, svd_project(raw), log_sigma.exp(), lam.abs(), log_gain.exp(), spread)
@@ -299,9 +353,39 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
         R = svd_project(raw.detach())
     rms_after = rms(R)
     sigma_f, lam_f, gain_f = (float(x.detach()) for x in (log_sigma.exp(), lam.abs(), log_gain.exp()))
+    R_adam, joint, taxel_gains, tau_hat = R, {}, None, predict(R).numpy()
+    if int(cfg.joint) > 0 and cfg.mapping == "cop":
+        models = ("cop", "parallel") if cfg.joint_model == "auto" else (cfg.joint_model,)
+        tried = {}
+        from .joint_stage import joint_stage, sum_predict
+
+        for model in models:
+            out = joint_stage(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg, model)
+            tried[model] = out[4].get("chi2")
+            if out[4].get("chi2") is None or out[4]["chi2"] <= cfg.joint_chi2_max:
+                break
+        out[4]["chi2_by_model"] = tried
+        if out[4].get("chi2") is not None and out[4]["chi2"] > cfg.joint_chi2_max:
+            joint = out[4]  # keep the Adam fit; say why
+            joint["rejected"] = (f"its reduced chi-square is {joint['chi2']:.2f} > {cfg.joint_chi2_max} "
+                                 f"(models tried: {tried}): neither the CoP mapping nor the parallel model "
+                                 f"explains the readings, so their consistency cannot be trusted")
+            joint.pop("angle_std_deg", None)
+        else:
+            R, taxel_gains, gain_f, problem, joint, tau_hat = out
+            rms_after = float(np.sqrt(((tau_hat - problem.tau.numpy()) ** 2).mean()))
+            if joint.get("model") == "parallel":  # its torque check: the force-sum predictor, before and after
+                tau_hat_nominal, tau_hat = (sum_predict(problem, X) for X in (nominal, R))
+                rms_nominal, rms_after = (float(np.sqrt(((t - problem.tau.numpy()) ** 2).mean()))
+                                          for t in (tau_hat_nominal, tau_hat))
     std, samples, flagged = taxel_confidence(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg.flag_deg,
                                              cfg.min_samples, cfg.mapping)
+    if joint.get("angle_std_deg") is not None:  # the joint model's covariance (all couplings kept)
+        std = np.asarray(joint.pop("angle_std_deg"))
+        flagged = [int(i) for i in np.nonzero((std > cfg.flag_deg) | (samples < cfg.min_samples))[0]]
     return FitResult(rotations=R.numpy(), init_rotations=init.numpy(), nominal_rotations=nominal.numpy(),
                      loss=losses, rms_nominal=rms_nominal, rms_init=rms_init, rms_after=rms_after,
                      sigma=sigma_f, lam=lam_f, gain=gain_f, angle_std_deg=std, active_samples=samples,
-                     flagged=flagged, seconds=time.perf_counter() - t0, config=cfg, counts=dict(problem.counts))
+                     flagged=flagged, seconds=time.perf_counter() - t0, config=cfg, counts=dict(problem.counts),
+                     taxel_gains=taxel_gains, joint=joint, adam_rotations=R_adam.numpy(),
+                     tau_hat_nominal=tau_hat_nominal, tau_hat=tau_hat)

@@ -4,8 +4,10 @@ Frames (rows of the recording) are sorted by the raw taxel force norms ``‖f_i�
 invariant, so this does not depend on the unknown rotations:
 
 * **idle**: every taxel below ``idle_threshold`` (no contact);
-* **contact**: some taxel above ``contact_threshold``; frames in between are ambiguous and used
-  for neither.
+* **contact**: some taxel above ``contact_threshold``; frames in between (when
+  ``idle_threshold`` is set lower; by default it equals ``contact_threshold``, so there are
+  none) are ambiguous and used for neither. The idle frames also measure the reading noise,
+  so the default keeps them untruncated up to the contact threshold, which must clear the noise.
 
 **Tare** (paper_spec "Decisions": torques on a real hand include gravity): the recorded ``tau``
 is the actuators' torque ``τ = g(q) − Jᵀf`` at rest. Each contact frame's tare is the mean
@@ -85,7 +87,7 @@ def frame_classes(forces_t: np.ndarray, idle_threshold: float, contact_threshold
 
 
 def tare_torques(rec: CalibrationRecording, rows: np.ndarray, idle: np.ndarray, tolerance: float = 0.02,
-                 neighbors: int = 5) -> np.ndarray:
+                 neighbors: int = 1000) -> np.ndarray:
     """Tare torques ``(len(rows), 4)`` for the frames ``rows`` (see the module docstring)."""
     if rec.tau_tare is not None:
         return rec.tau_tare[rows]
@@ -115,6 +117,17 @@ def _idle_noise(rec: CalibrationRecording, idle: np.ndarray, tolerance: float) -
         return None
     dev = rec.tau[rows] - tare_torques(rec, rows, idle, tolerance, neighbors=10)
     return float(np.sqrt((dev ** 2).mean() * 10.0 / 9.0))
+
+
+def _idle_taxel_std(rec: CalibrationRecording, idle: np.ndarray) -> float | None:
+    """Reading noise (N, per axis): RMS of the idle frames' readings about each taxel axis's
+    mean over them (the tare offsets). None with < 10 idle frames."""
+    rows = np.nonzero(idle)[0]
+    if len(rows) < 10:
+        return None
+    f = rec.taxel_forces[rows]
+    dev = f - f.mean(axis=0, keepdims=True)
+    return float(np.sqrt((dev ** 2).mean() * len(rows) / (len(rows) - 1)))
 
 
 def cop_points(forces_t: torch.Tensor, array: SensorArray, eps: float, sigma: float,
@@ -149,7 +162,7 @@ def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps:
     array = array if array is not None else allegro_right()[rec.module]
     if array.num_taxels != rec.num_taxels:
         raise ValueError(f"array: {array.num_taxels} taxels, but {rec.source} has {rec.num_taxels}")
-    idle_threshold = eps if idle_threshold is None else idle_threshold
+    idle_threshold = contact_threshold if idle_threshold is None else idle_threshold
     if not contact_threshold >= idle_threshold:
         raise ValueError(f"contact_threshold ({contact_threshold} N) must be >= idle_threshold ({idle_threshold} N)")
     idle, contact = frame_classes(rec.taxel_forces, idle_threshold, contact_threshold)
@@ -173,7 +186,7 @@ def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps:
                       f"only the taxels there are excited and the others will be flagged", stacklevel=2)
     counts = dict(frames=rec.num_frames, contact=int(len(rows)), idle=int(idle.sum()),
                   ambiguous=int(rec.num_frames - len(rows) - idle.sum()), contact_spread_mm=spread * 1e3,
-                  idle_tau_rms=_idle_noise(rec, idle, tare_tolerance))
+                  idle_tau_rms=_idle_noise(rec, idle, tare_tolerance), idle_taxel_std=_idle_taxel_std(rec, idle))
     return FitProblem(forces_t=f_t, active=act, points=pts, torque_maps=torch.from_numpy(C),
                       tau=torch.from_numpy(tau), array=array, rows=rows, counts=counts, q=rec.q[rows].copy(),
                       kinematics=kin)
