@@ -34,7 +34,8 @@ so of the table's static and dynamic ranges the dynamic one is sampled and used:
 plate U(0.0, 0.01), hand U(1.8, 1.9); ball initial position: the table's U(−5, 5) cm per axis
 scaled (``ball_offset_scale`` 0.3 → ±1.5 cm): the ball — up to 5× the plate's mass —
 must start inside the fingertips' support triangle (inscribed radius ≈ 2.4 cm about the plate centre), or the plate tips over at once; plate mass U(0.035, 0.055) kg (inertia scaled with it); plate position
-U(−0.5, 0.5) cm per horizontal axis; hand roll and pitch U(−0.02, 0.02) rad; hand joint
+U(−0.5, 0.5) cm per horizontal axis; hand roll and pitch U(−0.02, 0.02) rad (+ ``hand_tilt_bias``,
+(0, 0) by default: a consistent tilt for easy variants); hand joint
 angles U(−0.05, 0.05) rad — a perturbation of the initial joint *state*: the PD targets start at
 the nominal support pose, so the servos pull the fingers back within the first ~0.1 s
 (``joint_offset_targets=True`` makes the targets carry the offsets too: the offset pose is then
