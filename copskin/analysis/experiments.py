@@ -59,6 +59,17 @@ def _save_yaml(obj, path: Path) -> None:
     atomic_write_text(path, yaml.safe_dump(json.loads(json.dumps(d)), sort_keys=False))
 
 
+def _prepare(run_dir, cfg, out, name: str) -> tuple[Path, Path]:
+    """Validate ``cfg``, make the output folder (default ``RUN/analysis``), save ``<name>.yaml``
+    there; returns ``(run_dir, out)``."""
+    cfg.validate()
+    run_dir = Path(run_dir)
+    out = Path(out) if out is not None else run_dir / "analysis"
+    out.mkdir(parents=True, exist_ok=True)
+    _save_yaml(cfg, out / f"{name}.yaml")
+    return run_dir, out
+
+
 def _finite(x):
     """JSON-safe: NaN/Inf → None (recursively)."""
     if isinstance(x, dict):
@@ -137,11 +148,7 @@ def run_probe(run_dir, cfg: ProbeAnalysis | None = None, out=None, console=None)
     from .probe import plot_probe
 
     cfg = cfg or ProbeAnalysis()
-    cfg.validate()
-    run_dir = Path(run_dir)
-    out = Path(out) if out is not None else run_dir / "analysis"
-    out.mkdir(parents=True, exist_ok=True)
-    _save_yaml(cfg, out / "probe.yaml")
+    run_dir, out = _prepare(run_dir, cfg, out, "probe")
     common = dict(seconds=cfg.seconds, batch=cfg.batch, critic=cfg.critic, checkpoint=cfg.checkpoint)
     train = _collect(run_dir, out / "latents_train.npz",
                      CollectConfig(cfg.train, seed_offset=COLLECT_SEED_OFFSET, **common), cfg.reuse, console, "train")
@@ -226,11 +233,7 @@ def run_mass(run_dir, cfg: MassAnalysis | None = None, out=None, console=None) -
     from .clusters import pca, plot_clusters, silhouette_over_time
 
     cfg = cfg or MassAnalysis()
-    cfg.validate()
-    run_dir = Path(run_dir)
-    out = Path(out) if out is not None else run_dir / "analysis"
-    out.mkdir(parents=True, exist_ok=True)
-    _save_yaml(cfg, out / "mass.yaml")
+    run_dir, out = _prepare(run_dir, cfg, out, "mass")
     path = out / "latents_mass.npz"
     ccs = [CollectConfig(cfg.trajectories, cfg.seconds, cfg.batch, COLLECT_SEED_OFFSET + 100 + k,
                          {**cfg.overrides, "ball_mass": (float(m), float(m))}, checkpoint=cfg.checkpoint)
