@@ -3,7 +3,6 @@
 import json
 import math
 
-import pytest
 import torch
 
 #: the easy variant of the learning check: a light ball starting near the plate centre, no joint
@@ -42,12 +41,12 @@ def test_short_balance_run_and_protocol(tmp_path, small):
         assert 0 < r["time_to_fall_mean"] <= 20.0
 
 
-@pytest.mark.slow
 def test_easy_variant_learns_over_untrained_and_zero_action(tmp_path, small):
-    """40 iterations (≈ 41 k env steps, ≈ 4 min here) beat both the untrained policy and holding
-    still by ≥ 0.2 s of deterministic time-to-fall on 16 seeded evaluation episodes. Measured
-    (seed 0): untrained 0.83 s, zero action 0.97 s; trained 1.11 s after 20 iterations, 1.29 s
-    after 40, 1.26 s after 60 (docs/rl.md)."""
+    """40 iterations (≈ 41 k env steps, ≈ 100 s on an idle 2-core machine; run in CI) beat both
+    the untrained policy and holding still by ≥ 0.2 s of deterministic time-to-fall on 16 seeded
+    evaluation episodes. Measured (seed 0): untrained 0.83 s, zero action 0.97 s; trained 1.11 s
+    after 20 iterations, 1.29 s after 40, 1.26 s after 60; margin after 40 iterations with seeds
+    0 / 1 / 2: +0.32 / +0.38 / +0.39 s (docs/rl.md)."""
     from copskin.rl.checks import compare, improved
     from copskin.rl.runner import train
 
