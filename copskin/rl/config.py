@@ -37,9 +37,9 @@ HISTORIES = (3, 5, 10, 20)
 #: steps per environment per iteration by task (paper App. E); other tasks default to 16
 STEPS_PER_ENV = {"insertion": 64, "balance": 16}
 #: the actor's initial action std by task (the paper gives none; rsl-rl's default is 1.0). Balance:
-#: with the action scale 0.05 rad, exploration noise of std 1.0 drops the ball in 0.84 s even when
-#: its mean is the privileged controller of copskin.tasks.balance_control (7.6 s noise-free; 6.5 s
-#: at std 0.2, 1.6 s at 0.5; 32 episodes, docs/rl.md), so returns barely tell a good mean from a bad one
+#: with the action scale 0.05 rad, exploration noise of std 1.0 drops the ball in 0.77 s even when
+#: its mean is the privileged controller of copskin.tasks.balance_control (7.4 s noise-free; 6.7 s
+#: at std 0.2, 2.0 s at 0.5; 32 episodes, docs/rl.md), so returns barely tell a good mean from a bad one
 INIT_STD = {"balance": 0.3}
 PRESETS = ("cpu", "gpu")
 

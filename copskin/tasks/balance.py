@@ -39,8 +39,8 @@ U(−0.5, 0.5) cm per horizontal axis; hand roll and pitch U(−0.02, 0.02) rad 
 angles U(−0.05, 0.05) rad — a perturbation of the initial joint *state*: the PD targets start at
 the nominal support pose, so the servos pull the fingers back within the first ~0.1 s
 (``joint_offset_targets=True`` makes the targets carry the offsets too: the offset pose is then
-held, the plate rests tilted by up to ~5° for the whole episode, and even a privileged PD
-controller on the true ball state balances the frictionless ball in few episodes); PD gains, observation noise and delays in the shared pipeline.
+held and the plate rests tilted by up to ~5° unless the policy undoes offsets that its ±0.1 rad
+joint-angle noise hides from it); PD gains, observation noise and delays in the shared pipeline.
 At reset the plate is placed level 0.2 mm above the highest fingertip (after the joint
 offsets and the hand tilt) and the ball at rest on it; the plate settles onto the tips in the
 first control step (a drop of at most a few mm). ``reset_settle_s > 0`` would let the plate

@@ -17,7 +17,8 @@ but a reference for what the hand, its servos and the plate allow. Per control s
 
 The controller reads the task's state directly, so it implements the rsl-rl inference interface
 (``policy(obs) -> actions``, ``reset(dones)``) for :func:`copskin.rl.protocol.rollout` but ignores
-``obs``.
+``obs``. ``noise > 0`` adds Gaussian action noise of that std (seeded), i.e. what a PPO actor
+with this mean would execute while exploring.
 """
 
 from __future__ import annotations
@@ -35,14 +36,15 @@ class BallController:
 
     is_recurrent = False
 
-    def __init__(self, task, kp: float = 3.0, kd: float = 0.8):
+    def __init__(self, task, kp: float = 3.0, kd: float = 0.8, noise: float = 0.0, seed: int = 0):
         import mujoco
 
         from .balance_scene import SUPPORT_Q, TIP_FINGERS
 
-        if not (kp >= 0 and kd >= 0):
-            raise ValueError(f"BallController kp/kd: expected non-negative gains, got {kp}, {kd}")
-        self.task, self.kp, self.kd = task, float(kp), float(kd)
+        if not (kp >= 0 and kd >= 0 and noise >= 0):
+            raise ValueError(f"BallController kp/kd/noise: expected non-negative values, got {kp}, {kd}, {noise}")
+        self.task, self.kp, self.kd, self.noise = task, float(kp), float(kd), float(noise)
+        self.gen = torch.Generator().manual_seed(int(seed))
         m = task.model
         d = mujoco.MjData(m)
         qids = task.qpos_ids.numpy()
@@ -60,7 +62,7 @@ class BallController:
             # (hinge joints: the finger's dof columns are its qpos indices)
             self.dq_dz[k, cols] = np.linalg.pinv(jac[:, qids[cols]]) @ np.array([0.0, 0.0, 1.0])
             self.r[k] = d.site_xpos[site][:2] - centre
-        self.q_support = torch.from_numpy(SUPPORT_Q.copy())
+        self.q_support = task.q_support
 
     def __call__(self, obs=None) -> torch.Tensor:
         t = self.task
@@ -71,44 +73,63 @@ class BallController:
         q = self.q_support.numpy()[None, :] + dz @ self.dq_dz  # (N, 16)
         c = t.cfg.action
         a = (torch.from_numpy(q) - t.targets - (1 - c.alpha) * t.increment) / (c.alpha * c.scale)
-        return a.clamp(-1.0, 1.0).to(torch.float32)
+        a = a.clamp(-1.0, 1.0).to(torch.float32)
+        if self.noise > 0:  # a PPO actor's exploration around this mean
+            a = a + self.noise * torch.randn(a.shape, generator=self.gen)
+        return a
 
     def reset(self, dones=None) -> None:
         pass
 
 
-def evaluate(trials: int = 10, kp: float = 3.0, kd: float = 0.8, seed: int = 0, **overrides) -> list[dict]:
+def evaluate(trials: int = 10, kp: float = 3.0, kd: float = 0.8, seed: int = 0, noise: float = 0.0,
+             balls: bool = True, **overrides) -> list[dict]:
     """Time-to-fall of the controller on the paper's protocol (one row per evaluation ball and
-    ``overall``, :func:`copskin.rl.protocol.summarize`) plus a ``train`` row on the randomized
-    training ball; seeded like ``copskin eval``. ``overrides`` go to ``tasks.make``."""
+    ``overall``, :func:`copskin.rl.protocol.summarize`; ``balls=False`` skips them) plus a ``train``
+    row on the randomized training ball; seeded like ``copskin eval``. ``overrides`` go to
+    ``tasks.make``."""
     from copskin import tasks
     from copskin.rl.protocol import EVAL_SEED_OFFSET, protocol_for, rollout, summarize
 
     proto = protocol_for("balance", trials=trials)
-    conds = [(c.name, c.group, c.overrides) for c in proto.conditions] + [("train", "train", {})]
+    conds = [(c.name, c.group, c.overrides) for c in proto.conditions] if balls else []
+    conds.append(("train", "train", {}))
     recs, groups = {}, {}
     for k, (name, group, over) in enumerate(conds):
         env = tasks.make("balance", num_envs=trials, obs="cop", seed=seed + EVAL_SEED_OFFSET + k,
                          **{**over, **overrides})
-        r = rollout(BallController(env, kp=kp, kd=kd), env)
+        r = rollout(BallController(env, kp=kp, kd=kd, noise=noise, seed=seed), env)
         recs[name] = {key: r[key].tolist() for key in ("time_s", "terminated", "diverged")}
         groups[name] = group
     return summarize("time_to_fall", recs, groups)
 
 
 def main(argv=None) -> int:
-    """``python -m copskin.tasks.balance_control [--trials N] [--kp KP] [--kd KD]``: a markdown table."""
+    """``python -m copskin.tasks.balance_control [--trials N] [--kp KP] [--kd KD] [--noise STD]
+    [--train-only] [--set KEY=VALUE ...]``: a markdown table."""
     import argparse
+
+    import yaml
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--trials", type=int, default=10)
     p.add_argument("--kp", type=float, default=3.0)
     p.add_argument("--kd", type=float, default=0.8)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--noise", type=float, default=0.0, help="Gaussian action noise std (exploration)")
+    p.add_argument("--train-only", action="store_true", help="only the randomized training ball")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="task config override (YAML value), e.g. --set joint_offset_targets=true")
     a = p.parse_args(argv)
+    over = {}
+    for kv in a.set:
+        if "=" not in kv:
+            raise SystemExit(f"--set: expected KEY=VALUE, got {kv!r}")
+        k, v = kv.split("=", 1)
+        over[k.strip()] = yaml.safe_load(v)
     torch.set_num_threads(1)
-    rows = evaluate(a.trials, a.kp, a.kd, a.seed)
-    print(f"| privileged controller (kp {a.kp}, kd {a.kd}) | " + " | ".join(r["condition"] for r in rows) + " |")
+    rows = evaluate(a.trials, a.kp, a.kd, a.seed, a.noise, not a.train_only, **over)
+    print(f"| privileged controller (kp {a.kp}, kd {a.kd}, noise {a.noise}) | " + " | ".join(r["condition"] for r in rows) + " |")
     print("|---" * (len(rows) + 1) + "|")
     print("| time-to-fall (s) | " + " | ".join(f"{r['time_to_fall_mean']:.2f} ± {r['time_to_fall_std']:.2f}"
                                               for r in rows) + " |")

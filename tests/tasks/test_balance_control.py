@@ -29,28 +29,11 @@ def test_privileged_controller_keeps_the_ball_where_zero_action_drops_it():
     assert float(BallController(env, kp=0.0, kd=0.0)().abs().max()) < 1e-6
 
 
-class _Noisy:
-    """The controller's action plus Gaussian exploration noise of std ``std`` (as a PPO actor)."""
-
-    is_recurrent = False
-
-    def __init__(self, env, std, seed=0):
-        self.ctrl, self.std = BallController(env), std
-        self.gen = torch.Generator().manual_seed(seed)
-
-    def __call__(self, obs):
-        a = self.ctrl(obs)
-        return a + self.std * torch.randn(a.shape, generator=self.gen)
-
-    def reset(self, dones=None):
-        pass
-
-
 def test_exploration_noise_of_std_one_drops_even_the_controllers_ball():
     """Why balance's actor starts at std 0.3 (copskin.rl.config.INIT_STD), not rsl-rl's 1.0."""
     torch.set_num_threads(1)
     kw = dict(episode_s=4.0)
-    t = {s: _ttf(lambda env: _Noisy(env, s), **kw)[0].mean().item() for s in (0.2, 1.0)}
+    t = {s: _ttf(lambda env: BallController(env, noise=s, seed=0), **kw)[0].mean().item() for s in (0.2, 1.0)}
     assert t[0.2] > t[1.0] + 1.0, t
     from copskin.rl.config import INIT_STD, preset
     assert preset("cpu", task="balance").actor.init_std == INIT_STD["balance"] == 0.3
