@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 __all__ = ["add_arguments", "run"]
@@ -21,6 +22,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     c.add_argument("--response", default="kernel", choices=("cop", "kernel", "boussinesq"),
                    help="readings from MuJoCo's contact: 'cop' (the CoP mapping cop_to_taxels, the paper's "
                         "simulation) or an elastic-layer kernel (independent response; default kernel)")
+    c.add_argument("--pose", action="append", default=None, metavar="Q0,Q1,Q2,Q3",
+                   help="calibration pose of the finger's four joints (rad); repeat for several poses, the "
+                        "samples split evenly (default: one pose, 0,0.3,0.3,0.3)")
+    c.add_argument("--multi-pose", action="store_true",
+                   help="use the three built-in calibration poses (collect.MULTI_POSES)")
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--nthread", type=int, default=2)
     f = sub.add_parser("fit", help="fit taxel orientations from a recording")
@@ -45,6 +51,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     f.add_argument("--init", default="nominal", choices=("nominal", "lstsq"))
     f.add_argument("--point", default="gaussian", choices=("gaussian", "paper"))
     f.add_argument("--learn-mapping", action="store_true", help="also fit σ and λ")
+    f.add_argument("--no-tare-correction", action="store_true",
+                   help="trust the tare (idle-frame mean) exactly instead of estimating its common error")
     f.add_argument("--no-gain", action="store_true", help="keep the force gain at 1")
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--plots", default=None, help="folder for the figures (default: next to --out)")
@@ -71,19 +79,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     d.add_argument("--max-lag", type=float, default=0.5, help="largest delay searched (s)")
 
 
+def _pose_arg(text: str) -> tuple:
+    try:
+        q = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        q = ()
+    if len(q) != 4:
+        raise SystemExit(f"--pose {text!r}: expected four comma-separated joint angles in rad, e.g. 0,0.3,0.3,0.3")
+    return q
+
+
 def _collect(args) -> int:
     from rich.console import Console
     from rich.progress import Progress
 
     from .calibfile import save_calibration
-    from .collect import CollectConfig, collect
+    from .collect import MULTI_POSES, CollectConfig, collect
     from .dataset import finger_of_module, save_recording
     from .response import ElasticLayer
 
     console = Console()
     if args.finger is not None and args.finger != finger_of_module(args.module):
         raise SystemExit(f"--finger {args.finger}: module {args.module} sits on the {finger_of_module(args.module)} finger")
-    cfg = CollectConfig(module=args.module, samples=args.samples, max_offset_deg=args.max_offset_deg,
+    if args.pose and args.multi_pose:
+        raise SystemExit("--pose and --multi-pose: give one or the other")
+    poses = MULTI_POSES if args.multi_pose else (tuple(_pose_arg(p) for p in args.pose) if args.pose else None)
+    cfg = CollectConfig(module=args.module, samples=args.samples, max_offset_deg=args.max_offset_deg, poses=poses,
                         tau_noise=args.tau_noise, taxel_noise=args.taxel_noise, seed=args.seed,
                         nthread=args.nthread, response="cop" if args.response == "cop" else "elastic",
                         layer=ElasticLayer(kind="kernel" if args.response == "cop" else args.response))
@@ -117,7 +138,7 @@ def _fit(args) -> int:
     cfg = FitConfig(steps=args.steps, lr=args.lr, rounds=args.rounds, init=args.init,
                     learn_mapping=args.learn_mapping, learn_gain=not args.no_gain, seed=args.seed, joint=args.joint,
                     gains=args.gains, tau_noise=args.tau_noise, taxel_noise=args.taxel_noise,
-                    joint_model=args.joint_model)
+                    joint_model=args.joint_model, tare_correction=not args.no_tare_correction)
     torch.set_num_threads(1)
     prob = prepare(rec, point=args.point, contact_threshold=args.contact_threshold)
     res = fit_orientations(prob, cfg)
@@ -135,10 +156,14 @@ def _fit(args) -> int:
     table.add_row("torque RMS, after the fit (mN·m)", f"{res.rms_after * 1e3:.3f}")
     table.add_row("residual drop", f"{res.residual_drop:.1f}×")
     if res.excess_drop is not None:
-        table.add_row("drop of the residual above the idle torque noise", f"{res.excess_drop:.1f}×")
+        table.add_row("drop of the residual above the idle torque noise",
+                      "at the noise floor" if math.isinf(res.excess_drop) else f"{res.excess_drop:.1f}×")
     if res.joint.get("chi2") is not None:
         table.add_row("joint refinement: model / reduced χ² / iterations",
                       f"{res.joint.get('model')} / {res.joint['chi2']:.3f} / {res.joint['iterations']}")
+    if res.joint.get("tare_offset_Nm"):
+        table.add_row("tare correction (mN·m, per joint; a row per tare group)",
+                      "\n".join(" ".join(f"{1e3 * v:+.2f}" for v in b) for b in res.joint["tare_offset_Nm"]))
     table.add_row("force gain / σ (pitch)", f"{res.gain:.3f} / {res.sigma / prob.array.pitch:.3f}")
     table.add_row("median predicted std (deg)", f"{np.median(res.angle_std_deg):.2f}")
     table.add_row("flagged taxels", str(res.flagged) if res.flagged else "none")
@@ -149,6 +174,8 @@ def _fit(args) -> int:
                                            "max": float(e0.max())},
                                "fitted": {"median": float(np.median(e1)), "p95": float(np.percentile(e1, 95)),
                                           "max": float(e1.max()), "per_taxel": e1.tolist()}}
+        extra["residual_Nm"]["rms_truth"] = res.rms_at(truth)
+        table.add_row("torque RMS at the true rotations (mN·m)", f"{extra['residual_Nm']['rms_truth'] * 1e3:.3f}")
         table.add_row("error vs truth, nominal: median / p95 / max (deg)",
                       f"{np.median(e0):.2f} / {np.percentile(e0, 95):.2f} / {e0.max():.2f}")
         table.add_row("error vs truth, fitted: median / p95 / max (deg)",

@@ -21,6 +21,12 @@ rotated into hidden "true" taxel frames ``R_i = ΔR_i R_i,nominal`` (``ΔR_i`` a
 by ``U(0, max_offset_deg)``) plus Gaussian noise ``taxel_noise`` per axis. Samples whose probe
 touched anything but the module, or had not come to rest, are rejected and replaced.
 
+Several calibration poses (``poses``, default the one ``pose``): the samples are split evenly
+over them, each pose with its own idle frames (so the fit tares each pose separately), and the
+frames are interleaved; the hidden rotations are the same for all. At one pose the torques pin
+a common rotation of all taxels in the flexion plane worst (the flexion torques are nearly
+collinear there); other bends change the lever arms.
+
 Samples are independent quasi-static presses; ``time`` is ``index / rate`` (20 Hz, as the
 paper's 2400 samples in 2 min).
 """
@@ -38,7 +44,11 @@ from copskin.tactile.cop import DEFAULT_SIGMA_PER_PITCH
 from .dataset import CalibrationRecording, finger_joints, finger_of_module
 from .response import ElasticLayer, elastic_taxel_forces
 
-__all__ = ["CollectConfig", "CollectResult", "collect", "collect_spec", "RESPONSES"]
+__all__ = ["CollectConfig", "CollectResult", "collect", "collect_spec", "RESPONSES", "MULTI_POSES"]
+
+#: three calibration poses of a finger (abduction, three flexions; rad): the paper's kind of
+#: nominal bend, a deeper bend, and a spread, distal-heavy one (``--multi-pose``)
+MULTI_POSES = ((0.0, 0.3, 0.3, 0.3), (0.0, 0.8, 0.6, 0.4), (0.2, 0.1, 1.0, 0.6))
 
 #: how readings are made from MuJoCo's contact: the CoP mapping (the paper's simulation
 #: pipeline) or the independent elastic-layer response
@@ -59,6 +69,7 @@ class CollectConfig:
     tau_noise: float = 0.002
     taxel_noise: float = 0.005
     pose: tuple = (0.0, 0.3, 0.3, 0.3)
+    poses: tuple | None = None
     kp: float = 200.0
     kv: float = 2.0
     frictionloss: float = 0.0
@@ -90,17 +101,27 @@ class CollectConfig:
             raise ValueError(f"CollectConfig max_offset_deg: expected in [0, 180], got {self.max_offset_deg}")
         if self.tau_noise < 0 or self.taxel_noise < 0:
             raise ValueError("CollectConfig tau_noise, taxel_noise: expected >= 0")
-        if len(tuple(self.pose)) != 4:
-            raise ValueError(f"CollectConfig pose: expected 4 joint angles (rad), got {self.pose}")
+        for k, pose in enumerate(self.pose_list()):
+            if len(tuple(pose)) != 4 or not all(math.isfinite(float(v)) and abs(float(v)) < 2.0 for v in pose):
+                name = "pose" if self.poses is None else f"poses[{k}]"
+                raise ValueError(f"CollectConfig {name}: expected 4 finite joint angles (rad, |q| < 2), got {pose}")
+        if self.poses is not None and not 1 <= len(self.poses) <= int(self.samples):
+            raise ValueError(f"CollectConfig poses: expected 1 to samples ({self.samples}) poses, got {len(self.poses)}")
         if self.response not in RESPONSES:
             raise ValueError(f"CollectConfig response: expected one of {RESPONSES}, got {self.response!r}")
         if not self.sigma_per_pitch > 0:
             raise ValueError(f"CollectConfig sigma_per_pitch: expected > 0, got {self.sigma_per_pitch}")
         self.layer.validate()
 
+    def pose_list(self) -> list:
+        """The calibration poses: ``poses``, or ``[pose]``."""
+        return [tuple(p) for p in (self.poses if self.poses is not None else (self.pose,))]
+
     def to_dict(self) -> dict:
         d = asdict(self)
         d["pose"] = [float(x) for x in self.pose]
+        if self.poses is not None:
+            d["poses"] = [[float(x) for x in p] for p in self.poses]
         return d
 
     @classmethod
@@ -110,6 +131,8 @@ class CollectConfig:
             d["layer"] = ElasticLayer(**d["layer"])
         if "pose" in d:
             d["pose"] = tuple(d["pose"])
+        if d.get("poses") is not None:
+            d["poses"] = tuple(tuple(p) for p in d["poses"])
         return cls(**d)
 
 
@@ -171,7 +194,7 @@ def _plan(cfg: CollectConfig, array, n: int, g: torch.Generator):
     return p, nrm, mag[:, None] * d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
-def _simulate(cfg, model, p_w, n_w, f_w, active):
+def _simulate(cfg, model, pose, p_w, n_w, f_w, active):
     """Run one simulation per row; returns (q (n, 4), tau (n, 4), sensordata, probe speed)."""
     import mujoco
     import mujoco.batch
@@ -190,7 +213,7 @@ def _simulate(cfg, model, p_w, n_w, f_w, active):
     act = [model.actuator(j).id for j in JOINT_NAMES]
     q_all = np.zeros(16)
     fj = finger_joints(finger_of_module(cfg.module))
-    for j, v in zip(fj, cfg.pose):
+    for j, v in zip(fj, pose):
         q_all[JOINT_NAMES.index(j)] = v
     qpos[:, adr] = q_all
     ctrl[:, act] = q_all
@@ -204,29 +227,16 @@ def _simulate(cfg, model, p_w, n_w, f_w, active):
             np.array(sd).copy(), np.linalg.norm(np.array(qvel)[:, padr], axis=1))
 
 
-def collect(cfg: CollectConfig | None = None, progress=None) -> CollectResult:
-    """Collect a calibration recording in simulation (see the module docstring)."""
+def _collect_pose(cfg: CollectConfig, model, array, pose, samples: int, g: torch.Generator, tick):
+    """``samples`` presses (with the idle fraction) at one ``pose``: lists of ``q``, ``tau``,
+    force ``f`` and point ``p`` (in ``S``) arrays, and the number rejected."""
     import mujoco
 
-    from copskin.robot.allegro import compile_model
-    from copskin.robot.hand_data import MODULE_PLACEMENTS
-    from copskin.robot.pads import pad_normals
-    from copskin.tactile.cop import sensor_to_taxel
-    from copskin.tactile.rotations import random_rotation
-    from copskin.tactile.xela import allegro_right
-
-    cfg = cfg or CollectConfig()
-    cfg.validate()
-    g = torch.Generator().manual_seed(int(cfg.seed))
-    rng = np.random.default_rng(int(cfg.seed))
-    array = allegro_right()[cfg.module]
-    kind = MODULE_PLACEMENTS[cfg.module].kind
-    model = compile_model(collect_spec(cfg))
-    data = mujoco.MjData(model)
     from copskin.robot.hand_data import JOINT_NAMES
 
+    data = mujoco.MjData(model)
     fj = finger_joints(finger_of_module(cfg.module))
-    for j, v in zip(fj, cfg.pose):
+    for j, v in zip(fj, pose):
         data.qpos[model.jnt_qposadr[model.joint(j).id]] = v
     mujoco.mj_kinematics(model, data)
     site = model.site(f"module/{cfg.module}").id
@@ -234,8 +244,8 @@ def collect(cfg: CollectConfig | None = None, progress=None) -> CollectResult:
     sadr = model.sensor_adr[model.sensor(f"contact/{cfg.module}").id]
     padr = model.sensor_adr[model.sensor("contact/probe_hand").id]
 
-    n_contact = int(round(cfg.samples * (1 - cfg.idle_fraction)))
-    n_idle = int(cfg.samples) - n_contact
+    n_contact = int(round(samples * (1 - cfg.idle_fraction)))
+    n_idle = int(samples) - n_contact
     kept = dict(q=[], tau=[], f=[], p=[])
     rejected = 0
     need = n_contact
@@ -249,7 +259,7 @@ def collect(cfg: CollectConfig | None = None, progress=None) -> CollectResult:
             n_s = np.concatenate([n_s, np.tile([0.0, 0.0, -1.0], (n_idle, 1))])
             f_s = np.concatenate([f_s, np.zeros((n_idle, 3))])
             rows_active = np.concatenate([rows_active, np.zeros(n_idle, bool)])
-        q, tau, sd, speed = _simulate(cfg, model, o_ws + p_s @ R_ws.T, n_s @ R_ws.T, f_s @ R_ws.T, rows_active)
+        q, tau, sd, speed = _simulate(cfg, model, pose, o_ws + p_s @ R_ws.T, n_s @ R_ws.T, f_s @ R_ws.T, rows_active)
         found, f_w, pt_w = sd[:, sadr], sd[:, sadr + 1:sadr + 4], sd[:, sadr + 4:sadr + 7]
         f_all = sd[:, padr + 1:padr + 4]
         ok_contact = rows_active & (found > 0) & (np.linalg.norm(f_all - f_w, axis=1) < 1e-4 * np.maximum(1, np.linalg.norm(f_all, axis=1))) \
@@ -267,11 +277,47 @@ def collect(cfg: CollectConfig | None = None, progress=None) -> CollectResult:
             kept["p"].append((pt_w[rows] - o_ws) @ R_ws if is_contact else np.zeros((len(rows), 3)))
         need -= len(take)
         first = False
-        if progress is not None:
-            progress(n_contact - max(need, 0), n_contact)
-        if rejected > 5 * cfg.samples + 100:
+        tick(len(take))
+        if rejected > 5 * samples + 100:
             raise RuntimeError(f"collect: {rejected} presses rejected (probe touching other parts or not at "
                                f"rest); check the pose and the probe settings")
+    return kept, rejected
+
+
+def collect(cfg: CollectConfig | None = None, progress=None) -> CollectResult:
+    """Collect a calibration recording in simulation (see the module docstring)."""
+    from copskin.robot.allegro import compile_model
+    from copskin.robot.hand_data import MODULE_PLACEMENTS
+    from copskin.robot.pads import pad_normals
+    from copskin.tactile.cop import sensor_to_taxel
+    from copskin.tactile.rotations import random_rotation
+    from copskin.tactile.xela import allegro_right
+
+    cfg = cfg or CollectConfig()
+    cfg.validate()
+    g = torch.Generator().manual_seed(int(cfg.seed))
+    rng = np.random.default_rng(int(cfg.seed))
+    array = allegro_right()[cfg.module]
+    kind = MODULE_PLACEMENTS[cfg.module].kind
+    model = compile_model(collect_spec(cfg))
+    poses = cfg.pose_list()
+    n_pose = np.full(len(poses), int(cfg.samples) // len(poses))
+    n_pose[: int(cfg.samples) % len(poses)] += 1
+    kept = dict(q=[], tau=[], f=[], p=[])
+    rejected = 0
+    done = [0]
+    n_contact_all = sum(int(round(n * (1 - cfg.idle_fraction))) for n in n_pose)
+
+    def tick(k):
+        done[0] += k
+        if progress is not None:
+            progress(done[0], n_contact_all)
+
+    for pose, n in zip(poses, n_pose):
+        part, rej = _collect_pose(cfg, model, array, pose, int(n), g, tick)
+        rejected += rej
+        for key in kept:
+            kept[key].extend(part[key])
     q = np.concatenate(kept["q"])
     tau = np.concatenate(kept["tau"])
     force_s = np.concatenate(kept["f"])
@@ -298,5 +344,4 @@ def collect(cfg: CollectConfig | None = None, progress=None) -> CollectResult:
     rec = CalibrationRecording(q=q, tau=tau, taxel_forces=readings, time=np.arange(len(q)) / cfg.rate,
                                module=cfg.module, finger=finger_of_module(cfg.module),
                                attrs={"source": "copskin calibrate collect (simulation)"}).validate()
-    del JOINT_NAMES
     return CollectResult(rec, true_rot, force_s, point_s, rejected, cfg, tau_clean)

@@ -29,6 +29,17 @@ with the Schur complement on the local blocks (as in bundle adjustment): per fra
 ``R_i ← exp([δω_i]×) R_i`` (``∂(R_i a)/∂ω_i = −[R_i a]×``), gains as ``log s_i``. ``∂M_i f/∂p`` by central
 differences (step ``1e-6`` m).
 
+**Tare correction** (``tare``, default on): each frame's tare is the mean torque of ``n_g`` idle
+frames (:func:`.problem.tare_torques`), so its error ``~ N(0, σ_τ²/n_g)`` is *common* to every
+frame tared with the same idle frames (group ``g``: at one calibration pose, all of them). It
+acts on all frames like a constant torque, which the fit would otherwise absorb into a common
+rotation of the taxels (at 240 idle frames and 2 mN·m, 0.13 mN·m per joint: ≈ 0.1–0.4° on the
+index tip). The model is ``τ_t = C(p_t) f_t + b_g(t) + e_τ`` with a free offset ``b_g ∈ R⁴``
+per group under its prior ``½ Σ_g ‖b_g‖² n_g/σ_τ²`` — the maximum-likelihood use of the idle
+frames, which the contact frames then sharpen (their force magnitudes vary, a rotation's torque
+scales with them, an offset does not). Up to ``max_tare_groups`` groups; more (tares that drift
+pose by pose) are left uncorrected and said so.
+
 Noise levels: ``σ_τ`` the idle frames' torque RMS about their tare, ``σ_f`` the idle frames'
 reading std (both measured from the recording, :func:`.problem.prepare`), unless given.
 Uncertainty: the rotation block of ``A⁻¹`` (reduced Gauss–Newton matrix, all couplings kept)
@@ -66,7 +77,8 @@ class JointConfig:
     module docstring), ``tau_noise``/``taxel_noise`` (N·m, N; ``None``: measured from the idle
     frames), ``sigma_per_pitch`` (the mapping's spread), ``damping`` (LM start), ``tol``
     (stop when the relative cost decrease of an accepted step is below it),
-    ``point_prior_pitch`` (std of the points' Gaussian prior about their start, in pitches)."""
+    ``point_prior_pitch`` (std of the points' Gaussian prior about their start, in pitches),
+    ``tare`` (estimate the tare correction, up to ``max_tare_groups`` groups)."""
 
     iterations: int = 30
     gains: str = "global"
@@ -77,6 +89,8 @@ class JointConfig:
     tol: float = 1e-7
     point_prior_pitch: float = 1.0
     model: str = "cop"
+    tare: bool = True
+    max_tare_groups: int = 16
 
     def validate(self) -> None:
         if int(self.iterations) < 0:
@@ -93,6 +107,8 @@ class JointConfig:
             raise ValueError(f"JointConfig point_prior_pitch: expected > 0, got {self.point_prior_pitch}")
         if not self.sigma_per_pitch > 0:
             raise ValueError(f"JointConfig sigma_per_pitch: expected > 0, got {self.sigma_per_pitch}")
+        if int(self.max_tare_groups) < 1:
+            raise ValueError(f"JointConfig max_tare_groups: expected >= 1, got {self.max_tare_groups}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -104,7 +120,9 @@ class JointResult:
     readings, ``s_i R_i a ≈ M f``: ``1/s_i`` is the taxel's sensitivity relative to the
     mapping), per-frame ``forces``
     and ``points`` ``(S, 3)``, the cost per accepted iteration, the noise levels used, the RMS
-    torque and reading residuals of the joint model, the reduced χ² and ``angle_std_deg (N,)``."""
+    torque and reading residuals of the joint model, the reduced χ², ``angle_std_deg (N,)`` and
+    the tare correction ``tare_offset (G, 4)`` (N·m, added to the tared torques' model; ``None``
+    when not estimated) with ``tare_note`` saying why not."""
 
     rotations: torch.Tensor
     gains: torch.Tensor
@@ -118,6 +136,8 @@ class JointResult:
     chi2: float
     angle_std_deg: np.ndarray
     iterations: int
+    tare_offset: np.ndarray | None = None
+    tare_note: str = ""
 
 
 def _torque_basis(problem: FitProblem, p0: torch.Tensor):
@@ -189,9 +209,27 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         forces = torch.linalg.lstsq(C0, tau.unsqueeze(-1)).solution.squeeze(-1)
     f = forces.detach().clone()
 
-    def residuals(R, ls, f, p):
+    G, tare_note = 0, ""
+    if not cfg.tare:
+        tare_note = "off"
+    elif problem.tare_group is None or problem.tare_frames is None:
+        tare_note = "the recording gave its own tau_tare"
+    elif len(problem.tare_frames) > int(cfg.max_tare_groups):
+        tare_note = f"{len(problem.tare_frames)} tare groups (> max_tare_groups {cfg.max_tare_groups})"
+    else:
+        G = len(problem.tare_frames)
+        grp = torch.from_numpy(np.asarray(problem.tare_group, dtype=np.int64))
+        sb = float(st) / torch.sqrt(torch.from_numpy(np.asarray(problem.tare_frames, dtype=np.float64)))  # (G,)
+        onehot = torch.zeros(S, G, dtype=torch.float64)
+        onehot[torch.arange(S), grp] = 1.0
+    b = torch.zeros(G, 4, dtype=torch.float64)
+
+    def residuals(R, ls, f, p, b):
         C = C0 + torch.einsum("sk,skij->sij", p - p0, D)
-        rt = (torch.einsum("sij,sj->si", C, f) - tau) / st
+        rt = torch.einsum("sij,sj->si", C, f) - tau
+        if G:
+            rt = rt + b[grp]
+        rt = rt / st
         u = torch.einsum("nij,snj->sni", R, a)
         if parallel:  # the component of each rotated reading across the force direction
             d = f / f.norm(dim=-1, keepdim=True).clamp_min(1e-12)
@@ -204,9 +242,12 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
 
     sp = float(cfg.point_prior_pitch) * arr.pitch
 
-    def cost_of(rt, rf, p):
+    def cost_of(rt, rf, p, b):
         rp = (p - p0) / sp
-        return 0.5 * float((rt * rt).sum() + (rf * rf).sum() + (rp * rp).sum())
+        c = (rt * rt).sum() + (rf * rf).sum() + (rp * rp).sum()
+        if G:
+            c = c + ((b / sb[:, None]) ** 2).sum()
+        return 0.5 * float(c)
 
     def cop_rows(ls, f, p, rf, u, wbn):
         """Taxel rows of the CoP model: local ``(S, N, 3, 6)``, global ``(S, N, 3, 4)``."""
@@ -224,10 +265,11 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         Jg = torch.cat([-_skew(u), (u - sf * rf).unsqueeze(-1)], -1) / sf  # ∂r/∂ℓ = +M f / s
         return Jf, Jg
 
-    def linearise(ls, f, p, rt, rf, C, u, wbn):
-        """Gauss–Newton blocks: ``V (S, 6, 6)``, ``g_l (S, 6)``, ``U (N, 4, 4)``, ``g_θ (N, 4)``,
-        ``W (S, 4N, 6)`` from the local torque rows ``(S, 4, 6)``, local taxel rows
-        ``(S, N, 3, 6)`` and global taxel rows ``(S, N, 3, 4)``."""
+    def linearise(ls, f, p, b, rt, rf, C, u, wbn):
+        """Gauss–Newton blocks: ``V (S, 6, 6)``, ``g_l (S, 6)``, ``U (K, K)``, ``g_θ (K,)``,
+        ``W (S, K, 6)`` (``K = 4N + 4G`` globals: per taxel ``(ω_i, log s_i)``, then the tare
+        offsets) from the local torque rows ``(S, 4, 6)``, local taxel rows ``(S, N, 3, 6)``
+        and global taxel rows ``(S, N, 3, 4)``."""
         Jt = torch.cat([C, torch.einsum("skij,sj->sik", D, f)], -1) / st
         if parallel:
             fn = f.norm(dim=-1, keepdim=True).clamp_min(1e-12)
@@ -250,34 +292,47 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         W = (Jg.reshape(S * N, 3, 4).transpose(-1, -2) @ Jf.reshape(S * N, 3, 6)).reshape(S, 4 * N, 6)
         V[:, 3:, 3:] += torch.eye(3, dtype=torch.float64) / sp ** 2  # the point prior
         gl[:, 3:] += (p - p0) / sp ** 2
+        U, gth = torch.block_diag(*U), gth.reshape(-1)
+        if G:  # tare offsets: ∂r_τ/∂b_g = I/σ_τ on the group's frames
+            n_g = onehot.sum(0)
+            Ub = torch.block_diag(*[(n_g[g] / st ** 2 + 1.0 / sb[g] ** 2) * eye4 for g in range(G)])
+            gb = (onehot.T @ rt / st + b / sb[:, None] ** 2).reshape(-1)
+            Wb = (onehot[:, :, None, None] * (Jt / st)[:, None]).reshape(S, 4 * G, 6)
+            U, gth, W = torch.block_diag(U, Ub), torch.cat([gth, gb]), torch.cat([W, Wb], 1)
         return V, gl, U, gth, W
 
-    rt, rf, C, u, wbn = residuals(R, ls, f, p)
-    cost = [cost_of(rt, rf, p)]
+    eye4 = torch.eye(4, dtype=torch.float64)
+    if G:
+        E = torch.block_diag(E, torch.eye(4 * G, dtype=torch.float64))
+    K = E.shape[0]
+    rt, rf, C, u, wbn = residuals(R, ls, f, p, b)
+    cost = [cost_of(rt, rf, p, b)]
     mu = float(cfg.damping)
     its = 0
     A = None
     for its in range(1, int(cfg.iterations) + 1):
-        V, gl, U, gth, W = linearise(ls, f, p, rt, rf, C, u, wbn)
+        V, gl, U, gth, W = linearise(ls, f, p, b, rt, rf, C, u, wbn)
         accepted = False
         for _ in range(12):
             Vd = V + mu * torch.diag_embed(torch.diagonal(V, dim1=-2, dim2=-1)) + 1e-12 * torch.eye(6, dtype=torch.float64)
             Vinv = torch.linalg.inv(Vd)
-            WV = W @ Vinv  # (S, 4N, 6)
-            Ud = U + mu * torch.diag_embed(torch.diagonal(U, dim1=-2, dim2=-1))
-            WV2 = WV.permute(1, 0, 2).reshape(4 * N, S * 6)
-            A = torch.block_diag(*Ud) - WV2 @ W.permute(1, 0, 2).reshape(4 * N, S * 6).T
-            bvec = gth.reshape(-1) - WV2 @ gl.reshape(-1)
+            WV = W @ Vinv  # (S, K, 6)
+            Ud = U + mu * torch.diag(torch.diagonal(U))
+            WV2 = WV.permute(1, 0, 2).reshape(K, S * 6)
+            A = Ud - WV2 @ W.permute(1, 0, 2).reshape(K, S * 6).T
+            bvec = gth - WV2 @ gl.reshape(-1)
             Ap = E.T @ A @ E
             Ap = Ap + 1e-12 * torch.eye(Ap.shape[0], dtype=torch.float64) * float(torch.diagonal(Ap).mean())
             dphi = -torch.linalg.solve(Ap, E.T @ bvec)
-            dth = (E @ dphi).reshape(N, 4)
-            dx = -(Vinv @ (gl.unsqueeze(-1) + W.transpose(-1, -2) @ (E @ dphi).view(1, -1, 1))).squeeze(-1)
+            dglob = E @ dphi
+            dth = dglob[:4 * N].reshape(N, 4)
+            dx = -(Vinv @ (gl.unsqueeze(-1) + W.transpose(-1, -2) @ dglob.view(1, -1, 1))).squeeze(-1)
             R_new = roma.rotvec_to_rotmat(dth[:, :3]) @ R
             ls_new = ls + dth[:, 3]
+            b_new = b + dglob[4 * N:].reshape(G, 4)
             f_new, p_new = f + dx[:, :3], p + dx[:, 3:]
-            rt_n, rf_n, C_n, u_n, wbn_n = residuals(R_new, ls_new, f_new, p_new)
-            c_new = cost_of(rt_n, rf_n, p_new)
+            rt_n, rf_n, C_n, u_n, wbn_n = residuals(R_new, ls_new, f_new, p_new, b_new)
+            c_new = cost_of(rt_n, rf_n, p_new, b_new)
             if math.isfinite(c_new) and c_new < cost[-1]:
                 accepted = True
                 break
@@ -285,7 +340,7 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         if not accepted:
             break
         rel = (cost[-1] - c_new) / max(cost[-1], 1e-300)
-        R, ls, f, p = R_new, ls_new, f_new, p_new
+        R, ls, f, p, b = R_new, ls_new, f_new, p_new, b_new
         rt, rf, C, u, wbn = rt_n, rf_n, C_n, u_n, wbn_n
         cost.append(c_new)
         mu = max(mu / 3.0, 1e-9)
@@ -295,13 +350,13 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
             break
     # uncertainty at the solution: undamped reduced Gauss–Newton matrix
     n_f = rf.numel() * 2 // 3 if parallel else rf.numel()  # across-force part: 2 per taxel
-    dof = max(rt.numel() + n_f + 3 * S - 6 * S - E.shape[1], 1)
+    dof = max(rt.numel() + n_f + 3 * S + 4 * G - 6 * S - E.shape[1], 1)  # prior rows count as data
     chi2 = 2.0 * cost[-1] / dof
     std = np.full(N, np.nan)
     if A is not None:
-        V, _, U, _, W = linearise(ls, f, p, rt, rf, C, u, wbn)
+        V, _, U, _, W = linearise(ls, f, p, b, rt, rf, C, u, wbn)
         Vinv = torch.linalg.inv(V + 1e-12 * torch.eye(6, dtype=torch.float64))
-        A = torch.block_diag(*U) - (W @ Vinv).permute(1, 0, 2).reshape(4 * N, S * 6) @ W.permute(1, 0, 2).reshape(4 * N, S * 6).T
+        A = U - (W @ Vinv).permute(1, 0, 2).reshape(K, S * 6) @ W.permute(1, 0, 2).reshape(K, S * 6).T
         Ap = E.T @ A @ E
         cov = torch.linalg.pinv(Ap, hermitian=True) * chi2
         rot_idx = torch.arange(3 * N).reshape(N, 3)
@@ -310,4 +365,5 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
     return JointResult(rotations=R, gains=ls.exp(), forces=f, points=p, cost=cost, tau_noise=float(st),
                        taxel_noise=float(sf), rms_tau=float(torch.sqrt((rt * rt).mean())) * float(st),
                        rms_taxel=float(torch.sqrt((rf * rf).mean())) * float(sf), chi2=chi2,
-                       angle_std_deg=std, iterations=its)
+                       angle_std_deg=std, iterations=its, tare_offset=b.numpy() if G else None,
+                       tare_note=tare_note)

@@ -1,7 +1,7 @@
 """The joint (errors-in-variables) stage of :func:`copskin.calibration.orientation.fit_orientations`:
 run :func:`copskin.calibration.joint.refine_joint` from the Adam fit with one readings' model and
 compute the torque check of its result (the paper's CoP predictor for the ``cop`` model, a
-force-sum predictor with a learned gain field for the ``parallel`` model)."""
+readings' direction with the torques' magnitude for the ``parallel`` model)."""
 
 from __future__ import annotations
 
@@ -11,30 +11,22 @@ import torch
 from .orientation import FitConfig, predict_torques
 from .problem import FitProblem
 
-__all__ = ["joint_stage", "sum_predict"]
+__all__ = ["joint_stage", "direction_predict"]
 
 
-def sum_predict(problem: FitProblem, R: torch.Tensor, ridge: float = 1e-3) -> np.ndarray:
-    """Force-sum predictor with a gain field: ``τ̂_t = C_t g(p_t) Σ_i R_i f_T,i``, ``g(p) = Σ_j c_j
-    φ_j(p)`` with ``φ_j`` the normalised Gaussian weights (σ 0.75 pitch) of the taxels at the point,
-    ``c`` by least squares (ridge toward their mean). Exact for a response that keeps the load's
-    direction (``f_i = κ_i(p) F``: the sum is ``F Σ_i κ_i(p)``) once ``g ≈ 1/Σ_i κ_i``, which the
-    field learns — from the torques, no force sensor, on any skin."""
+def direction_predict(problem: FitProblem, R: torch.Tensor) -> np.ndarray:
+    """The parallel model's torque predictor: the readings give the force's direction, the
+    torques its magnitude. ``d_t = Σ_i R_i f_T,i / ‖·‖``, ``τ̂_t = m_t C_t d_t`` with ``m_t`` the
+    least-squares magnitude ``(C_t d_t)·τ_t / ‖C_t d_t‖²``. Exact for a response that keeps the
+    load's direction (``f_i = κ_i(p) F``, any ``κ``): no gain or spread is assumed, as in the
+    parallel model itself. One magnitude per frame is fitted, so pure noise leaves an RMS of
+    ``σ_τ √(3/4)``."""
     with torch.no_grad():
-        a = problem.array
-        pos = a.positions.to(torch.float64)
-        f_sum = torch.einsum("nij,tnj->ti", R, problem.forces_t)  # (S, 3)
-        v = torch.einsum("tkj,tj->tk", problem.torque_maps, f_sum)  # (S, 4): τ per unit gain
-        d2 = ((problem.points[:, None, :] - pos[None]) ** 2).sum(-1)
-        phi = torch.exp(-d2 / (2 * (0.75 * a.pitch) ** 2))
-        phi = phi / phi.sum(-1, keepdim=True).clamp_min(1e-300)  # (S, N)
-        X = (phi[:, None, :] * v[:, :, None]).reshape(-1, a.num_taxels)  # (4S, N)
-        y = problem.tau.reshape(-1)
-        xtx = X.T @ X
-        g0 = float((X.sum(-1) * y).sum() / (X.sum(-1) ** 2).sum().clamp_min(1e-300))
-        mu = ridge * float(torch.diagonal(xtx).mean())
-        c = torch.linalg.solve(xtx + mu * torch.eye(a.num_taxels, dtype=X.dtype), X.T @ y + mu * g0)
-        return (X @ c).reshape(-1, 4).numpy()
+        f_sum = torch.einsum("nij,tnj->ti", torch.as_tensor(R, dtype=torch.float64), problem.forces_t)
+        d = f_sum / f_sum.norm(dim=-1, keepdim=True).clamp_min(1e-300)
+        v = torch.einsum("tkj,tj->tk", problem.torque_maps, d)  # (S, 4): τ per newton along d
+        m = (v * problem.tau).sum(-1, keepdim=True) / (v * v).sum(-1, keepdim=True).clamp_min(1e-300)
+        return (m * v).numpy()
 
 
 def joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float, gain: float, rms_adam: float,
@@ -57,7 +49,7 @@ def joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float, 
     parallel = model == "parallel"
     jc = JointConfig(iterations=int(cfg.joint), gains="none" if parallel else cfg.gains, tau_noise=st,
                      taxel_noise=sf, sigma_per_pitch=sigma / problem.array.pitch, model=model,
-                     point_prior_pitch=0.02 if parallel else 1.0)
+                     point_prior_pitch=0.02 if parallel else 1.0, tare=bool(cfg.tare_correction))
     jr = refine_joint(problem, R, gain, jc)
     Rj, s = jr.rotations, jr.gains
     # the torque check at the joint points, except where one lies more than a quarter pitch off the
@@ -73,6 +65,7 @@ def joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float, 
                                   torch.tensor(lam, dtype=torch.float64), torch.tensor(1.0, dtype=torch.float64))
     summary = dict(model=model, off_surface_points=int(off.sum()), iterations=jr.iterations, cost=[float(c) for c in jr.cost], tau_noise=jr.tau_noise,
                    taxel_noise=jr.taxel_noise, rms_tau=jr.rms_tau, rms_taxel=jr.rms_taxel, chi2=jr.chi2,
-                   gains=cfg.gains, rms_adam=rms_adam, angle_std_deg=jr.angle_std_deg.tolist())
+                   gains=cfg.gains, rms_adam=rms_adam, angle_std_deg=jr.angle_std_deg.tolist(),
+                   tare_offset_Nm=None if jr.tare_offset is None else jr.tare_offset.tolist(), tare_note=jr.tare_note)
     g = float(s.mean()) if cfg.gains == "global" and not parallel else 1.0
     return Rj, s.numpy(), g, problem, summary, tau_hat.numpy()

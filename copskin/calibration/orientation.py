@@ -64,7 +64,8 @@ class FitConfig:
     torques to their noise); otherwise the Adam rotations are kept and a warning says why.
     ``joint_model``: the readings' model of the refinement (:data:`copskin.calibration.joint.MODELS`):
     ``"cop"``, ``"parallel"``, or ``"auto"`` — the CoP mapping first, the parallel model when
-    the mapping's χ² exceeds ``joint_chi2_max``.
+    the mapping's χ² exceeds ``joint_chi2_max``. ``tare_correction``: the refinement also
+    estimates the common error of each tare (:mod:`.joint`, "Tare correction").
     """
 
     steps: int = 100
@@ -87,6 +88,7 @@ class FitConfig:
     joint_model: str = "auto"
     tau_noise: float | None = None
     taxel_noise: float | None = None
+    tare_correction: bool = True
 
     def validate(self) -> None:
         if int(self.steps) < 0:
@@ -121,7 +123,10 @@ class FitConfig:
 class FitResult:
     """Fitted rotations ``(N, 3, 3)`` (numpy), the start (``init_rotations``) and the nominal
     ones, the loss per step, torque RMS residuals (N·m) at the nominal rotations, at the start
-    and after the fit, the mapping parameters and the per-taxel confidence."""
+    and after the fit, the mapping parameters and the per-taxel confidence. ``predictor``: the
+    torque check's predictor (rotations ``(N, 3, 3)`` → ``τ̂ (S, 4)``, with the fit's points,
+    gains and readings' model), ``tau``: the tared torques it is compared with; ``rms_at``
+    evaluates it at other rotations (the true ones in simulation)."""
 
     rotations: np.ndarray
     init_rotations: np.ndarray
@@ -144,6 +149,17 @@ class FitResult:
     adam_rotations: np.ndarray | None = None
     tau_hat_nominal: np.ndarray | None = None
     tau_hat: np.ndarray | None = None
+    predictor: object = None
+    tau: np.ndarray | None = None
+
+    def rms_at(self, rotations) -> float:
+        """Torque RMS (N·m) of the same check at ``rotations (N, 3, 3)``."""
+        if self.predictor is None or self.tau is None:
+            raise ValueError("FitResult.rms_at: this result carries no predictor")
+        R = torch.as_tensor(np.asarray(rotations), dtype=torch.float64)
+        if R.shape != (len(self.rotations), 3, 3):
+            raise ValueError(f"rms_at rotations: expected shape ({len(self.rotations)}, 3, 3), got {tuple(R.shape)}")
+        return float(np.sqrt(((np.asarray(self.predictor(R)) - self.tau) ** 2).mean()))
 
     @property
     def residual_drop(self) -> float:
@@ -354,10 +370,11 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
     rms_after = rms(R)
     sigma_f, lam_f, gain_f = (float(x.detach()) for x in (log_sigma.exp(), lam.abs(), log_gain.exp()))
     R_adam, joint, taxel_gains, tau_hat = R, {}, None, predict(R).numpy()
+    check = lambda X: predict(X).numpy()  # noqa: E731 — the torque check's predictor, rebound below
     if int(cfg.joint) > 0 and cfg.mapping == "cop":
         models = ("cop", "parallel") if cfg.joint_model == "auto" else (cfg.joint_model,)
         tried = {}
-        from .joint_stage import joint_stage, sum_predict
+        from .joint_stage import direction_predict, joint_stage
 
         for model in models:
             out = joint_stage(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg, model)
@@ -374,8 +391,16 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
         else:
             R, taxel_gains, gain_f, problem, joint, tau_hat = out
             rms_after = float(np.sqrt(((tau_hat - problem.tau.numpy()) ** 2).mean()))
-            if joint.get("model") == "parallel":  # its torque check: the force-sum predictor, before and after
-                tau_hat_nominal, tau_hat = (sum_predict(problem, X) for X in (nominal, R))
+            if taxel_gains is not None:  # refined: the CoP predictor with its gains and points
+                s_t = torch.from_numpy(np.asarray(taxel_gains, dtype=np.float64))[:, None, None]
+                prob_j, sig_j, lam_j = (problem, torch.tensor(sigma_f, dtype=torch.float64),
+                                        torch.tensor(lam_f, dtype=torch.float64))
+                check = lambda X: predict_torques(prob_j, s_t * X, sig_j, lam_j,  # noqa: E731
+                                                  torch.tensor(1.0, dtype=torch.float64)).detach().numpy()
+            if joint.get("model") == "parallel":  # its torque check: direction from the readings, before and after
+                prob_j = problem
+                check = lambda X: direction_predict(prob_j, X)  # noqa: E731
+                tau_hat_nominal, tau_hat = (check(X) for X in (nominal, R))
                 rms_nominal, rms_after = (float(np.sqrt(((t - problem.tau.numpy()) ** 2).mean()))
                                           for t in (tau_hat_nominal, tau_hat))
     std, samples, flagged = taxel_confidence(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg.flag_deg,
@@ -388,4 +413,4 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
                      sigma=sigma_f, lam=lam_f, gain=gain_f, angle_std_deg=std, active_samples=samples,
                      flagged=flagged, seconds=time.perf_counter() - t0, config=cfg, counts=dict(problem.counts),
                      taxel_gains=taxel_gains, joint=joint, adam_rotations=R_adam.numpy(),
-                     tau_hat_nominal=tau_hat_nominal, tau_hat=tau_hat)
+                     tau_hat_nominal=tau_hat_nominal, tau_hat=tau_hat, predictor=check, tau=problem.tau.numpy())

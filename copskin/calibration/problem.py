@@ -45,7 +45,10 @@ class FitProblem:
     ``forces_t (S, N, 3)`` raw taxel forces (taxel frames), ``active (S, N)`` taxels above
     ``ε``, ``points (S, 3)`` CoP points in ``S``, ``torque_maps (S, 4, 3)`` ``C_t``,
     ``tau (S, 4)`` tared torques, the module's :class:`SensorArray` (nominal rotations), the
-    recording rows used (``rows``) and bookkeeping (frame counts)."""
+    recording rows used (``rows``) and bookkeeping (frame counts). ``tare_group (S,)``: which
+    tare each frame was tared with (frames averaged over the same idle frames share one, so
+    share its error), ``tare_frames (G,)``: how many idle frames each tare averages (``None``
+    when the recording gave ``tau_tare``)."""
 
     forces_t: torch.Tensor
     active: torch.Tensor
@@ -57,12 +60,15 @@ class FitProblem:
     counts: dict
     q: np.ndarray | None = None
     kinematics: object = None
+    tare_group: np.ndarray | None = None
+    tare_frames: np.ndarray | None = None
 
     def with_points(self, points: torch.Tensor) -> "FitProblem":
         """The same problem with other CoP points (torque maps recomputed from the hand model)."""
         C = self.kinematics.torque_maps(self.q, points.detach().numpy())
         return FitProblem(self.forces_t, self.active, points.detach().clone(), torch.from_numpy(C), self.tau,
-                          self.array, self.rows, dict(self.counts), self.q, self.kinematics)
+                          self.array, self.rows, dict(self.counts), self.q, self.kinematics, self.tare_group,
+                          self.tare_frames)
 
     def refined_points(self, rotations: torch.Tensor, sigma: float, lam: float) -> torch.Tensor:
         """CoP points ``(S, 3)`` by the tactile core's refined estimator on the readings rotated
@@ -87,16 +93,21 @@ def frame_classes(forces_t: np.ndarray, idle_threshold: float, contact_threshold
 
 
 def tare_torques(rec: CalibrationRecording, rows: np.ndarray, idle: np.ndarray, tolerance: float = 0.02,
-                 neighbors: int = 1000) -> np.ndarray:
-    """Tare torques ``(len(rows), 4)`` for the frames ``rows`` (see the module docstring)."""
+                 neighbors: int = 1000, groups: bool = False):
+    """Tare torques ``(len(rows), 4)`` for the frames ``rows`` (see the module docstring). With
+    ``groups``: also ``group (len(rows),)`` — frames tared with the same idle frames share a
+    group (and the tare's error) — and ``frames (G,)``, the idle frames each group averages
+    (both ``None`` for a recording's own ``tau_tare``)."""
     if rec.tau_tare is not None:
-        return rec.tau_tare[rows]
+        return (rec.tau_tare[rows], None, None) if groups else rec.tau_tare[rows]
     idle_rows = np.nonzero(idle)[0]
     if len(idle_rows) == 0:
         raise ValueError(f"{rec.source}: no idle (contact-free) frames to tare the joint torques from; record "
                          f"the hand at rest at the calibration pose too, or give a 'tau_tare' dataset")
     qi = rec.q[idle_rows]
     out = np.empty((len(rows), 4))
+    sets: dict = {}
+    group = np.empty(len(rows), dtype=np.int64)
     for k, r in enumerate(rows):
         d = np.abs(qi - rec.q[r]).max(axis=1)
         order = np.argsort(d)[:neighbors]
@@ -106,7 +117,13 @@ def tare_torques(rec: CalibrationRecording, rows: np.ndarray, idle: np.ndarray, 
                              f"frame (tolerance {tolerance} rad); no torque at the same pose without contact "
                              f"to tare it with")
         out[k] = rec.tau[idle_rows[order]].mean(axis=0)
-    return out
+        group[k] = sets.setdefault(tuple(np.sort(order).tolist()), len(sets))
+    if not groups:
+        return out
+    frames = np.zeros(len(sets), dtype=np.int64)
+    for key, g in sets.items():
+        frames[g] = len(key)
+    return out, group, frames
 
 
 def _idle_noise(rec: CalibrationRecording, idle: np.ndarray, tolerance: float) -> float | None:
@@ -173,7 +190,8 @@ def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps:
     if len(rows) < min_contacts:
         raise ValueError(f"{rec.source}: only {len(rows)} contact frames (need >= {min_contacts}); record "
                          f"more contacts")
-    tau = rec.tau[rows] - tare_torques(rec, rows, idle, tare_tolerance)
+    tare, tare_group, tare_frames = tare_torques(rec, rows, idle, tare_tolerance, groups=True)
+    tau = rec.tau[rows] - tare
     f_t = torch.from_numpy(rec.taxel_forces[rows].copy())
     sigma = DEFAULT_SIGMA_PER_PITCH * array.pitch if sigma is None else sigma
     pts, act = cop_points(f_t, array, eps, sigma, point)
@@ -189,4 +207,4 @@ def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps:
                   idle_tau_rms=_idle_noise(rec, idle, tare_tolerance), idle_taxel_std=_idle_taxel_std(rec, idle))
     return FitProblem(forces_t=f_t, active=act, points=pts, torque_maps=torch.from_numpy(C),
                       tau=torch.from_numpy(tau), array=array, rows=rows, counts=counts, q=rec.q[rows].copy(),
-                      kinematics=kin)
+                      kinematics=kin, tare_group=tare_group, tare_frames=tare_frames)

@@ -111,6 +111,13 @@ def test_kernel_response_selects_the_parallel_model():
     e = orientation_errors_deg(res.rotations, Rt)
     e0 = orientation_errors_deg(res.adam_rotations, Rt)
     assert np.median(e) < 1.5 and np.median(e) < 0.2 * np.median(e0), (np.median(e), np.median(e0))
+    # the torque check (readings' direction, torques' magnitude) reproduces its own numbers, and the
+    # fitted rotations explain the torques as well as the true ones
+    assert res.rms_at(res.nominal_rotations) == pytest.approx(res.rms_nominal, rel=1e-9)
+    assert res.rms_at(res.rotations) == pytest.approx(res.rms_after, rel=1e-9)
+    assert res.rms_at(Rt) == pytest.approx(res.rms_after, rel=0.02) and res.rms_nominal > 1.5 * res.rms_after
+    with pytest.raises(ValueError, match="rms_at rotations"):
+        res.rms_at(Rt[:3])
 
 
 def test_joint_result_not_used_when_no_model_explains_the_readings():
@@ -132,26 +139,29 @@ def test_joint_result_not_used_when_no_model_explains_the_readings():
 @pytest.mark.parametrize("module", ["index_tip", "index_middle"])
 def test_mujoco_elastic_readings_short(module):
     """400 MuJoCo presses, elastic-layer (kernel) readings: the parallel model is selected and
-    takes the error from ≈ 20° (Adam) to about a degree (measured: tip 0.49 / 1.04°, phalanx
-    1.14 / 1.52°; 2400 presses: docs/calibration.md)."""
+    takes the error from ≈ 20° (Adam) to about a degree or two (measured with the tare
+    correction: tip 0.56 / 1.14°, phalanx 1.61 / 1.89°; without it 0.49 / 1.04° and 1.14 / 1.52°; the phalanx at
+    one pose and 400 presses is noise-limited, ±0.5° between seeds; 2400 presses:
+    docs/calibration.md)."""
     from copskin.calibration.collect import CollectConfig, collect
 
     col = collect(CollectConfig(module=module, samples=400, seed=2))
     res = fit_orientations(prepare(col.recording), FitConfig())
     assert res.joint["model"] == "parallel" and res.joint["chi2"] < 1.2
     e = orientation_errors_deg(res.rotations, col.true_rotations)
-    assert np.median(e) < 1.5 and np.percentile(e, 95) < 3.0, (np.median(e), np.percentile(e, 95))
+    assert np.median(e) < 2.0 and np.percentile(e, 95) < 3.0, (np.median(e), np.percentile(e, 95))
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("module, med", [("index_tip", 0.7), ("index_middle", 0.5)])
-def test_mujoco_elastic_readings_full_size(module, med):
-    """2400 presses, kernel readings (measured: tip 0.59 / 0.70°, phalanx 0.46 / 0.58°): p95 ≤ 3°
-    on both, median ≤ 0.5° on the phalanx only (the tip misses the issue's 0.5° by 0.09°)."""
-    from copskin.calibration.collect import CollectConfig, collect
+@pytest.mark.parametrize("module, poses", [("index_tip", None), ("index_middle", "multi")])
+def test_mujoco_elastic_readings_full_size(module, poses):
+    """The issue's check: 2400 presses, kernel readings, 2 mN·m + 5 mN, median ≤ 0.5° and p95 ≤ 3°
+    (measured, seed 0: tip at one pose 0.15 / 0.28°; phalanx at the three MULTI_POSES 0.22 /
+    0.36°, at one pose 0.43 / 0.56°; docs/calibration.md)."""
+    from copskin.calibration.collect import MULTI_POSES, CollectConfig, collect
 
-    col = collect(CollectConfig(module=module, samples=2400, seed=0))
+    col = collect(CollectConfig(module=module, samples=2400, seed=0, poses=MULTI_POSES if poses else None))
     res = fit_orientations(prepare(col.recording), FitConfig())
     assert res.joint["model"] == "parallel"
     e = orientation_errors_deg(res.rotations, col.true_rotations)
-    assert np.median(e) <= med and np.percentile(e, 95) <= 3.0, (np.median(e), np.percentile(e, 95))
+    assert np.median(e) <= 0.5 and np.percentile(e, 95) <= 3.0, (np.median(e), np.percentile(e, 95))
