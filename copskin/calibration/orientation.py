@@ -151,6 +151,7 @@ class FitResult:
     tau_hat: np.ndarray | None = None
     predictor: object = None
     tau: np.ndarray | None = None
+    floor_factor: float = 1.0
 
     def rms_at(self, rotations) -> float:
         """Torque RMS (N·m) of the same check at ``rotations (N, 3, 3)``."""
@@ -168,12 +169,14 @@ class FitResult:
     @property
     def excess_drop(self) -> float | None:
         """Drop of the residual *above the torque noise floor* ``σ_τ`` (the idle frames' torque
-        RMS): ``sqrt(rms_nominal² − σ²) / sqrt(rms_after² − σ²)`` — the part of the residual the
+        RMS, times ``floor_factor``: √(3/4) for a check that fits one magnitude per frame):
+        ``sqrt(rms_nominal² − σ²) / sqrt(rms_after² − σ²)`` — the part of the residual the
         rotations can explain; ``inf`` when the fit reaches the floor, ``None`` without idle
         frames. The raw drop cannot exceed ``rms_nominal / σ`` (2× on a phalanx patch at 2 mN·m)."""
         s = self.counts.get("idle_tau_rms")
         if not s:
             return None
+        s = s * self.floor_factor
         ex_after = self.rms_after ** 2 - s ** 2
         ex_nom = max(self.rms_nominal ** 2 - s ** 2, 0.0)
         return math.inf if ex_after <= 0 else math.sqrt(ex_nom / ex_after)
@@ -371,6 +374,7 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
     sigma_f, lam_f, gain_f = (float(x.detach()) for x in (log_sigma.exp(), lam.abs(), log_gain.exp()))
     R_adam, joint, taxel_gains, tau_hat = R, {}, None, predict(R).numpy()
     check = lambda X: predict(X).numpy()  # noqa: E731 — the torque check's predictor, rebound below
+    floor = 1.0
     if int(cfg.joint) > 0 and cfg.mapping == "cop":
         models = ("cop", "parallel") if cfg.joint_model == "auto" else (cfg.joint_model,)
         tried = {}
@@ -398,7 +402,7 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
                 check = lambda X: predict_torques(prob_j, s_t * X, sig_j, lam_j,  # noqa: E731
                                                   torch.tensor(1.0, dtype=torch.float64)).detach().numpy()
             if joint.get("model") == "parallel":  # its torque check: direction from the readings, before and after
-                prob_j = problem
+                prob_j, floor = problem, math.sqrt(0.75)  # one magnitude per frame fitted: 3 of 4 dofs left
                 check = lambda X: direction_predict(prob_j, X)  # noqa: E731
                 tau_hat_nominal, tau_hat = (check(X) for X in (nominal, R))
                 rms_nominal, rms_after = (float(np.sqrt(((t - problem.tau.numpy()) ** 2).mean()))
@@ -413,4 +417,5 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
                      sigma=sigma_f, lam=lam_f, gain=gain_f, angle_std_deg=std, active_samples=samples,
                      flagged=flagged, seconds=time.perf_counter() - t0, config=cfg, counts=dict(problem.counts),
                      taxel_gains=taxel_gains, joint=joint, adam_rotations=R_adam.numpy(),
-                     tau_hat_nominal=tau_hat_nominal, tau_hat=tau_hat, predictor=check, tau=problem.tau.numpy())
+                     tau_hat_nominal=tau_hat_nominal, tau_hat=tau_hat, predictor=check, tau=problem.tau.numpy(),
+                     floor_factor=floor)

@@ -116,6 +116,9 @@ def test_kernel_response_selects_the_parallel_model():
     assert res.rms_at(res.nominal_rotations) == pytest.approx(res.rms_nominal, rel=1e-9)
     assert res.rms_at(res.rotations) == pytest.approx(res.rms_after, rel=1e-9)
     assert res.rms_at(Rt) == pytest.approx(res.rms_after, rel=0.02) and res.rms_nominal > 1.5 * res.rms_after
+    # at the noise floor of a check that fits one magnitude per frame (σ_τ √(3/4)), not below it
+    floor = res.counts["idle_tau_rms"] * math.sqrt(0.75)
+    assert res.floor_factor == pytest.approx(math.sqrt(0.75)) and 0.85 * floor < res.rms_after <= 1.05 * floor
     with pytest.raises(ValueError, match="rms_at rotations"):
         res.rms_at(Rt[:3])
 
