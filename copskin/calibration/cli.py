@@ -161,7 +161,7 @@ def _fit(args) -> int:
     if res.joint.get("chi2") is not None:
         table.add_row("joint refinement: model / reduced χ² / iterations",
                       f"{res.joint.get('model')} / {res.joint['chi2']:.3f} / {res.joint['iterations']}")
-    if res.joint.get("tare_offset_Nm"):
+    if res.joint.get("tare_offset_Nm") and not res.joint.get("rejected"):
         table.add_row("tare correction (mN·m, per joint; a row per tare group)",
                       "\n".join(" ".join(f"{1e3 * v:+.2f}" for v in b) for b in res.joint["tare_offset_Nm"]))
     table.add_row("force gain / σ (pitch)", f"{res.gain:.3f} / {res.sigma / prob.array.pitch:.3f}")

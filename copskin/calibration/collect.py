@@ -107,6 +107,10 @@ class CollectConfig:
                 raise ValueError(f"CollectConfig {name}: expected 4 finite joint angles (rad, |q| < 2), got {pose}")
         if self.poses is not None and not 1 <= len(self.poses) <= int(self.samples):
             raise ValueError(f"CollectConfig poses: expected 1 to samples ({self.samples}) poses, got {len(self.poses)}")
+        per_pose = int(self.samples) // len(self.pose_list())
+        if self.idle_fraction > 0 and per_pose - int(round(per_pose * (1 - self.idle_fraction))) < 1:
+            raise ValueError(f"CollectConfig samples: {self.samples} samples over {len(self.pose_list())} poses leave "
+                             f"a pose without idle frames to tare it (idle_fraction {self.idle_fraction}); collect more")
         if self.response not in RESPONSES:
             raise ValueError(f"CollectConfig response: expected one of {RESPONSES}, got {self.response!r}")
         if not self.sigma_per_pitch > 0:

@@ -35,10 +35,12 @@ frame tared with the same idle frames (group ``g``: at one calibration pose, all
 acts on all frames like a constant torque, which the fit would otherwise absorb into a common
 rotation of the taxels (at 240 idle frames and 2 mN·m, 0.13 mN·m per joint: ≈ 0.1–0.4° on the
 index tip). The model is ``τ_t = C(p_t) f_t + b_g(t) + e_τ`` with a free offset ``b_g ∈ R⁴``
-per group under its prior ``½ Σ_g ‖b_g‖² n_g/σ_τ²`` — the maximum-likelihood use of the idle
-frames, which the contact frames then sharpen (their force magnitudes vary, a rotation's torque
-scales with them, an offset does not). Up to ``max_tare_groups`` groups; more (tares that drift
-pose by pose) are left uncorrected and said so.
+per group under its prior ``½ Σ_g ‖b_g‖² n_g/σ_τ²`` (``n_g`` idle frames per tare; ``b_g`` is
+the tare's error with the opposite sign: the tared torques carry ``+b_g``) — the
+maximum-likelihood use of the idle frames, which the contact frames then sharpen (their force magnitudes vary, a rotation's torque
+scales with them, an offset does not). Up to ``max_tare_groups`` groups (pose clusters of the
+idle frames, :func:`.problem.tare_torques`); with more the correction is skipped and said so.
+The torque check (:mod:`.orientation`) still compares with the tared torques as recorded.
 
 Noise levels: ``σ_τ`` the idle frames' torque RMS about their tare, ``σ_f`` the idle frames'
 reading std (both measured from the recording, :func:`.problem.prepare`), unless given.
@@ -215,7 +217,8 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
     elif problem.tare_group is None or problem.tare_frames is None:
         tare_note = "the recording gave its own tau_tare"
     elif len(problem.tare_frames) > int(cfg.max_tare_groups):
-        tare_note = f"{len(problem.tare_frames)} tare groups (> max_tare_groups {cfg.max_tare_groups})"
+        tare_note = (f"not corrected: {len(problem.tare_frames)} tare groups (calibration poses) > "
+                     f"max_tare_groups {cfg.max_tare_groups}")
     else:
         G = len(problem.tare_frames)
         grp = torch.from_numpy(np.asarray(problem.tare_group, dtype=np.int64))
@@ -235,10 +238,10 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
             d = f / f.norm(dim=-1, keepdim=True).clamp_min(1e-12)
             rf = (u - (u * d.unsqueeze(1)).sum(-1, keepdim=True) * d.unsqueeze(1)) / sf
             return rt, rf, C, u, None
-        w, b, n = spread_model(p, pos, nrm, sigma, delta)
+        w, bdir, n = spread_model(p, pos, nrm, sigma, delta)
         w = w * torch.exp(-ls)  # the gain divides the model, not the readings: the noise stays σ_f
-        rf = (u - _apply_m(w, b, n, f)) / sf
-        return rt, rf, C, u, (w, b, n)
+        rf = (u - _apply_m(w, bdir, n, f)) / sf
+        return rt, rf, C, u, (w, bdir, n)
 
     sp = float(cfg.point_prior_pitch) * arr.pitch
 
@@ -294,8 +297,8 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         gl[:, 3:] += (p - p0) / sp ** 2
         U, gth = torch.block_diag(*U), gth.reshape(-1)
         if G:  # tare offsets: ∂r_τ/∂b_g = I/σ_τ on the group's frames
-            n_g = onehot.sum(0)
-            Ub = torch.block_diag(*[(n_g[g] / st ** 2 + 1.0 / sb[g] ** 2) * eye4 for g in range(G)])
+            m_g = onehot.sum(0)  # contact frames per group
+            Ub = torch.block_diag(*[(m_g[g] / st ** 2 + 1.0 / sb[g] ** 2) * eye4 for g in range(G)])
             gb = (onehot.T @ rt / st + b / sb[:, None] ** 2).reshape(-1)
             Wb = (onehot[:, :, None, None] * (Jt / st)[:, None]).reshape(S, 4 * G, 6)
             U, gth, W = torch.block_diag(U, Ub), torch.cat([gth, gb]), torch.cat([W, Wb], 1)

@@ -95,9 +95,12 @@ def frame_classes(forces_t: np.ndarray, idle_threshold: float, contact_threshold
 def tare_torques(rec: CalibrationRecording, rows: np.ndarray, idle: np.ndarray, tolerance: float = 0.02,
                  neighbors: int = 1000, groups: bool = False):
     """Tare torques ``(len(rows), 4)`` for the frames ``rows`` (see the module docstring). With
-    ``groups``: also ``group (len(rows),)`` — frames tared with the same idle frames share a
-    group (and the tare's error) — and ``frames (G,)``, the idle frames each group averages
-    (both ``None`` for a recording's own ``tau_tare``)."""
+    ``groups``: also ``group (len(rows),)`` and ``frames (G,)``. Frames whose tares average
+    (mostly) the same idle frames share the tare's error: the idle frames are clustered by pose
+    (leader clustering, max-norm within ``tolerance`` of a cluster's first frame), a contact
+    frame's group is the cluster of its nearest idle frame, and ``frames`` counts the idle frames
+    a tare of that group averages, ``min(cluster size, neighbors)`` (both ``None`` for a
+    recording's own ``tau_tare``)."""
     if rec.tau_tare is not None:
         return (rec.tau_tare[rows], None, None) if groups else rec.tau_tare[rows]
     idle_rows = np.nonzero(idle)[0]
@@ -106,8 +109,7 @@ def tare_torques(rec: CalibrationRecording, rows: np.ndarray, idle: np.ndarray, 
                          f"the hand at rest at the calibration pose too, or give a 'tau_tare' dataset")
     qi = rec.q[idle_rows]
     out = np.empty((len(rows), 4))
-    sets: dict = {}
-    group = np.empty(len(rows), dtype=np.int64)
+    nearest = np.empty(len(rows), dtype=np.int64)
     for k, r in enumerate(rows):
         d = np.abs(qi - rec.q[r]).max(axis=1)
         order = np.argsort(d)[:neighbors]
@@ -117,13 +119,22 @@ def tare_torques(rec: CalibrationRecording, rows: np.ndarray, idle: np.ndarray, 
                              f"frame (tolerance {tolerance} rad); no torque at the same pose without contact "
                              f"to tare it with")
         out[k] = rec.tau[idle_rows[order]].mean(axis=0)
-        group[k] = sets.setdefault(tuple(np.sort(order).tolist()), len(sets))
+        nearest[k] = order[0]
     if not groups:
         return out
-    frames = np.zeros(len(sets), dtype=np.int64)
-    for key, g in sets.items():
-        frames[g] = len(key)
-    return out, group, frames
+    leaders: list = []
+    cluster = np.empty(len(qi), dtype=np.int64)
+    for j, qj in enumerate(qi):
+        for c, lead in enumerate(leaders):
+            if np.abs(qj - qi[lead]).max() <= tolerance:
+                cluster[j] = c
+                break
+        else:
+            cluster[j] = len(leaders)
+            leaders.append(j)
+    used, group = np.unique(cluster[nearest], return_inverse=True)
+    sizes = np.bincount(cluster, minlength=len(leaders))[used]
+    return out, group.astype(np.int64), np.minimum(sizes, int(neighbors)).astype(np.int64)
 
 
 def _idle_noise(rec: CalibrationRecording, idle: np.ndarray, tolerance: float) -> float | None:

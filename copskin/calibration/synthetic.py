@@ -20,9 +20,10 @@ __all__ = ["synthetic_recording"]
 
 
 def synthetic_recording(module="index_tip", T=600, idle=60, response="mapping", max_deg=30.0, tau_noise=0.0,
-                        taxel_noise=0.0, seed=0, region=None):
+                        taxel_noise=0.0, seed=0, region=None, pose=(0.0, 0.3, 0.3, 0.3), rotations=None):
     """Contacts sampled on the module (no MuJoCo stepping), torques from the hand model's exact
-    Jacobians at the true points, readings from ``response`` in hidden true frames."""
+    Jacobians at the true points, readings from ``response`` in hidden true frames (drawn, or
+    ``rotations (N, 3, 3)`` given: the same sensor in another recording), at the finger ``pose``."""
     from copskin.calibration.dataset import CalibrationRecording, finger_of_module
     from copskin.calibration.kinematics import ModuleKinematics
     from copskin.calibration.response import ElasticLayer, elastic_taxel_forces
@@ -46,10 +47,12 @@ def synthetic_recording(module="index_tip", T=600, idle=60, response="mapping", 
     else:
         fs = elastic_taxel_forces(F, p, n, arr, ElasticLayer(kind=response))
     Rt = random_rotation((arr.num_taxels,), math.radians(max_deg), g) @ arr.rotations
+    if rotations is not None:
+        Rt = torch.as_tensor(np.asarray(rotations), dtype=torch.float64)
     rng = np.random.default_rng(seed)
     ft = sensor_to_taxel(fs, Rt).numpy() + taxel_noise * rng.standard_normal(fs.shape)
     kin = ModuleKinematics(module)
-    q = np.tile([0.0, 0.3, 0.3, 0.3], (T + idle, 1))
+    q = np.tile(np.asarray(pose, dtype=np.float64), (T + idle, 1))
     tau = np.einsum("tkj,tj->tk", kin.torque_maps(q[:T], p.numpy()), F.numpy())
     grav = np.array([0.0, -0.036, -0.015, -0.003])  # a constant "gravity" torque that the tare removes
     tau = np.concatenate([tau, np.zeros((idle, 4))]) + grav + tau_noise * rng.standard_normal((T + idle, 4))

@@ -64,11 +64,41 @@ def test_tare_groups_beyond_the_limit_are_left_uncorrected():
         prob = prepare(rec, min_contacts=5)
     assert len(prob.tare_frames) == 2
     jr = refine_joint(prob, prob.array.rotations, 1.0, JointConfig(max_tare_groups=1, iterations=2))
-    assert jr.tare_offset is None and "2 tare groups" in jr.tare_note
+    assert jr.tare_offset is None and "2 tare groups" in jr.tare_note and jr.tare_note.startswith("not corrected")
     jr = refine_joint(prob, prob.array.rotations, 1.0, JointConfig(iterations=2))
     assert jr.tare_offset.shape == (2, 4) and np.isfinite(jr.tare_offset).all()
     with pytest.raises(ValueError, match="max_tare_groups"):
         JointConfig(max_tare_groups=0).validate()
+
+
+def test_tare_correction_per_pose():
+    """Two calibration poses, each tared from its own idle frames with opposite errors
+    (+0.4 / −0.4 mN·m per joint): one offset per pose, each nearer its own pose's error than the
+    other's. (The rotations are not asserted better here: opposite errors at two poses largely
+    cancel in the uncorrected fit — measured 0.17° without, 0.29° with the correction, whose
+    eight offsets cost variance; over seeds and on MuJoCo presses the correction helps on
+    average, docs/calibration.md.)"""
+    from copskin.calibration.dataset import CalibrationRecording as Rec
+
+    a, Rt, kin = synthetic_recording("index_tip", T=500, idle=200, response="kernel", tau_noise=0.002,
+                                     taxel_noise=0.005, seed=4)
+    b, _, _ = synthetic_recording("index_tip", T=500, idle=200, response="kernel", tau_noise=0.002,
+                                  taxel_noise=0.005, seed=5, pose=(0.0, 0.8, 0.6, 0.4), rotations=Rt)
+    deltas = (np.full(4, 0.4e-3), np.full(4, -0.4e-3))
+    a.tau[500:] -= deltas[0]
+    b.tau[500:] -= deltas[1]
+    rec = Rec(q=np.concatenate([a.q, b.q]), tau=np.concatenate([a.tau, b.tau]),
+              taxel_forces=np.concatenate([a.taxel_forces, b.taxel_forces]), time=np.arange(1400) * 0.05,
+              module="index_tip", finger="index")
+    prob = prepare(rec)
+    assert sorted(prob.tare_frames.tolist()) == [200, 200]
+    on = fit_orientations(prob, FitConfig())
+    first = int(prob.tare_group[0])  # the group of the first pose's contact frames
+    off_b = np.array(on.joint["tare_offset_Nm"])
+    mine, other = off_b[first], off_b[1 - first]
+    assert np.linalg.norm(mine - deltas[0]) < np.linalg.norm(mine - deltas[1])
+    assert np.linalg.norm(other - deltas[1]) < np.linalg.norm(other - deltas[0])
+    assert np.median(orientation_errors_deg(on.rotations, Rt)) < 0.5
 
 
 def test_collect_at_several_poses():
