@@ -48,21 +48,30 @@ def main() -> None:
         run.cpu = float(np.median(cpu))
         return float(np.median(times)), e, res
 
-    base, _, _ = run("mapping", 0.002, 0.005, steps=100, rounds=1, joint=0)
-    print(f"{args.module}, {args.samples} samples; baseline fit (100 Adam steps, 1 round, no joint refinement): "
-          f"{base:.3f} s wall, {run.cpu:.3f} s CPU (median of {args.repeats})")
-    print("response  tau_noise  taxel_noise  steps rounds joint |  wall s  cpu s  ratio | median  p95   max (deg) | rms before→after (mN·m)")
+    # warm-up: the first fits in a process run slower (allocator, thread pools); measured 0.98 s
+    # for a fit that takes 0.56 s later in the same process, so two are discarded
+    for _ in range(2):
+        run("mapping", 0.002, 0.005, steps=100, rounds=1, joint=0)
     rows = [("mapping", 0.002, 0.005, s, r, 0) for s, r in ((25, 1), (50, 1), (100, 1), (200, 1), (100, 3))]
     rows += [("mapping", 0.002, 0.005, 100, 1, j) for j in (2, 5, 10, 30)]
     rows += [("mapping", tn, xn, 100, 1, 30) for tn, xn in ((0.0, 0.0), (0.001, 0.0025), (0.005, 0.005),
                                                            (0.002, 0.01), (0.002, 0.02), (0.005, 0.02))]
     rows += [("kernel", 0.002, 0.005, 100, 1, 0), ("kernel", 0.002, 0.005, 100, 1, 30)]
+    out = []
     for resp, tn, xn, steps, rounds, joint in rows:
         extra = {} if tn > 0 else {"tau_noise": 1e-4, "taxel_noise": 1e-4}  # noise-free: any small weights
         t, e, res = run(resp, tn, xn, steps=steps, rounds=rounds, joint=joint, **extra)
-        print(f"{resp:8s}  {tn:9.3f}  {xn:11.4f}  {steps:5d} {rounds:6d} {joint:5d} | {t:7.3f} {run.cpu:6.3f} "
+        out.append(((resp, tn, xn, steps, rounds, joint), t, run.cpu, e, res))
+    base = next(t for key, t, *_ in out if key == ("mapping", 0.002, 0.005, 100, 1, 0))
+    print(f"{args.module}, {args.samples} samples; ratio: wall time against the paper's recipe (100 Adam steps, "
+          f"1 round, no joint refinement, mapping readings) measured in this table ({base:.3f} s wall, median of "
+          f"{args.repeats})")
+    print("response  tau_noise  taxel_noise  steps rounds joint |  wall s  cpu s  ratio | median  p95   max (deg) | rms before→after (mN·m)")
+    for (resp, tn, xn, steps, rounds, joint), t, cpu, e, res in out:
+        print(f"{resp:8s}  {tn:9.3f}  {xn:11.4f}  {steps:5d} {rounds:6d} {joint:5d} | {t:7.3f} {cpu:6.3f} "
               f"{t / base:6.2f} | {np.median(e):6.3f} {np.percentile(e, 95):5.3f} {e.max():5.3f}  | "
-              f"{res.rms_nominal * 1e3:.2f} → {res.rms_after * 1e3:.2f}", flush=True)
+              f"{res.rms_nominal * 1e3:.2f} → {res.rms_after * 1e3:.2f}")
+
 
 if __name__ == "__main__":
     main()

@@ -52,8 +52,11 @@ def demo_stage(out_dir: Path, console, module: str = "index_tip", samples: int =
     table.add_row("[dim]elastic-layer readings*[/dim]", f"{np.median(es):.2f}", f"{np.percentile(es, 95):.2f}",
                   f"{es.max():.2f}", f"{sres.rms_nominal * 1e3:.2f} → {sres.rms_after * 1e3:.2f}")
     console.print(table)
-    console.print("* readings from an independent elastic-layer response instead of the CoP mapping: the fit "
-                  "absorbs the mapping's model error there and warns (docs/calibration.md)")
+    model = sres.joint.get("model", "adam only")
+    console.print(f"* readings from an independent elastic-layer response instead of the CoP mapping (synthetic "
+                  f"contacts, exact Jacobians): the CoP mapping does not explain them, and the fit used the "
+                  f"'{model}' readings' model{'' if not sres.warnings() else ', with warnings'} "
+                  f"(docs/calibration.md)")
     for w in res.warnings():
         console.print(f"[yellow]warning: {w}[/yellow]")
     console.print(f"fit {res.seconds:.2f} s; flagged taxels {res.flagged or 'none'}; torque noise 2.00 mN·m")
