@@ -33,19 +33,27 @@ def joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float, 
                  cfg: FitConfig, model: str = "cop"):
     """The errors-in-variables refinement from the Adam fit (:func:`copskin.calibration.joint.refine_joint`).
     Returns ``(rotations, taxel gains (N,), global gain, problem at the refined points, summary,
-    predicted torques (S, 4))``: the paper's CoP predictor (the same as the nominal residual's)
-    at the refined rotations, gains and points (see the comment below for far-off points). Skipped, and said so, when the noise
+    predicted torques (S, 4), predictor)``: the torque check's predictor (rotations → ``τ̂``) and
+    its torques at the refined rotations — for ``cop`` the paper's CoP predictor (the same as
+    the nominal residual's) with the refined gains and points (see the comment below for far-off
+    points), for ``parallel`` :func:`direction_predict`. Skipped, and said so, when the noise
     levels are neither given nor measurable (no idle frames)."""
     from .joint import JointConfig, refine_joint
 
     sf = cfg.taxel_noise or problem.counts.get("idle_taxel_std")
     st = cfg.tau_noise or problem.counts.get("idle_tau_rms") or rms_adam
+    sig_t, lam_t = torch.tensor(sigma, dtype=torch.float64), torch.tensor(lam, dtype=torch.float64)
+
+    def cop_check(prob, scale, g):
+        def predictor(X):
+            with torch.no_grad():
+                return predict_torques(prob, scale * X, sig_t, lam_t, torch.tensor(g, dtype=torch.float64)).numpy()
+        return predictor
+
     if not sf:
         skipped = {"skipped": "the taxel noise is unknown (no idle frames); give --taxel-noise"}
-        with torch.no_grad():
-            tau_hat = predict_torques(problem, R, torch.tensor(sigma, dtype=torch.float64),
-                                      torch.tensor(lam, dtype=torch.float64), torch.tensor(gain, dtype=torch.float64))
-        return R, None, gain, problem, skipped, tau_hat.numpy()
+        predictor = cop_check(problem, 1.0, gain)
+        return R, None, gain, problem, skipped, predictor(R), predictor
     parallel = model == "parallel"
     jc = JointConfig(iterations=int(cfg.joint), gains="none" if parallel else cfg.gains, tau_noise=st,
                      taxel_noise=sf, sigma_per_pitch=sigma / problem.array.pitch, model=model,
@@ -60,12 +68,11 @@ def joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float, 
     if bool(off.any()):
         pts = torch.where(off.unsqueeze(-1), problem.refined_points(s[:, None, None] * Rj, sigma, lam), pts)
     problem = problem.with_points(pts)
-    with torch.no_grad():
-        tau_hat = predict_torques(problem, s[:, None, None] * Rj, torch.tensor(sigma, dtype=torch.float64),
-                                  torch.tensor(lam, dtype=torch.float64), torch.tensor(1.0, dtype=torch.float64))
+    final = problem
+    predictor = (lambda X: direction_predict(final, X)) if parallel else cop_check(final, s[:, None, None], 1.0)
     summary = dict(model=model, off_surface_points=int(off.sum()), iterations=jr.iterations, cost=[float(c) for c in jr.cost], tau_noise=jr.tau_noise,
                    taxel_noise=jr.taxel_noise, rms_tau=jr.rms_tau, rms_taxel=jr.rms_taxel, chi2=jr.chi2,
                    gains=cfg.gains, rms_adam=rms_adam, angle_std_deg=jr.angle_std_deg.tolist(),
                    tare_offset_Nm=None if jr.tare_offset is None else jr.tare_offset.tolist(), tare_note=jr.tare_note)
     g = float(s.mean()) if cfg.gains == "global" and not parallel else 1.0
-    return Rj, s.numpy(), g, problem, summary, tau_hat.numpy()
+    return Rj, s.numpy(), g, problem, summary, predictor(Rj), predictor

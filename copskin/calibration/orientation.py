@@ -380,7 +380,7 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
     if int(cfg.joint) > 0 and cfg.mapping == "cop":
         models = ("cop", "parallel") if cfg.joint_model == "auto" else (cfg.joint_model,)
         tried = {}
-        from .joint_stage import direction_predict, joint_stage
+        from .joint_stage import joint_stage
 
         for model in models:
             out = joint_stage(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg, model)
@@ -395,20 +395,12 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
                                  f"explains the readings, so their consistency cannot be trusted")
             joint.pop("angle_std_deg", None)
         else:
-            R, taxel_gains, gain_f, problem, joint, tau_hat = out
+            R, taxel_gains, gain_f, problem, joint, tau_hat, check = out
             rms_after = float(np.sqrt(((tau_hat - problem.tau.numpy()) ** 2).mean()))
-            if taxel_gains is not None:  # refined: the CoP predictor with its gains and points
-                s_t = torch.from_numpy(np.asarray(taxel_gains, dtype=np.float64))[:, None, None]
-                prob_j, sig_j, lam_j = (problem, torch.tensor(sigma_f, dtype=torch.float64),
-                                        torch.tensor(lam_f, dtype=torch.float64))
-                check = lambda X: predict_torques(prob_j, s_t * X, sig_j, lam_j,  # noqa: E731
-                                                  torch.tensor(1.0, dtype=torch.float64)).detach().numpy()
-            if joint.get("model") == "parallel":  # its torque check: direction from the readings, before and after
-                prob_j, floor = problem, math.sqrt(0.75)  # one magnitude per frame fitted: 3 of 4 dofs left
-                check = lambda X: direction_predict(prob_j, X)  # noqa: E731
-                tau_hat_nominal, tau_hat = (check(X) for X in (nominal, R))
-                rms_nominal, rms_after = (float(np.sqrt(((t - problem.tau.numpy()) ** 2).mean()))
-                                          for t in (tau_hat_nominal, tau_hat))
+            if joint.get("model") == "parallel":  # its own torque check before the fit too
+                floor = math.sqrt(0.75)  # one magnitude per frame fitted: 3 of 4 dofs left
+                tau_hat_nominal = check(nominal)
+                rms_nominal = float(np.sqrt(((tau_hat_nominal - problem.tau.numpy()) ** 2).mean()))
     std, samples, flagged = taxel_confidence(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg.flag_deg,
                                              cfg.min_samples, cfg.mapping)
     if joint.get("angle_std_deg") is not None:  # the joint model's covariance (all couplings kept)
