@@ -11,6 +11,17 @@ newton, ``sign ∈ {−1, +1}`` and ``R_i`` the calibrated taxel → sensor rota
 (:func:`copskin.tactile.cop.taxel_to_sensor`). The inverse (used by the emulator's response
 model) is ``counts = offset + sign · gain · (R_iᵀ f_S)``.
 
+Temperature (optional): with per-taxel coefficients ``temp_coeff[i, a]`` (counts per kelvin,
+default 0) and a reference ``temp_ref[i]`` (K: the temperature at the tare, else the file's),
+the counts are first corrected to ``counts − temp_coeff · (temp − temp_ref)``.
+
+Server calibration (optional, off by default): a server with its calibration on sends
+``calibrated`` newtons in *its* sign convention, which is not the library's (on the vendor's
+default config a fingertip press reads + from counts but −13 N from ``calibrated``). With
+``use_server = True`` the decoder uses ``f_T = server_sign · calibrated`` for every frame and
+rejects frames without it; otherwise it always uses the counts. Never both in one stream.
+``copskin hw check`` measures ``server_sign`` from a press.
+
 **Nominal values — not measurements.** The vendor publishes no sensitivity and no sign per
 axis (hardware.md §2). The defaults are: offset 32768 (idle counts), gain 700 counts/N on all
 three axes (the vendor's simulated server maps ≈10085 counts to 14 N on z; x and y are
@@ -25,8 +36,14 @@ YAML file (``format: copskin.xela_calibration/1``)::
     format: copskin.xela_calibration/1
     nominal: false            # true while any value is the nominal default
     defaults: {offset: 32768, gain: [700, 700, 700], sign: [1, 1, -1]}
+    server:                   # optional
+      sensor_keys: {"1": thumb_tip, ...}   # a per-module server's key -> module (its wiring)
+      use_calibrated: false   # use the server's calibrated newtons instead of the counts
+      calibrated_sign: [1, 1, -1]          # library = sign * server, per axis
+    temperature: {ref_k: 301.2}            # optional: scalar or one value per taxel (module order)
     modules:
       index_tip:
+        temp_coeff: 0.0            # optional, counts per kelvin, same broadcasting as offset
         offset: [[x, y, z], ...]   # scalar, [x, y, z], or one triple per taxel
         gain: [650, 660, 712]      # same broadcasting; counts per newton, > 0
         sign: [1, -1, -1]          # same broadcasting; each ±1
@@ -88,9 +105,25 @@ class XelaCalibration:
     sign: np.ndarray
     rotations: np.ndarray
     nominal: bool = True
+    temp_coeff: np.ndarray | None = None
+    temp_ref: np.ndarray | None = None
+    use_server: bool = False
+    server_sign: np.ndarray | None = None
 
     def __post_init__(self):
         T = self.layout.num_taxels
+        if self.temp_coeff is None:
+            object.__setattr__(self, "temp_coeff", np.zeros((T, 3)))
+        object.__setattr__(self, "temp_coeff", _broadcast(self.temp_coeff, T, "temp_coeff"))
+        if self.temp_ref is not None:
+            ref = np.broadcast_to(np.asarray(self.temp_ref, dtype=np.float64), (T,)).copy()
+            if not np.all(np.isfinite(ref) & (ref > 0)):
+                raise ValueError("temp_ref: expected positive finite kelvin")
+            object.__setattr__(self, "temp_ref", ref)
+        sign = np.ones(3) if self.server_sign is None else np.asarray(self.server_sign, dtype=np.float64)
+        if sign.shape != (3,) or not np.all(np.abs(sign) == 1):
+            raise ValueError(f"server_sign: expected [sx, sy, sz] with each +1 or -1, got {self.server_sign!r}")
+        object.__setattr__(self, "server_sign", sign)
         for what in ("offset", "gain", "sign"):
             a = getattr(self, what)
             if not isinstance(a, np.ndarray) or a.shape != (T, 3) or not np.all(np.isfinite(a)):
@@ -127,10 +160,21 @@ class XelaCalibration:
         return replace(self, rotations=_check_rotations(r.copy(), "rotations"))
 
     # the mapping --------------------------------------------------------------------------
-    def counts_to_taxel_forces(self, counts, offset: np.ndarray | None = None) -> np.ndarray:
-        """``(..., T, 3)`` counts → taxel-frame forces (N), float64; ``offset`` overrides."""
+    def counts_to_taxel_forces(self, counts, offset: np.ndarray | None = None, temp=None,
+                               temp_ref=None) -> np.ndarray:
+        """``(..., T, 3)`` counts → taxel-frame forces (N), float64; ``offset`` overrides.
+        With ``temp (..., T)`` K and a reference (``temp_ref`` or the file's), the counts are
+        temperature-corrected first (module docstring)."""
         off = self.offset if offset is None else offset
-        return (np.asarray(counts, dtype=np.float64) - off) * self._scale
+        c = np.asarray(counts, dtype=np.float64)
+        ref = self.temp_ref if temp_ref is None else temp_ref
+        if temp is not None and ref is not None and np.any(self.temp_coeff):
+            c = c - self.temp_coeff * (np.asarray(temp, dtype=np.float64) - ref)[..., None]
+        return (c - off) * self._scale
+
+    def server_to_taxel_forces(self, calibrated) -> np.ndarray:
+        """The server's ``calibrated`` ``(..., T, 3)`` N → the library's convention (× ``server_sign``)."""
+        return np.asarray(calibrated, dtype=np.float64) * self.server_sign
 
     def taxel_to_sensor(self, forces_t) -> np.ndarray:
         """Taxel-frame forces ``(..., T, 3)`` → sensor-frame forces ``f_S = R_i f_T``."""
@@ -150,10 +194,19 @@ class XelaCalibration:
             sl = self.layout.slice(n)
             mods[n] = {"offset": self.offset[sl].tolist(), "gain": self.gain[sl].tolist(),
                        "sign": self.sign[sl].astype(int).tolist(), "rotations": self.rotations[sl].tolist()}
-        return {"format": FORMAT, "nominal": bool(self.nominal),
-                "defaults": {"offset": NOMINAL_OFFSET, "gain": list(NOMINAL_GAIN),
-                             "sign": [int(s) for s in NOMINAL_SIGN]},
-                "modules": mods}
+            if np.any(self.temp_coeff[sl]):
+                mods[n]["temp_coeff"] = self.temp_coeff[sl].tolist()
+        d = {"format": FORMAT, "nominal": bool(self.nominal),
+             "defaults": {"offset": NOMINAL_OFFSET, "gain": list(NOMINAL_GAIN),
+                          "sign": [int(s) for s in NOMINAL_SIGN]}}
+        server = {"use_calibrated": bool(self.use_server), "calibrated_sign": [int(v) for v in self.server_sign]}
+        if self.layout.explicit_keys:
+            server["sensor_keys"] = {str(k): v for k, v in self.layout.sensor_keys.items()}
+        d["server"] = server
+        if self.temp_ref is not None:
+            d["temperature"] = {"ref_k": self.temp_ref.tolist()}
+        d["modules"] = mods
+        return d
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the YAML file atomically (temp file, fsync, rename)."""
@@ -161,9 +214,14 @@ class XelaCalibration:
 
     @classmethod
     def from_dict(cls, d: dict, layout: Layout | None = None) -> "XelaCalibration":
-        layout = Layout.allegro_right() if layout is None else layout
         if not isinstance(d, dict) or d.get("format") != FORMAT:
             raise ValueError(f"calibration: expected a mapping with format: {FORMAT}")
+        server = d.get("server") or {}
+        if not isinstance(server, dict):
+            raise ValueError("server: expected a mapping")
+        if layout is None:
+            keys = server.get("sensor_keys")
+            layout = Layout.allegro_right(sensor_keys=keys) if keys else Layout.allegro_right()
         base = cls.nominal_for(layout)
         defaults = d.get("defaults") or {}
         mods = d.get("modules") or {}
@@ -174,10 +232,13 @@ class XelaCalibration:
             raise ValueError(f"calibration modules: unknown module names {unknown}")
         arrs = {k: getattr(base, k).copy() for k in ("offset", "gain", "sign", "rotations")}
         nominal = bool(d.get("nominal", True))
+        temp_coeff = np.zeros((layout.num_taxels, 3))
         for n in layout.names:
             sl = layout.slice(n)
             cnt = sl.stop - sl.start
             m = mods.get(n) or {}
+            if "temp_coeff" in m:
+                temp_coeff[sl] = _broadcast(m["temp_coeff"], cnt, f"modules.{n}.temp_coeff")
             for k, dflt in (("offset", NOMINAL_OFFSET), ("gain", NOMINAL_GAIN), ("sign", NOMINAL_SIGN)):
                 arrs[k][sl] = _broadcast(m.get(k, defaults.get(k, dflt)), cnt, f"modules.{n}.{k}")
             if "rotations" in m:
@@ -185,7 +246,17 @@ class XelaCalibration:
                 if r.shape != (cnt, 3, 3):
                     raise ValueError(f"modules.{n}.rotations: expected ({cnt}, 3, 3), got {r.shape}")
                 arrs["rotations"][sl] = _check_rotations(r, f"modules.{n}.rotations")
-        return cls(layout, arrs["offset"], arrs["gain"], arrs["sign"], arrs["rotations"], nominal)
+        temp = d.get("temperature") or {}
+        ref = temp.get("ref_k") if isinstance(temp, dict) else None
+        if ref is not None:
+            ref = np.asarray(ref, dtype=np.float64)
+            if ref.shape not in ((), (layout.num_taxels,)):
+                raise ValueError(f"temperature.ref_k: expected a scalar or {layout.num_taxels} values")
+        use = server.get("use_calibrated", False)
+        if not isinstance(use, bool):
+            raise ValueError(f"server.use_calibrated: expected true or false, got {use!r}")
+        return cls(layout, arrs["offset"], arrs["gain"], arrs["sign"], arrs["rotations"], nominal,
+                   temp_coeff, ref, use, server.get("calibrated_sign"))
 
     @classmethod
     def load(cls, path: str | os.PathLike, layout: Layout | None = None) -> "XelaCalibration":

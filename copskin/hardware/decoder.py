@@ -2,8 +2,12 @@
 
 :class:`XelaDecoder` applies the calibration (:mod:`.calibration`) to a
 :class:`~copskin.hardware.protocol.RawFrame`: taxel-frame forces
-``f_T = sign · (counts − offset) / gain`` (or the server's ``calibrated`` newtons when present
-and allowed), zero on taxels absent from the frame, then sensor-frame forces ``f_S = R_i f_T``.
+``f_T = sign · (counts − offset) / gain`` (counts temperature-corrected when the calibration
+has coefficients and the frame a ``temp``), zero on taxels absent from the frame, then
+sensor-frame forces ``f_S = R_i f_T``. One source per stream, never mixed: the counts, or —
+only when asked (``use_server_calibration``, default the calibration file's
+``server.use_calibrated``) — the server's ``calibrated`` newtons times the file's per-axis
+``server.calibrated_sign``; a frame without ``calibrated`` is then rejected (``no_calibrated``).
 The client (:mod:`.xela`) and the latency benchmark share it.
 """
 
@@ -15,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .calibration import XelaCalibration
-from .protocol import Layout, RawFrame
+from .protocol import FrameError, Layout, RawFrame
 
 __all__ = ["XelaFrame", "XelaDecoder"]
 
@@ -28,7 +32,8 @@ class XelaFrame:
     ``time.monotonic()`` (s) when the message arrived; ``counts (T, 3)`` uint16 raw counts;
     ``forces_t (T, 3)`` float64 N in each taxel's frame; ``forces (T, 3)`` float64 N in the
     module's sensor frame; ``valid (T,)`` bool taxels present; ``source`` ``"counts"`` or
-    ``"calibrated"``; ``tared`` whether a tare offset (not the file's) was used.
+    ``"calibrated"``; ``tared`` whether a tare offset (not the file's) was used; ``temp (T,)``
+    K the server's per-taxel temperatures or ``None``.
     """
 
     seq: int
@@ -41,6 +46,7 @@ class XelaFrame:
     source: str
     tared: bool
     layout: Layout = field(repr=False)
+    temp: np.ndarray | None = None
 
     def module(self, name: str) -> np.ndarray:
         """Sensor-frame taxel forces ``(N, 3)`` of module ``name`` (a view)."""
@@ -58,25 +64,35 @@ class XelaFrame:
 class XelaDecoder:
     """Synchronous counts → newtons step shared by the client and the benchmark."""
 
-    def __init__(self, calibration: XelaCalibration | None = None, use_server_calibration: bool = True):
+    def __init__(self, calibration: XelaCalibration | None = None, use_server_calibration: bool | None = None):
         self.calibration = XelaCalibration.nominal_for() if calibration is None else calibration
         if not isinstance(self.calibration, XelaCalibration):
             raise ValueError(f"calibration: expected an XelaCalibration, got {type(calibration).__name__}")
         self.layout = self.calibration.layout
-        self.use_server_calibration = bool(use_server_calibration)
+        self.use_server_calibration = (self.calibration.use_server if use_server_calibration is None
+                                       else bool(use_server_calibration))
         self.offset = self.calibration.offset.copy()
+        self.temp_ref = self.calibration.temp_ref
         self.tared = False
 
-    def set_offset(self, offset: np.ndarray) -> None:
+    def set_offset(self, offset: np.ndarray, temp_ref: np.ndarray | None = None) -> None:
+        """A tare: ``offset (T, 3)`` counts and, when the frames had ``temp``, the mean
+        temperature over the tare (K), the reference of the temperature correction."""
         self.offset = np.asarray(offset, dtype=np.float64).reshape(self.layout.num_taxels, 3).copy()
+        if temp_ref is not None:
+            self.temp_ref = np.asarray(temp_ref, dtype=np.float64).reshape(self.layout.num_taxels).copy()
         self.tared = True
 
     def decode(self, raw: RawFrame, arrival: float) -> XelaFrame:
-        if raw.calibrated is not None and self.use_server_calibration:
-            forces_t, source = raw.calibrated, "calibrated"
+        if self.use_server_calibration:
+            if raw.calibrated is None:
+                raise FrameError("no_calibrated", "the server's calibration is required (server.use_calibrated) "
+                                                  "but the frame has no 'calibrated'")
+            forces_t, source = self.calibration.server_to_taxel_forces(raw.calibrated), "calibrated"
         else:
-            forces_t, source = self.calibration.counts_to_taxel_forces(raw.counts, self.offset), "counts"
+            forces_t = self.calibration.counts_to_taxel_forces(raw.counts, self.offset, raw.temp, self.temp_ref)
+            source = "counts"
         forces_t = np.where(raw.valid[:, None], forces_t, 0.0)
         forces = self.calibration.taxel_to_sensor(forces_t)
         return XelaFrame(raw.seq, raw.time, arrival, raw.counts, forces_t, forces, raw.valid,
-                         source, self.tared, self.layout)
+                         source, self.tared, self.layout, raw.temp)

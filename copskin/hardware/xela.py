@@ -2,28 +2,37 @@
 
 Pipeline per message (all in the client's background event loop):
 
-1. :func:`~copskin.hardware.protocol.parse_frame` validates it (rejects are counted by
-   reason, the welcome frame is skipped) and reorders the stream into module order through
-   the explicit index map;
-2. frames whose ``message`` sequence does not increase are dropped (``regressions``); gaps are
-   counted as ``missed`` (the counter restarts on every connection: a restarted server
-   counts from its own start);
-3. counts → taxel-frame newtons ``sign · (counts − offset) / gain`` (or the server's
-   ``calibrated`` field when present and ``use_server_calibration``), then sensor frame
-   ``f_S = R_i f_T`` with the calibrated rotations (:class:`~.calibration.XelaCalibration`);
+1. :func:`~copskin.hardware.protocol.parse_frame` validates it (the welcome frame is
+   skipped) and reorders the stream into module order through the explicit index map.
+   Rejects are counted by reason and *logged*: the first of each reason at once, then at most
+   one line per reason every ``reject_log_period`` seconds with the count since, each with
+   the reason's detail and the start of the offending message; :meth:`XelaClient.explain`
+   says in one paragraph what arrived and why it was refused;
+2. sequence: a frame whose ``message`` increases is accepted (gaps counted as ``missed``; the
+   counter restarts on every connection: a restarted server counts from its own start); a
+   frame that repeats the last ``message`` is accepted when its server ``time`` advances
+   (``repeats``; some servers, the vendor's simulator among them, never increment
+   ``message``; warned once per connection), else dropped; a frame whose ``message`` goes
+   backwards is dropped (``regressions`` counts every dropped frame);
+3. counts → taxel-frame newtons ``sign · (counts − offset) / gain`` (or, only with
+   ``use_server_calibration``, the server's ``calibrated`` field in the library's sign
+   convention), then sensor frame ``f_S = R_i f_T`` (:class:`~.decoder.XelaDecoder`);
 4. the :class:`XelaFrame` becomes ``latest()``: one attribute assignment, so a control loop
    in another thread reads a complete frame without locks.
 
 Tare: the offset is replaced by the mean of the counts of ``tare_frames`` consecutive
-accepted frames: on the first connection (``tare_on_connect``; on every reconnection too only
-with ``retare_on_reconnect``, since the hand may be in contact by then) and on
-:meth:`XelaClient.tare`.
+accepted frames (:class:`~.tare.TareWindow`: refused with :class:`~.tare.NotAtRest` when a
+taxel's spread over the window exceeds ``tare_max_spread``): on the first connection
+(``tare_on_connect``; on every reconnection too only with ``retare_on_reconnect``, since the
+hand may be in contact by then) and on :meth:`XelaClient.tare`.
 Staleness: :meth:`XelaClient.is_stale` is true when the newest frame arrived more than
 ``stale_after`` seconds ago (monotonic clock, evaluated at call time, so a control loop that
 calls it each period sees a stall within one period of ``stale_after``); the background loop
-also logs one warning per stale episode. Reconnection: after any failure or close the client
-waits ``backoff_initial · 2^k`` seconds, capped at ``backoff_max``; ``k`` resets once a
-connection delivers a valid frame.
+also logs one warning per stale episode. A connection that delivers no message for
+``recv_timeout`` seconds (a stalled server with its socket open) is closed (``timeouts``), as
+is one whose server stops answering WebSocket pings (``ping_interval``, ``ping_timeout``).
+Reconnection: after any failure, close or timeout the client waits ``backoff_initial · 2^k``
+seconds, capped at ``backoff_max``; ``k`` resets once a connection delivers a valid frame.
 """
 
 from __future__ import annotations
@@ -41,8 +50,9 @@ import numpy as np
 from .calibration import XelaCalibration
 from .decoder import XelaDecoder, XelaFrame
 from .protocol import DEFAULT_MAX_BYTES, REJECT_REASONS, FrameError, RawFrame, parse_frame
+from .tare import NotAtRest, TareWindow
 
-__all__ = ["XelaFrame", "XelaDecoder", "XelaClient", "XelaStats", "backoff_delays"]
+__all__ = ["XelaFrame", "XelaDecoder", "XelaClient", "XelaStats", "NotAtRest", "backoff_delays"]
 
 log = logging.getLogger(__name__)
 
@@ -58,7 +68,10 @@ def backoff_delays(initial: float, cap: float):
 @dataclass(frozen=True)
 class XelaStats:
     """Counters since the client started: ``accepted`` frames, ``rejected`` by reason,
-    ``regressions`` (dropped: sequence not increasing), ``missed`` (sequence gaps),
+    ``regressions`` (dropped: sequence backwards, or repeated without the time advancing),
+    ``repeats`` (accepted with a repeated sequence but a later time), ``missed`` (sequence gaps),
+    ``timeouts`` (connections closed after ``recv_timeout`` without a message),
+    ``reject_examples`` reason → ``"detail | start of the message"`` (the latest),
     ``welcomes``, ``connections`` (successful handshakes), ``attempts`` (connection tries),
     ``stale_events``, ``callback_errors`` (``on_frame`` exceptions), ``internal_errors``
     (bugs caught per frame), ``rate_hz`` (accepted frames per second over the last
@@ -77,6 +90,9 @@ class XelaStats:
     rate_hz: float
     connected: bool
     last_error: str
+    repeats: int = 0
+    timeouts: int = 0
+    reject_examples: dict = None
 
     @property
     def total_rejected(self) -> int:
@@ -89,7 +105,8 @@ class XelaClient:
     Args:
         url: ``ws://host:port`` of the server.
         calibration: counts → newtons and rotations (default: nominal, with a warning).
-        use_server_calibration: use the server's ``calibrated`` field when a frame has it.
+        use_server_calibration: use the server's ``calibrated`` field (every frame must have
+            it) instead of the counts; default: the calibration's ``use_server`` (off).
         tare_on_connect: tare over the first ``tare_frames`` frames of the first connection.
         retare_on_reconnect: also tare after every reconnection (only if the hand is at rest).
         tare_frames: frames averaged by a tare (``K``).
@@ -98,21 +115,31 @@ class XelaClient:
         max_frame_bytes: larger messages are rejected as ``oversized``.
         open_timeout: WebSocket handshake timeout (s).
         rate_window: window (s) of the rate estimate.
+        recv_timeout: a connection with no message for this long is closed and retried (s).
+        ping_interval, ping_timeout: WebSocket keep-alive pings (s; ``None`` turns them off).
+        tare_max_spread: a tare is refused when a taxel moves more than this (counts) over the
+            window; ``None`` accepts any window.
+        reject_log_period: at most one log line per reject reason per this many seconds.
         on_frame: optional ``callable(XelaFrame)`` run in the client's thread for every accepted
             frame (keep it short: it delays the next frame); its exceptions are logged and
             counted in ``callback_errors``, never fatal.
     """
 
     def __init__(self, url: str = "ws://127.0.0.1:5000", *, calibration: XelaCalibration | None = None,
-                 use_server_calibration: bool = True, tare_on_connect: bool = True,
+                 use_server_calibration: bool | None = None, tare_on_connect: bool = True,
                  retare_on_reconnect: bool = False, tare_frames: int = 50,
                  stale_after: float = 1.0, backoff_initial: float = 0.1, backoff_max: float = 5.0,
                  max_frame_bytes: int = DEFAULT_MAX_BYTES, open_timeout: float = 2.0, rate_window: float = 1.0,
-                 on_frame=None):
+                 on_frame=None, recv_timeout: float = 2.0, ping_interval: float | None = 5.0,
+                 ping_timeout: float | None = 5.0, tare_max_spread: float | None = None,
+                 reject_log_period: float = 5.0):
         if not isinstance(url, str) or not url.startswith(("ws://", "wss://")):
             raise ValueError(f"url: expected ws://HOST:PORT, got {url!r}")
         for name, v in (("stale_after", stale_after), ("backoff_initial", backoff_initial),
-                        ("backoff_max", backoff_max), ("open_timeout", open_timeout), ("rate_window", rate_window)):
+                        ("backoff_max", backoff_max), ("open_timeout", open_timeout), ("rate_window", rate_window),
+                        ("recv_timeout", recv_timeout), ("reject_log_period", reject_log_period),
+                        ("ping_interval", 1.0 if ping_interval is None else ping_interval),
+                        ("ping_timeout", 1.0 if ping_timeout is None else ping_timeout)):
             if not (isinstance(v, (int, float)) and v > 0 and np.isfinite(v)):
                 raise ValueError(f"{name}: expected a positive number of seconds, got {v!r}")
         if backoff_max < backoff_initial:
@@ -132,6 +159,11 @@ class XelaClient:
         self.backoff_initial, self.backoff_max = float(backoff_initial), float(backoff_max)
         self.max_frame_bytes, self.open_timeout = max_frame_bytes, float(open_timeout)
         self.rate_window = float(rate_window)
+        self.recv_timeout, self.reject_log_period = float(recv_timeout), float(reject_log_period)
+        self.ping_interval, self.ping_timeout = ping_interval, ping_timeout
+        if tare_max_spread is not None and not (tare_max_spread > 0 and np.isfinite(tare_max_spread)):
+            raise ValueError(f"tare_max_spread: expected a positive number of counts or None, got {tare_max_spread!r}")
+        self.tare_max_spread = tare_max_spread
         if on_frame is not None and not callable(on_frame):
             raise ValueError(f"on_frame: expected a callable or None, got {type(on_frame).__name__}")
         self.on_frame = on_frame
@@ -140,12 +172,15 @@ class XelaClient:
         self._cond = threading.Condition(self._lock)
         self._rejected = {r: 0 for r in REJECT_REASONS}
         self._n = dict(accepted=0, regressions=0, missed=0, welcomes=0, connections=0, attempts=0,
-                       stale_events=0, callback_errors=0, internal_errors=0)
+                       stale_events=0, callback_errors=0, internal_errors=0, repeats=0, timeouts=0)
+        self._examples: dict = {}
+        self._reject_logged: dict = {}  # reason -> (monotonic time of the last log line, count then)
+        self._last_time: float | None = None
+        self._repeat_warned = False
         self._arrivals: collections.deque = collections.deque(maxlen=4096)
         self._connected, self._last_error = False, ""
         self._last_seq: int | None = None
-        self._tare_sum: np.ndarray | None = None
-        self._tare_left, self._tare_k = 0, tare_frames
+        self._tare: TareWindow | None = None
         self._tare_waiters: list[concurrent.futures.Future] = []
         self._loop: asyncio.AbstractEventLoop | None = None
         self._task: asyncio.Task | None = None
@@ -171,7 +206,7 @@ class XelaClient:
             recent = [t for t in self._arrivals if now - t <= self.rate_window]
             rate = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 1 and recent[-1] > recent[0] else 0.0
             return XelaStats(rejected=dict(self._rejected), rate_hz=rate, connected=self._connected,
-                             last_error=self._last_error, **self._n)
+                             last_error=self._last_error, reject_examples=dict(self._examples), **self._n)
 
     def wait_for(self, predicate, timeout: float) -> bool:
         """Block until ``predicate(stats)`` holds (checked on every frame and reject); False on timeout."""
@@ -187,23 +222,41 @@ class XelaClient:
 
     def _stats_locked(self) -> XelaStats:
         return XelaStats(rejected=dict(self._rejected), rate_hz=0.0, connected=self._connected,
-                         last_error=self._last_error, **self._n)
+                         last_error=self._last_error, reject_examples=dict(self._examples), **self._n)
+
+    def explain(self) -> str:
+        """One paragraph: what arrived from the server and why it was refused (for errors)."""
+        st = self.stats()
+        parts = [f"{st.attempts} connection attempts, {st.connections} connected",
+                 f"{st.welcomes} welcome frames", f"{st.accepted} frames accepted"]
+        if st.timeouts:
+            parts.append(f"{st.timeouts} connections silent for {self.recv_timeout:g} s (stalled)")
+        if st.regressions:
+            parts.append(f"{st.regressions} dropped for their sequence number")
+        if st.repeats:
+            parts.append(f"{st.repeats} with a repeated sequence number accepted")
+        for reason, n in sorted(st.rejected.items(), key=lambda kv: -kv[1]):
+            if n:
+                parts.append(f"{n} rejected as {reason} (e.g. {st.reject_examples.get(reason, '')})")
+        if st.last_error:
+            parts.append(f"last disconnect: {st.last_error}")
+        return "; ".join(parts)
 
     def request_tare(self, frames: int | None = None) -> concurrent.futures.Future:
         """Start a tare over the next ``frames`` accepted frames (default ``tare_frames``);
         the future resolves to the new offset ``(T, 3)`` (counts). The robot must be at rest."""
-        k = self.tare_frames if frames is None else int(frames)
-        if k < 1:
-            raise ValueError(f"frames: expected >= 1, got {frames!r}")
+        k = self.tare_frames if frames is None else frames
+        if not (isinstance(k, int) and k >= 1):
+            raise ValueError(f"frames: expected an integer >= 1, got {frames!r}")
         fut: concurrent.futures.Future = concurrent.futures.Future()
         with self._lock:
-            self._tare_sum = np.zeros((self.layout.num_taxels, 3))
-            self._tare_left = self._tare_k = k
+            self._tare = TareWindow(self.layout, k, self.tare_max_spread)
             self._tare_waiters.append(fut)
         return fut
 
     def tare(self, frames: int | None = None, timeout: float = 10.0) -> np.ndarray:
-        """Blocking :meth:`request_tare` (from a thread other than the client's loop)."""
+        """Blocking :meth:`request_tare` (from a thread other than the client's loop); raises
+        :class:`~.tare.NotAtRest` when the window was not quiet (the offset is kept)."""
         return self.request_tare(frames).result(timeout)
 
     # background thread --------------------------------------------------------------------
@@ -260,13 +313,22 @@ class XelaClient:
                     self._n["attempts"] += 1
                 try:
                     async with connect(self.url, max_size=4 * self.max_frame_bytes, open_timeout=self.open_timeout,
-                                       compression=None, ping_interval=None, close_timeout=1.0) as ws:
+                                       compression=None, ping_interval=self.ping_interval,
+                                       ping_timeout=self.ping_timeout, close_timeout=1.0) as ws:
                         self._on_connect()
-                        async for message in ws:
+                        reason = "closed by server"
+                        while True:
+                            try:
+                                message = await asyncio.wait_for(ws.recv(), self.recv_timeout)
+                            except asyncio.TimeoutError:
+                                reason = f"no message for {self.recv_timeout:g} s (stalled stream); reconnecting"
+                                with self._lock:
+                                    self._n["timeouts"] += 1
+                                log.warning("xela: %s from %s", reason, self.url)
+                                break
                             if self._handle_safely(message, time.monotonic()) and not got_frame:
                                 got_frame = True
                                 delays = backoff_delays(self.backoff_initial, self.backoff_max)
-                    reason = "closed by server"
                 except (OSError, asyncio.TimeoutError, WebSocketException) as e:
                     reason = f"{type(e).__name__}: {e}"
                 with self._cond:
@@ -293,11 +355,11 @@ class XelaClient:
         with self._cond:
             self._connected = True
             self._n["connections"] += 1
-            self._last_seq = None
+            self._last_seq = self._last_time = None
+            self._repeat_warned = False
             first = self._n["connections"] == 1
-            if self.tare_on_connect and (first or self.retare_on_reconnect) and self._tare_left == 0:
-                self._tare_sum = np.zeros((self.layout.num_taxels, 3))
-                self._tare_left = self._tare_k = self.tare_frames
+            if self.tare_on_connect and (first or self.retare_on_reconnect) and self._tare is None:
+                self._tare = TareWindow(self.layout, self.tare_frames, self.tare_max_spread)
             self._cond.notify_all()
 
     def _handle_safely(self, message, arrival: float) -> bool:
@@ -311,29 +373,61 @@ class XelaClient:
                 self._n["internal_errors"] += 1
             return False
 
+    def _reject(self, e: FrameError, message) -> None:
+        """Count a reject and log it, rate-limited per reason (module docstring)."""
+        text = message if isinstance(message, str) else repr(bytes(message[:80])) if isinstance(
+            message, (bytes, bytearray, memoryview)) else repr(message)
+        example = f"{e.detail} | {text[:120]!r}"
+        now = time.monotonic()
+        with self._cond:
+            self._rejected[e.reason] += 1
+            self._examples[e.reason] = example
+            n = self._rejected[e.reason]
+            last = self._reject_logged.get(e.reason)
+            due = last is None or now - last[0] >= self.reject_log_period
+            if due:
+                self._reject_logged[e.reason] = (now, n)
+            self._cond.notify_all()
+        if due:
+            since = n if last is None else n - last[1]
+            log.warning("xela: rejected %d frame(s) as %s since %s: %s", since, e.reason,
+                        "connecting" if last is None else f"{now - last[0]:.0f} s", example)
+
     def _handle(self, message, arrival: float) -> bool:
         """Process one message; True if it was accepted as a frame."""
         try:
             raw = parse_frame(message, self.layout, self.max_frame_bytes)
         except FrameError as e:
-            with self._cond:
-                self._rejected[e.reason] += 1
-                self._cond.notify_all()
+            self._reject(e, message)
             return False
         with self._cond:
             if raw is None:
                 self._n["welcomes"] += 1
+                self._cond.notify_all()
                 return False
-            if self._last_seq is not None and raw.seq <= self._last_seq:
+            last, last_t = self._last_seq, self._last_time
+            repeat = last is not None and raw.seq == last and last_t is not None and raw.time > last_t
+            if last is not None and raw.seq <= last and not repeat:
                 self._n["regressions"] += 1
                 self._cond.notify_all()
                 return False
-            if self._last_seq is not None:
-                self._n["missed"] += raw.seq - self._last_seq - 1
-            self._last_seq = raw.seq
-            self._tare_step(raw)
-        frame = self.decoder.decode(raw, arrival)
+            if repeat:
+                self._n["repeats"] += 1
+                if not self._repeat_warned:
+                    self._repeat_warned = True
+                    log.warning("xela: the server repeats 'message' %d; accepting frames whose server time "
+                                "advances (%.4f -> %.4f s)", raw.seq, last_t, raw.time)
+            elif last is not None:
+                self._n["missed"] += raw.seq - last - 1
+        try:
+            frame = self.decoder.decode(raw, arrival)
+        except FrameError as e:
+            self._reject(e, message)
+            return False
         with self._cond:
+            self._last_seq, self._last_time = raw.seq, raw.time
+            if self._tare_step(raw):  # this frame completed a tare: decode it with the new offset
+                frame = self.decoder.decode(raw, arrival)
             self._latest = frame
             self._n["accepted"] += 1
             self._arrivals.append(arrival)
@@ -347,17 +441,26 @@ class XelaClient:
                     self._n["callback_errors"] += 1
         return True
 
-    def _tare_step(self, raw: RawFrame) -> None:
-        if self._tare_left <= 0:
-            return
-        self._tare_sum += raw.counts
-        self._tare_left -= 1
-        if self._tare_left == 0:
-            offset = self._tare_sum / self._tare_k
-            # taxels absent from the frames keep their previous offset
-            offset = np.where(raw.valid[:, None], offset, self.decoder.offset)
-            self.decoder.set_offset(offset)
-            waiters, self._tare_waiters = self._tare_waiters, []
+    def _tare_step(self, raw: RawFrame) -> bool:
+        """Add ``raw`` to a running tare; True when it completed one and set a new offset."""
+        w = self._tare
+        if w is None:
+            return False
+        w.add(raw.counts, raw.valid, raw.temp)
+        if not w.done:
+            return False
+        self._tare = None
+        waiters, self._tare_waiters = self._tare_waiters, []
+        try:
+            offset, temp_ref = w.result(self.decoder.offset)
+        except NotAtRest as e:
+            log.warning("xela: tare refused, offsets unchanged: %s", e)
             for fut in waiters:
                 if not fut.done():
-                    fut.set_result(offset.copy())
+                    fut.set_exception(e)
+            return False
+        self.decoder.set_offset(offset, temp_ref)
+        for fut in waiters:
+            if not fut.done():
+                fut.set_result(offset.copy())
+        return True

@@ -54,7 +54,7 @@ def test_server_calibrated_field_used_when_present(servers, clients):
     emu = servers(src)
     # a deliberately wrong counts calibration: it must not be used
     wrong = XelaCalibration.nominal_for().with_rotations(skin.truth.rotations)
-    cl = clients(emu.url, calibration=wrong, tare_on_connect=False)
+    cl = clients(emu.url, calibration=wrong, tare_on_connect=False, use_server_calibration=True)
     assert cl.wait_for(frames_at_least(5), WAIT)
     f = cl.latest()
     assert f.source == "calibrated"
