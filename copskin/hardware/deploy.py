@@ -17,7 +17,23 @@ tasks):
 5. pass the target through the :class:`~copskin.hardware.hand.SafetyLayer` (joint limits,
    per-step change limit, torque caps; the watchdog holds position when joint or tactile data
    are older than ``max_age``) and command the hand;
-6. optionally record the tick (:class:`~copskin.hardware.recorder.Recorder`).
+6. optionally record the tick (:class:`~copskin.hardware.recorder.Recorder`): the monotonic
+   ``time`` and the wall-clock ``unix_time`` of the tick, the XELA frame used (``xela_seq``,
+   ``xela_time`` server time, raw ``counts`` in module order, ``temp``), the joints, target,
+   action and observation — the one recording schema, so ``copskin emulate --source replay``
+   serves a deploy log and its rows line up with the server's clock.
+
+Start-up (:mod:`.bringup`): wait for the first valid frame (else fail with what arrived and
+why it was refused), measure the stream rate, derive the watchdog's ``--max-age`` from it
+unless given (``max(0.1 s, 2.5 / rate)``), and **tare at rest** over ``--tare-seconds``
+unless ``--no-tare`` (refused, exit 2, when any taxel moves more than ``--rest-spread``
+counts: the hand must be still and untouched). Without a tare, a real hand read with the
+nominal offset 32768 shows ≈ −5.5 N per taxel at rest. ``kill -USR1 <pid>`` re-tares while
+running (only with nothing touching the skin; a refused re-tare keeps the old offsets).
+
+Fail-safe: when the watchdog has held position for more than ``--max-hold`` consecutive
+ticks (stalled or refused stream, stale joints), the hand is sent its last safe target once
+more, the loop stops and the command exits with status 3 and the reason.
 
 Ctrl-C stops cleanly: the hand keeps its last safe target, the client and the recorder close.
 ``--hand emulator`` runs one MuJoCo simulation in this process that serves both the XELA
@@ -28,152 +44,23 @@ probe pressing a fingertip, so touch follows the policy's motion.
 from __future__ import annotations
 
 import argparse
-import collections
 import logging
 import signal
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import torch
 
-__all__ = ["Policy", "ObservationBuilder", "DeployStats", "run_loop", "load_sidecar", "add_arguments", "run"]
+from .policy import ObservationBuilder, Policy, load_sidecar
+
+__all__ = ["Policy", "ObservationBuilder", "DeployStats", "run_loop", "load_sidecar", "add_arguments", "run",
+           "EXIT_NOT_READY", "EXIT_ABORTED"]
+
+EXIT_NOT_READY = 2  # start-up failed: no valid frame, not at rest
+EXIT_ABORTED = 3  # the watchdog held longer than --max-hold ticks
 
 log = logging.getLogger(__name__)
-
-
-def load_sidecar(policy_path: str | Path, sidecar: str | Path | None = None) -> dict:
-    """The export's ``policy.yaml`` (next to the policy unless given)."""
-    import yaml
-
-    path = Path(sidecar) if sidecar is not None else Path(policy_path).with_name("policy.yaml")
-    if not path.exists():
-        raise ValueError(f"sidecar: {path} not found; deploy needs the policy.yaml written by `copskin export`")
-    side = yaml.safe_load(path.read_text())
-    for key in ("observation", "control", "action", "representation"):
-        if key not in side:
-            raise ValueError(f"sidecar {path}: missing '{key}'")
-    return side
-
-
-class Policy:
-    """An exported policy: ``.onnx`` through ONNX Runtime or ``.pt`` TorchScript.
-
-    ``act(obs (D,)) → actions (A,)``; the GRU hidden state is kept between calls and zeroed
-    by :meth:`reset`."""
-
-    def __init__(self, path: str | Path):
-        self.path = Path(path)
-        if not self.path.exists():
-            raise ValueError(f"policy: {self.path} not found")
-        if self.path.suffix == ".onnx":
-            import onnxruntime as ort
-
-            self.session = ort.InferenceSession(str(self.path), providers=["CPUExecutionProvider"])
-            inputs = {i.name: i for i in self.session.get_inputs()}
-            self.obs_name = next(n for n in inputs if n.startswith("obs"))
-            self.h_name = next((n for n in inputs if n.startswith("h")), None)
-            self.h_shape = None if self.h_name is None else [int(d) for d in inputs[self.h_name].shape]
-            self.kind = "onnx"
-        elif self.path.suffix == ".pt":
-            self.module = torch.jit.load(str(self.path))
-            self.kind = "jit"
-        else:
-            raise ValueError(f"policy: expected a .onnx or .pt file, got {self.path.name}")
-        self.reset()
-
-    def reset(self) -> None:
-        if self.kind == "onnx":
-            self.h = None if self.h_name is None else np.zeros(self.h_shape, np.float32)
-        elif hasattr(self.module, "reset"):
-            self.module.reset()
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        x = np.asarray(obs, np.float32)[None]
-        if self.kind == "onnx":
-            feed = {self.obs_name: x}
-            if self.h is not None:
-                feed[self.h_name] = self.h
-            out = self.session.run(None, feed)
-            if self.h is not None:
-                self.h = out[1]
-            return np.asarray(out[0][0], np.float64)
-        with torch.inference_mode():
-            return self.module(torch.from_numpy(x))[0].double().numpy()
-
-
-class ObservationBuilder:
-    """The actor observation of the sidecar's task and representation, from hardware signals."""
-
-    def __init__(self, sidecar: dict):
-        from copskin.robot.hand_data import JOINT_NAMES
-        from copskin.tactile.multi import MultiCoPModel
-        from copskin.tactile.representations import layout
-        from copskin.tactile.xela import allegro_right
-
-        obs = sidecar["observation"]
-        self.rep = sidecar["representation"]
-        self.modules = tuple(obs["modules"])
-        self.normal_only = bool(obs.get("normal_only", True))
-        self.history = max(1, int(sidecar.get("history") or 1))
-        arrays = allegro_right()
-        unknown = [m for m in self.modules if m not in arrays]
-        if unknown:
-            raise ValueError(f"sidecar observation.modules: unknown modules {unknown}")
-        counts = [arrays[m].num_taxels for m in self.modules]
-        self.cop = MultiCoPModel([arrays[m] for m in self.modules], normal_only=False)
-        single = ([f"q/{j}" for j in JOINT_NAMES] + [f"prev_action/{j}" for j in JOINT_NAMES]
-                  + layout(self.rep, self.modules, counts))
-        # training stacks observations exactly when an MLP runs on history > 1 (copskin.rl.runner)
-        stacked = sidecar.get("arch") == "mlp" and self.history > 1
-        if not stacked:
-            self.history = 1
-        self.layout = [f"t-{self.history - 1 - k}/{n}" for k in range(self.history) for n in single] \
-            if stacked else single
-        expected = list(obs["layout"])
-        if self.layout != expected:
-            n = max(len(self.layout), len(expected))
-            pad = lambda names: names + [None] * (n - len(names))  # noqa: E731
-            diff = next(i for i, (a, b) in enumerate(zip(pad(self.layout), pad(expected))) if a != b)
-            raise ValueError(f"sidecar observation.layout: entry {diff} is {pad(expected)[diff]!r}, this build "
-                             f"makes {pad(self.layout)[diff]!r}; the export does not match the training code "
-                             "of this copskin")
-        self._past: collections.deque = collections.deque(maxlen=self.history)
-
-    @property
-    def dim(self) -> int:
-        return len(self.layout)
-
-    def reset(self) -> None:
-        self._past.clear()
-
-    def contact(self, module_forces: dict[str, np.ndarray]) -> np.ndarray:
-        """The contact encoding from sensor-frame taxel forces ``{module: (N, 3)}``."""
-        from copskin.tactile.cop import CoPResult
-        from copskin.tactile.representations import encode
-
-        taxels = [torch.as_tensor(np.asarray(module_forces[m], np.float64)) for m in self.modules]
-        if self.rep == "base":
-            return np.zeros(0)
-        if self.rep == "taxel":
-            return encode("taxel", taxel_forces=taxels).numpy()
-        with torch.no_grad():
-            cop = self.cop.taxels_to_cop(taxels)
-        force = cop.normal_force() if self.normal_only else cop.force
-        on = cop.active.unsqueeze(-1)
-        res = CoPResult(force=torch.where(on, force, 0.0), point=torch.where(on, cop.point, 0.0),
-                        normal=torch.zeros_like(force), active=cop.active)
-        return encode(self.rep, res).numpy()
-
-    def build(self, q: np.ndarray, prev_action: np.ndarray, module_forces: dict[str, np.ndarray]) -> np.ndarray:
-        single = np.concatenate([np.asarray(q, np.float64), np.asarray(prev_action, np.float64),
-                                 self.contact(module_forces)])
-        if not self._past:
-            self._past.extend([single] * self.history)
-        else:
-            self._past.append(single)
-        return np.concatenate(list(self._past)).astype(np.float32)
 
 
 @dataclass
@@ -189,6 +76,7 @@ class DeployStats:
     compute: list = field(default_factory=list)
     started: float = 0.0
     ended: float = 0.0
+    aborted: str = ""
 
     def summary(self) -> dict:
         lat = np.array(self.latencies) if self.latencies else np.array([np.nan])
@@ -203,8 +91,13 @@ class DeployStats:
 
 
 def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | None,
-             recorder=None, stop=lambda: False) -> DeployStats:
-    """The control loop of the module docstring for ``steps`` ticks (``None``: until ``stop()``)."""
+             recorder=None, stop=lambda: False, max_holds: int | None = None) -> DeployStats:
+    """The control loop of the module docstring for ``steps`` ticks (``None``: until ``stop()``).
+
+    With ``max_holds``, more than that many consecutive held ticks end the loop: the last
+    safe target is commanded once more and ``stats.aborted`` says why."""
+    if max_holds is not None and not (isinstance(max_holds, int) and max_holds >= 0):
+        raise ValueError(f"max_holds: expected an integer >= 0 or None, got {max_holds!r}")
     from copskin.tasks.actions import apply_actions
 
     builder = ObservationBuilder(sidecar)
@@ -218,6 +111,8 @@ def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | N
     prev_action = np.zeros(16)
     stats = DeployStats(started=time.monotonic())
     next_tick = stats.started
+    run_of_holds = 0
+    T = getattr(getattr(client, "layout", None), "num_taxels", 368)
     while (steps is None or stats.steps < steps) and not stop():
         now = time.monotonic()
         if now < next_tick:
@@ -249,10 +144,26 @@ def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | N
         stats.holds += int(held)
         stats.steps += 1
         if recorder is not None:
-            recorder.append(time=np.array(now), q=state.q, tau=state.tau, q_target=safe, action=a,
-                            obs=obs, held=np.array(held))
+            recorder.append(time=np.array(now), unix_time=np.array(time.time()), q=state.q, tau=state.tau,
+                            q_target=safe, action=a, obs=obs, held=np.array(held), **_frame_row(frame, T))
+        run_of_holds = run_of_holds + 1 if held else 0
+        if max_holds is not None and run_of_holds > max_holds:
+            hand.command(safe)  # the held target again: the hand keeps its position
+            stats.aborted = (f"held position for {run_of_holds} consecutive ticks ({run_of_holds * dt:.2f} s): "
+                             f"tactile data {tactile_age:.2f} s old, joints {now - state.time:.2f} s old "
+                             f"(max age {safety.config.max_age:g} s)")
+            break
     stats.ended = time.monotonic()
     return stats
+
+
+def _frame_row(frame, T: int) -> dict:
+    """The XELA fields of a recorded tick (zeros and ``xela_seq = −1`` before the first frame)."""
+    if frame is None:
+        return {"xela_seq": np.array(-1), "xela_time": np.array(0.0), "counts": np.zeros((T, 3), np.uint16),
+                "temp": np.zeros(T, np.float32)}
+    temp = np.zeros(T, np.float32) if frame.temp is None else frame.temp
+    return {"xela_seq": np.array(frame.seq), "xela_time": np.array(frame.time), "counts": frame.counts, "temp": temp}
 
 
 # --- command line ----------------------------------------------------------------------------
@@ -267,34 +178,78 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--calibration", default=None, help="XELA calibration YAML (counts → N, rotations)")
     parser.add_argument("--steps", type=int, default=None, help="ticks to run (default: until Ctrl-C)")
     parser.add_argument("--max-step", type=float, default=0.05, help="largest target change per tick (rad)")
-    parser.add_argument("--max-age", type=float, default=0.1, help="watchdog: largest data age (s)")
+    parser.add_argument("--max-age", type=float, default=None,
+                        help="watchdog: largest data age (s); default max(0.1, 2.5 / measured stream rate)")
+    parser.add_argument("--max-hold", type=int, default=10,
+                        help="stop the hand and exit 3 after this many consecutive held ticks (default 10)")
+    parser.add_argument("--no-tare", action="store_true",
+                        help="keep the calibration file's offsets (default: tare at rest on connect)")
+    parser.add_argument("--tare-seconds", type=float, default=1.0, help="length of the at-rest tare window (s)")
+    parser.add_argument("--rest-spread", type=float, default=150.0,
+                        help="refuse to start when a taxel moves more than this many counts during the tare")
     parser.add_argument("--record", default=None, help="HDF5 file recording every tick")
 
 
-def _record_fields(obs_dim: int) -> dict:
+def _record_fields(obs_dim: int, T: int = 368) -> dict:
     from .recorder import Field
 
-    return {"time": Field((), "f8"), "q": Field((16,), "f8"), "tau": Field((16,), "f8"),
-            "q_target": Field((16,), "f8"), "action": Field((16,), "f8"), "obs": Field((obs_dim,), "f4"),
+    return {"time": Field((), "f8", "s", "", "monotonic clock of the tick"),
+            "unix_time": Field((), "f8", "s", "", "wall-clock Unix time of the tick"),
+            "xela_seq": Field((), "i8", "", "", "server sequence number of the frame used (-1: none)"),
+            "xela_time": Field((), "f8", "s", "", "server Unix time of that frame"),
+            "counts": Field((T, 3), "u2", "counts", "taxel", "raw counts of that frame, module order"),
+            "temp": Field((T,), "f4", "K", "", "per-taxel temperature of that frame (0: not sent)"),
+            "q": Field((16,), "f8", "rad"), "tau": Field((16,), "f8", "N·m"),
+            "q_target": Field((16,), "f8", "rad"), "action": Field((16,), "f8"), "obs": Field((obs_dim,), "f4"),
             "held": Field((), "?")}
+
+
+def _start_stream(client, args, console, tare: bool) -> tuple[float, float]:
+    """First frame, rate, tare: the start-up of the module docstring; ``(max age s, rate Hz)``."""
+    from .bringup import derive_max_age, first_frame, measure_rate, tare_at_rest
+
+    first = first_frame(client, 10.0)
+    rate = measure_rate(client, 1.0)
+    if args.max_age is None:
+        max_age = derive_max_age(rate)
+        console.print(f"stream: {rate:.1f} Hz ({first.source}); watchdog max data age {max_age:.2f} s "
+                      f"= max(0.1, 2.5 periods) (--max-age overrides)")
+    else:
+        max_age = args.max_age
+        console.print(f"stream: {rate:.1f} Hz ({first.source}); watchdog max data age {max_age:.2f} s (--max-age)")
+    if tare:
+        frames = max(5, int(round(rate * args.tare_seconds)))
+        tare_at_rest(client, frames, timeout=10.0 + 3 * frames / rate)
+        console.print(f"tared at rest over {frames} frames ({frames / rate:.1f} s, every taxel within "
+                      f"{args.rest_spread:g} counts)")
+    elif client.decoder.calibration.nominal and first.source == "counts":
+        console.print("[yellow]warning: no tare and a nominal calibration: idle taxels read far from 0 N[/yellow]")
+    return max_age, rate
 
 
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
+    from .bringup import BringupError
     from .hand import IdealHand, SafetyConfig, SafetyLayer
     from .xela import XelaClient
 
     console = Console()
     if args.steps is not None and args.steps <= 0:
         raise SystemExit("--steps: expected a positive number of ticks")
+    if args.max_hold < 0:
+        raise SystemExit("--max-hold: expected a number of ticks >= 0")
+    if not (args.rest_spread > 0 and args.tare_seconds > 0):
+        raise SystemExit("--rest-spread, --tare-seconds: expected positive numbers")
+    if args.max_age is not None and not args.max_age > 0:
+        raise SystemExit("--max-age: expected a positive number of seconds")
     side = load_sidecar(args.policy, args.sidecar)
     policy = Policy(args.policy)
     calibration = None
     if args.calibration:
         from .calibration import XelaCalibration
         calibration = XelaCalibration.load(args.calibration)
-    emulator = None
+    emulator, tare = None, not args.no_tare
     if args.hand == "emulator":
         from .emulator import XelaEmulator
         from .sim import SimForces, SimHand, probe_scene
@@ -307,29 +262,49 @@ def run(args: argparse.Namespace) -> int:
             truth = XelaCalibration.nominal_for()
             emulator = XelaEmulator(ResponseSource(SimForces(sim), TaxelResponse(truth, noise=0.0)),
                                     port=0, rate=100.0).start_background()
-            args.xela, calibration = emulator.url, truth
+            args.xela, calibration, tare = emulator.url, truth, False  # the emulated skin's truth: no tare
     else:
         hand = IdealHand(kp=float(side["action"].get("kp", 3.0)))
     if args.xela is None:
         raise SystemExit("--xela: required unless --hand emulator")
     act = side["action"]
-    safety = SafetyLayer(SafetyConfig(lower=np.array(act["joint_lower_rad"]), upper=np.array(act["joint_upper_rad"]),
-                                      max_step=args.max_step, kp=float(act.get("kp", 3.0)), max_age=args.max_age))
     stopping = {"flag": False}
     previous = signal.signal(signal.SIGINT, lambda *_: stopping.update(flag=True))
+    previous_usr1 = None
     recorder = None
+    code = 0
     try:
-        with XelaClient(args.xela, calibration=calibration, tare_on_connect=False, stale_after=args.max_age) as client:
-            if not client.wait_for(lambda _stats: client.latest() is not None, 10.0):
-                raise SystemExit(f"--xela: no frame from {args.xela} within 10 s")
+        with XelaClient(args.xela, calibration=calibration, tare_on_connect=False,
+                        tare_max_spread=args.rest_spread) as client:
+            try:
+                max_age, rate = _start_stream(client, args, console, tare)
+            except BringupError as e:
+                console.print(f"[red]deploy: {e}[/red]")
+                return EXIT_NOT_READY
+            client.stale_after = max_age
+            safety = SafetyLayer(SafetyConfig(lower=np.array(act["joint_lower_rad"]),
+                                              upper=np.array(act["joint_upper_rad"]), max_step=args.max_step,
+                                              kp=float(act.get("kp", 3.0)), max_age=max_age))
+            if hasattr(signal, "SIGUSR1"):
+                def retare(*_):
+                    fut = client.request_tare(max(5, int(round(rate * args.tare_seconds))))
+                    fut.add_done_callback(lambda f: log.warning("deploy: re-tare %s", "done" if f.exception() is None
+                                                                else f"refused: {f.exception()}"))
+                previous_usr1 = signal.signal(signal.SIGUSR1, retare)
             if args.record:
                 from .recorder import Recorder
-                recorder = Recorder(args.record, _record_fields(ObservationBuilder(side).dim))
+                recorder = Recorder(args.record, _record_fields(ObservationBuilder(side).dim, client.layout.num_taxels))
             console.print(f"deploying {args.policy} ({side['representation']}, {side['control']['rate_hz']:g} Hz) "
                           f"on the {args.hand} hand; Ctrl-C stops")
-            stats = run_loop(policy, side, client, hand, safety, args.steps, recorder, stop=lambda: stopping["flag"])
+            stats = run_loop(policy, side, client, hand, safety, args.steps, recorder,
+                             stop=lambda: stopping["flag"], max_holds=args.max_hold)
+            if stats.aborted:
+                console.print(f"[red]deploy: stopped the hand: {stats.aborted}. Stream: {client.explain()}[/red]")
+                code = EXIT_ABORTED
     finally:
         signal.signal(signal.SIGINT, previous)
+        if previous_usr1 is not None:
+            signal.signal(signal.SIGUSR1, previous_usr1)
         if recorder is not None:
             recorder.close()
         if emulator is not None:
@@ -340,4 +315,4 @@ def run(args: argparse.Namespace) -> int:
                   f"frame arrival → command {s['latency_median_ms']:.2f} ms median, {s['latency_p99_ms']:.2f} ms p99 "
                   f"(tick compute {s['compute_median_ms']:.2f} / {s['compute_p99_ms']:.2f} ms); "
                   f"safety {safety.counters}")
-    return 0
+    return code

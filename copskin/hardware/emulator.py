@@ -11,7 +11,8 @@ The sequence number ``message`` starts at ``seq_start`` (0) with every server st
 restarted real server does. Ticks follow an absolute schedule ``t0 + k / rate``; a tick that
 is late by more than one period is skipped (counted in ``skipped``), never bunched.
 
-CLI: ``copskin emulate --port 5000 [--format whole|module] [--source scripted|sim|replay FILE]``.
+CLI: ``copskin emulate --port 5000 [--format whole|module] [--keys id|position]
+[--source scripted|sim|replay FILE]``.
 """
 
 from __future__ import annotations
@@ -42,14 +43,20 @@ class XelaEmulator:
         format: ``"whole"`` (one 368-taxel sensor object) or ``"module"`` (one per module).
         rate: frames per second (default: the source's ``rate``, else 100).
         handedness: ``"right"`` or ``"left"`` (whole-hand model name).
+        keys: per-module format only: ``"id"`` (sensor objects keyed by module id, ``"13"``) or
+            ``"position"`` (``"1"``, ``"2"``, … in the layout's positional order, as real
+            per-module servers do).
         seq_start: the first sequence number.
+        seq_increments: False sends the same ``message`` every frame (as the vendor's simulator
+            does); the server ``time`` still advances.
         hold_until_client: while no client is connected, do not advance the source (a replay
             then starts at its first frame for the first client).
     """
 
     def __init__(self, source: FrameSource, *, host: str = "127.0.0.1", port: int = 5000,
                  format: str = "whole", rate: float | None = None, handedness: str = "right",
-                 seq_start: int = 0, hold_until_client: bool = False):
+                 seq_start: int = 0, hold_until_client: bool = False, keys: str = "id",
+                 seq_increments: bool = True):
         if not isinstance(source, FrameSource):
             raise ValueError(f"source: expected a FrameSource, got {type(source).__name__}")
         if format not in FORMATS:
@@ -57,11 +64,16 @@ class XelaEmulator:
         rate = rate if rate is not None else (source.rate or 100.0)
         if not (rate > 0 and math.isfinite(rate)):
             raise ValueError(f"rate: expected a positive finite rate in Hz, got {rate}")
+        if keys not in ("id", "position"):
+            raise ValueError(f"keys: expected 'id' or 'position', got {keys!r}")
+        if handedness not in ("right", "left"):
+            raise ValueError(f"handedness: expected 'right' or 'left', got {handedness!r}")
         if not (isinstance(port, int) and 0 <= port < 65536):
             raise ValueError(f"port: expected an integer in [0, 65535], got {port!r}")
         self.source, self.host, self.format, self.rate = source, host, format, float(rate)
         self.handedness, self.seq_start = handedness, int(seq_start)
         self.hold_until_client = bool(hold_until_client)
+        self.keys, self.seq_increments = keys, bool(seq_increments)
         self.layout = source.layout
         self._port = port
         self.sent = self.skipped = self.index = 0
@@ -145,7 +157,7 @@ class XelaEmulator:
     def _encode(self, counts, calibrated, t: float) -> str:
         if self.format == "whole":
             return encode_whole(self.seq, t, counts, self.layout, calibrated, self.handedness)
-        return encode_modules(self.seq, t, counts, self.layout, calibrated)
+        return encode_modules(self.seq, t, counts, self.layout, calibrated, keys=self.keys)
 
     async def _produce(self) -> None:
         from websockets.asyncio.server import broadcast
@@ -166,7 +178,7 @@ class XelaEmulator:
                 if self._clients:
                     broadcast(list(self._clients), self._encode(counts, cal, time.time()))
                     self.sent += 1
-                self.seq += 1
+                self.seq += int(self.seq_increments)
             k += 1
             late = loop.time() - (t0 + k * period)
             if late > period:
@@ -227,6 +239,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--host", default="127.0.0.1", help="interface to bind (default: loopback only)")
     parser.add_argument("--port", type=int, default=5000, help="TCP port (default 5000)")
     parser.add_argument("--format", choices=FORMATS, default="whole", help="whole-hand or per-module frames")
+    parser.add_argument("--keys", choices=("id", "position"), default="id",
+                        help="per-module sensor keys: module ids ('13') or positions ('1', '2', ... as real servers)")
     parser.add_argument("--source", nargs="+", default=["scripted"], metavar="KIND",
                         help="'scripted' (CoP-model presses on the fingertips), 'sim' (MuJoCo hand, a probe "
                              "pressing --press-module with 1 ± 0.5 N) or 'replay FILE' (a recording)")
@@ -274,7 +288,7 @@ def run(args) -> int:
         truth.save(args.calibration_out)
         print(f"wrote the emulated skin's calibration to {args.calibration_out}")
     emu = XelaEmulator(source, host=args.host, port=args.port, format=args.format, rate=args.rate,
-                       hold_until_client=truth is None)
+                       hold_until_client=truth is None, keys=args.keys)
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         log.warning("xela emulator: binding %s, reachable beyond this machine", args.host)
     try:

@@ -82,11 +82,13 @@ class TaxelResponse:
         dead: ``(T,)`` bool taxels stuck at ``dead_value``; masked: ``(T,)`` bool taxels that
             never respond.
         emit_calibrated: also return the true taxel-frame forces (the server's ``calibrated``).
+        calibrated_sign: per-axis sign of the server's convention relative to the library's
+            (``calibrated = calibrated_sign · f_T``; real servers differ, see the calibration docs).
         seed: noise generator seed.
     """
 
     def __init__(self, truth: XelaCalibration, noise: float = 0.0, dead=None, masked=None,
-                 dead_value: int = 0, emit_calibrated: bool = False, seed: int = 0):
+                 dead_value: int = 0, emit_calibrated: bool = False, seed: int = 0, calibrated_sign=(1, 1, 1)):
         if not isinstance(truth, XelaCalibration):
             raise ValueError(f"truth: expected an XelaCalibration, got {type(truth).__name__}")
         if not (noise >= 0 and math.isfinite(noise)):
@@ -98,6 +100,9 @@ class TaxelResponse:
         self.dead = self._mask(dead, T, "dead")
         self.masked = self._mask(masked, T, "masked")
         self.dead_value, self.emit_calibrated = int(dead_value), bool(emit_calibrated)
+        self.calibrated_sign = np.asarray(calibrated_sign, dtype=np.float64)
+        if self.calibrated_sign.shape != (3,) or not np.all(np.abs(self.calibrated_sign) == 1):
+            raise ValueError(f"calibrated_sign: expected [sx, sy, sz] of +-1, got {calibrated_sign!r}")
         self.rng = np.random.default_rng(seed)
 
     @staticmethod
@@ -140,7 +145,7 @@ class TaxelResponse:
         c[self.dead] = self.dead_value
         cal = None
         if self.emit_calibrated:
-            cal = (c.astype(np.float64) - self.truth.offset) * (self.truth.sign / self.truth.gain)
+            cal = (c.astype(np.float64) - self.truth.offset) * (self.truth.sign / self.truth.gain) * self.calibrated_sign
         return c, cal
 
 

@@ -191,6 +191,11 @@ class XelaClient:
         """The newest accepted frame, or ``None`` before the first one."""
         return self._latest
 
+    def latest_counted(self) -> tuple[XelaFrame | None, int]:
+        """``(latest(), accepted)`` read together (the count includes that frame)."""
+        with self._lock:
+            return self._latest, self._n["accepted"]
+
     def age(self, now: float | None = None) -> float:
         """Seconds since the newest frame arrived (``inf`` before the first)."""
         f = self._latest

@@ -54,3 +54,25 @@ def clients():
     for c in made:
         c.stop()
 
+
+
+@pytest.fixture
+def real_servers():
+    """Factory of :class:`realserver.RealShapeServer` (real-message shapes) on loopback."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("hw_realserver", Path(__file__).with_name("realserver.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    RealShapeServer = mod.RealShapeServer
+    made = []
+
+    def make(**kw):
+        s = RealShapeServer(**kw).start()
+        made.append(s)
+        return s
+
+    yield make
+    for s in made:
+        s.stop()

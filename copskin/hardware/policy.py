@@ -1,0 +1,155 @@
+"""An exported policy and its observation, on hardware: the pieces ``copskin deploy`` runs.
+
+* :func:`load_sidecar` — the export's ``policy.yaml`` (observation layout, control rate,
+  action pipeline parameters);
+* :class:`Policy` — ``.onnx`` through ONNX Runtime or ``.pt`` TorchScript, recurrent state
+  carried across calls;
+* :class:`ObservationBuilder` — ``[q (16) | a_{t−1} (16) | contact encoding]`` from hardware
+  signals with the training code's own pieces, checked name by name against the sidecar.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+from pathlib import Path
+
+import numpy as np
+import torch
+
+__all__ = ["Policy", "ObservationBuilder", "load_sidecar"]
+
+log = logging.getLogger(__name__)
+
+
+def load_sidecar(policy_path: str | Path, sidecar: str | Path | None = None) -> dict:
+    """The export's ``policy.yaml`` (next to the policy unless given)."""
+    import yaml
+
+    path = Path(sidecar) if sidecar is not None else Path(policy_path).with_name("policy.yaml")
+    if not path.exists():
+        raise ValueError(f"sidecar: {path} not found; deploy needs the policy.yaml written by `copskin export`")
+    side = yaml.safe_load(path.read_text())
+    for key in ("observation", "control", "action", "representation"):
+        if key not in side:
+            raise ValueError(f"sidecar {path}: missing '{key}'")
+    return side
+
+
+class Policy:
+    """An exported policy: ``.onnx`` through ONNX Runtime or ``.pt`` TorchScript.
+
+    ``act(obs (D,)) → actions (A,)``; the GRU hidden state is kept between calls and zeroed
+    by :meth:`reset`."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        if not self.path.exists():
+            raise ValueError(f"policy: {self.path} not found")
+        if self.path.suffix == ".onnx":
+            import onnxruntime as ort
+
+            self.session = ort.InferenceSession(str(self.path), providers=["CPUExecutionProvider"])
+            inputs = {i.name: i for i in self.session.get_inputs()}
+            self.obs_name = next(n for n in inputs if n.startswith("obs"))
+            self.h_name = next((n for n in inputs if n.startswith("h")), None)
+            self.h_shape = None if self.h_name is None else [int(d) for d in inputs[self.h_name].shape]
+            self.kind = "onnx"
+        elif self.path.suffix == ".pt":
+            self.module = torch.jit.load(str(self.path))
+            self.kind = "jit"
+        else:
+            raise ValueError(f"policy: expected a .onnx or .pt file, got {self.path.name}")
+        self.reset()
+
+    def reset(self) -> None:
+        if self.kind == "onnx":
+            self.h = None if self.h_name is None else np.zeros(self.h_shape, np.float32)
+        elif hasattr(self.module, "reset"):
+            self.module.reset()
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        x = np.asarray(obs, np.float32)[None]
+        if self.kind == "onnx":
+            feed = {self.obs_name: x}
+            if self.h is not None:
+                feed[self.h_name] = self.h
+            out = self.session.run(None, feed)
+            if self.h is not None:
+                self.h = out[1]
+            return np.asarray(out[0][0], np.float64)
+        with torch.inference_mode():
+            return self.module(torch.from_numpy(x))[0].double().numpy()
+
+
+class ObservationBuilder:
+    """The actor observation of the sidecar's task and representation, from hardware signals."""
+
+    def __init__(self, sidecar: dict):
+        from copskin.robot.hand_data import JOINT_NAMES
+        from copskin.tactile.multi import MultiCoPModel
+        from copskin.tactile.representations import layout
+        from copskin.tactile.xela import allegro_right
+
+        obs = sidecar["observation"]
+        self.rep = sidecar["representation"]
+        self.modules = tuple(obs["modules"])
+        self.normal_only = bool(obs.get("normal_only", True))
+        self.history = max(1, int(sidecar.get("history") or 1))
+        arrays = allegro_right()
+        unknown = [m for m in self.modules if m not in arrays]
+        if unknown:
+            raise ValueError(f"sidecar observation.modules: unknown modules {unknown}")
+        counts = [arrays[m].num_taxels for m in self.modules]
+        self.cop = MultiCoPModel([arrays[m] for m in self.modules], normal_only=False)
+        single = ([f"q/{j}" for j in JOINT_NAMES] + [f"prev_action/{j}" for j in JOINT_NAMES]
+                  + layout(self.rep, self.modules, counts))
+        # training stacks observations exactly when an MLP runs on history > 1 (copskin.rl.runner)
+        stacked = sidecar.get("arch") == "mlp" and self.history > 1
+        if not stacked:
+            self.history = 1
+        self.layout = [f"t-{self.history - 1 - k}/{n}" for k in range(self.history) for n in single] \
+            if stacked else single
+        expected = list(obs["layout"])
+        if self.layout != expected:
+            n = max(len(self.layout), len(expected))
+            pad = lambda names: names + [None] * (n - len(names))  # noqa: E731
+            diff = next(i for i, (a, b) in enumerate(zip(pad(self.layout), pad(expected))) if a != b)
+            raise ValueError(f"sidecar observation.layout: entry {diff} is {pad(expected)[diff]!r}, this build "
+                             f"makes {pad(self.layout)[diff]!r}; the export does not match the training code "
+                             "of this copskin")
+        self._past: collections.deque = collections.deque(maxlen=self.history)
+
+    @property
+    def dim(self) -> int:
+        return len(self.layout)
+
+    def reset(self) -> None:
+        self._past.clear()
+
+    def contact(self, module_forces: dict[str, np.ndarray]) -> np.ndarray:
+        """The contact encoding from sensor-frame taxel forces ``{module: (N, 3)}``."""
+        from copskin.tactile.cop import CoPResult
+        from copskin.tactile.representations import encode
+
+        taxels = [torch.as_tensor(np.asarray(module_forces[m], np.float64)) for m in self.modules]
+        if self.rep == "base":
+            return np.zeros(0)
+        if self.rep == "taxel":
+            return encode("taxel", taxel_forces=taxels).numpy()
+        with torch.no_grad():
+            cop = self.cop.taxels_to_cop(taxels)
+        force = cop.normal_force() if self.normal_only else cop.force
+        on = cop.active.unsqueeze(-1)
+        res = CoPResult(force=torch.where(on, force, 0.0), point=torch.where(on, cop.point, 0.0),
+                        normal=torch.zeros_like(force), active=cop.active)
+        return encode(self.rep, res).numpy()
+
+    def build(self, q: np.ndarray, prev_action: np.ndarray, module_forces: dict[str, np.ndarray]) -> np.ndarray:
+        single = np.concatenate([np.asarray(q, np.float64), np.asarray(prev_action, np.float64),
+                                 self.contact(module_forces)])
+        if not self._past:
+            self._past.extend([single] * self.history)
+        else:
+            self._past.append(single)
+        return np.concatenate(list(self._past)).astype(np.float32)
