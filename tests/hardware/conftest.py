@@ -76,3 +76,22 @@ def real_servers():
     yield make
     for s in made:
         s.stop()
+
+
+@pytest.fixture(scope="session")
+def exported(tmp_path_factory):
+    """A briefly trained balance policy (cop, GRU), exported with its sidecar (once per session)."""
+    pytest.importorskip("mujoco")
+    pytest.importorskip("rsl_rl")
+    pytest.importorskip("onnxruntime")
+    from copskin.rl.config import preset
+    from copskin.rl.export import export_run
+    from copskin.rl.runner import train
+
+    out = tmp_path_factory.mktemp("deploy")
+    cfg = preset("cpu", task="balance", obs="cop", arch="gru", num_envs=4, iterations=1,
+                 save_interval=1, num_steps_per_env=4)
+    cfg.actor.rnn_hidden_dim = cfg.critic.rnn_hidden_dim = 16
+    cfg.actor.hidden_dims = cfg.critic.hidden_dims = (16, 16)
+    run_dir = train(cfg, out=out, console=False)["run_dir"]
+    return export_run(run_dir, out=out / "export", steps=10)["dir"]

@@ -12,21 +12,6 @@ pytest.importorskip("onnxruntime")
 torch.set_num_threads(1)
 
 
-@pytest.fixture(scope="module")
-def exported(tmp_path_factory):
-    from copskin.rl.config import preset
-    from copskin.rl.export import export_run
-    from copskin.rl.runner import train
-
-    out = tmp_path_factory.mktemp("deploy")
-    cfg = preset("cpu", task="balance", obs="cop", arch="gru", num_envs=4, iterations=1,
-                 save_interval=1, num_steps_per_env=4)
-    cfg.actor.rnn_hidden_dim = cfg.critic.rnn_hidden_dim = 16
-    cfg.actor.hidden_dims = cfg.critic.hidden_dims = (16, 16)
-    run_dir = train(cfg, out=out, console=False)["run_dir"]
-    return export_run(run_dir, out=out / "export", steps=10)["dir"]
-
-
 def test_observation_layout_matches_training(exported):
     from copskin.hardware.deploy import ObservationBuilder, load_sidecar
 
