@@ -24,6 +24,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "env": ("copskin.tasks.env_cli", "run a task (balance, insertion) for a few seconds; --video FILE films it"),
     "sysid": ("copskin.sysid.cli", "actuator identification: probe plans, simulated recordings, fit actuators.yaml"),
     "emulate": ("copskin.hardware.emulator", "serve emulated XELA frames over WebSocket (loopback by default)"),
+    "hw": ("copskin.hardware.check", "bring-up of a real hand: hw check --xela ws://HOST:5000 [--out skin.yaml]"),
     "deploy": ("copskin.hardware.deploy", "run an exported policy on a hand (emulated or real) at the policy rate, safely"),
     "analyze": ("copskin.analysis.cli", "what a policy learned: probe (linear probe of the latent) | mass (clusters) | collect"),
     "calibrate": ("copskin.calibration.cli", "taxel orientations from joint torques: collect | fit | delay"),

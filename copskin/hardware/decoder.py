@@ -33,7 +33,9 @@ class XelaFrame:
     ``forces_t (T, 3)`` float64 N in each taxel's frame; ``forces (T, 3)`` float64 N in the
     module's sensor frame; ``valid (T,)`` bool taxels present; ``source`` ``"counts"`` or
     ``"calibrated"``; ``tared`` whether a tare offset (not the file's) was used; ``temp (T,)``
-    K the server's per-taxel temperatures or ``None``.
+    K the server's per-taxel temperatures or ``None``; ``calibrated (T, 3)`` the server's own
+    newtons as sent (its convention) or ``None``; ``format``, ``keys``, ``models``, ``hand``
+    as in :class:`~copskin.hardware.protocol.RawFrame` (what the server is and how it was read).
     """
 
     seq: int
@@ -47,6 +49,11 @@ class XelaFrame:
     tared: bool
     layout: Layout = field(repr=False)
     temp: np.ndarray | None = None
+    calibrated: np.ndarray | None = None
+    format: str = ""
+    keys: str = ""
+    models: tuple = ()
+    hand: str | None = None
 
     def module(self, name: str) -> np.ndarray:
         """Sensor-frame taxel forces ``(N, 3)`` of module ``name`` (a view)."""
@@ -95,4 +102,5 @@ class XelaDecoder:
         forces_t = np.where(raw.valid[:, None], forces_t, 0.0)
         forces = self.calibration.taxel_to_sensor(forces_t)
         return XelaFrame(raw.seq, raw.time, arrival, raw.counts, forces_t, forces, raw.valid,
-                         source, self.tared, self.layout, raw.temp)
+                         source, self.tared, self.layout, raw.temp, raw.calibrated, raw.format, raw.keys,
+                         raw.models, raw.hand)
