@@ -43,7 +43,6 @@ import concurrent.futures
 import logging
 import threading
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -51,52 +50,11 @@ from .calibration import XelaCalibration
 from .decoder import XelaDecoder, XelaFrame
 from .protocol import DEFAULT_MAX_BYTES, REJECT_REASONS, FrameError, RawFrame, parse_frame
 from .tare import NotAtRest, TareWindow
+from .xela_stats import XelaStats, backoff_delays, explain
 
 __all__ = ["XelaFrame", "XelaDecoder", "XelaClient", "XelaStats", "NotAtRest", "backoff_delays"]
 
 log = logging.getLogger(__name__)
-
-
-def backoff_delays(initial: float, cap: float):
-    """Reconnection delays ``min(cap, initial · 2^k)``, k = 0, 1, 2, ... (s)."""
-    d = initial
-    while True:
-        yield d
-        d = min(2.0 * d, cap)
-
-
-@dataclass(frozen=True)
-class XelaStats:
-    """Counters since the client started: ``accepted`` frames, ``rejected`` by reason,
-    ``regressions`` (dropped: sequence backwards, or repeated without the time advancing),
-    ``repeats`` (accepted with a repeated sequence but a later time), ``missed`` (sequence gaps),
-    ``timeouts`` (connections closed after ``recv_timeout`` without a message),
-    ``reject_examples`` reason → ``"detail | start of the message"`` (the latest),
-    ``welcomes``, ``connections`` (successful handshakes), ``attempts`` (connection tries),
-    ``stale_events``, ``callback_errors`` (``on_frame`` exceptions), ``internal_errors``
-    (bugs caught per frame), ``rate_hz`` (accepted frames per second over the last
-    ``rate_window``), ``connected``, ``last_error``."""
-
-    accepted: int
-    rejected: dict
-    regressions: int
-    missed: int
-    welcomes: int
-    connections: int
-    attempts: int
-    stale_events: int
-    callback_errors: int
-    internal_errors: int
-    rate_hz: float
-    connected: bool
-    last_error: str
-    repeats: int = 0
-    timeouts: int = 0
-    reject_examples: dict = None
-
-    @property
-    def total_rejected(self) -> int:
-        return int(sum(self.rejected.values()))
 
 
 class XelaClient:
@@ -231,21 +189,7 @@ class XelaClient:
 
     def explain(self) -> str:
         """One paragraph: what arrived from the server and why it was refused (for errors)."""
-        st = self.stats()
-        parts = [f"{st.attempts} connection attempts, {st.connections} connected",
-                 f"{st.welcomes} welcome frames", f"{st.accepted} frames accepted"]
-        if st.timeouts:
-            parts.append(f"{st.timeouts} connections silent for {self.recv_timeout:g} s (stalled)")
-        if st.regressions:
-            parts.append(f"{st.regressions} dropped for their sequence number")
-        if st.repeats:
-            parts.append(f"{st.repeats} with a repeated sequence number accepted")
-        for reason, n in sorted(st.rejected.items(), key=lambda kv: -kv[1]):
-            if n:
-                parts.append(f"{n} rejected as {reason} (e.g. {st.reject_examples.get(reason, '')})")
-        if st.last_error:
-            parts.append(f"last disconnect: {st.last_error}")
-        return "; ".join(parts)
+        return explain(self.stats(), self.recv_timeout)
 
     def request_tare(self, frames: int | None = None) -> concurrent.futures.Future:
         """Start a tare over the next ``frames`` accepted frames (default ``tare_frames``);
