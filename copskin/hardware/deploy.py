@@ -8,7 +8,9 @@ tasks):
 2. build the actor observation with the training code's own pieces and order —
    ``[q (16) | a_{t−1} (16) | contact encoding]`` (:func:`copskin.tactile.representations.encode`
    of the CoP of the observed modules from :class:`~copskin.tactile.multi.MultiCoPModel`,
-   normal-only as in training; ``taxel`` uses the sensor-frame taxel forces), stacked over
+   normal-only as in training, after the hardware contact gate of
+   :mod:`~copskin.hardware.contact_gate` unless ``--no-contact-gate``; ``taxel`` uses the
+   sensor-frame taxel forces), stacked over
    ``history`` steps (oldest first) for MLP policies — and check that its layout equals the
    sidecar's name by name before the first step;
 3. run the policy (ONNX Runtime or TorchScript; the recurrent state is carried across ticks);
@@ -91,7 +93,8 @@ class DeployStats:
 
 
 def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | None,
-             recorder=None, stop=lambda: False, max_holds: int | None = None) -> DeployStats:
+             recorder=None, stop=lambda: False, max_holds: int | None = None,
+             contact_gate: bool = True, gate_noise: float | None = None) -> DeployStats:
     """The control loop of the module docstring for ``steps`` ticks (``None``: until ``stop()``).
 
     With ``max_holds``, more than that many consecutive held ticks end the loop: the last
@@ -100,7 +103,7 @@ def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | N
         raise ValueError(f"max_holds: expected an integer >= 0 or None, got {max_holds!r}")
     from copskin.tasks.actions import apply_actions
 
-    builder = ObservationBuilder(sidecar)
+    builder = ObservationBuilder(sidecar, contact_gate=contact_gate, gate_noise=gate_noise)
     act = sidecar["action"]
     dt = float(sidecar["control"]["dt_s"])
     lower = torch.tensor(act["joint_lower_rad"], dtype=torch.float64)
@@ -187,6 +190,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tare-seconds", type=float, default=1.0, help="length of the at-rest tare window (s)")
     parser.add_argument("--rest-spread", type=float, default=150.0,
                         help="refuse to start when a taxel moves more than this many counts during the tare")
+    parser.add_argument("--no-contact-gate", action="store_true",
+                        help="feed the CoP the raw taxel forces (default: connected active set + hysteresis, "
+                             "no phantom contact from idle noise)")
     parser.add_argument("--record", default=None, help="HDF5 file recording every tick")
 
 
@@ -225,6 +231,19 @@ def _start_stream(client, args, console, tare: bool) -> tuple[float, float]:
     elif client.decoder.calibration.nominal and first.source == "counts":
         console.print("[yellow]warning: no tare and a nominal calibration: idle taxels read far from 0 N[/yellow]")
     return max_age, rate
+
+
+def _gate_noise(client, side: dict, console) -> float | None:
+    """Per-axis idle noise (N) of the observed modules from the tare: the median over their
+    taxel axes of ``std_counts / gain``; None without a tare."""
+    if client.tare_noise is None:
+        return None
+    cal = client.decoder.calibration
+    rows = np.concatenate([np.arange(client.layout.num_taxels)[client.layout.slice(m)]
+                           for m in side["observation"]["modules"]])
+    sigma = float(np.median(client.tare_noise[rows] / cal.gain[rows]))
+    console.print(f"contact gate: idle noise {sigma * 1e3:.1f} mN per axis (median, from the tare)")
+    return sigma
 
 
 def run(args: argparse.Namespace) -> int:
@@ -297,7 +316,8 @@ def run(args: argparse.Namespace) -> int:
             console.print(f"deploying {args.policy} ({side['representation']}, {side['control']['rate_hz']:g} Hz) "
                           f"on the {args.hand} hand; Ctrl-C stops")
             stats = run_loop(policy, side, client, hand, safety, args.steps, recorder,
-                             stop=lambda: stopping["flag"], max_holds=args.max_hold)
+                             stop=lambda: stopping["flag"], max_holds=args.max_hold,
+                             contact_gate=not args.no_contact_gate, gate_noise=_gate_noise(client, side, console))
             if stats.aborted:
                 console.print(f"[red]deploy: stopped the hand: {stats.aborted}. Stream: {client.explain()}[/red]")
                 code = EXIT_ABORTED

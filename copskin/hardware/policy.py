@@ -5,7 +5,11 @@
 * :class:`Policy` — ``.onnx`` through ONNX Runtime or ``.pt`` TorchScript, recurrent state
   carried across calls;
 * :class:`ObservationBuilder` — ``[q (16) | a_{t−1} (16) | contact encoding]`` from hardware
-  signals with the training code's own pieces, checked name by name against the sidecar.
+  signals with the training code's own pieces, checked name by name against the sidecar. For
+  the CoP-based representations the taxel forces first pass the hardware
+  :class:`~copskin.hardware.contact_gate.ContactGate` (connected active set + hysteresis: no
+  phantom contact from idle noise) unless ``contact_gate=False``; ``taxel`` and ``base`` are
+  not gated.
 """
 
 from __future__ import annotations
@@ -83,9 +87,11 @@ class Policy:
 
 
 class ObservationBuilder:
-    """The actor observation of the sidecar's task and representation, from hardware signals."""
+    """The actor observation of the sidecar's task and representation, from hardware signals;
+    ``contact_gate`` (default True) gates the taxel forces of CoP-based representations, with
+    thresholds scaled to ``gate_noise`` (per-axis noise, N) when given."""
 
-    def __init__(self, sidecar: dict):
+    def __init__(self, sidecar: dict, contact_gate: bool = True, gate_noise: float | None = None):
         from copskin.robot.hand_data import JOINT_NAMES
         from copskin.tactile.multi import MultiCoPModel
         from copskin.tactile.representations import layout
@@ -102,6 +108,11 @@ class ObservationBuilder:
             raise ValueError(f"sidecar observation.modules: unknown modules {unknown}")
         counts = [arrays[m].num_taxels for m in self.modules]
         self.cop = MultiCoPModel([arrays[m] for m in self.modules], normal_only=False)
+        self.gate = None
+        if contact_gate and self.rep not in ("base", "taxel"):
+            from .contact_gate import ContactGate
+            arr = [arrays[m] for m in self.modules]
+            self.gate = ContactGate(arr) if gate_noise is None else ContactGate.for_noise(arr, gate_noise)
         single = ([f"q/{j}" for j in JOINT_NAMES] + [f"prev_action/{j}" for j in JOINT_NAMES]
                   + layout(self.rep, self.modules, counts))
         # training stacks observations exactly when an MLP runs on history > 1 (copskin.rl.runner)
@@ -126,6 +137,8 @@ class ObservationBuilder:
 
     def reset(self) -> None:
         self._past.clear()
+        if self.gate is not None:
+            self.gate.reset()
 
     def contact(self, module_forces: dict[str, np.ndarray]) -> np.ndarray:
         """The contact encoding from sensor-frame taxel forces ``{module: (N, 3)}``."""
@@ -137,6 +150,8 @@ class ObservationBuilder:
             return np.zeros(0)
         if self.rep == "taxel":
             return encode("taxel", taxel_forces=taxels).numpy()
+        if self.gate is not None:
+            taxels = [torch.as_tensor(g) for g in self.gate([t.numpy() for t in taxels])]
         with torch.no_grad():
             cop = self.cop.taxels_to_cop(taxels)
         force = cop.normal_force() if self.normal_only else cop.force

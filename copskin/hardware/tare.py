@@ -4,6 +4,7 @@ Over ``K`` consecutive frames (module order, counts ``c_k (T, 3)``):
 
     offset   = (1/K) Σ_k c_k                          (counts, the new zero of every taxel axis)
     spread   = max_k c_k − min_k c_k                  (counts, per taxel axis)
+    noise    = sqrt((1/K) Σ_k c_k² − offset²)         (counts, per taxel axis: the idle std)
     temp_ref = (1/K) Σ_k temp_k                       (K, when every frame carried ``temp``)
 
 The window is *quiet* when ``spread ≤ max_spread`` on every taxel axis that was present in
@@ -54,6 +55,7 @@ class TareWindow:
         self.layout, self.frames, self.max_spread = layout, frames, max_spread
         self.n = 0
         self._sum = np.zeros((T, 3))
+        self._sumsq = np.zeros((T, 3))
         self._min = np.full((T, 3), np.inf)
         self._max = np.full((T, 3), -np.inf)
         self._valid = np.ones(T, dtype=bool)
@@ -67,6 +69,7 @@ class TareWindow:
         """One frame: ``counts (T, 3)``, ``valid (T,)`` bool, ``temp (T,)`` K or None."""
         c = np.asarray(counts, dtype=np.float64)
         self._sum += c
+        self._sumsq += c * c
         np.minimum(self._min, c, out=self._min)
         np.maximum(self._max, c, out=self._max)
         self._valid &= np.asarray(valid, dtype=bool)
@@ -80,6 +83,15 @@ class TareWindow:
         """``(T, 3)`` max − min counts so far (0 on taxels not present in every frame)."""
         s = self._max - self._min
         return np.where(self._valid[:, None] & np.isfinite(s), s, 0.0)
+
+    @property
+    def noise(self) -> np.ndarray:
+        """``(T, 3)`` standard deviation of the counts so far (0 on taxels not always present)."""
+        if self.n == 0:
+            return np.zeros_like(self._sum)
+        mean = self._sum / self.n
+        sd = np.sqrt(np.maximum(self._sumsq / self.n - mean * mean, 0.0))
+        return np.where(self._valid[:, None], sd, 0.0)
 
     def result(self, previous: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """``(offset (T, 3), temp_ref (T,) or None)``; taxels absent from any frame keep

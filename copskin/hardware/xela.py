@@ -139,6 +139,8 @@ class XelaClient:
         self._connected, self._last_error = False, ""
         self._last_seq: int | None = None
         self._tare: TareWindow | None = None
+        #: ``(T, 3)`` per-axis standard deviation (counts) over the last accepted tare, or None
+        self.tare_noise: np.ndarray | None = None
         self._tare_waiters: list[concurrent.futures.Future] = []
         self._loop: asyncio.AbstractEventLoop | None = None
         self._task: asyncio.Task | None = None
@@ -409,6 +411,7 @@ class XelaClient:
                     fut.set_exception(e)
             return False
         self.decoder.set_offset(offset, temp_ref)
+        self.tare_noise = w.noise
         for fut in waiters:
             if not fut.done():
                 fut.set_result(offset.copy())

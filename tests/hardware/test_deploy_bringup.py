@@ -26,7 +26,7 @@ def _force_entries(exported):
     return [i for i, n in enumerate(names) if n.split("/")[-1] in ("fx", "fy", "fz")]
 
 
-def test_deploy_tares_an_idle_real_hand(exported, real_servers, tmp_path):
+def test_deploy_tares_an_idle_real_hand(exported, real_servers, tmp_path, capsys):
     """Idle z counts near 36 600: without a tare the policy sees tens of newtons on every
     fingertip with nothing touching; with the default tare on connect it sees ~0."""
     from copskin.hardware.recorder import read_recording
@@ -34,6 +34,8 @@ def test_deploy_tares_an_idle_real_hand(exported, real_servers, tmp_path):
     srv = real_servers(fmt="whole", rate=100.0)
     fidx = _force_entries(exported)
     assert _deploy(exported, srv.url, "--steps", "8", "--record", str(tmp_path / "tared.h5")) == 0
+    out = capsys.readouterr().out
+    assert "tared at rest" in out and "contact gate: idle noise 4." in out  # 3 counts / 700 = 4.3 mN
     assert _deploy(exported, srv.url, "--steps", "8", "--no-tare", "--record", str(tmp_path / "raw.h5")) == 0
     tared = read_recording(tmp_path / "tared.h5")["obs"][:, fidx]
     raw = read_recording(tmp_path / "raw.h5")["obs"][:, fidx]
