@@ -19,8 +19,8 @@ tasks):
 5. pass the target through the :class:`~copskin.hardware.hand.SafetyLayer` (joint limits,
    per-step change limit, torque caps; the watchdog holds position when joint or tactile data
    are older than ``max_age``) and command the hand;
-6. optionally record the tick (:class:`~copskin.hardware.recorder.Recorder`): the monotonic
-   ``time`` and the wall-clock ``unix_time`` of the tick, the XELA frame used (``xela_seq``,
+6. optionally record the tick (:class:`~copskin.hardware.recorder.Recorder`): the wall-clock
+   Unix ``time`` (the schema's meaning of ``time``) and the ``monotonic`` clock of the tick, the XELA frame used (``xela_seq``,
    ``xela_time`` server time, raw ``counts`` in module order, ``temp``), the joints, target,
    action and observation — the one recording schema, so ``copskin emulate --source replay``
    serves a deploy log and its rows line up with the server's clock.
@@ -147,7 +147,7 @@ def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | N
         stats.holds += int(held)
         stats.steps += 1
         if recorder is not None:
-            recorder.append(time=np.array(now), unix_time=np.array(time.time()), q=state.q, tau=state.tau,
+            recorder.append(time=np.array(time.time()), monotonic=np.array(now), q=state.q, tau=state.tau,
                             q_target=safe, action=a, obs=obs, held=np.array(held), **_frame_row(frame, T))
         run_of_holds = run_of_holds + 1 if held else 0
         if max_holds is not None and run_of_holds > max_holds:
@@ -199,8 +199,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _record_fields(obs_dim: int, T: int = 368) -> dict:
     from .recorder import Field
 
-    return {"time": Field((), "f8", "s", "", "monotonic clock of the tick"),
-            "unix_time": Field((), "f8", "s", "", "wall-clock Unix time of the tick"),
+    return {"time": Field((), "f8", "s", "", "wall-clock Unix time of the tick"),
+            "monotonic": Field((), "f8", "s", "", "time.monotonic() of the tick (the loop's clock)"),
             "xela_seq": Field((), "i8", "", "", "server sequence number of the frame used (-1: none)"),
             "xela_time": Field((), "f8", "s", "", "server Unix time of that frame"),
             "counts": Field((T, 3), "u2", "counts", "taxel", "raw counts of that frame, module order"),

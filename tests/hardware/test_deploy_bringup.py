@@ -121,8 +121,9 @@ def test_deploy_recording_replays_and_lines_up_with_server_time(exported, real_s
     t1 = time.time()
     r = read_recording(path)
     assert r.rows == 10
-    assert np.all((r["unix_time"] >= t0) & (r["unix_time"] <= t1))
-    lag = r["unix_time"] - r["xela_time"]  # same machine clock: frame age at the tick, ≥ 0 and small
+    assert np.all((r["time"] >= t0) & (r["time"] <= t1))
+    assert np.all(np.diff(r["monotonic"]) > 0) and abs(np.ptp(r["monotonic"]) - np.ptp(r["time"])) < 0.05
+    lag = r["time"] - r["xela_time"]  # same machine clock: frame age at the tick, ≥ 0 and small
     assert np.all(lag >= -1e-3) and np.all(lag < 0.5)
     assert np.all(np.diff(r["xela_seq"]) >= 0) and r["xela_seq"].min() > 0
     assert np.all(np.abs(r["counts"][:, :, 2].astype(float) - srv.idle[:, 2]).max(axis=1) < 30)
