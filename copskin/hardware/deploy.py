@@ -48,6 +48,7 @@ from __future__ import annotations
 import argparse
 import logging
 import signal
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -210,8 +211,9 @@ def _record_fields(obs_dim: int, T: int = 368) -> dict:
             "held": Field((), "?")}
 
 
-def _start_stream(client, args, console, tare: bool) -> tuple[float, float]:
-    """First frame, rate, tare: the start-up of the module docstring; ``(max age s, rate Hz)``."""
+def _start_stream(client, args, console, tare: bool, exact: bool = False) -> tuple[float, float]:
+    """First frame, rate, tare: the start-up of the module docstring; ``(max age s, rate Hz)``.
+    ``exact``: the calibration is the emulated skin's truth (no tare needed, no warning)."""
     from .bringup import derive_max_age, first_frame, measure_rate, tare_at_rest
 
     first = first_frame(client, 10.0)
@@ -228,7 +230,7 @@ def _start_stream(client, args, console, tare: bool) -> tuple[float, float]:
         tare_at_rest(client, frames, timeout=10.0 + 3 * frames / rate)
         console.print(f"tared at rest over {frames} frames ({frames / rate:.1f} s, every taxel within "
                       f"{args.rest_spread:g} counts)")
-    elif client.decoder.calibration.nominal and first.source == "counts":
+    elif client.decoder.calibration.nominal and first.source == "counts" and not exact:
         console.print("[yellow]warning: no tare and a nominal calibration: idle taxels read far from 0 N[/yellow]")
     return max_age, rate
 
@@ -296,7 +298,7 @@ def run(args: argparse.Namespace) -> int:
         with XelaClient(args.xela, calibration=calibration, tare_on_connect=False,
                         tare_max_spread=args.rest_spread) as client:
             try:
-                max_age, rate = _start_stream(client, args, console, tare)
+                max_age, rate = _start_stream(client, args, console, tare, exact=emulator is not None)
             except BringupError as e:
                 console.print(f"[red]deploy: {e}[/red]")
                 return EXIT_NOT_READY
@@ -305,11 +307,14 @@ def run(args: argparse.Namespace) -> int:
                                               upper=np.array(act["joint_upper_rad"]), max_step=args.max_step,
                                               kp=float(act.get("kp", 3.0)), max_age=max_age))
             if hasattr(signal, "SIGUSR1"):
-                def retare(*_):
+                def retare_now():
                     fut = client.request_tare(max(5, int(round(rate * args.tare_seconds))))
                     fut.add_done_callback(lambda f: log.warning("deploy: re-tare %s", "done" if f.exception() is None
                                                                 else f"refused: {f.exception()}"))
-                previous_usr1 = signal.signal(signal.SIGUSR1, retare)
+
+                # the handler only starts a thread: the main thread may hold the client's lock
+                previous_usr1 = signal.signal(signal.SIGUSR1, lambda *_: threading.Thread(
+                    target=retare_now, name="deploy-retare", daemon=True).start())
             if args.record:
                 from .recorder import Recorder
                 recorder = Recorder(args.record, _record_fields(ObservationBuilder(side).dim, client.layout.num_taxels))

@@ -132,3 +132,36 @@ def test_deploy_recording_replays_and_lines_up_with_server_time(exported, real_s
     for k in (0, 9):
         np.testing.assert_array_equal(rep.frame(k, 0.0)[0], r["counts"][k])
     assert 10 < rep.rate < 30  # the tick rate (20 Hz)
+
+
+def test_sigusr1_retares_while_running(exported, real_servers):
+    """kill -USR1 during a run re-tares: the offsets follow the idle level the server moved to."""
+    import os
+    import signal as sig
+
+    from copskin.hardware import deploy as dep
+
+    srv = real_servers(fmt="whole", rate=100.0)
+    seen = {}
+    real_run_loop = dep.run_loop
+
+    def spy(policy, side, client, *a, **kw):
+        seen["client"] = client
+        srv.idle[:, 2] += 500.0  # the skin's idle level drifts after start-up
+
+        def later():
+            time.sleep(0.3)
+            seen["before"] = client.decoder.offset[:, 2].mean()
+            os.kill(os.getpid(), sig.SIGUSR1)
+
+        threading.Thread(target=later, daemon=True).start()
+        return real_run_loop(policy, side, client, *a, **kw)
+
+    dep.run_loop = spy
+    try:
+        assert _deploy(exported, srv.url, "--steps", "60", "--tare-seconds", "0.3") == 0
+    finally:
+        dep.run_loop = real_run_loop
+    after = seen["client"].decoder.offset[:, 2].mean()
+    assert abs(seen["before"] - (srv.idle[:, 2].mean() - 500.0)) < 5
+    assert abs(after - srv.idle[:, 2].mean()) < 5
