@@ -241,6 +241,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--format", choices=FORMATS, default="whole", help="whole-hand or per-module frames")
     parser.add_argument("--keys", choices=("id", "position"), default="id",
                         help="per-module sensor keys: module ids ('13') or positions ('1', '2', ... as real servers)")
+    parser.add_argument("--handedness", choices=("right", "left"), default="right",
+                        help="whole-hand model name XR23AHRCPP (right) or XR23AHLCPP (left)")
+    parser.add_argument("--constant-seq", action="store_true",
+                        help="never increment 'message' (as the vendor's simulator); the server time still advances")
     parser.add_argument("--source", nargs="+", default=["scripted"], metavar="KIND",
                         help="'scripted' (CoP-model presses on the fingertips), 'sim' (MuJoCo hand, a probe "
                              "pressing --press-module with 1 ± 0.5 N) or 'replay FILE' (a recording)")
@@ -288,7 +292,8 @@ def run(args) -> int:
         truth.save(args.calibration_out)
         print(f"wrote the emulated skin's calibration to {args.calibration_out}")
     emu = XelaEmulator(source, host=args.host, port=args.port, format=args.format, rate=args.rate,
-                       hold_until_client=truth is None, keys=args.keys)
+                       hold_until_client=truth is None, keys=args.keys, handedness=args.handedness,
+                       seq_increments=not args.constant_seq)
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         log.warning("xela emulator: binding %s, reachable beyond this machine", args.host)
     try:

@@ -60,6 +60,10 @@ def test_calibration_from_check_positional_wiring():
     assert cal.layout.explicit_keys and cal.layout.sensor_keys["1"] == "thumb_tip"
     np.testing.assert_array_equal(cal.offset, rep.mean)
     assert cal.nominal and not cal.use_server
+    wiring = {str(i + 1): n for i, n in enumerate(LAYOUT.names)}  # another order, given by the user
+    base = XelaCalibration.from_dict({"format": "copskin.xela_calibration/1", "server": {"sensor_keys": wiring}})
+    kept = calibration_from_check(rep, None, "position", base)
+    assert kept.layout.sensor_keys == wiring and kept.to_dict()["server"]["sensor_keys"] == wiring
 
 
 def test_hw_check_on_a_real_shaped_server_writes_a_usable_calibration(real_servers, clients, tmp_path, capsys):
