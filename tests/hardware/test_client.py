@@ -190,3 +190,16 @@ def test_on_frame_callback_sees_every_frame_and_survives_errors(skin, servers, c
     assert n == st.accepted
     assert n >= 12 and seqs == sorted(seqs) and len(set(seqs)) == n
     assert st.callback_errors == sum(1 for s in seqs if s % 3 == 0) and st.connected
+
+
+def test_repeated_sequence_accepted_only_while_server_time_advances(layout):
+    """Issue 17: a repeated 'message' with a later server time is accepted (repeats); the same
+    time again, or a 'message' that goes backwards even with a later time, is dropped."""
+    cl = XelaClient("ws://127.0.0.1:9", tare_on_connect=False)  # never started: drive _handle
+    c = np.full((368, 3), 32768, np.uint16)
+    frames = [(5, 1.00), (5, 1.01), (5, 1.02), (5, 1.02), (4, 1.50), (6, 1.60), (6, 1.55)]
+    accepted = [cl._handle(encode_whole(s, t, c, layout), time.monotonic()) for s, t in frames]
+    assert accepted == [True, True, True, False, False, True, False]
+    st = cl.stats()
+    assert (st.accepted, st.repeats, st.regressions, st.missed) == (4, 2, 3, 0)
+    assert cl.latest().seq == 6 and cl.latest().time == 1.60
