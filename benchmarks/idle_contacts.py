@@ -82,10 +82,22 @@ def main() -> None:
     gate = make_gate([arrays[n] for n in layout.names])
     gated_active = np.zeros((F, len(layout.names)), bool)
     gated_force = np.zeros((F, len(layout.names)))
+    t_gate = time.perf_counter()
     for k in range(F):
         gate([forces[k, layout.slice(n)] for n in layout.names])
         gated_active[k] = gate.state
         gated_force[k] = gate.load  # the kept component's load, on or off
+    t_gate = (time.perf_counter() - t_gate) / F
+    # baseline of the cost: the paper-method CoP of the same 18 modules, one frame at a time
+    from copskin.tactile.multi import MultiCoPModel
+
+    multi = MultiCoPModel([arrays[n] for n in layout.names], method="paper")
+    n_base = min(F, 300)
+    t_cop = time.perf_counter()
+    with torch.no_grad():
+        for k in range(n_base):
+            multi.taxels_to_cop([torch.as_tensor(forces[k, layout.slice(n)]) for n in layout.names])
+    t_cop = (time.perf_counter() - t_cop) / n_base
     for m, n in enumerate(layout.names):
         model = CoPModel(arrays[n], method="paper", learnable=False)
         with torch.no_grad():
@@ -107,6 +119,8 @@ def main() -> None:
     print(f"whole hand: raw {tot_raw / minutes / M:.2f} false-contact onsets per module per minute "
           f"(largest phantom {worst_raw:.3f} N); gated {tot_gate / minutes / M:.2f} "
           f"(largest component load {worst_gate:.3f} N vs on {gate.on:g} N)")
+    print(f"cost per whole-hand frame: gate {t_gate * 1e3:.3f} ms, paper CoP {t_cop * 1e3:.3f} ms "
+          f"(gate / CoP = {t_gate / t_cop:.2f})")
     if args.recording:
         return
     from copskin.hardware.sources import ScriptedPresses
