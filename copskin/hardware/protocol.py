@@ -299,7 +299,8 @@ def parse_frame(message, layout: Layout, max_bytes: int = DEFAULT_MAX_BYTES) -> 
         raise FrameError("unknown_sensor", f"sensor keys {unknown[:4]} are neither module ids of the layout{pos}")
     missing = [k for k in mapping if k not in sensors]
     if missing:
-        raise FrameError("missing_sensor", f"sensors {missing[:4]} missing from the frame (keys read by {mode})")
+        hint = "" if mode == "id" else "; a server with other or fewer modules needs server.sensor_keys"
+        raise FrameError("missing_sensor", f"sensors {missing[:4]} missing from the frame (keys read by {mode}){hint}")
     counts = np.zeros((T, 3), dtype=np.uint16)
     valid = np.zeros(T, dtype=bool)
     cal_all, all_cal = np.zeros((T, 3)), True

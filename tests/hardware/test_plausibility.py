@@ -137,3 +137,19 @@ def test_decoder_never_mixes_sources():
     with pytest.raises(FrameError) as info:
         on.decode(raw_plain, 0.0)
     assert info.value.reason == "no_calibrated"
+
+
+def test_positional_subset_server_is_refused_with_the_fix_named_and_read_with_explicit_keys():
+    c = counts(8)
+    frame = json.loads(encode_modules(1, 1.0, c, LAYOUT, keys="position"))
+    for k in range(5, 19):  # a server with only its first four positions
+        del frame[str(k)]
+    frame["sensors"] = 4
+    r, msg = reason(json.dumps(frame))
+    assert r == "missing_sensor" and "by position" in msg and "server.sensor_keys" in msg
+    order = list(LAYOUT.position_keys.values())[:4]
+    sub = Layout.allegro_right(sensor_keys={str(i + 1): n for i, n in enumerate(order)})
+    raw = parse_frame(json.dumps(frame), sub)
+    for n in order:
+        np.testing.assert_array_equal(raw.counts[sub.slice(n)], c[sub.slice(n)])
+    assert raw.valid.sum() == sum(sub.count(n) for n in order)
