@@ -29,7 +29,7 @@ from pathlib import Path
 
 from copskin.tactile.representations import REPRESENTATIONS
 
-__all__ = ["PPOConfig", "ModelConfig", "RunConfig", "preset", "PRESETS", "STEPS_PER_ENV", "INIT_STD", "ARCHS", "HISTORIES", "set_dotted"]
+__all__ = ["PPOConfig", "ModelConfig", "CurriculumConfig", "DistillConfig", "RunConfig", "ACTOR_OBS", "ALGORITHMS", "preset", "PRESETS", "STEPS_PER_ENV", "INIT_STD", "ARCHS", "HISTORIES", "set_dotted"]
 
 ARCHS = ("gru", "mlp")
 #: the paper's stacked-observation lengths for the MLP baseline (any N >= 1 is accepted)
@@ -42,6 +42,68 @@ STEPS_PER_ENV = {"insertion": 64, "balance": 16}
 #: at std 0.2, 2.0 s at 0.5; 32 episodes, docs/rl.md), so returns barely tell a good mean from a bad one
 INIT_STD = {"balance": 0.3}
 PRESETS = ("cpu", "gpu")
+#: what the actor reads: ``actor`` (the representation's observation, as on the robot) or
+#: ``teacher`` (true state delayed like the touch: a privileged teacher, :mod:`copskin.tasks.base`)
+ACTOR_OBS = ("actor", "teacher")
+#: ``ppo`` (rsl-rl PPO) or ``distillation`` (rsl-rl Distillation: the actor imitates a teacher)
+ALGORITHMS = ("ppo", "distillation")
+
+
+@dataclass
+class DistillConfig:
+    """rsl-rl ``Distillation`` arguments (names as rsl-rl spells them): DAgger-style behaviour
+    cloning — the student acts (its Gaussian with the actor's ``init_std`` explores), the
+    teacher labels each step, the loss is ``loss_type`` between the student's mean action and
+    the teacher's, backpropagated through ``gradient_length`` steps of the recurrent state."""
+
+    num_learning_epochs: int = 2
+    gradient_length: int = 8
+    learning_rate: float = 1e-3
+    max_grad_norm: float = 1.0
+    loss_type: str = "mse"
+
+    def validate(self) -> None:
+        if self.num_learning_epochs < 1 or self.gradient_length < 1:
+            raise ValueError(f"DistillConfig num_learning_epochs/gradient_length: expected >= 1, got "
+                             f"{self.num_learning_epochs}, {self.gradient_length}")
+        if not self.learning_rate > 0:
+            raise ValueError(f"DistillConfig learning_rate: expected > 0, got {self.learning_rate}")
+        if self.loss_type not in ("mse", "huber"):
+            raise ValueError(f"DistillConfig loss_type: expected 'mse' or 'huber', got {self.loss_type!r}")
+
+
+@dataclass
+class CurriculumConfig:
+    """A schedule of the task's difficulty (:meth:`copskin.tasks.base.Task.set_difficulty`:
+    observation delays, noise and randomization ranges scaled by a level in [0, 1]) over the
+    learning iterations: ``start`` up to iteration ``ramp_start``, then linear to ``end`` at
+    ``ramp_end``, ``end`` after. The default (1 → 1) is no curriculum: the full task throughout."""
+
+    start: float = 1.0
+    end: float = 1.0
+    ramp_start: int = 0
+    ramp_end: int = 0
+
+    @property
+    def enabled(self) -> bool:
+        return not (self.start == 1.0 and self.end == 1.0)
+
+    def level(self, iteration: int) -> float:
+        """The difficulty at learning iteration ``iteration`` (a step at ``ramp_start`` when
+        ``ramp_end == ramp_start``)."""
+        if iteration < self.ramp_start or (iteration == self.ramp_start and self.ramp_end > self.ramp_start):
+            return float(self.start)
+        if iteration >= self.ramp_end:
+            return float(self.end)
+        f = (iteration - self.ramp_start) / (self.ramp_end - self.ramp_start)
+        return float(self.start + f * (self.end - self.start))
+
+    def validate(self) -> None:
+        if not (0.0 <= self.start <= 1.0 and 0.0 <= self.end <= 1.0):
+            raise ValueError(f"CurriculumConfig start/end: expected levels in [0, 1], got {self.start}, {self.end}")
+        if not 0 <= self.ramp_start <= self.ramp_end:
+            raise ValueError(f"CurriculumConfig ramp_start/ramp_end: expected 0 <= ramp_start <= ramp_end "
+                             f"(iterations), got {self.ramp_start}, {self.ramp_end}")
 
 
 @dataclass
@@ -143,7 +205,15 @@ class RunConfig:
     iterations of this run (a resumed run adds its own); device: ``cpu`` | ``cuda`` |
     ``cuda:K``; num_steps_per_env: 0 picks the task's (:data:`STEPS_PER_ENV`);
     save_interval: checkpoint every k iterations (and always the last); task_overrides: extra
-    fields of the task's config (``tasks.make`` overrides, e.g. ``ball``, ``episode_s``)."""
+    fields of the task's config (``tasks.make`` overrides, e.g. ``ball``, ``episode_s``).
+
+    Teacher–student recipe (:mod:`copskin.rl.recipe`): actor_obs: ``actor`` or ``teacher``
+    (:data:`ACTOR_OBS`); algorithm: ``ppo`` or ``distillation`` (the actor is the student; the
+    teacher's checkpoint is ``teacher`` and its network is read from the ``run.yaml`` beside it);
+    init_from: a checkpoint whose actor (or distilled student) starts this run's actor;
+    critic_warmup: iterations at the start with the actor frozen, so a fresh critic learns the
+    values of the initial policy before PPO moves it; stage: the recipe stage's name (logged);
+    curriculum: the difficulty schedule (:class:`CurriculumConfig`)."""
 
     task: str = "balance"
     obs: str = "cop"
@@ -159,6 +229,14 @@ class RunConfig:
     nthread: int = 1
     torch_threads: int = 1
     logger: str = "tensorboard"
+    actor_obs: str = "actor"
+    algorithm: str = "ppo"
+    teacher: str = ""
+    init_from: str = ""
+    critic_warmup: int = 0
+    stage: str = ""
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    distill: DistillConfig = field(default_factory=DistillConfig)
     task_overrides: dict = field(default_factory=dict)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     actor: ModelConfig = field(default_factory=gru_model)
@@ -187,6 +265,17 @@ class RunConfig:
         if self.logger != "tensorboard":
             raise ValueError(f"RunConfig logger: expected 'tensorboard' (rsl-rl writes checkpoints through its "
                              f"writer), got {self.logger!r}")
+        if self.actor_obs not in ACTOR_OBS:
+            raise ValueError(f"RunConfig actor_obs: expected one of {ACTOR_OBS}, got {self.actor_obs!r}")
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(f"RunConfig algorithm: expected one of {ALGORITHMS}, got {self.algorithm!r}")
+        if self.algorithm == "distillation" and not self.teacher:
+            raise ValueError("RunConfig teacher: distillation needs the teacher's checkpoint (model_<k>.pt of a "
+                             "run with actor_obs=teacher)")
+        if self.critic_warmup < 0:
+            raise ValueError(f"RunConfig critic_warmup: expected >= 0 iterations, got {self.critic_warmup}")
+        self.curriculum.validate()
+        self.distill.validate()
         self.ppo.validate()
         self.actor.validate("RunConfig actor")
         self.critic.validate("RunConfig critic")
@@ -195,15 +284,29 @@ class RunConfig:
     def name(self) -> str:
         """A run's directory name: ``<obs>-<arch>[<N>]-s<seed>``."""
         arch = self.arch + (str(self.history) if self.arch == "mlp" else "")
-        return f"{self.obs}-{arch}-s{self.seed}"
+        who = "teacher" if self.actor_obs == "teacher" else self.obs
+        return f"{who}-{arch}-s{self.seed}"
 
     def rsl_rl_dict(self) -> dict:
-        """The rsl-rl 5.x ``OnPolicyRunner`` config."""
+        """The rsl-rl 5.x ``OnPolicyRunner`` config (``Distillation`` for ``algorithm="distillation"``)."""
         self.validate()
+        if self.algorithm == "distillation":
+            teacher = RunConfig.load(Path(self.teacher).parent / "run.yaml")
+            return {
+                "num_steps_per_env": int(self.num_steps_per_env),
+                "save_interval": int(self.save_interval),
+                "obs_groups": {"student": ["actor"], "teacher": [teacher.actor_obs]},
+                "algorithm": {"class_name": "Distillation", **dataclasses.asdict(self.distill)},
+                "student": self.actor.rsl_rl(actor=True),
+                "teacher": teacher.actor.rsl_rl(actor=True),
+                "logger": "tensorboard",
+                "check_for_nan": True,
+                "run_name": self.name,
+            }
         return {
             "num_steps_per_env": int(self.num_steps_per_env),
             "save_interval": int(self.save_interval),
-            "obs_groups": {"actor": ["actor"], "critic": ["critic"]},
+            "obs_groups": {"actor": [self.actor_obs], "critic": ["critic"]},
             "algorithm": {"class_name": "PPO", **dataclasses.asdict(self.ppo)},
             "actor": self.actor.rsl_rl(actor=True),
             "critic": self.critic.rsl_rl(actor=False),

@@ -146,14 +146,78 @@ def _episode_means(ep_extras: list[dict]) -> dict[str, float]:
     return {k.lstrip("/"): float(sum(v) / len(v)) for k, v in acc.items() if v}
 
 
-def _instrument(runner, run_dir: Path, progress, bar: dict, wall0: float, env_steps0: int, wall_s0: float):
+def initialize(runner, cfg: RunConfig, device: str) -> None:
+    """A new run's starting weights: the teacher of a distillation run (``cfg.teacher``, a PPO
+    checkpoint whose actor becomes the frozen teacher), and ``cfg.init_from`` (a checkpoint whose
+    distilled student or actor becomes this run's actor, normalizer and action std included)."""
+    if cfg.algorithm == "distillation":
+        path = Path(cfg.teacher)
+        if not path.is_file():
+            raise ValueError(f"teacher: expected a checkpoint file (model_<k>.pt), got {path}")
+        runner.load(str(path), load_cfg={"teacher": True}, map_location=device)
+    if cfg.init_from:
+        path = Path(cfg.init_from)
+        if not path.is_file():
+            raise ValueError(f"init_from: expected a checkpoint file (model_<k>.pt), got {path}")
+        d = torch.load(path, map_location=device, weights_only=False)
+        sd = d.get("student_state_dict") or d.get("actor_state_dict")
+        if sd is None:
+            raise ValueError(f"init_from {path}: expected a checkpoint with a student or actor state dict")
+        actor = runner.alg._raw_student if cfg.algorithm == "distillation" else runner.alg._raw_actor
+        try:
+            actor.load_state_dict(sd)
+        except RuntimeError as exc:
+            raise ValueError(f"init_from {path}: its network does not match this run's actor ({exc})") from None
+
+
+def freeze_actor(alg, frozen: bool) -> None:
+    """Critic warm-up of a PPO run: with ``frozen`` the actor's parameters (action std included)
+    get no gradient, its observation normalizer stops learning, and the learning rate is held at its initial value (the adaptive schedule
+    would raise it while the KL is 0); ``frozen=False`` restores both."""
+    for p in alg._raw_actor.parameters():
+        p.requires_grad_(not frozen)
+    norm = getattr(alg._raw_actor, "obs_normalizer", None)
+    if norm is not None and hasattr(norm, "until"):  # rsl-rl's EmpiricalNormalization learns until count >= until
+        if frozen:
+            alg._norm_until_saved = getattr(alg, "_norm_until_saved", norm.until)
+            norm.until = 0
+        elif hasattr(alg, "_norm_until_saved"):
+            norm.until = alg._norm_until_saved
+    if frozen:
+        alg._schedule_saved = getattr(alg, "_schedule_saved", alg.schedule)
+        alg.schedule = "fixed"
+    elif hasattr(alg, "_schedule_saved"):
+        alg.schedule = alg._schedule_saved
+
+
+def apply_curriculum(cfg: RunConfig, env, iteration: int) -> float | None:
+    """Set the task's difficulty for learning iteration ``iteration`` from ``cfg.curriculum``
+    (:meth:`copskin.tasks.base.Task.set_difficulty`); returns the level, or None when the run
+    has no curriculum."""
+    if not cfg.curriculum.enabled:
+        return None
+    level = cfg.curriculum.level(int(iteration))
+    base_env(env).set_difficulty(level)
+    return level
+
+
+def _instrument(runner, run_dir: Path, progress, bar: dict, wall0: float, env_steps0: int, wall_s0: float,
+                cfg: RunConfig | None = None, stage: str | None = None):
     """Wrap the runner's per-iteration log: rsl-rl's text → train.log, a JSON line →
-    metrics.jsonl, and a progress-bar advance."""
+    metrics.jsonl, and a progress-bar advance; the curriculum's level for the next iteration
+    is set here (logged as ``difficulty``), and ``stage`` (a recipe's stage) is logged."""
     logger = runner.logger
     state = {"last": None}
-    if logger.disable_logs:  # torchrun ranks other than 0: rsl-rl logs nothing there, neither do we
-        return state, ()
+    if cfg is not None:
+        apply_curriculum(cfg, runner.env, runner.current_learning_iteration)
     orig = logger.log
+    if logger.disable_logs:  # torchrun ranks other than 0: rsl-rl logs nothing there, neither do we
+        if cfg is not None and cfg.curriculum.enabled:
+            def log_rank(**kw):
+                orig(**kw)
+                apply_curriculum(cfg, runner.env, int(kw["it"]) + 1)
+            logger.log = log_rank
+        return state, ()
     metrics = open(run_dir / "metrics.jsonl", "a", buffering=1)
     text = open(run_dir / "train.log", "a", buffering=1)
     logger.tot_timesteps = env_steps0
@@ -174,6 +238,13 @@ def _instrument(runner, run_dir: Path, progress, bar: dict, wall0: float, env_st
                "fps": (runner.cfg["num_steps_per_env"] * runner.env.num_envs) / max(kw["collect_time"] + kw["learn_time"], 1e-9),
                "collect_s": kw["collect_time"], "learn_s": kw["learn_time"],
                "loss": losses, "episode": episode}
+        if cfg is not None and cfg.algorithm == "ppo" and int(kw["it"]) + 1 == cfg.critic_warmup:
+            freeze_actor(runner.alg, False)
+        if cfg is not None and cfg.curriculum.enabled:
+            row["difficulty"] = base_env(runner.env).difficulty
+            apply_curriculum(cfg, runner.env, int(kw["it"]) + 1)
+        if stage is not None:
+            row["stage"] = stage
         bad = [k for k, v in losses.items() if not torch.isfinite(torch.tensor(v))]
         metrics.write(json.dumps(row) + "\n")
         state["last"] = row
@@ -266,6 +337,11 @@ def train(cfg: RunConfig, out: str | os.PathLike = "runs", run_dir=None, resume=
     if ckpt is not None:
         runner.load(str(ckpt), map_location=device)
         runner.current_learning_iteration = start_it
+    else:
+        initialize(runner, cfg, device)
+    warmup = cfg.algorithm == "ppo" and start_it < cfg.critic_warmup
+    if warmup:
+        freeze_actor(runner.alg, True)
 
     progress = None
     if rank == 0 and console is not False:
@@ -279,7 +355,8 @@ def train(cfg: RunConfig, out: str | os.PathLike = "runs", run_dir=None, resume=
                             console=console, transient=False)
     wall0 = time.time()
     bar: dict = {"id": None}
-    state, files = _instrument(runner, run_dir, progress, bar, wall0, env_steps0, wall_s0)
+    state, files = _instrument(runner, run_dir, progress, bar, wall0, env_steps0, wall_s0, cfg=cfg,
+                               stage=cfg.stage or None)
     try:
         with progress if progress is not None else contextlib.nullcontext():
             if progress is not None:

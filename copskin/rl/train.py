@@ -5,6 +5,7 @@ Examples::
     copskin train --task balance --obs cop --arch gru --seed 0                 # CPU preset
     copskin train --task insertion --obs vec --arch mlp --history 5 --seed 1 --preset gpu --device cuda
     copskin train --resume runs/balance/cop-gru-s0 --iterations 200            # continue
+    copskin train --task balance --obs cop --recipe teacher-student            # teacher -> student
     torchrun --nproc_per_node 4 -m copskin train --task balance --preset gpu --device cuda --seed 0
 
 Under ``torchrun`` (``WORLD_SIZE > 1``) each process trains on ``cuda:LOCAL_RANK`` with its own
@@ -43,6 +44,12 @@ def add_arguments(p) -> None:
     p.add_argument("--out", default="runs", help="runs root: <out>/<task>/<obs>-<arch>-s<seed>")
     p.add_argument("--run-dir", default=None, help="explicit run directory")
     p.add_argument("--resume", default=None, metavar="RUN", help="continue a run directory")
+    p.add_argument("--recipe", default="paper", choices=("paper", "teacher-student"),
+                   help="paper: plain asymmetric PPO from scratch; teacher-student: PPO "
+                        "teacher on delayed true state -> distilled GRU student -> PPO fine-tuning "
+                        "(copskin.rl.recipe; rerun the same command to resume)")
+    p.add_argument("--recipe-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="teacher-student budgets, e.g. --recipe-set distill_iterations=200 (RecipeConfig fields)")
 
 
 def _pairs(items, flag: str) -> dict:
@@ -82,6 +89,8 @@ def run(args) -> int:
     from .runner import train
 
     console = Console()
+    if getattr(args, "recipe", "paper") == "teacher-student":
+        return _run_recipe(args, console)
     if args.resume:
         from .config import RunConfig
         from pathlib import Path
@@ -96,4 +105,19 @@ def run(args) -> int:
     last = res["last"] or {}
     console.print(f"run {res['run_dir']}: iteration {res['iteration']}, {res['env_steps']} env steps, "
                   f"mean reward {last.get('mean_reward')}")
+    return 0
+
+
+def _run_recipe(args, console) -> int:
+    from .config import set_dotted
+    from .recipe import RecipeConfig, teacher_student
+
+    rc = RecipeConfig()
+    for k, v in _pairs(args.recipe_set, "--recipe-set").items():
+        set_dotted(rc, k, v)
+    rc.validate()
+    dirs = teacher_student(args.task, args.obs, seed=args.seed, out=args.out, rc=rc,
+                           task_overrides=_pairs(args.set, "--set"), nthread=args.nthread or 1, console=console)
+    for stage, d in dirs.items():
+        console.print(f"{stage}: {d}")
     return 0

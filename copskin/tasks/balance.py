@@ -2,8 +2,16 @@
 
 Scene (:mod:`.balance_scene`): the palm-up hand, a square plate (12 cm, ~50 g) resting level
 on the four fingertips in a solved support pose, a ball on the plate. Blind: the actor sees
-joint angles, its previous action and touch of the four fingertips. Control 20 Hz (5 ms × 10),
+joint angles, its previous action and touch of the four fingertips. Control 20 Hz (10 ms × 5),
 PD gains P 6.0 / D 0.15, action scale 0.05.
+
+Physics for speed (``docs/benchmarks.md``, balance physics): the 368 taxel sites are left out
+of the model (``taxel_sites=False``: the CoP pipeline reads the module frames only), only the
+four supporting fingertips collide (``collide="tips"``: link_3 boxes, tip pads, shields), and
+the step is 10 ms × 5 substeps (was 5 ms × 10). The privileged controller's table is unchanged
+within its spread (32 trials per ball: overall 17.25 ± 5.59 s new, 17.21 ± 5.62 s old; the
+training ball 7.90 ± 3.40 s new, 7.80 ± 3.48 s old); ``timestep=0.005, substeps=10,
+taxel_sites=True, collide="all"`` restores the previous scene.
 
 Rewards (paper Table 6; ``r = dt · Σ w_k · term_k`` per control step, weights as printed,
 penalties subtracted, every term scaled by the control period dt = 0.05 s as IsaacLab's reward
@@ -63,10 +71,15 @@ import torch
 from .actions import ActionConfig
 from .base import RewardTerm, Task
 from .balance_scene import (BALLS, BASE_Z, SUPPORT_PITCH, SUPPORT_Q, TIP_FINGERS, build_balance_spec,
-                            hand_quat, support_check)
+                            hand_quat, limit_collisions_to_tips, support_check)
 from .config import TaskConfig
 
-__all__ = ["BalanceConfig", "BalanceTask", "REWARD_WEIGHTS"]
+__all__ = ["BalanceConfig", "BalanceTask", "REWARD_WEIGHTS", "COLLIDE"]
+
+#: which hand geoms collide (``BalanceConfig.collide``): ``"all"`` every link and pad;
+#: ``"tips"`` only the distal links of the four supporting fingers (link box, tip pads, shield):
+#: nothing else on the palm-up hand can reach the plate or the ball before the episode ends
+COLLIDE = ("all", "tips")
 
 #: Table 6 weights, signed (penalties negative)
 REWARD_WEIGHTS = {"goal_distance": 1.0, "plate_contact": 0.2, "ball_plate_velocity": -1.0,
@@ -99,6 +112,10 @@ class BalanceConfig(TaskConfig):
     joint_offset: float = 0.05
     joint_offset_targets: bool = False
     reward_dt: bool = True
+    timestep: float = 0.01
+    substeps: int = 5
+    taxel_sites: bool = False
+    collide: str = "tips"
 
     def __post_init__(self):
         if self.action is None:
@@ -106,6 +123,8 @@ class BalanceConfig(TaskConfig):
 
     def validate(self) -> None:
         super().validate()
+        if self.collide not in COLLIDE:
+            raise ValueError(f"BalanceConfig collide: expected one of {COLLIDE}, got {self.collide!r}")
         if self.ball not in BALLS:
             raise ValueError(f"BalanceConfig ball: expected one of {sorted(BALLS)}, got {self.ball!r}")
         if not 0 < self.ball_offset * self.ball_offset_scale < self.plate_half:
@@ -149,7 +168,10 @@ class BalanceTask(Task):
     # ---- scene -----------------------------------------------------------------------------
     def build_scene(self):
         c = self.cfg
-        spec = self.hand_spec(base_pos=(0.0, 0.0, BASE_Z), base_quat=tuple(hand_quat(SUPPORT_PITCH)), sense="plate")
+        spec = self.hand_spec(base_pos=(0.0, 0.0, BASE_Z), base_quat=tuple(hand_quat(SUPPORT_PITCH)), sense="plate",
+                              taxel_sites=c.taxel_sites)
+        if c.collide == "tips":
+            limit_collisions_to_tips(spec)
         return build_balance_spec(spec, self.ball_spec, c.plate_half, c.plate_half_thickness,
                                   0.5 * (c.plate_mass[0] + c.plate_mass[1]))
 
@@ -200,7 +222,7 @@ class BalanceTask(Task):
     def reset_envs(self, ids: torch.Tensor) -> torch.Tensor:
         c, n, b = self.cfg, len(ids), self.backend
         rnd = c.randomize
-        u = (lambda shape, lo, hi: self.uniform(shape, lo, hi)) if rnd else (
+        u = (lambda shape, lo, hi: self.draw(shape, lo, hi)) if rnd else (
             lambda shape, lo, hi: torch.full(shape if isinstance(shape, tuple) else (shape,), 0.5 * (lo + hi),
                                              dtype=torch.float64))
         # hand tilt (roll about x, pitch about y) of the fixed base
@@ -321,6 +343,11 @@ class BalanceTask(Task):
     def privileged(self) -> torch.Tensor:
         return torch.cat([self.plate_pos(), self.plate_quat(), self.plate_linvel(), self.plate_angvel(),
                           self.ball_pos(), self.ball_linvel(), self.ball_pos() - self.plate_pos()], -1)
+
+    def teacher_state(self) -> torch.Tensor:
+        """The critic's privileged terms and the ball's offset and velocity relative to the
+        plate centre in the plate frame (:meth:`goal_offset`, :meth:`goal_velocity`): ``(N, 28)``."""
+        return torch.cat([self.privileged(), self.goal_offset(), self.goal_velocity()], -1)
 
     def privileged_layout(self) -> list[str]:
         out = []

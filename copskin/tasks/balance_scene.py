@@ -42,7 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["Ball", "BALLS", "SUPPORT_Q", "SUPPORT_PITCH", "BASE_Z", "PALM_UP", "hand_quat", "solve_support_pose",
-           "support_check", "fingertip_tops", "build_balance_spec", "TIP_FINGERS"]
+           "support_check", "fingertip_tops", "build_balance_spec", "TIP_FINGERS",
+           "limit_collisions_to_tips", "tip_collision_geoms"]
 
 BASE_Z = 0.25
 PALM_UP = (math.cos(-math.pi / 4), 0.0, math.sin(-math.pi / 4), 0.0)  # hand +x (palm normal) -> world +z
@@ -210,6 +211,39 @@ def solve_support_pose(plate_half: float = 0.06, x0=None, verbose: bool = False,
     ub = np.r_[hi, 0.1, 0.1, BASE_Z + 0.2, 0.3]
     sol = least_squares(res, x_init, bounds=(lb, ub), verbose=2 if verbose else 0)
     return sol.x[:16], float(sol.x[19])
+
+
+def tip_collision_geoms(spec) -> list[str]:
+    """Names of the hand geoms on the distal links of the four supporting fingers: the link
+    boxes ``<f>_link_3/box``, the tip pads ``pad/<f>_tip[/k]`` and the shields ``shield/<f>_tip``."""
+    from copskin.robot.allegro import HAND_CONTYPE
+
+    keep = []
+    for g in spec.geoms:
+        if not g.contype & HAND_CONTYPE:
+            continue
+        n = g.name
+        if any(n == f"{f}_link_3/box" or n.startswith(f"pad/{f}_tip") or n == f"shield/{f}_tip" for f in TIP_FINGERS):
+            keep.append(n)
+    return keep
+
+
+def limit_collisions_to_tips(spec) -> int:
+    """Switch off collisions of every hand geom except :func:`tip_collision_geoms` (contype and
+    conaffinity 0), in place; returns how many geoms were switched off. The palm-up hand only
+    touches the plate with its fingertips; the other 30-odd link and pad geoms only add
+    broad-phase pairs (``docs/benchmarks.md``, balance physics)."""
+    from copskin.robot.allegro import HAND_CONTYPE
+
+    keep = set(tip_collision_geoms(spec))
+    if len(keep) < 2 * len(TIP_FINGERS):
+        raise ValueError(f"limit_collisions_to_tips spec: expected the tip geoms of {TIP_FINGERS}, found {sorted(keep)}")
+    off = 0
+    for g in spec.geoms:
+        if g.contype & HAND_CONTYPE and g.name not in keep:
+            g.contype, g.conaffinity = 0, 0
+            off += 1
+    return off
 
 
 def build_balance_spec(hand_spec, ball: Ball, plate_half: float, plate_half_thickness: float, plate_mass: float):

@@ -15,7 +15,8 @@ named weighted terms, auto-reset, divergence handling, logging — lives here):
 ``terminated()``           ``(N,)`` bool: the episode ends for a task reason (not time)
 =========================  ==================================================================
 
-and may override ``episode_metrics(ids)`` (extra numbers logged when episodes of ``ids``
+and may override ``teacher_state()`` (the true state a privileged teacher sees, default
+``privileged()``), ``episode_metrics(ids)`` (extra numbers logged when episodes of ``ids``
 end, e.g. time-to-fall or success), ``privileged_layout()`` and ``post_settle(ids)`` (runs
 after the optional reset settle, ``cfg.reset_settle_s``: the new state first runs that long
 with its targets held, so objects come to rest before the episode starts; each settle costs
@@ -35,6 +36,15 @@ Step (one control period ``timestep × substeps``):
 6. finished environments reset (only those: others are not touched), observation buffers
    advance, the new observation is assembled.
 
+Teacher observation (``obs["teacher"]``, for a privileged teacher that a touch student can
+imitate): ``[q*_t (16) | a_{t−1} (16) | s_{t−d}]`` — the current joint targets and the previous
+action (both known to the robot without delay) and ``teacher_state()`` delayed by each
+environment's contact delay ``d`` (the actor's touch delay), noise-free.
+
+Curriculum (:meth:`Task.set_difficulty`): a level ``s ∈ [0, 1]`` scales the observation delays
+and noise (:meth:`~.observations.ObservationPipeline.set_level`) and every randomization range
+drawn with :meth:`Task.draw` about its midpoint; 1 (the default) is the full task.
+
 Everything is on the CPU (``device = "cpu"``); the physics is float64, observations and
 rewards float32.
 """
@@ -50,6 +60,7 @@ import torch
 
 from .actions import apply_actions
 from .config import TaskConfig
+from .delay import DelayBuffer
 from .observations import NUM_JOINTS, ObservationPipeline
 
 __all__ = ["Task", "RewardTerm", "ContactState"]
@@ -131,10 +142,12 @@ class Task:
         self.kv = self.kv_nominal.expand(N, NUM_JOINTS).clone()
         self.obs_pipe = ObservationPipeline(cfg.observation, N, self.control_dt, self.gen)
         self.diverged_total = 0
+        self.difficulty = 1.0
         self._episode_sums: dict[str, torch.Tensor] = {}
         self.setup()
+        self._teacher_buf = None  # sized at the first reset, from teacher_state()
         self._reset_idx(torch.arange(N))
-        self.obs_pipe.push(self.joint_pos(), self.contact.force, self.contact.point, self.contact.active)
+        self._push_observations()
         self._obs = self._observe()
 
     # ---- hooks ---------------------------------------------------------------------------
@@ -157,6 +170,10 @@ class Task:
 
     def privileged_layout(self) -> list[str]:
         return [f"privileged/{i}" for i in range(self.privileged().shape[-1])]
+
+    def teacher_state(self) -> torch.Tensor:
+        """The true state ``(N, S)`` a privileged teacher sees (delayed like the touch)."""
+        return self.privileged()
 
     def reward_terms(self) -> list[RewardTerm]:
         raise NotImplementedError
@@ -188,6 +205,24 @@ class Task:
         """``U(lo, hi)`` float64 samples from the task's generator."""
         return lo + (hi - lo) * torch.rand(shape, generator=self.gen, dtype=torch.float64)
 
+    def draw(self, shape, lo: float, hi: float) -> torch.Tensor:
+        """A randomization draw under the curriculum: ``m + s · (U(lo, hi) − m)``, ``m`` the
+        midpoint and ``s`` :attr:`difficulty` (``s = 1``: ``U(lo, hi)``; ``s = 0``: ``m``)."""
+        u = self.uniform(shape, lo, hi)
+        if self.difficulty == 1.0:
+            return u
+        m = 0.5 * (lo + hi)
+        return m + self.difficulty * (u - m)
+
+    def set_difficulty(self, level: float) -> None:
+        """Curriculum level ``s ∈ [0, 1]`` (module docstring); noise from the next step,
+        randomization and contact delays for episodes that start from now on."""
+        level = float(level)
+        if not 0.0 <= level <= 1.0:
+            raise ValueError(f"{type(self).__name__}.set_difficulty level: expected a value in [0, 1], got {level}")
+        self.difficulty = level
+        self.obs_pipe.set_level(level)
+
     # ---- the VecEnv contract ---------------------------------------------------------------
     def get_observations(self):
         """``TensorDict(actor=(N, D_a), critic=(N, D_a + P))`` of the current step."""
@@ -196,7 +231,7 @@ class Task:
     def reset(self):
         """Reset every environment; returns ``(observations, extras)``."""
         self._reset_idx(torch.arange(self.num_envs))
-        self.obs_pipe.push(self.joint_pos(), self.contact.force, self.contact.point, self.contact.active)
+        self._push_observations()
         self._obs = self._observe()
         return self._obs, {}
 
@@ -243,7 +278,7 @@ class Task:
             for k, v in self.episode_metrics(ids).items():
                 log[f"/episode/{k}"] = float(v)
             self._reset_idx(ids)
-        self.obs_pipe.push(self.joint_pos(), self.contact.force, self.contact.point, self.contact.active)
+        self._push_observations()
         self._obs = self._observe()
         extras = {"time_outs": time_outs, "log": log, "diverged": diverged, "terminated": terminated}
         return self._obs, reward.to(torch.float32), dones.to(torch.long), extras
@@ -276,8 +311,8 @@ class Task:
         if self.cfg.randomize:
             n = len(ids)
             # one factor per joint and episode (Table 7: P ×U(0.8, 1.2), D ×U(0.7, 1.3))
-            self.kp[ids] = self.kp_nominal * self.uniform((n, NUM_JOINTS), *self.cfg.kp_scale)
-            self.kv[ids] = self.kv_nominal * self.uniform((n, NUM_JOINTS), *self.cfg.kv_scale)
+            self.kp[ids] = self.kp_nominal * self.draw((n, NUM_JOINTS), *self.cfg.kp_scale)
+            self.kv[ids] = self.kv_nominal * self.draw((n, NUM_JOINTS), *self.cfg.kv_scale)
             apply_to_batch(self.backend.batch, self.model, kp=self.kp.numpy(), kv=self.kv.numpy())
         settle = int(round(self.cfg.reset_settle_s / self.cfg.timestep))
         if settle > 0:  # let the reset state come to rest (targets held) before the episode starts
@@ -292,10 +327,21 @@ class Task:
         self._refresh_contact()
         c = self.contact
         self.obs_pipe.reset(ids, self.joint_pos()[ids], c.force[ids], c.point[ids], c.active[ids])
+        state = self.teacher_state()
+        if self._teacher_buf is None:
+            self._teacher_buf = DelayBuffer(self.num_envs, (state.shape[-1],), self.obs_pipe.f_buf.length - 1)
+        self._teacher_buf.set_delays(self.obs_pipe.f_buf.delays[ids], ids)
+        self._teacher_buf.reset(ids, state[ids])
+
+    def _push_observations(self) -> None:
+        c = self.contact
+        self.obs_pipe.push(self.joint_pos(), c.force, c.point, c.active)
+        self._teacher_buf.push(self.teacher_state())
 
     def _observe(self):
         actor = self.obs_pipe.actor(self.actions)
-        return self.obs_pipe.tensordict(actor, self.privileged())
+        teacher = torch.cat([self.targets, self.actions, self._teacher_buf.get()], -1)
+        return self.obs_pipe.tensordict(actor, self.privileged(), teacher)
 
     @property
     def obs_dims(self) -> dict[str, int]:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import roma
 import torch
 
-__all__ = ["NoiseConfig", "joint_noise", "contact_noise"]
+__all__ = ["NoiseConfig", "joint_noise", "contact_noise", "scaled_noise"]
 
 
 @dataclass
@@ -48,6 +48,22 @@ class NoiseConfig:
 
 def _uniform(shape, lo, hi, gen, dtype) -> torch.Tensor:
     return lo + (hi - lo) * torch.rand(shape, generator=gen, dtype=dtype)
+
+
+def scaled_noise(cfg: NoiseConfig, level: float) -> NoiseConfig:
+    """``cfg`` with every magnitude scaled by ``level ∈ [0, 1]`` (a curriculum's difficulty):
+    joint and position half-widths and the rotation angle × level, the magnitude factor's range
+    shrunk towards 1; the probabilities stay. ``level`` 1 returns ``cfg`` itself."""
+    import dataclasses
+
+    if not 0.0 <= level <= 1.0:
+        raise ValueError(f"scaled_noise level: expected a difficulty in [0, 1], got {level}")
+    if level == 1.0:
+        return cfg
+    lo, hi = cfg.force_scale
+    return dataclasses.replace(cfg, joint=cfg.joint * level, force_rotation=cfg.force_rotation * level,
+                               point=cfg.point * level,
+                               force_scale=(1.0 + (lo - 1.0) * level, 1.0 + (hi - 1.0) * level))
 
 
 def joint_noise(q: torch.Tensor, cfg: NoiseConfig, gen: torch.Generator) -> torch.Tensor:

@@ -13,7 +13,10 @@ With ``taxel_mask > 0`` a fraction of the raw taxels is dropped every step and e
 representation is recomputed from the masked taxels (``taxels_to_cop``), as on hardware.
 
 Critic: the actor vector followed by the task's privileged terms (noise- and delay-free).
-Both are float32; :meth:`ObservationPipeline.tensordict` groups them as ``actor`` / ``critic``.
+Teacher (optional, :class:`~.base.Task`): what a privileged teacher sees, delayed like the
+actor's touch. All float32; :meth:`ObservationPipeline.tensordict` groups them as ``actor`` /
+``critic`` / ``teacher``. A curriculum scales delays and noise by a difficulty level
+(:meth:`ObservationPipeline.set_level`).
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from copskin.tactile.cop import CoPResult
 from copskin.tactile.representations import REPRESENTATIONS, encode, layout, mask_taxels, obs_dim
 
 from .delay import DelayBuffer, delay_steps
-from .noise import NoiseConfig, contact_noise, joint_noise
+from .noise import NoiseConfig, contact_noise, joint_noise, scaled_noise
 
 __all__ = ["ObsConfig", "ObservationPipeline", "FINGERTIPS", "NUM_JOINTS"]
 
@@ -101,6 +104,20 @@ class ObservationPipeline:
         self.p_buf = DelayBuffer(self.num_envs, (M, 3), cmax)
         self.a_buf = DelayBuffer(self.num_envs, (M,), cmax)
         self.contact_delay_s = torch.zeros(self.num_envs, dtype=torch.float64)
+        self._joint_steps = jd
+        self.level = 1.0
+        self.noise = cfg.noise
+
+    def set_level(self, level: float) -> None:
+        """Curriculum difficulty ``level ∈ [0, 1]``: noise magnitudes × level
+        (:func:`~.noise.scaled_noise`) from the next step, the joint delay ``round(level · d)``
+        steps at once, contact delays ``level · U(lo, hi)`` for episodes that start from now on."""
+        level = float(level)
+        if not 0.0 <= level <= 1.0:
+            raise ValueError(f"ObservationPipeline level: expected a difficulty in [0, 1], got {level}")
+        self.level = level
+        self.noise = scaled_noise(self.cfg.noise, level)
+        self.q_buf.set_delays(torch.full((self.num_envs,), int(round(level * self._joint_steps))))
 
     # ------------------------------------------------------------------------------------
     @property
@@ -124,7 +141,7 @@ class ObservationPipeline:
         if len(ids) == 0:
             return
         lo, hi = self.cfg.contact_delay
-        d = lo + (hi - lo) * torch.rand(len(ids), generator=self.gen, dtype=torch.float64)
+        d = self.level * (lo + (hi - lo) * torch.rand(len(ids), generator=self.gen, dtype=torch.float64))
         self.contact_delay_s[ids] = d
         steps = delay_steps(d, self.control_dt)
         for b in (self.f_buf, self.p_buf, self.a_buf):
@@ -146,7 +163,7 @@ class ObservationPipeline:
         if rep == "base":
             return torch.zeros((self.num_envs, 0), dtype=torch.float64)
         active = self.a_buf.get() > 0.5
-        force, point = contact_noise(self.f_buf.get(), self.p_buf.get(), active, self.cfg.noise, self.gen)
+        force, point = contact_noise(self.f_buf.get(), self.p_buf.get(), active, self.noise, self.gen)
         taxels = None
         if rep == "taxel" or self.cfg.taxel_mask > 0:
             taxels = self.cop_model.cop_to_taxels(force, point)
@@ -166,13 +183,17 @@ class ObservationPipeline:
 
     def actor(self, prev_action: torch.Tensor) -> torch.Tensor:
         """The actor observation ``(N, actor_dim)`` float32."""
-        q = joint_noise(self.q_buf.get(), self.cfg.noise, self.gen)
+        q = joint_noise(self.q_buf.get(), self.noise, self.gen)
         return torch.cat([q, prev_action.to(torch.float64), self.contact_encoding()], -1).to(torch.float32)
 
     @staticmethod
-    def tensordict(actor: torch.Tensor, privileged: torch.Tensor):
-        """``TensorDict(actor=actor, critic=[actor | privileged])`` with batch size ``(N,)``."""
+    def tensordict(actor: torch.Tensor, privileged: torch.Tensor, teacher: torch.Tensor | None = None):
+        """``TensorDict(actor=actor, critic=[actor | privileged][, teacher=teacher])`` with batch
+        size ``(N,)``."""
         from tensordict import TensorDict
 
         critic = torch.cat([actor, privileged.to(torch.float32)], -1)
-        return TensorDict({"actor": actor, "critic": critic}, batch_size=[actor.shape[0]])
+        groups = {"actor": actor, "critic": critic}
+        if teacher is not None:
+            groups["teacher"] = teacher.to(torch.float32)
+        return TensorDict(groups, batch_size=[actor.shape[0]])

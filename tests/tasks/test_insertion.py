@@ -23,7 +23,7 @@ def env():
 
 def test_observation_layout(env):
     pipe = env.obs_pipe
-    assert env.obs_dims == {"actor": 32 + 24, "critic": 32 + 24 + 11}
+    assert env.obs_dims == {"actor": 32 + 24, "critic": 32 + 24 + 11, "teacher": 32 + 11}
     layout = pipe.actor_layout() + env.privileged_layout()
     assert len(layout) == env.obs_dims["critic"]
     assert not any(k.startswith(("peg/", "goal/")) for k in pipe.actor_layout())

@@ -17,8 +17,10 @@ CONTACT_DIM = {"base": 0, "bin": 3, "mag": 3, "vec": 9, "pos": 9, "cop": 18, "ta
 def test_observation_dims_and_groups(drop_task, rep):
     env = drop_task(obs=rep, num_envs=2)
     td = env.get_observations()
-    assert set(td.keys()) == {"actor", "critic"}
+    assert set(td.keys()) == {"actor", "critic", "teacher"}
     d_actor = 32 + CONTACT_DIM[rep]
+    # the teacher's: targets, previous action, then the (delayed) teacher state of the task
+    assert td["teacher"].shape == (2, 32 + env.teacher_state().shape[-1])
     assert td["actor"].shape == (2, d_actor) and td["actor"].dtype == torch.float32
     assert td["critic"].shape == (2, d_actor + 6)
     assert torch.equal(td["critic"][:, :d_actor], td["actor"])

@@ -1,0 +1,137 @@
+"""The teacher → student training recipe: ``copskin train --recipe teacher-student``.
+
+Plain asymmetric PPO from scratch (the paper's recipe, ``--recipe paper``, the default) learns
+ball balancing slowly under the full delays and noise. This recipe runs three stages, each an
+ordinary run directory (resumable, evaluable with ``copskin eval``), under ``<out>/<task>/``:
+
+================================  ===========================================================
+``teacher-mlp1-s<seed>``          PPO teacher (MLP [256, 128]) on ``obs["teacher"]`` (true
+                                  state delayed like the touch, :mod:`copskin.tasks.base`),
+                                  curriculum 0 → 1 over delays/noise/randomization
+``<obs>-gru-s<seed>-distill``     rsl-rl ``Distillation``: the representation's GRU student
+                                  (the paper's network) imitates the teacher, DAgger-style
+``<obs>-gru-s<seed>-ts``          PPO fine-tuning of the student with the asymmetric critic
+                                  (critic warm-up with the actor frozen), full task
+================================  ===========================================================
+
+The teacher stage is shared by every representation of a seed (made once). Each stage is
+done when its newest checkpoint is at iteration ``iterations − 1`` or later (and then hands
+that checkpoint on); an interrupted stage resumes from its newest checkpoint, so the command can be rerun after any interruption. The metrics
+of every stage carry ``stage``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["RecipeConfig", "RECIPES", "teacher_student", "stage_dirs"]
+
+RECIPES = ("paper", "teacher-student")
+
+
+@dataclass
+class RecipeConfig:
+    """Budgets of the stages (iterations; envs per stage) and their main settings;
+    ``finetune_iterations = 0`` stops after the distillation."""
+
+    teacher_iterations: int = 460
+    teacher_envs: int = 512
+    teacher_ramp: tuple[int, int] = (50, 350)
+    distill_iterations: int = 150
+    distill_envs: int = 256
+    finetune_iterations: int = 0
+    finetune_envs: int = 128
+    finetune_warmup: int = 20
+    finetune_lr: float = 1e-4
+    student_std: float = 0.1
+
+    def validate(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, int) and v < 0:
+                raise ValueError(f"RecipeConfig {f.name}: expected >= 0, got {v}")
+        if self.teacher_iterations < 1 or self.distill_iterations < 1:
+            raise ValueError("RecipeConfig teacher_iterations/distill_iterations: expected >= 1")
+
+
+def stage_dirs(out, task: str, obs: str, seed: int) -> dict[str, Path]:
+    root = Path(out) / task
+    return {"teacher": root / f"teacher-mlp1-s{seed}",
+            "distill": root / f"{obs}-gru-s{seed}-distill", "finetune": root / f"{obs}-gru-s{seed}-ts"}
+
+
+def _teacher_cfg(task: str, seed: int, rc: RecipeConfig, task_overrides: dict, nthread: int):
+    from .config import preset
+
+    cfg = preset("cpu", task=task, obs="base", arch="mlp", history=1, seed=seed, num_envs=rc.teacher_envs,
+                 save_interval=20, nthread=nthread, task_overrides=dict(task_overrides))
+    cfg.actor_obs = "teacher"
+    cfg.actor.hidden_dims = (256, 128)
+    cfg.critic.hidden_dims = (256, 128)
+    cfg.curriculum.start, cfg.curriculum.end = 0.0, 1.0
+    cfg.curriculum.ramp_start, cfg.curriculum.ramp_end = rc.teacher_ramp
+    return cfg
+
+
+def _run_stage(cfg, run_dir: Path, iterations: int, console) -> Path:
+    """Train ``cfg`` in ``run_dir`` to ``iterations`` in all, resuming from its newest
+    checkpoint; a stage whose newest checkpoint is at iteration ``iterations − 1`` or later is
+    done. Returns the stage's newest checkpoint."""
+    from .runner import checkpoints, train
+
+    cps = checkpoints(run_dir)
+    if cps and cps[-1][0] < iterations - 1:
+        train(cfg, resume=run_dir, iterations=iterations - 1 - cps[-1][0], console=console)
+    elif not cps:
+        cfg.iterations = iterations
+        train(cfg, run_dir=run_dir, console=console)
+    cps = checkpoints(run_dir)
+    if not cps or cps[-1][0] < iterations - 1:
+        raise RuntimeError(f"recipe: stage {run_dir.name} ended before iteration {iterations - 1}")
+    return cps[-1][1]
+
+
+def _newest(run_dir: Path) -> Path | None:
+    from .runner import checkpoints
+
+    cps = checkpoints(run_dir) if run_dir.exists() else []
+    return cps[-1][1] if cps else None
+
+
+def teacher_student(task: str, obs: str, seed: int = 0, out="runs", rc: RecipeConfig | None = None,
+                    task_overrides: dict | None = None, nthread: int = 1, console=None,
+                    stages=("teacher", "distill", "finetune")) -> dict[str, Path]:
+    """Run (or continue) the recipe's ``stages`` (module docstring); returns the stage dirs."""
+    from .config import preset
+
+    rc = rc or RecipeConfig()
+    rc.validate()
+    over = dict(task_overrides or {})
+    dirs = stage_dirs(out, task, obs, seed)
+    teacher_last = _newest(dirs["teacher"])
+    if "teacher" in stages:
+        cfg = _teacher_cfg(task, seed, rc, over, nthread)
+        cfg.stage = "teacher"
+        teacher_last = _run_stage(cfg, dirs["teacher"], rc.teacher_iterations, console)
+    distill_last = _newest(dirs["distill"])
+    if "distill" in stages:
+        if teacher_last is None:
+            raise ValueError(f"recipe: the distillation needs the teacher stage's checkpoints in {dirs['teacher']}")
+        cfg = preset("cpu", task=task, obs=obs, arch="gru", seed=seed, num_envs=rc.distill_envs, save_interval=10,
+                     nthread=nthread, task_overrides=dict(over))
+        cfg.algorithm, cfg.teacher, cfg.stage = "distillation", str(teacher_last), "distill"
+        cfg.num_steps_per_env = 32
+        cfg.actor.init_std = rc.student_std
+        distill_last = _run_stage(cfg, dirs["distill"], rc.distill_iterations, console)
+    if "finetune" in stages and rc.finetune_iterations > 0:
+        if distill_last is None:
+            raise ValueError(f"recipe: fine-tuning needs the distillation's checkpoints in {dirs['distill']}")
+        cfg = preset("cpu", task=task, obs=obs, arch="gru", seed=seed, num_envs=rc.finetune_envs, save_interval=20,
+                     nthread=nthread, task_overrides=dict(over))
+        cfg.init_from, cfg.critic_warmup, cfg.stage = str(distill_last), rc.finetune_warmup, "finetune"
+        cfg.actor.init_std = rc.student_std
+        cfg.ppo.learning_rate = rc.finetune_lr
+        _run_stage(cfg, dirs["finetune"], rc.finetune_iterations, console)
+    return dirs

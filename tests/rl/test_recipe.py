@@ -1,0 +1,113 @@
+"""Curriculum schedule, critic warm-up, distillation and the teacher -> student recipe."""
+
+import json
+
+import pytest
+import torch
+
+from copskin.rl.config import CurriculumConfig, RunConfig
+from copskin.rl.runner import train
+
+
+def _rows(run_dir):
+    return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+
+
+def test_curriculum_levels():
+    c = CurriculumConfig(start=0.0, end=1.0, ramp_start=10, ramp_end=20)
+    assert [c.level(i) for i in (0, 10, 15, 20, 99)] == [0.0, 0.0, 0.5, 1.0, 1.0]
+    assert not CurriculumConfig().enabled and CurriculumConfig().level(0) == 1.0
+    step = CurriculumConfig(start=0.2, end=0.8, ramp_start=5, ramp_end=5)
+    assert (step.level(4), step.level(5)) == (0.2, 0.8)
+    with pytest.raises(ValueError, match="ramp_start"):
+        CurriculumConfig(ramp_start=5, ramp_end=2).validate()
+
+
+def test_curriculum_is_applied_per_iteration_and_logged(tmp_path, small):
+    cfg = small(iterations=4, save_interval=1)
+    cfg.curriculum = CurriculumConfig(start=0.0, end=1.0, ramp_start=1, ramp_end=3)
+    res = train(cfg, run_dir=tmp_path / "r", console=False)
+    assert [r["difficulty"] for r in _rows(res["run_dir"])] == [0.0, 0.0, 0.5, 1.0]
+    # a resumed run continues the schedule where it stopped
+    res = train(cfg, resume=res["run_dir"], iterations=1, console=False)
+    assert _rows(res["run_dir"])[-1]["difficulty"] == 1.0
+
+
+def _actor(path):
+    return torch.load(path, weights_only=False)["actor_state_dict"]
+
+
+def _critic(path):
+    return torch.load(path, weights_only=False)["critic_state_dict"]
+
+
+def _same(a, b):
+    return all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_init_from_and_critic_warmup_freeze_the_actor_only(tmp_path, small):
+    src = train(small(iterations=2, save_interval=1), run_dir=tmp_path / "src", console=False)
+    init = src["run_dir"] / "model_1.pt"
+    cfg = small(iterations=4, save_interval=1)
+    cfg.init_from, cfg.critic_warmup = str(init), 2
+    res = train(cfg, run_dir=tmp_path / "ft", console=False)
+    d = res["run_dir"]
+    assert _same(_actor(init), _actor(d / "model_0.pt")) and _same(_actor(init), _actor(d / "model_1.pt"))
+    assert not _same(_critic(init), _critic(d / "model_1.pt"))  # the critic learned meanwhile
+    assert not _same(_actor(init), _actor(d / "model_3.pt"))    # then the actor moves
+    bad = small(iterations=1)
+    bad.init_from = str(tmp_path / "missing.pt")
+    with pytest.raises(ValueError, match="init_from"):
+        train(bad, run_dir=tmp_path / "bad", console=False)
+
+
+def test_teacher_actor_reads_the_teacher_group(tmp_path, small):
+    cfg = small(iterations=1, arch="mlp", history=1)
+    cfg.actor_obs = "teacher"
+    assert cfg.name.startswith("teacher-")
+    assert cfg.rsl_rl_dict()["obs_groups"]["actor"] == ["teacher"]
+    with pytest.raises(ValueError, match="actor_obs"):
+        RunConfig(actor_obs="oracle").validate()
+
+
+def test_distillation_learns_to_imitate_the_teacher(tmp_path, small):
+    """The GRU student's behaviour loss falls while it imitates a (fixed) teacher, and the
+    teacher in the distillation checkpoint is the teacher run's actor, unchanged."""
+    tcfg = small(iterations=2, arch="mlp", history=1, save_interval=1)
+    tcfg.actor_obs = "teacher"
+    teacher = train(tcfg, run_dir=tmp_path / "teacher", console=False)
+    tck = teacher["run_dir"] / "model_1.pt"
+    cfg = small(iterations=12, save_interval=4, num_envs=16)
+    cfg.algorithm, cfg.teacher = "distillation", str(tck)
+    cfg.num_steps_per_env = 16
+    cfg.distill.learning_rate = 3e-3
+    res = train(cfg, run_dir=tmp_path / "student", console=False)
+    loss = [r["loss"]["behavior"] for r in _rows(res["run_dir"])]
+    assert len(loss) == 12
+    assert sum(loss[-3:]) / 3 < 0.6 * sum(loss[:3]) / 3, loss
+    saved = torch.load(res["run_dir"] / "model_11.pt", weights_only=False)
+    assert _same(saved["teacher_state_dict"], _actor(tck))
+    # a distillation run needs its teacher
+    with pytest.raises(ValueError, match="teacher"):
+        RunConfig(algorithm="distillation").validate()
+
+
+def test_recipe_runs_every_stage_and_resumes(tmp_path, small):
+    """The recipe on the test task: teacher, distilled student, fine-tuned student; rerunning
+    with larger budgets continues each stage."""
+    from copskin.rl.recipe import RecipeConfig, stage_dirs, teacher_student
+
+    rc = RecipeConfig(teacher_iterations=2, teacher_envs=8, teacher_ramp=(0, 1),
+                      distill_iterations=2, distill_envs=8, finetune_iterations=2, finetune_envs=8, finetune_warmup=1)
+    dirs = teacher_student("drop", "cop", seed=0, out=tmp_path, rc=rc, console=False)
+    assert dirs == stage_dirs(tmp_path, "drop", "cop", 0)
+    for stage in ("teacher", "distill", "finetune"):
+        rows = _rows(dirs[stage])
+        assert [r["stage"] for r in rows] == [stage] * 2
+    assert RunConfig.load(dirs["distill"] / "run.yaml").algorithm == "distillation"
+    rc.distill_iterations = 3
+    teacher_student("drop", "cop", seed=0, out=tmp_path, rc=rc, console=False)
+    assert len(_rows(dirs["teacher"])) == 2              # done: untouched
+    assert [r["iteration"] for r in _rows(dirs["distill"])] == [0, 1, 2]
+    assert (dirs["distill"] / "model_2.pt").exists()
+
