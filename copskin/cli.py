@@ -3,6 +3,12 @@
 Each verb lives in its own module exposing ``add_arguments(parser)`` and ``run(args) -> int``;
 the module is imported only when its verb runs, so ``copskin --help`` stays fast and a verb's
 heavy dependencies (MuJoCo, rsl-rl) load only when needed.
+
+Errors: a verb raises :class:`copskin.errors.UsageError` for a user's mistake (checked before
+it starts work); :func:`main` prints it as one line, ``copskin VERB: error: <message>``, on
+stderr and returns 2 — the same line and exit code argparse gives for a malformed command line
+(:class:`copskin.errors.Parser`). Any other exception is a bug and keeps its traceback; ``--debug`` (before or
+after the verb) shows the traceback of a user error too.
 """
 
 from __future__ import annotations
@@ -10,6 +16,8 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+
+from copskin.errors import Parser, UsageError
 
 # verb -> (module, one-line help)
 VERBS: dict[str, tuple[str, str]] = {
@@ -32,7 +40,7 @@ VERBS: dict[str, tuple[str, str]] = {
 
 def build_parser(verb: str | None = None) -> argparse.ArgumentParser:
     """The parser; only ``verb``'s module is imported (to add its arguments)."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="copskin",
         description="Center-of-Pressure touch for sim-to-real dexterous manipulation.",
     )
@@ -54,7 +62,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     mod = importlib.import_module(args._module)
-    return int(mod.run(args) or 0)
+    try:
+        return int(mod.run(args) or 0)
+    except UsageError as exc:
+        if getattr(args, "debug", False):
+            raise
+        print(f"{args._prog}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -23,14 +23,16 @@ import json
 import time
 from pathlib import Path
 
+from copskin.errors import nonnegative_float, output_dir, positive_int
+
 __all__ = ["add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="demo_out", help="folder for figures and summary.json")
-    parser.add_argument("--contacts", type=int, default=1000,
+    parser.add_argument("--contacts", type=positive_int, default=1000,
                         help="random presses per module type and method (default 1000)")
-    parser.add_argument("--noise", type=float, default=0.005,
+    parser.add_argument("--noise", type=nonnegative_float, default=0.005,
                         help="taxel noise, standard deviation per axis in N (default 0.005)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-sim", action="store_true",
@@ -155,12 +157,8 @@ def run(args: argparse.Namespace) -> int:
 
     from copskin.tactile.geometry import atomic_write_text
 
-    if args.contacts <= 0:
-        raise SystemExit("--contacts: expected a positive number of presses")
-    if not args.noise >= 0:
-        raise SystemExit("--noise: expected a standard deviation >= 0 N")
+    out = output_dir(args.out, "--out")
     console = Console()
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     summary: dict = {}

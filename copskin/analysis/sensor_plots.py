@@ -254,6 +254,11 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
+    from copskin.errors import output_dir
+
+    if args.plot:
+        output_dir(args.plot, "--plot")
+
     table = Table(title="XELA uSkin modules, right Allegro hand (stream order: whole_hand_stream_order.csv)")
     for col, just in (("name", "left"), ("id", "right"), ("model", "left"), ("taxels", "right"),
                       ("pitch (mm)", "right")):

@@ -29,7 +29,8 @@ from pathlib import Path
 
 from copskin.tactile.representations import REPRESENTATIONS
 
-__all__ = ["PPOConfig", "ModelConfig", "RunConfig", "preset", "PRESETS", "STEPS_PER_ENV", "INIT_STD", "ARCHS", "HISTORIES", "set_dotted"]
+__all__ = ["PPOConfig", "ModelConfig", "RunConfig", "preset", "PRESETS", "STEPS_PER_ENV", "INIT_STD", "ARCHS", "HISTORIES", "set_dotted",
+           "check_run_dirs"]
 
 ARCHS = ("gru", "mlp")
 #: the paper's stacked-observation lengths for the MLP baseline (any N >= 1 is accepted)
@@ -280,3 +281,30 @@ def preset(name: str, task: str = "balance", obs: str = "cop", arch: str = "gru"
                     actor=actor, critic=model(), **base)
     cfg.validate()
     return cfg
+
+
+def check_run_dirs(runs, flag: str = "RUN", checkpoint=None, need_checkpoint: bool = True,
+                   need: tuple[str, ...] = ()) -> list[Path]:
+    """The run directories ``runs`` of a command line, checked before any work: each exists and
+    holds a readable ``run.yaml`` (and, ``need_checkpoint`` without ``checkpoint``, a
+    ``model_<k>.pt``; and every file of ``need``); with ``checkpoint`` there must be exactly one
+    run and the file must exist. Raises :class:`~copskin.errors.UsageError` naming the path as
+    the user typed it."""
+    import yaml
+
+    from copskin.errors import UsageError, input_file, run_dir
+
+    if checkpoint is not None:
+        if len(runs) != 1:
+            raise UsageError(f"--checkpoint: expected exactly one {flag}, got {len(runs)}")
+        input_file(checkpoint, "--checkpoint")
+    files = ("run.yaml",) + (("model_*.pt",) if need_checkpoint and checkpoint is None else ()) + tuple(need)
+    out = []
+    for r in runs:
+        d = run_dir(r, flag, need=files)
+        try:
+            RunConfig.load(d / "run.yaml")
+        except (ValueError, TypeError, yaml.YAMLError) as exc:
+            raise UsageError(f"{flag} {r}: its run.yaml is not a copskin run config ({exc})") from exc
+        out.append(d)
+    return out

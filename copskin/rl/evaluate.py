@@ -165,8 +165,10 @@ def evaluate_runs(runs, trials: int = 10, out=None, console=None) -> tuple[list[
 
 
 def add_arguments(p) -> None:
+    from copskin.errors import positive_int
+
     p.add_argument("runs", nargs="+", metavar="RUN", help="run directories (with run.yaml and model_<k>.pt)")
-    p.add_argument("--trials", type=int, default=10, help="trials per condition (default 10, as the paper)")
+    p.add_argument("--trials", type=positive_int, default=10, help="trials per condition (default 10, as the paper)")
     p.add_argument("--checkpoint", default=None, help="a checkpoint file (single run; default: the newest)")
     p.add_argument("--out", default=None, help="where the pooled tables of several runs go")
 
@@ -174,10 +176,15 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from rich.console import Console
 
+    from copskin.errors import output_dir
+
+    from .config import check_run_dirs
+
+    check_run_dirs(args.runs, checkpoint=args.checkpoint)
+    if args.out is not None:
+        output_dir(args.out, "--out")
     console = Console()
     if args.checkpoint is not None:
-        if len(args.runs) != 1:
-            raise ValueError("eval --checkpoint: expected exactly one RUN")
         res = evaluate_run(args.runs[0], trials=args.trials, checkpoint=args.checkpoint, console=console)
         console.print(markdown_tables([res]))
         return 0

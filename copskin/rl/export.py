@@ -165,12 +165,20 @@ def add_arguments(p) -> None:
     p.add_argument("run", metavar="RUN", help="a run directory")
     p.add_argument("--checkpoint", default=None, help="checkpoint file (default: the newest)")
     p.add_argument("--out", default=None, help="output directory (default RUN/export)")
-    p.add_argument("--steps", type=int, default=60, help="recorded steps for the parity check")
+    from copskin.errors import positive_int
+
+    p.add_argument("--steps", type=positive_int, default=60, help="recorded steps for the parity check")
 
 
 def run(args) -> int:
     from rich.console import Console
 
+    from copskin.errors import output_dir
+
+    from .config import check_run_dirs
+
+    check_run_dirs([args.run], checkpoint=args.checkpoint)
+    output_dir(args.out if args.out is not None else Path(args.run) / "export", "--out")
     res = export_run(args.run, out=args.out, checkpoint=args.checkpoint, steps=args.steps)
     c = Console()
     p = res["parity"]

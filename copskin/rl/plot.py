@@ -108,6 +108,18 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
+    from copskin.errors import UsageError, output_file
+
+    from .config import check_run_dirs
+
+    check_run_dirs(args.runs, need_checkpoint=False, need=("metrics.jsonl",))
+    output_file(args.out, "--out")
+    if Path(args.out).suffix.lower() != ".png":
+        raise UsageError(f"--out {args.out}: expected a .png file name")
+    curves = group_curves(args.runs, args.key)
+    if not curves:
+        raise UsageError(f"--key {args.key}: no RUN has at least two logged values of it (e.g. mean_reward, "
+                         f"mean_episode_length, or an episode metric)")
     path = plot_runs(args.runs, args.out, key=args.key, title=args.title)
     print(f"wrote {path}")
     return 0

@@ -43,11 +43,24 @@ def _done_iterations(run_dir: Path) -> int:
     return cps[-1][0] + 1 if cps else 0
 
 
+def _train_args_parser():
+    from copskin.errors import Parser, UsageError
+
+    class TrainArgs(Parser):
+        def error(self, message):  # a bad TRAIN_ARGS is the sweep's error, reported once by copskin.cli
+            raise UsageError(f"TRAIN_ARGS: {message}")
+
+    return TrainArgs(prog="copskin train")
+
+
 def add_arguments(p) -> None:
+    from copskin.errors import positive_int
+
     p.add_argument("--task", default="balance")
-    p.add_argument("--obs", nargs="+", default=["cop", "vec", "taxel", "bin", "base"], help="representations")
+    p.add_argument("--obs", nargs="+", default=["cop", "vec", "taxel", "bin", "base"], choices=REPRESENTATIONS,
+                   metavar="OBS", help=f"representations, from {' '.join(REPRESENTATIONS)}")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
-    p.add_argument("--iterations", type=int, required=True, help="iterations per run")
+    p.add_argument("--iterations", type=positive_int, required=True, help="iterations per run")
     p.add_argument("--out", default="runs")
     p.add_argument("--print", action="store_true", help="print the commands, run nothing")
     p.add_argument("train_args", nargs="*", metavar="-- TRAIN_ARGS",
@@ -57,8 +70,27 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from rich.console import Console
 
-    console = Console()
+    from copskin.errors import UsageError, output_dir
+
+    from . import train as train_cli
+
     extra = list(args.train_args)
+    # the runs' own `copskin train` command lines, checked here so that a typo fails now, not at run 1
+    for bad in ("--task", "--obs", "--seed", "--out", "--iterations", "--resume", "--run-dir"):
+        if bad in extra:
+            raise UsageError(f"TRAIN_ARGS {bad}: set by the sweep itself (use the sweep's own --task, --obs, "
+                             f"--seeds, --out, --iterations)")
+    output_dir(args.out, "--out")
+    train_cli._check_task(args.task)
+    train_parser = _train_args_parser()
+    train_cli.add_arguments(train_parser)
+    for o in args.obs:
+        ns = train_parser.parse_args(["--task", args.task, "--obs", o, "--iterations", str(args.iterations), *extra])
+        try:
+            train_cli.config_from_args(ns)
+        except UsageError as exc:
+            raise UsageError(f"TRAIN_ARGS: {exc}") from exc
+    console = Console()
     cmds = sweep_commands(args.task, args.obs, args.seeds, args.out, extra)
     log = Path(args.out) / f"sweep_{args.task.split(':')[-1]}.jsonl"
     for run_dir, argv in cmds:

@@ -13,6 +13,7 @@ Under ``torchrun`` (``WORLD_SIZE > 1``) each process trains on ``cuda:LOCAL_RANK
 
 from __future__ import annotations
 
+from copskin.errors import UsageError, output_dir, positive_int, user_input
 from copskin.tactile.representations import REPRESENTATIONS
 
 from .config import ARCHS, PRESETS, preset
@@ -25,16 +26,16 @@ def add_arguments(p) -> None:
                    help="balance | insertion | package.module:Class (a Task subclass)")
     p.add_argument("--obs", default="cop", choices=REPRESENTATIONS, help="contact representation")
     p.add_argument("--arch", default="gru", choices=ARCHS, help="gru (paper) or mlp on stacked observations")
-    p.add_argument("--history", type=int, default=None, help="stacked observations for --arch mlp (3, 5, 10, 20)")
+    p.add_argument("--history", type=positive_int, default=None, help="stacked observations for --arch mlp (3, 5, 10, 20)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--num-envs", type=int, default=None, help="parallel environments (preset: cpu 128, gpu 4096)")
-    p.add_argument("--iterations", type=int, default=None, help="learning iterations (of this invocation)")
-    p.add_argument("--steps-per-env", type=int, default=None, help="override the task's steps per iteration")
+    p.add_argument("--num-envs", type=positive_int, default=None, help="parallel environments (preset: cpu 128, gpu 4096)")
+    p.add_argument("--iterations", type=positive_int, default=None, help="learning iterations (of this invocation)")
+    p.add_argument("--steps-per-env", type=positive_int, default=None, help="override the task's steps per iteration")
     p.add_argument("--device", default=None, help="cpu | cuda | cuda:K (torch device of the learner)")
     p.add_argument("--preset", default="cpu", choices=PRESETS)
-    p.add_argument("--save-interval", type=int, default=None)
-    p.add_argument("--nthread", type=int, default=None, help="MuJoCo threads")
-    p.add_argument("--torch-threads", type=int, default=None)
+    p.add_argument("--save-interval", type=positive_int, default=None)
+    p.add_argument("--nthread", type=positive_int, default=None, help="MuJoCo threads")
+    p.add_argument("--torch-threads", type=positive_int, default=None)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="task config override (YAML value), e.g. --set ball=train --set episode_s=5")
     p.add_argument("--rl", action="append", default=[], metavar="KEY=VALUE",
@@ -50,16 +51,41 @@ def _pairs(items, flag: str) -> dict:
 
     out = {}
     for kv in items:
-        if "=" not in kv:
-            raise ValueError(f"{flag}: expected KEY=VALUE, got {kv!r}")
+        if "=" not in kv or not kv.split("=", 1)[0].strip():
+            raise UsageError(f"{flag} {kv!r}: expected KEY=VALUE")
         k, v = kv.split("=", 1)
-        out[k.strip()] = yaml.safe_load(v)
+        with user_input(f"{flag} {kv!r}", (yaml.YAMLError,)):
+            out[k.strip()] = yaml.safe_load(v)
     return out
 
 
-def config_from_args(args):
-    from .config import set_dotted
+def _check_task(task: str) -> None:
+    from copskin import tasks
 
+    from .runner import task_name
+
+    if ":" not in task and task not in tasks.TASKS:
+        raise UsageError(f"--task {task!r}: expected one of {sorted(tasks.TASKS)} or package.module:Class "
+                         f"(a Task subclass)")
+    with user_input(f"--task {task}", (ValueError, ModuleNotFoundError)):
+        tasks.task_class(task_name(task))
+
+
+def config_from_args(args):
+    """The :class:`~copskin.rl.config.RunConfig` of ``copskin train`` arguments (no resume), its
+    task's config checked too; a bad value raises :class:`~copskin.errors.UsageError` naming
+    the argument."""
+    from copskin import tasks
+
+    from .config import set_dotted
+    from .runner import resolve_device
+
+    _check_task(args.task)
+    if args.arch == "gru" and args.history not in (None, 1):
+        raise UsageError(f"--history {args.history}: --arch gru keeps its own memory (history 1); stacked "
+                         f"observations are for --arch mlp")
+    if args.device is not None and not (args.device == "cpu" or args.device.startswith("cuda")):
+        raise UsageError(f"--device {args.device!r}: expected cpu, cuda or cuda:K")
     over = {}
     for k, attr in (("num_envs", "num_envs"), ("iterations", "iterations"), ("num_steps_per_env", "steps_per_env"),
                     ("save_interval", "save_interval"), ("nthread", "nthread"), ("torch_threads", "torch_threads"),
@@ -68,31 +94,55 @@ def config_from_args(args):
         if v is not None:
             over[k] = v
     task_over = _pairs(args.set, "--set")
+    rl = _pairs(getattr(args, "rl", []), "--rl")
     cfg = preset(args.preset, task=args.task, obs=args.obs, arch=args.arch, history=args.history, seed=args.seed,
                  task_overrides=task_over, **over)
-    for k, v in _pairs(getattr(args, "rl", []), "--rl").items():
-        set_dotted(cfg, k, v)
-    cfg.validate()
+    for k, v in rl.items():
+        with user_input(f"--rl {k}"):
+            set_dotted(cfg, k, v)
+    with user_input("--rl" if rl else "train arguments"):
+        cfg.validate()
+    with user_input("--set" if task_over else "train arguments"):  # the task's own config: overrides, values
+        tasks.make_config(cfg.task, num_envs=cfg.num_envs, obs=cfg.obs, seed=cfg.seed, nthread=cfg.nthread,
+                          **cfg.task_overrides)
+    with user_input("--device"):
+        resolve_device(cfg.device)
+    return cfg
+
+
+def _resume_config(args):
+    from copskin.errors import run_dir
+
+    from .config import RunConfig
+
+    d = run_dir(args.resume, "--resume", need=("run.yaml", "model_*.pt"))
+    with user_input(f"--resume {args.resume}"):
+        cfg = RunConfig.load(d / "run.yaml")
+        if args.device:
+            cfg.device = args.device
+        cfg.validate()
     return cfg
 
 
 def run(args) -> int:
     from rich.console import Console
 
-    from .runner import train
+    from .runner import RunExistsError, train
 
-    console = Console()
+    # every argument is checked before train() makes the run directory
     if args.resume:
-        from .config import RunConfig
-        from pathlib import Path
-
-        cfg = RunConfig.load(Path(args.resume) / "run.yaml")
-        if args.device:
-            cfg.device = args.device
-        res = train(cfg, resume=args.resume, iterations=args.iterations, console=console)
+        cfg = _resume_config(args)
     else:
         cfg = config_from_args(args)
-        res = train(cfg, out=args.out, run_dir=args.run_dir, console=console)
+        output_dir(args.run_dir, "--run-dir") if args.run_dir else output_dir(args.out, "--out")
+    console = Console()
+    if args.resume:
+        res = train(cfg, resume=args.resume, iterations=args.iterations, console=console)
+    else:
+        try:
+            res = train(cfg, out=args.out, run_dir=args.run_dir, console=console)
+        except RunExistsError as exc:  # raised before anything is written
+            raise UsageError(f"{'--run-dir' if args.run_dir else '--out/--seed'}: {exc}") from exc
     last = res["last"] or {}
     console.print(f"run {res['run_dir']}: iteration {res['iteration']}, {res['env_steps']} env steps, "
                   f"mean reward {last.get('mean_reward')}")

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from copskin.errors import output_file, positive_int
+
 __all__ = ["add_arguments", "run", "render_presses", "gl_backend_error", "PRESS_TARGETS"]
 
 #: the presses drawn by default: a tip, a phalanx patch, the thumb tip and a palm patch
@@ -28,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--render", metavar="PNG", type=Path, default=None,
                         help="write an offscreen image of the hand to this PNG file")
     parser.add_argument("--no-press", action="store_true", help="draw the hand alone, without probes and CoP")
-    parser.add_argument("--size", type=int, nargs=2, default=(960, 720), metavar=("W", "H"),
+    parser.add_argument("--size", type=positive_int, nargs=2, default=(960, 720), metavar=("W", "H"),
                         help="image size in pixels (default 960 720)")
     parser.add_argument("--azimuth", type=float, default=205.0, help="camera azimuth (deg)")
     parser.add_argument("--elevation", type=float, default=-12.0, help="camera elevation (deg)")
@@ -152,15 +154,18 @@ def run(args) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from rich.console import Console
 
+    from copskin.errors import UsageError
+
+    if args.render is not None:
+        output_file(args.render, "--render")
     console = Console()
     _summary(console)
     if args.render is None:
         return 0
     err = gl_backend_error()
     if err:
-        console.print(f"[red]cannot render: {err}[/red]; install libegl1 (MUJOCO_GL=egl) or "
-                      "libosmesa6 (MUJOCO_GL=osmesa)")
-        return 2
+        raise UsageError(f"--render: cannot render, {err}; install libegl1 (MUJOCO_GL=egl) or "
+                         "libosmesa6 (MUJOCO_GL=osmesa)")
     rows = render_presses(args.render, () if args.no_press else PRESS_TARGETS, tuple(args.size),
                           args.azimuth, args.elevation)
     for r in rows:
