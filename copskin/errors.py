@@ -50,15 +50,21 @@ class Parser(argparse.ArgumentParser):
 
 
 @contextlib.contextmanager
-def user_input(what: str, errors: tuple[type[BaseException], ...] = (ValueError,)):
+def user_input(what: str, errors: tuple[type[BaseException], ...] = (ValueError,), fields: dict | None = None):
     """Turn ``errors`` raised inside the block into a :class:`UsageError` prefixed by ``what``
-    (the argument, e.g. ``"--set"`` or ``"DATA c.h5"``). Wrap only the reading or checking of
-    what the user gave (loading their file, building a config from their values), never the
-    work itself: there, the same exception is a bug and must keep its traceback."""
+    (the argument, e.g. ``"--set"`` or ``"DATA c.h5"``). ``fields`` maps the field names that
+    lower layers start their messages with (``"rate: expected ..."``) to the flags the user
+    typed (``"--rate"``): such a message is reported under its flag instead. Wrap only the
+    reading or checking of what the user gave (loading their file, building a config from their
+    values), never the work itself: there, the same exception is a bug and keeps its traceback."""
     try:
         yield
     except errors as exc:
-        raise UsageError(f"{what}: {exc}") from exc
+        msg = str(exc)
+        head, sep, rest = msg.partition(":")
+        if fields and sep and head.strip() in fields:
+            raise UsageError(f"{fields[head.strip()]}:{rest}") from exc
+        raise UsageError(f"{what}: {msg}") from exc
 
 
 # --- argparse types: argparse reports "argument --flag: <message>" and exits 2 -------------------

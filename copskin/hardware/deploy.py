@@ -45,15 +45,27 @@ log = logging.getLogger(__name__)
 
 def load_sidecar(policy_path: str | Path, sidecar: str | Path | None = None) -> dict:
     """The export's ``policy.yaml`` (next to the policy unless given)."""
-    import yaml
-
     path = Path(sidecar) if sidecar is not None else Path(policy_path).with_name("policy.yaml")
     if not path.exists():
         raise ValueError(f"sidecar: {path} not found; deploy needs the policy.yaml written by `copskin export`")
-    side = yaml.safe_load(path.read_text())
+    try:
+        return _read_sidecar(path)
+    except ValueError as e:
+        raise ValueError(f"sidecar {path}: {e}") from None
+
+
+def _read_sidecar(path: Path) -> dict:
+    import yaml
+
+    try:
+        side = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        raise ValueError(f"not valid YAML ({e})") from None
+    if not isinstance(side, dict):
+        raise ValueError("expected a YAML mapping, the policy.yaml written by `copskin export`")
     for key in ("observation", "control", "action", "representation"):
         if key not in side:
-            raise ValueError(f"sidecar {path}: missing '{key}'")
+            raise ValueError(f"missing '{key}'")
     return side
 
 
@@ -257,6 +269,8 @@ def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | N
 
 # --- command line ----------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from copskin.errors import positive_float, positive_int
+
     parser.add_argument("--policy", required=True, help="policy.onnx or policy.pt from `copskin export`")
     parser.add_argument("--sidecar", default=None, help="policy.yaml (default: next to the policy)")
     parser.add_argument("--xela", default=None, help="ws://HOST:PORT of the XELA server "
@@ -265,9 +279,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="'emulator': MuJoCo hand serving the XELA stream too; 'ideal': a first-order "
                         "stand-in (a real driver subclasses copskin.hardware.hand.Hand)")
     parser.add_argument("--calibration", default=None, help="XELA calibration YAML (counts → N, rotations)")
-    parser.add_argument("--steps", type=int, default=None, help="ticks to run (default: until Ctrl-C)")
-    parser.add_argument("--max-step", type=float, default=0.05, help="largest target change per tick (rad)")
-    parser.add_argument("--max-age", type=float, default=0.1, help="watchdog: largest data age (s)")
+    parser.add_argument("--steps", type=positive_int, default=None, help="ticks to run (default: until Ctrl-C)")
+    parser.add_argument("--max-step", type=positive_float, default=0.05, help="largest target change per tick (rad)")
+    parser.add_argument("--max-age", type=positive_float, default=0.1, help="watchdog: largest data age (s)")
     parser.add_argument("--record", default=None, help="HDF5 file recording every tick")
 
 
@@ -279,21 +293,58 @@ def _record_fields(obs_dim: int) -> dict:
             "held": Field((), "?")}
 
 
+def _check_args(args):
+    """``(sidecar, policy, calibration)`` of the command line, every argument checked before the
+    hand, the stream or the recorder start; a :class:`~copskin.errors.UsageError` names the path
+    as the user typed it."""
+    import yaml
+
+    from copskin.errors import UsageError, input_file, output_file, user_input
+
+    input_file(args.policy, "--policy")
+    if Path(args.policy).suffix not in (".onnx", ".pt"):
+        raise UsageError(f"--policy {args.policy}: expected a .onnx or .pt file from copskin export")
+    if args.sidecar is not None:
+        side_path = input_file(args.sidecar, "--sidecar")
+        where = f"--sidecar {args.sidecar}"
+    else:
+        side_path = Path(args.policy).with_name("policy.yaml")
+        if not side_path.is_file():
+            raise UsageError(f"--policy {args.policy}: no policy.yaml next to it (copskin export writes one; "
+                             f"or give --sidecar)")
+        where = f"--policy {args.policy}: its policy.yaml"
+    if args.xela is None and args.hand != "emulator":
+        raise UsageError(f"--xela: required with --hand {args.hand} (ws://HOST:PORT of the XELA server)")
+    if args.xela is not None and not args.xela.startswith(("ws://", "wss://")):
+        raise UsageError(f"--xela {args.xela!r}: expected ws://HOST:PORT")
+    if args.record:
+        output_file(args.record, "--record")
+        if Path(args.record).exists():
+            raise UsageError(f"--record {args.record}: exists; recordings are not overwritten, choose a new name")
+    with user_input(where, (ValueError, KeyError, TypeError)):
+        side = _read_sidecar(side_path)
+        ObservationBuilder(side)  # the layout it promises can be built here
+    # a file that is no model: ONNX Runtime and TorchScript raise RuntimeError subclasses
+    with user_input(f"--policy {args.policy}", (ValueError, RuntimeError), fields={"policy": f"--policy {args.policy}"}):
+        policy = Policy(args.policy)
+    calibration = None
+    if args.calibration:
+        from .calibration import XelaCalibration
+
+        input_file(args.calibration, "--calibration")
+        with user_input(f"--calibration {args.calibration}", (ValueError, yaml.YAMLError)):
+            calibration = XelaCalibration.load(args.calibration)
+    return side, policy, calibration
+
+
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from .hand import IdealHand, SafetyConfig, SafetyLayer
     from .xela import XelaClient
 
+    side, policy, calibration = _check_args(args)
     console = Console()
-    if args.steps is not None and args.steps <= 0:
-        raise SystemExit("--steps: expected a positive number of ticks")
-    side = load_sidecar(args.policy, args.sidecar)
-    policy = Policy(args.policy)
-    calibration = None
-    if args.calibration:
-        from .calibration import XelaCalibration
-        calibration = XelaCalibration.load(args.calibration)
     emulator = None
     if args.hand == "emulator":
         from .emulator import XelaEmulator
@@ -310,8 +361,6 @@ def run(args: argparse.Namespace) -> int:
             args.xela, calibration = emulator.url, truth
     else:
         hand = IdealHand(kp=float(side["action"].get("kp", 3.0)))
-    if args.xela is None:
-        raise SystemExit("--xela: required unless --hand emulator")
     act = side["action"]
     safety = SafetyLayer(SafetyConfig(lower=np.array(act["joint_lower_rad"]), upper=np.array(act["joint_upper_rad"]),
                                       max_step=args.max_step, kp=float(act.get("kp", 3.0)), max_age=args.max_age))
@@ -321,7 +370,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         with XelaClient(args.xela, calibration=calibration, tare_on_connect=False, stale_after=args.max_age) as client:
             if not client.wait_for(lambda _stats: client.latest() is not None, 10.0):
-                raise SystemExit(f"--xela: no frame from {args.xela} within 10 s")
+                from copskin.errors import UsageError
+
+                raise UsageError(f"--xela {args.xela}: no frame within 10 s (is the XELA server running there?)")
             if args.record:
                 from .recorder import Recorder
                 recorder = Recorder(args.record, _record_fields(ObservationBuilder(side).dim))

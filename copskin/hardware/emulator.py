@@ -224,34 +224,58 @@ class XelaEmulator:
 
 # --- CLI ---------------------------------------------------------------------------------
 def add_arguments(parser) -> None:
+    from copskin.errors import nonnegative_float, port, positive_float
+
     parser.add_argument("--host", default="127.0.0.1", help="interface to bind (default: loopback only)")
-    parser.add_argument("--port", type=int, default=5000, help="TCP port (default 5000)")
+    parser.add_argument("--port", type=port, default=5000, help="TCP port (default 5000; 0: any free port)")
     parser.add_argument("--format", choices=FORMATS, default="whole", help="whole-hand or per-module frames")
     parser.add_argument("--source", nargs="+", default=["scripted"], metavar="KIND",
                         help="'scripted' (CoP-model presses on the fingertips), 'sim' (MuJoCo hand, a probe "
                              "pressing --press-module with 1 ± 0.5 N) or 'replay FILE' (a recording)")
     parser.add_argument("--press-module", default="index_tip", help="the pad the 'sim' probe presses")
-    parser.add_argument("--rate", type=float, default=None, help="frames per second (default 100, or the recording's)")
-    parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    parser.add_argument("--rate", type=positive_float, default=None, help="frames per second (default 100, or the recording's)")
+    parser.add_argument("--duration", type=positive_float, default=None, help="stop after this many seconds")
     parser.add_argument("--seed", type=int, default=0, help="seed of the skin's random parameters and noise")
-    parser.add_argument("--noise", type=float, default=3.5, help="per-axis noise, counts (default 3.5 ≈ 5 mN)")
+    parser.add_argument("--noise", type=nonnegative_float, default=3.5, help="per-axis noise, counts (default 3.5 ≈ 5 mN)")
     parser.add_argument("--nominal-skin", action="store_true",
                         help="skin with exactly the nominal offset, gain and rotations (else randomized)")
     parser.add_argument("--calibration-out", default=None, metavar="YAML",
                         help="write the emulated skin's true calibration (for the client) to this file")
 
 
-def _source_from_args(args):
-    from .calibration import XelaCalibration
-    from .sources import ReplaySource, ResponseSource, ScriptedPresses, TaxelResponse
+def _check_args(args) -> None:
+    """Every argument, before a source is built or a file written (a :class:`~copskin.errors.UsageError`)."""
+    from copskin.errors import UsageError, input_file, output_file
+    from copskin.tactile.xela import allegro_right
 
     kind = args.source[0]
     if kind == "replay":
         if len(args.source) != 2:
-            raise SystemExit("--source replay FILE: expected exactly one recording file")
-        return ReplaySource(args.source[1]), None
-    if kind not in ("scripted", "sim") or len(args.source) != 1:
-        raise SystemExit(f"--source: expected 'scripted', 'sim' or 'replay FILE', got {' '.join(args.source)!r}")
+            raise UsageError("--source replay FILE: expected exactly one recording file")
+        input_file(args.source[1], "--source replay")
+        if args.calibration_out:
+            raise UsageError("--calibration-out: only for the scripted and sim sources (a replay has no skin model)")
+    elif kind not in ("scripted", "sim") or len(args.source) != 1:
+        raise UsageError(f"--source {' '.join(args.source)!r}: expected 'scripted', 'sim' or 'replay FILE'")
+    if kind == "sim" and args.press_module not in allegro_right():
+        raise UsageError(f"--press-module {args.press_module!r}: expected a module name from "
+                         f"{list(allegro_right())}")
+    if args.calibration_out:
+        output_file(args.calibration_out, "--calibration-out")
+
+
+def _source_from_args(args):
+    from copskin.errors import user_input
+
+    from .calibration import XelaCalibration
+    from .sources import ReplaySource, ResponseSource, ScriptedPresses, TaxelResponse
+
+    _check_args(args)
+    kind = args.source[0]
+    if kind == "replay":
+        flag = f"--source replay {args.source[1]}"
+        with user_input(flag, (ValueError, OSError), fields={"path": flag}):
+            return ReplaySource(args.source[1]), None
     if args.nominal_skin:
         response = TaxelResponse(XelaCalibration.nominal_for(), noise=args.noise, seed=args.seed)
     else:
@@ -269,8 +293,6 @@ def run(args) -> int:
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     source, truth = _source_from_args(args)
     if args.calibration_out:
-        if truth is None:
-            raise SystemExit("--calibration-out: only for the scripted and sim sources (a replay has no skin model)")
         truth.save(args.calibration_out)
         print(f"wrote the emulated skin's calibration to {args.calibration_out}")
     emu = XelaEmulator(source, host=args.host, port=args.port, format=args.format, rate=args.rate,

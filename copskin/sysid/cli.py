@@ -15,6 +15,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from copskin.errors import (UsageError, input_file, nonnegative_float, output_file, positive_float, positive_int,
+                            user_input)
+
 __all__ = ["add_arguments", "run"]
 
 
@@ -23,9 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p = sub.add_parser("probe", help="write a probe plan (targets over time) as HDF5")
     p.add_argument("--out", required=True, help="plan file (.h5)")
     p.add_argument("--joints", default=None, help="joints or fingers, comma-separated (default all 16)")
-    p.add_argument("--kp", type=float, default=3.0, help="P gain the hand plays the plan with (default 3.0)")
-    p.add_argument("--kv", type=float, default=0.1, help="D gain the hand plays the plan with (default 0.1)")
-    p.add_argument("--rate", type=float, default=200.0, help="target rate (Hz)")
+    p.add_argument("--kp", type=positive_float, default=3.0, help="P gain the hand plays the plan with (default 3.0)")
+    p.add_argument("--kv", type=nonnegative_float, default=0.1, help="D gain the hand plays the plan with (default 0.1)")
+    p.add_argument("--rate", type=positive_float, default=200.0, help="target rate (Hz)")
     p.add_argument("--kinds", default="step,ramp,chirp", help="probe types, comma-separated")
     p.add_argument("--sequential", action="store_true", help="one joint at a time (default: fingers in parallel)")
     p.add_argument("--config", default=None, help="ProbeConfig YAML (fields override the defaults)")
@@ -33,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     s = sub.add_parser("simulate", help="play a plan on a simulated hand with hidden parameters")
     s.add_argument("plan", help="plan file (.h5)")
     s.add_argument("--out", required=True, help="recording file (.h5)")
-    s.add_argument("--noise", type=float, default=1e-3, help="measurement noise, rad (default 0.001)")
+    s.add_argument("--noise", type=nonnegative_float, default=1e-3, help="measurement noise, rad (default 0.001)")
     s.add_argument("--seed", type=int, default=0, help="noise seed")
     s.add_argument("--hidden-seed", type=int, default=1, help="seed of the hidden per-joint parameters")
 
@@ -46,28 +49,46 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="comma-separated, from kp,kv,frictionloss,armature,damping")
     f.add_argument("--armature", action="store_true", help="also fit armature")
     f.add_argument("--mode", choices=("all", "joint"), default="all", help="all joints at once or one at a time")
-    f.add_argument("--budget", type=int, default=None, help="rollouts (default lsq 400, cmaes 1000, bo 300)")
+    f.add_argument("--budget", type=positive_int, default=None, help="rollouts (default lsq 400, cmaes 1000, bo 300)")
     f.add_argument("--seed", type=int, default=0)
-    f.add_argument("--threads", type=int, default=None)
+    f.add_argument("--threads", type=positive_int, default=None)
     f.add_argument("--replay", choices=("continuous", "segments"), default="continuous")
-    f.add_argument("--command-delay", type=float, default=0.0, help="s from a target to its effect")
+    f.add_argument("--command-delay", type=nonnegative_float, default=0.0, help="s from a target to its effect")
     f.add_argument("--hand-config", default=None, help="HandConfig YAML: the hand's mounting during the probes")
     f.add_argument("--plot", default=None, help="write the before/after figure (PNG)")
     f.add_argument("--truth", default=None, help="actuator file of the true parameters (simulated recordings)")
 
 
-def _probe(args, console) -> int:
+def _yaml_file(path, flag: str) -> dict:
+    """A YAML mapping the user named by ``flag`` (empty file: ``{}``)."""
     import yaml
 
+    input_file(path, flag)
+    with user_input(f"{flag} {path}", (ValueError, OSError, yaml.YAMLError)):
+        doc = yaml.safe_load(Path(path).read_text()) or {}
+    if not isinstance(doc, dict):
+        raise UsageError(f"{flag} {path}: expected a YAML mapping of fields, got a {type(doc).__name__}")
+    return doc
+
+
+_PROBE_FLAGS = {"joints": "--joints", "kinds": "--kinds", "rate": "--rate", "kp": "--kp", "kv": "--kv"}
+_FIT_FLAGS = {"joints": "--joints", "parameters": "--parameters", "method": "--method", "mode": "--mode",
+              "budget": "--budget"}
+
+
+def _probe(args, console) -> int:
     from .probes import ProbeConfig, make_plan
     from .recording import write_plan
 
-    base = ProbeConfig.from_dict(yaml.safe_load(Path(args.config).read_text()) or {}) if args.config else ProbeConfig()
-    over = dict(kp=args.kp, kv=args.kv, rate=args.rate, kinds=[k for k in args.kinds.split(",") if k])
-    if args.joints:
-        over["joints"] = args.joints
-    if args.sequential:
-        over["parallel_fingers"] = False
+    output_file(args.out, "--out")
+    with user_input(f"--config {args.config}" if args.config else "probe settings", fields=_PROBE_FLAGS):
+        base = ProbeConfig.from_dict(_yaml_file(args.config, "--config")) if args.config else ProbeConfig()
+        over = dict(kp=args.kp, kv=args.kv, rate=args.rate, kinds=[k for k in args.kinds.split(",") if k])
+        if args.joints:
+            over["joints"] = args.joints
+        if args.sequential:
+            over["parallel_fingers"] = False
+        ProbeConfig.from_dict({**base.to_dict(), **over}).validate()
     plan = make_plan(base, **over)
     write_plan(args.out, plan)
     kinds = {}
@@ -83,11 +104,15 @@ def _simulate(args, console) -> int:
     from .recording import read_recording, write_recording
     from .simulate import hidden_dynamics, simulate_recording
 
-    plan = read_recording(args.plan, require_q=False)
+    input_file(args.plan, "PLAN")
+    output_file(args.out, "--out")
+    truth = Path(str(args.out).removesuffix(".h5") + ".truth.yaml")
+    output_file(truth, "--out (its .truth.yaml)")
+    with user_input(f"PLAN {args.plan}", fields={"path": "PLAN"}):
+        plan = read_recording(args.plan, require_q=False)
     true = hidden_dynamics(plan.kp, plan.kv, seed=args.hidden_seed)
     rec = simulate_recording(plan, true, noise=args.noise, seed=args.seed)
     write_recording(args.out, rec)
-    truth = Path(str(args.out).removesuffix(".h5") + ".truth.yaml")
     save_actuators(truth, ActuatorFile(plan.kp, plan.kv, true, plan.probed_joints(), ("kp", "kv", "frictionloss"),
                                        0.005, {"simulated": True, "hidden_seed": args.hidden_seed}))
     console.print(f"wrote {args.out} ({len(rec.time)} samples, noise {args.noise:g} rad) and {truth}")
@@ -103,14 +128,38 @@ def _fit(args, console) -> int:
     from .identify import DEFAULT_BUDGET, FitConfig, fit
     from .recording import read_recording
 
-    rec = read_recording(args.recording)
+    from .space import IDENTIFIABLE
+    from .probes import resolve_joints
+
+    input_file(args.recording, "RECORDING")
+    output_file(args.out, "--out")
+    if args.plot:
+        output_file(args.plot, "--plot")
     params = [p for p in args.parameters.split(",") if p]
     if args.armature and "armature" not in params:
         params.append("armature")
-    hand = yaml.safe_load(Path(args.hand_config).read_text()) if args.hand_config else None
-    cfg = FitConfig(method=args.method, parameters=params, joints=args.joints, mode=args.mode, budget=args.budget,
-                    seed=args.seed, threads=args.threads, replay=args.replay, command_delay=args.command_delay,
-                    hand_config=hand)
+    bad = [p for p in params if p not in IDENTIFIABLE]
+    if bad or not params or len(set(params)) != len(params):
+        raise UsageError(f"--parameters {args.parameters}: expected distinct names from {list(IDENTIFIABLE)}")
+    hand = _yaml_file(args.hand_config, "--hand-config") if args.hand_config else None
+    truth = None
+    if args.truth:
+        input_file(args.truth, "--truth")
+        with user_input(f"--truth {args.truth}"):
+            truth = load_actuators(args.truth).dynamics
+    with user_input(f"RECORDING {args.recording}", fields={"path": "RECORDING"}):
+        rec = read_recording(args.recording)
+    with user_input("fit settings", fields=_FIT_FLAGS):
+        if args.joints:
+            probed = set(rec.probed_joints())
+            unprobed = [j for j in resolve_joints(args.joints) if j not in probed]
+            if unprobed and not any(not seg.joints for seg in rec.segments):
+                raise UsageError(f"--joints {args.joints}: {unprobed} not probed in {args.recording} (probed: "
+                                 f"{list(rec.probed_joints())})")
+        cfg = FitConfig(method=args.method, parameters=params, joints=args.joints, mode=args.mode,
+                        budget=args.budget, seed=args.seed, threads=args.threads, replay=args.replay,
+                        command_delay=args.command_delay, hand_config=hand)
+        cfg.validate()
     total = args.budget or DEFAULT_BUDGET[args.method]
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total} rollouts"),
                   TextColumn("RMS {task.fields[rms]:.3f} mrad"), TimeElapsedColumn(), console=console,
@@ -118,7 +167,6 @@ def _fit(args, console) -> int:
         task = prog.add_task(f"fit ({args.method})", total=total, rms=float("nan"))
         res = fit(rec, cfg, progress=lambda n, best: prog.update(task, completed=min(n, total),
                                                                   rms=1e3 * best ** 0.5))
-    truth = load_actuators(args.truth).dynamics if args.truth else None
     table = Table(title=f"identified actuators ({args.method}, {res.rollouts} rollouts, {res.seconds:.1f} s)")
     table.add_column("joint")
     for p in res.space.names:
@@ -155,8 +203,4 @@ def run(args) -> int:
     from rich.console import Console
 
     console = Console()
-    try:
-        return {"probe": _probe, "simulate": _simulate, "fit": _fit}[args.action](args, console)
-    except ValueError as exc:
-        console.print(f"[red]error:[/red] {exc}")
-        return 2
+    return {"probe": _probe, "simulate": _simulate, "fit": _fit}[args.action](args, console)

@@ -21,19 +21,23 @@ from pathlib import Path
 
 import numpy as np
 
+from copskin.errors import UsageError, output_file, positive_float, positive_int, user_input
+
 __all__ = ["add_arguments", "run", "write_video", "render_frames"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("task", help="task name (balance, insertion)")
-    parser.add_argument("--obs", default="cop", help="contact representation (default cop)")
-    parser.add_argument("--num-envs", type=int, default=4, help="parallel environments (default 4)")
+    from copskin.tactile.representations import REPRESENTATIONS
+
+    parser.add_argument("--obs", default="cop", choices=REPRESENTATIONS, help="contact representation (default cop)")
+    parser.add_argument("--num-envs", type=positive_int, default=4, help="parallel environments (default 4)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--seconds", type=float, default=4.0, help="simulated time (default 4 s)")
+    parser.add_argument("--seconds", type=positive_float, default=4.0, help="simulated time (default 4 s)")
     parser.add_argument("--policy", choices=("zero", "random"), default="zero")
     parser.add_argument("--video", type=Path, default=None, metavar="FILE",
                         help="film environment 0 (.mp4, or .gif)")
-    parser.add_argument("--size", type=int, nargs=2, default=(640, 480), metavar=("W", "H"))
+    parser.add_argument("--size", type=positive_int, nargs=2, default=(640, 480), metavar=("W", "H"))
     parser.add_argument("--ball", default=None, help="balance: train or an evaluation ball")
     parser.add_argument("--shape", default=None, help="insertion: peg shape")
     parser.add_argument("--init", default=None, help="insertion: nominal or ood")
@@ -96,10 +100,17 @@ def run(args) -> int:
 
     from copskin import tasks
 
+    if args.task not in tasks.TASKS:
+        raise UsageError(f"TASK {args.task!r}: expected one of {sorted(tasks.TASKS)}")
+    if args.video is not None:
+        output_file(args.video, "--video")
+    overrides = {k: getattr(args, k) for k in ("ball", "shape", "init") if getattr(args, k) is not None}
+    flags = " / ".join(f"--{k}" for k in overrides) or "TASK"
+    with user_input(flags):  # an option of another task, or a value the task does not know
+        cfg = tasks.make_config(args.task, num_envs=args.num_envs, obs=args.obs, seed=args.seed, **overrides)
     console = Console()
     torch.set_num_threads(1)
-    overrides = {k: getattr(args, k) for k in ("ball", "shape", "init") if getattr(args, k) is not None}
-    task = tasks.make(args.task, num_envs=args.num_envs, obs=args.obs, seed=args.seed, **overrides)
+    task = tasks.task_class(args.task)(cfg)
     steps = max(1, int(round(args.seconds / task.control_dt)))
     gen = torch.Generator().manual_seed(args.seed)
     frames, renderer, cam = [], None, None
@@ -110,8 +121,7 @@ def run(args) -> int:
 
         err = gl_backend_error()
         if err is not None:
-            console.print(f"[red]--video: {err}[/red]")
-            return 2
+            raise UsageError(f"--video: {err}")
         m = task.model
         m.vis.global_.offwidth = max(int(args.size[0]), m.vis.global_.offwidth)
         m.vis.global_.offheight = max(int(args.size[1]), m.vis.global_.offheight)
