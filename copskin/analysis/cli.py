@@ -14,41 +14,49 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from copskin.errors import nonnegative_float, nonnegative_int, positive_float, positive_int
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
     p = sub.add_parser("probe", help="linear probe of the latent: ball x/y position and velocity (RMSE, r²)")
     p.add_argument("runs", nargs="+", metavar="RUN", help="run directories (run.yaml + model_<k>.pt)")
-    p.add_argument("--train", type=int, default=1000, help="training trajectories (default 1000, as the paper)")
-    p.add_argument("--test", type=int, default=100, help="test trajectories (default 100)")
-    p.add_argument("--seconds", type=float, default=5.0, help="trajectory length in s (default 5)")
+    p.add_argument("--train", type=positive_int, default=1000, help="training trajectories (default 1000, as the paper)")
+    p.add_argument("--test", type=positive_int, default=100, help="test trajectories (default 100)")
+    p.add_argument("--seconds", type=positive_float, default=5.0, help="trajectory length in s (default 5)")
     p.add_argument("--critic", action="store_true", help="also probe the critic's recurrent state")
-    p.add_argument("--rollout", type=int, default=None, help="test trajectory to plot (default: the longest)")
+    p.add_argument("--rollout", type=nonnegative_int, default=None, help="test trajectory to plot (default: the longest)")
     _common(p)
     m = sub.add_parser("mass", help="latent clusters by ball mass: PCA scatter and silhouette over time")
     m.add_argument("runs", nargs="+", metavar="RUN", help="run directories (run.yaml + model_<k>.pt)")
-    m.add_argument("--masses", type=float, nargs="+", default=[0.05, 0.15, 0.25], help="ball masses in kg")
-    m.add_argument("--trajectories", type=int, default=100, help="trajectories per mass (default 100)")
-    m.add_argument("--seconds", type=float, default=5.0, help="trajectory length in s (default 5)")
-    m.add_argument("--times", type=float, nargs="+", default=[0.5, 1.5, 3.0, 4.5], help="scatter times (s)")
-    m.add_argument("--min-alive", type=int, default=5,
+    m.add_argument("--masses", type=positive_float, nargs="+", default=[0.05, 0.15, 0.25], help="ball masses in kg")
+    m.add_argument("--trajectories", type=positive_int, default=100, help="trajectories per mass (default 100)")
+    m.add_argument("--seconds", type=positive_float, default=5.0, help="trajectory length in s (default 5)")
+    m.add_argument("--times", type=nonnegative_float, nargs="+", default=[0.5, 1.5, 3.0, 4.5], help="scatter times (s)")
+    m.add_argument("--min-alive", type=positive_int, default=5,
                    help="silhouette only at steps where every mass has at least this many alive trajectories")
     _common(m)
     c = sub.add_parser("collect", help="only collect latents of a run into a LatentSet .npz (for your own analysis)")
     c.add_argument("runs", nargs=1, metavar="RUN", help="a run directory (run.yaml + model_<k>.pt)")
-    c.add_argument("--trajectories", type=int, default=100, help="trajectories (default 100)")
-    c.add_argument("--seconds", type=float, default=5.0, help="trajectory length in s (default 5)")
-    c.add_argument("--mass", type=float, default=None, help="fix the ball mass (kg); default: randomized as in training")
+    c.add_argument("--trajectories", type=positive_int, default=100, help="trajectories (default 100)")
+    c.add_argument("--seconds", type=positive_float, default=5.0, help="trajectory length in s (default 5)")
+    c.add_argument("--mass", type=positive_float, default=None, help="fix the ball mass (kg); default: randomized as in training")
     c.add_argument("--critic", action="store_true", help="also record the critic's recurrent state")
     c.add_argument("--seed-offset", type=int, default=None, help="environment seed = run seed + this (default 20000)")
     _common(c)
 
 
 def _common(p) -> None:
-    p.add_argument("--batch", type=int, default=100, help="environments simulated at once (default 100)")
+    p.add_argument("--batch", type=positive_int, default=100, help="environments simulated at once (default 100)")
     p.add_argument("--checkpoint", default=None, help="a checkpoint file (single run; default: the newest)")
     p.add_argument("--out", default=None, help="output directory (single run; default RUN/analysis)")
     p.add_argument("--reuse", action="store_true", help="reuse saved latents collected with the same settings")
+
+
+#: the config fields the validators name -> the flags of this command
+_FLAGS = {"ProbeAnalysis train/test": "--train/--test", "ProbeAnalysis rollout": "--rollout",
+          "MassAnalysis masses": "--masses", "MassAnalysis trajectories": "--trajectories",
+          "MassAnalysis min_alive": "--min-alive", "MassAnalysis times": "--times"}
 
 
 def run(args) -> int:
@@ -58,10 +66,19 @@ def run(args) -> int:
 
     from .experiments import MassAnalysis, ProbeAnalysis, probe_markdown, run_mass, run_probe
 
+    from copskin.errors import output_dir, output_file, user_input
+    from copskin.rl.config import check_run_dirs
+
+    runs = check_run_dirs(args.runs, checkpoint=args.checkpoint)
+    if args.out is not None:
+        output_file(args.out, "--out") if args.action == "collect" else output_dir(args.out, "--out")
+    with user_input("analysis settings", fields=_FLAGS):
+        if args.action == "probe":
+            ProbeAnalysis(train=args.train, test=args.test, rollout=args.rollout).validate()
+        elif args.action == "mass":
+            MassAnalysis(masses=tuple(args.masses), trajectories=args.trajectories, times=tuple(args.times),
+                         min_alive=args.min_alive).validate()
     console = Console()
-    runs = [Path(r) for r in args.runs]
-    if len(runs) > 1 and args.checkpoint is not None:
-        raise ValueError("analyze --checkpoint: expected exactly one RUN")
     single_out = args.out if len(runs) == 1 else None
     if args.action == "collect":
         from .collect import COLLECT_SEED_OFFSET, CollectConfig, collect_latents

@@ -6,6 +6,9 @@ import argparse
 import math
 from pathlib import Path
 
+from copskin.errors import (UsageError, input_file, nonnegative_float, nonnegative_int, output_dir, output_file,
+                            positive_float, positive_int, user_input)
+
 __all__ = ["add_arguments", "run"]
 
 
@@ -14,11 +17,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     c = sub.add_parser("collect", help="collect a calibration recording in simulation")
     c.add_argument("--module", default="index_tip", help="module to calibrate (default index_tip)")
     c.add_argument("--finger", default=None, help="the module's finger (checked against --module)")
-    c.add_argument("--samples", type=int, default=2400)
+    c.add_argument("--samples", type=positive_int, default=2400)
     c.add_argument("--out", default="data.h5")
-    c.add_argument("--max-offset-deg", type=float, default=30.0, help="hidden rotation offsets up to this angle")
-    c.add_argument("--tau-noise", type=float, default=0.002, help="joint torque noise (N·m, std)")
-    c.add_argument("--taxel-noise", type=float, default=0.005, help="taxel force noise (N, std per axis)")
+    c.add_argument("--max-offset-deg", type=nonnegative_float, default=30.0, help="hidden rotation offsets up to this angle")
+    c.add_argument("--tau-noise", type=nonnegative_float, default=0.002, help="joint torque noise (N·m, std)")
+    c.add_argument("--taxel-noise", type=nonnegative_float, default=0.005, help="taxel force noise (N, std per axis)")
     c.add_argument("--response", default="kernel", choices=("cop", "kernel", "boussinesq"),
                    help="readings from MuJoCo's contact: 'cop' (the CoP mapping cop_to_taxels, the paper's "
                         "simulation) or an elastic-layer kernel (independent response; default kernel)")
@@ -28,26 +31,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     c.add_argument("--multi-pose", action="store_true",
                    help="use the three built-in calibration poses (collect.MULTI_POSES)")
     c.add_argument("--seed", type=int, default=0)
-    c.add_argument("--nthread", type=int, default=2)
+    c.add_argument("--nthread", type=positive_int, default=2)
     f = sub.add_parser("fit", help="fit taxel orientations from a recording")
     f.add_argument("data", help="calibration recording (HDF5, docs/calibration.md)")
     f.add_argument("--out", default="rotations.yaml")
     f.add_argument("--truth", default=None, help="true rotations YAML (from collect) to report errors against")
-    f.add_argument("--steps", type=int, default=100)
-    f.add_argument("--lr", type=float, default=0.1)
-    f.add_argument("--rounds", type=int, default=1, help="Adam rounds, points re-estimated between them")
-    f.add_argument("--joint", type=int, default=30,
+    f.add_argument("--steps", type=nonnegative_int, default=100)
+    f.add_argument("--lr", type=positive_float, default=0.1)
+    f.add_argument("--rounds", type=positive_int, default=1, help="Adam rounds, points re-estimated between them")
+    f.add_argument("--joint", type=nonnegative_int, default=30,
                    help="Levenberg–Marquardt iterations of the errors-in-variables refinement (0: Adam only)")
     f.add_argument("--joint-model", default="auto", choices=("auto", "cop", "parallel"),
                    help="readings' model of the joint refinement: the CoP mapping, parallel copies of the load, "
                         "or auto (the first whose chi-square fits)")
     f.add_argument("--gains", default="global", choices=("none", "global", "taxel"),
                    help="readings' gains fitted by the joint refinement")
-    f.add_argument("--contact-threshold", type=float, default=0.05,
+    f.add_argument("--contact-threshold", type=positive_float, default=0.05,
                    help="a frame is a contact when its largest taxel norm exceeds this (N), idle below it; "
                         "set it well above the reading noise")
-    f.add_argument("--tau-noise", type=float, default=None, help="torque noise (N·m; default: from idle frames)")
-    f.add_argument("--taxel-noise", type=float, default=None, help="reading noise (N; default: from idle frames)")
+    f.add_argument("--tau-noise", type=positive_float, default=None, help="torque noise (N·m; default: from idle frames)")
+    f.add_argument("--taxel-noise", type=positive_float, default=None, help="reading noise (N; default: from idle frames)")
     f.add_argument("--init", default="nominal", choices=("nominal", "lstsq"))
     f.add_argument("--point", default="gaussian", choices=("gaussian", "paper"))
     f.add_argument("--learn-mapping", action="store_true", help="also fit σ and λ")
@@ -71,12 +74,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                                "(e.g. the simulator's replay of the same rollout)")
     a.add_argument("--modules", nargs="*", default=None, help="modules to align (default: every module in contact)")
     a.add_argument("--normal-only", action="store_true", help="compare the surface-normal force only")
-    a.add_argument("--steps", type=int, default=200)
-    a.add_argument("--min-contacts", type=int, default=20)
+    a.add_argument("--steps", type=positive_int, default=200)
+    a.add_argument("--min-contacts", type=positive_int, default=20)
     a.add_argument("--out", default="alignment.yaml")
     d = sub.add_parser("delay", help="sensor delay: tactile onset vs joint-torque onset in a recording")
     d.add_argument("data", help="calibration recording (HDF5)")
-    d.add_argument("--max-lag", type=float, default=0.5, help="largest delay searched (s)")
+    d.add_argument("--max-lag", type=positive_float, default=0.5, help="largest delay searched (s)")
 
 
 def _pose_arg(text: str) -> tuple:
@@ -84,9 +87,33 @@ def _pose_arg(text: str) -> tuple:
         q = tuple(float(v) for v in text.split(","))
     except ValueError:
         q = ()
-    if len(q) != 4:
-        raise SystemExit(f"--pose {text!r}: expected four comma-separated joint angles in rad, e.g. 0,0.3,0.3,0.3")
+    if len(q) != 4 or not all(math.isfinite(v) for v in q):
+        raise UsageError(f"--pose {text!r}: expected four comma-separated joint angles in rad, e.g. 0,0.3,0.3,0.3")
     return q
+
+
+def _finger(module: str, flag: str = "--module") -> str:
+    from .dataset import finger_of_module
+
+    with user_input(flag, fields={"module": flag}):
+        return finger_of_module(module)
+
+
+def _recording(path, flag: str):
+    """The calibration recording the user named by ``flag`` (its problems are theirs)."""
+    from .dataset import load_recording
+
+    input_file(path, flag)
+    with user_input(flag):
+        return load_recording(path)
+
+
+#: CollectConfig / FitConfig fields their validators name -> this command's flags
+_COLLECT_FLAGS = {"CollectConfig samples": "--samples", "CollectConfig max_offset_deg": "--max-offset-deg",
+                  "CollectConfig tau_noise, taxel_noise": "--tau-noise/--taxel-noise",
+                  "CollectConfig poses": "--pose", "CollectConfig module": "--module"}
+_FIT_FLAGS = {"FitConfig steps": "--steps", "FitConfig lr": "--lr", "FitConfig rounds": "--rounds",
+              "FitConfig init": "--init", "FitConfig joint_model": "--joint-model"}
 
 
 def _collect(args) -> int:
@@ -95,23 +122,27 @@ def _collect(args) -> int:
 
     from .calibfile import save_calibration
     from .collect import MULTI_POSES, CollectConfig, collect
-    from .dataset import finger_of_module, save_recording
+    from .dataset import save_recording
     from .response import ElasticLayer
 
-    console = Console()
-    if args.finger is not None and args.finger != finger_of_module(args.module):
-        raise SystemExit(f"--finger {args.finger}: module {args.module} sits on the {finger_of_module(args.module)} finger")
+    finger = _finger(args.module)
+    if args.finger is not None and args.finger != finger:
+        raise UsageError(f"--finger {args.finger}: module {args.module} sits on the {finger} finger")
     if args.pose and args.multi_pose:
-        raise SystemExit("--pose and --multi-pose: give one or the other")
+        raise UsageError("--pose and --multi-pose: give one or the other")
     poses = MULTI_POSES if args.multi_pose else (tuple(_pose_arg(p) for p in args.pose) if args.pose else None)
-    cfg = CollectConfig(module=args.module, samples=args.samples, max_offset_deg=args.max_offset_deg, poses=poses,
-                        tau_noise=args.tau_noise, taxel_noise=args.taxel_noise, seed=args.seed,
-                        nthread=args.nthread, response="cop" if args.response == "cop" else "elastic",
-                        layer=ElasticLayer(kind="kernel" if args.response == "cop" else args.response))
+    out = output_file(args.out, "--out")
+    output_file(out.with_suffix(".truth.yaml"), "--out (its .truth.yaml)")
+    with user_input("--pose" if args.pose else "collect settings", fields=_COLLECT_FLAGS):
+        cfg = CollectConfig(module=args.module, samples=args.samples, max_offset_deg=args.max_offset_deg,
+                            poses=poses, tau_noise=args.tau_noise, taxel_noise=args.taxel_noise, seed=args.seed,
+                            nthread=args.nthread, response="cop" if args.response == "cop" else "elastic",
+                            layer=ElasticLayer(kind="kernel" if args.response == "cop" else args.response))
+        cfg.validate()
+    console = Console()
     with Progress(console=console, transient=True) as prog:
         task = prog.add_task("simulated presses", total=cfg.samples)
         res = collect(cfg, progress=lambda done, total: prog.update(task, completed=done, total=total))
-    out = Path(args.out)
     save_recording(res.recording, out)
     truth = out.with_suffix(".truth.yaml")
     save_calibration(truth, cfg.module, res.true_rotations, extra={"kind": "hidden true rotations (simulation)",
@@ -128,21 +159,35 @@ def _fit(args) -> int:
     from rich.table import Table
 
     from .calibfile import load_calibration, save_calibration
-    from .dataset import load_recording
     from .orientation import FitConfig, fit_orientations, orientation_errors_deg
     from .plots import plot_loss, plot_taxel_errors
     from .problem import prepare
 
+    rec = _recording(args.data, "DATA")
+    out = output_file(args.out, "--out")
+    plots = Path(args.plots) if args.plots else out.parent
+    output_dir(plots, "--plots" if args.plots else "--out")
+    for name in (f"{out.stem}_loss.png", f"{out.stem}_taxels.png"):
+        output_file(plots / name, "--plots" if args.plots else "--out")
+    truth = None
+    if args.truth:
+        input_file(args.truth, "--truth")
+        with user_input(f"--truth {args.truth}"):
+            truth = load_calibration(args.truth)["rotations"]
+        if len(truth) != rec.num_taxels:
+            raise UsageError(f"--truth {args.truth}: {len(truth)} rotations, but DATA {args.data} has "
+                             f"{rec.num_taxels} taxels")
+    with user_input("fit settings", fields=_FIT_FLAGS):
+        cfg = FitConfig(steps=args.steps, lr=args.lr, rounds=args.rounds, init=args.init,
+                        learn_mapping=args.learn_mapping, learn_gain=not args.no_gain, seed=args.seed,
+                        joint=args.joint, gains=args.gains, tau_noise=args.tau_noise, taxel_noise=args.taxel_noise,
+                        joint_model=args.joint_model, tare_correction=not args.no_tare_correction)
+        cfg.validate()
+    with user_input("DATA"):  # the recording's own problems: no idle frames, too few contacts, ...
+        prob = prepare(rec, point=args.point, contact_threshold=args.contact_threshold)
     console = Console()
-    rec = load_recording(args.data)
-    cfg = FitConfig(steps=args.steps, lr=args.lr, rounds=args.rounds, init=args.init,
-                    learn_mapping=args.learn_mapping, learn_gain=not args.no_gain, seed=args.seed, joint=args.joint,
-                    gains=args.gains, tau_noise=args.tau_noise, taxel_noise=args.taxel_noise,
-                    joint_model=args.joint_model, tare_correction=not args.no_tare_correction)
     torch.set_num_threads(1)
-    prob = prepare(rec, point=args.point, contact_threshold=args.contact_threshold)
     res = fit_orientations(prob, cfg)
-    truth = load_calibration(args.truth)["rotations"] if args.truth else None
     extra = {"mapping": {"sigma": res.sigma, "lam": res.lam, "gain": res.gain, "point": args.point},
              "residual_Nm": {"rms_nominal": res.rms_nominal, "rms_init": res.rms_init, "rms_after": res.rms_after,
                              "drop": res.residual_drop, "excess_drop": _finite_or_none(res.excess_drop)},
@@ -185,10 +230,8 @@ def _fit(args) -> int:
     extra["warnings"] = res.warnings()
     for w in extra["warnings"]:
         console.print(f"[yellow]warning: {w}[/yellow]")
-    out = Path(args.out)
     save_calibration(out, rec.module, res.rotations, angle_std_deg=res.angle_std_deg,
                      active_samples=res.active_samples, flagged=res.flagged, extra=extra)
-    plots = Path(args.plots) if args.plots else out.parent
     stem = out.stem
     p1 = plot_loss(res, plots / f"{stem}_loss.png")
     p2 = plot_taxel_errors(res, plots / f"{stem}_taxels.png", truth)
@@ -200,7 +243,15 @@ def _export(args) -> int:
     from .dataset import save_recording
     from .export import export_whole_hand
 
-    rec = export_whole_hand(args.recording, args.finger, args.module, rotations=args.rotations)
+    input_file(args.recording, "RECORDING")
+    finger = _finger(args.module)
+    if args.finger != finger:
+        raise UsageError(f"--finger {args.finger}: module {args.module} sits on the {finger} finger")
+    if args.rotations:
+        input_file(args.rotations, "--rotations")
+    output_file(args.out, "--out")
+    with user_input(f"RECORDING {args.recording}", (ValueError, OSError), fields={"rotations": "--rotations"}):
+        rec = export_whole_hand(args.recording, args.finger, args.module, rotations=args.rotations)
     out = save_recording(rec, args.out)
     print(f"wrote {out}: {rec.num_frames} frames of {args.module} ({rec.num_taxels} taxels, taxel frames; "
           f"rotations undone: {args.rotations or 'nominal'})")
@@ -221,21 +272,31 @@ def _align(args) -> int:
 
     from .alignment import align_mapping
 
-    torch.set_num_threads(1)
-    paired = read_recording(args.paired)
-    ref = read_recording(args.cop) if args.cop else paired
-    for name, rec, src in (("taxels", paired, args.paired), ("cop_force", ref, args.cop or args.paired),
-                           ("cop_point", ref, args.cop or args.paired)):
-        if name not in rec.data:
-            raise ValueError(f"{src}: no {name!r} dataset")
-    if paired.rows != ref.rows:
-        raise ValueError(f"--cop {args.cop}: {ref.rows} rows, but {args.paired} has {paired.rows}; the files "
-                         f"must be row-aligned (the same rollout)")
     layout, arrays = Layout.allegro_right(), allegro_right()
+    input_file(args.paired, "PAIRED")
+    if args.cop:
+        input_file(args.cop, "--cop")
+    for m in args.modules or ():
+        if m not in layout.names:
+            raise UsageError(f"--modules: unknown module {m!r}; expected names from {list(layout.names)}")
+    output_file(args.out, "--out")
+    with user_input(f"PAIRED {args.paired}", (ValueError, OSError), fields={"path": f"PAIRED {args.paired}"}):
+        paired = read_recording(args.paired)
+    with user_input(f"--cop {args.cop}", (ValueError, OSError), fields={"path": f"--cop {args.cop}"}):
+        ref = read_recording(args.cop) if args.cop else paired
+    for name, rec, src in (("taxels", paired, f"PAIRED {args.paired}"),
+                           ("cop_force", ref, f"--cop {args.cop}" if args.cop else f"PAIRED {args.paired}"),
+                           ("cop_point", ref, f"--cop {args.cop}" if args.cop else f"PAIRED {args.paired}")):
+        if name not in rec.data:
+            raise UsageError(f"{src}: no {name!r} dataset")
+    if paired.rows != ref.rows:
+        raise UsageError(f"--cop {args.cop}: {ref.rows} rows, but {args.paired} has {paired.rows}; the files "
+                         f"must be row-aligned (the same rollout)")
+    torch.set_num_threads(1)
     taxels = np.asarray(paired["taxels"], dtype=np.float64)
     cf, cp = np.asarray(ref["cop_force"], dtype=np.float64), np.asarray(ref["cop_point"], dtype=np.float64)
     if taxels.shape[1:] != (layout.num_taxels, 3) or cf.shape[1:] != (len(layout.names), 3) or cp.shape != cf.shape:
-        raise ValueError(f"expected taxels (T, {layout.num_taxels}, 3) and cop_force/cop_point (T, "
+        raise UsageError(f"PAIRED {args.paired}" + (f" / --cop {args.cop}" if args.cop else "") + ": expected taxels (T, {layout.num_taxels}, 3) and cop_force/cop_point (T, "
                          f"{len(layout.names)}, 3); got {taxels.shape}, {cf.shape}, {cp.shape}")
     modules = args.modules or [m for k, m in enumerate(layout.names) if (np.linalg.norm(cf[:, k], axis=1) > 0).any()]
     table = Table(title=f"mapping alignment ({'normal-only' if args.normal_only else 'full'} force)")
@@ -244,8 +305,6 @@ def _align(args) -> int:
     out = {"schema": "copskin.mapping_alignment/1", "paired": str(args.paired), "cop": str(args.cop or args.paired),
            "normal_only": bool(args.normal_only), "modules": {}, "skipped": {}}
     for m in modules:
-        if m not in layout.names:
-            raise ValueError(f"--modules: unknown module {m!r}; expected names from {layout.names}")
         k = layout.names.index(m)
         keep = np.linalg.norm(cf[:, k], axis=1) > 0
         if keep.sum() < args.min_contacts:
@@ -261,7 +320,8 @@ def _align(args) -> int:
                       f"{r.force_rmse_before:.4f} → {r.force_rmse_after:.4f}",
                       f"{r.point_rmse_before * 1e3:.2f} → {r.point_rmse_after * 1e3:.2f}")
     if not out["modules"]:
-        raise ValueError(f"{args.paired}: no module has >= {args.min_contacts} contact rows to align")
+        raise UsageError(f"--min-contacts {args.min_contacts}: no module of PAIRED {args.paired} has that many "
+                         f"contact rows to align ({', '.join(f'{m}: {w}' for m, w in out['skipped'].items()) or 'none in contact'})")
     console = Console()
     console.print(table)
     for m, why in out["skipped"].items():
@@ -280,10 +340,9 @@ def _finite_or_none(x):
 def _delay(args) -> int:
     import numpy as np
 
-    from .dataset import load_recording
     from .delay import estimate_delay, resample_uniform
 
-    rec = load_recording(args.data)
+    rec = _recording(args.data, "DATA")
     ref = np.linalg.norm(rec.tau - np.median(rec.tau, axis=0), axis=1)
     sig = np.linalg.norm(rec.taxel_forces, axis=-1).max(axis=1)
     t, a = resample_uniform(rec.time, ref)
@@ -295,11 +354,6 @@ def _delay(args) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        return {"collect": _collect, "fit": _fit, "export": _export, "align": _align,
-                "delay": _delay}[args.action](args)
-    except ValueError as exc:  # bad input: say what is wrong, no traceback
-        import sys
-
-        print(f"copskin calibrate {args.action}: error: {exc}", file=sys.stderr)
-        return 2
+    # a user error is a copskin.errors.UsageError, reported by copskin.cli.main
+    return {"collect": _collect, "fit": _fit, "export": _export, "align": _align,
+            "delay": _delay}[args.action](args)
