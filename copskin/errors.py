@@ -45,8 +45,16 @@ class Parser(argparse.ArgumentParser):
         self.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                           help="on an error, show the Python traceback")
 
-    def error(self, message: str):
-        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+    def error(self, message: str, prog: str | None = None):
+        prog = prog or self.prog
+        self.exit(2, f"{prog}: error: {' '.join(message.split())} (see {prog} --help)\n")
+
+    def parse_args(self, args=None, namespace=None):
+        # as argparse's, but an unknown argument is reported by the verb that did not know it
+        ns, extras = self.parse_known_args(args, namespace)
+        if extras:
+            self.error(f"unrecognized arguments: {' '.join(extras)}", prog=getattr(ns, "_prog", None))
+        return ns
 
 
 @contextlib.contextmanager

@@ -34,7 +34,9 @@ def test_full_demo(tmp_path):
     assert (tmp_path / "summary.json").exists()
 
 
-def test_bad_demo_arguments(tmp_path):
-    with pytest.raises(SystemExit, match="contacts"):
-        main(["demo", "--out", str(tmp_path), "--contacts", "0"])
+def test_bad_demo_arguments(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:  # argparse: the value is checked by its type
+        main(["demo", "--out", str(tmp_path / "d"), "--contacts", "0"])
+    assert exc.value.code == 2 and "argument --contacts: expected an integer >= 1" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()
     assert build_parser("demo").parse_args(["demo"]).out == "demo_out"

@@ -73,12 +73,17 @@ def test_dotted_run_overrides_from_the_command_line():
     cfg = train_cli.config_from_args(args)
     assert cfg.ppo.learning_rate == 3e-4 and cfg.actor.init_std == 0.5 and cfg.critic.init_std == 1.0
     assert cfg.critic.hidden_dims == (64, 32) and cfg.task_overrides == {"reward_dt": True}
-    with pytest.raises(ValueError, match="no field 'learning_rat'"):
+    # the command line's errors name the argument (copskin.cli prints them as one line, exit 2)
+    from copskin.errors import UsageError
+
+    with pytest.raises(UsageError, match="^--rl ppo.learning_rat: .*no field 'learning_rat'"):
         train_cli.config_from_args(p.parse_args(["--rl", "ppo.learning_rat=1"]))
-    with pytest.raises(ValueError, match="expected a str"):
+    with pytest.raises(UsageError, match="^--rl ppo.schedule: .*expected a str"):
         train_cli.config_from_args(p.parse_args(["--rl", "ppo.schedule=3"]))
-    with pytest.raises(ValueError, match="num_envs"):
+    with pytest.raises(UsageError, match="^--rl: RunConfig num_envs: expected >= 1"):
         train_cli.config_from_args(p.parse_args(["--rl", "num_envs=0"]))
+    with pytest.raises(UsageError, match="^--set 'reward_dt': expected KEY=VALUE"):
+        train_cli.config_from_args(p.parse_args(["--set", "reward_dt"]))
 
 
 @pytest.mark.parametrize("arch", ["gru", "mlp"])
