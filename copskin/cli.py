@@ -6,9 +6,9 @@ heavy dependencies (MuJoCo, rsl-rl) load only when needed.
 
 Errors: a verb raises :class:`copskin.errors.UsageError` for a user's mistake (checked before
 it starts work); :func:`main` prints it as one line, ``copskin VERB: error: <message>``, on
-stderr and returns 2 — the same line and exit code argparse gives for a malformed command line
-(:class:`copskin.errors.Parser`). Any other exception is a bug and keeps its traceback; ``--debug`` (before or
-after the verb) shows the traceback of a user error too.
+stderr and returns 2 — the same line and exit code argparse gives for a malformed command
+line (:class:`copskin.errors.Parser`). Any other exception is a bug and keeps its traceback;
+``--debug`` (before or after the verb) shows the traceback of a user error too.
 """
 
 from __future__ import annotations

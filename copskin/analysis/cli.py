@@ -62,16 +62,17 @@ _FLAGS = {"ProbeAnalysis train/test": "--train/--test", "ProbeAnalysis rollout":
 def run(args) -> int:
     from rich.console import Console
 
+    from copskin.errors import output_dir, output_file, user_input
+    from copskin.rl.config import check_run_dirs
     from copskin.tactile.geometry import atomic_write_text
 
     from .experiments import MassAnalysis, ProbeAnalysis, probe_markdown, run_mass, run_probe
 
-    from copskin.errors import output_dir, output_file, user_input
-    from copskin.rl.config import check_run_dirs
-
     runs = check_run_dirs(args.runs, checkpoint=args.checkpoint)
-    if args.out is not None:
-        output_file(args.out, "--out") if args.action == "collect" else output_dir(args.out, "--out")
+    if args.out is not None and args.action == "collect":  # collect: the .npz file itself
+        output_file(args.out, "--out")
+    elif args.out is not None:
+        output_dir(args.out, "--out")
     with user_input("analysis settings", fields=_FLAGS):
         if args.action == "probe":
             ProbeAnalysis(train=args.train, test=args.test, rollout=args.rollout).validate()

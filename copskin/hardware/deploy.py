@@ -318,14 +318,15 @@ def _check_args(args):
     if args.xela is not None and not args.xela.startswith(("ws://", "wss://")):
         raise UsageError(f"--xela {args.xela!r}: expected ws://HOST:PORT")
     if args.record:
-        output_file(args.record, "--record")
-        if Path(args.record).exists():
+        if Path(args.record).is_file():
             raise UsageError(f"--record {args.record}: exists; recordings are not overwritten, choose a new name")
+        output_file(args.record, "--record")
     with user_input(where, (ValueError, KeyError, TypeError)):
         side = _read_sidecar(side_path)
         ObservationBuilder(side)  # the layout it promises can be built here
     # a file that is no model: ONNX Runtime and TorchScript raise RuntimeError subclasses
-    with user_input(f"--policy {args.policy}", (ValueError, RuntimeError), fields={"policy": f"--policy {args.policy}"}):
+    flag = f"--policy {args.policy}"
+    with user_input(flag, (ValueError, RuntimeError), fields={"policy": flag}):
         policy = Policy(args.policy)
     calibration = None
     if args.calibration:
@@ -339,6 +340,8 @@ def _check_args(args):
 
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
+
+    from copskin.errors import UsageError
 
     from .hand import IdealHand, SafetyConfig, SafetyLayer
     from .xela import XelaClient
@@ -370,8 +373,6 @@ def run(args: argparse.Namespace) -> int:
     try:
         with XelaClient(args.xela, calibration=calibration, tare_on_connect=False, stale_after=args.max_age) as client:
             if not client.wait_for(lambda _stats: client.latest() is not None, 10.0):
-                from copskin.errors import UsageError
-
                 raise UsageError(f"--xela {args.xela}: no frame within 10 s (is the XELA server running there?)")
             if args.record:
                 from .recorder import Recorder

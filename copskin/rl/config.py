@@ -29,8 +29,8 @@ from pathlib import Path
 
 from copskin.tactile.representations import REPRESENTATIONS
 
-__all__ = ["PPOConfig", "ModelConfig", "RunConfig", "preset", "PRESETS", "STEPS_PER_ENV", "INIT_STD", "ARCHS", "HISTORIES", "set_dotted",
-           "check_run_dirs"]
+__all__ = ["PPOConfig", "ModelConfig", "RunConfig", "preset", "PRESETS", "STEPS_PER_ENV", "INIT_STD", "ARCHS",
+           "HISTORIES", "set_dotted", "check_run_dirs"]
 
 ARCHS = ("gru", "mlp")
 #: the paper's stacked-observation lengths for the MLP baseline (any N >= 1 is accepted)

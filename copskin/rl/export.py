@@ -162,11 +162,11 @@ def export_run(run_dir, out=None, checkpoint=None, steps: int = 60, tol: float =
 
 
 def add_arguments(p) -> None:
+    from copskin.errors import positive_int
+
     p.add_argument("run", metavar="RUN", help="a run directory")
     p.add_argument("--checkpoint", default=None, help="checkpoint file (default: the newest)")
     p.add_argument("--out", default=None, help="output directory (default RUN/export)")
-    from copskin.errors import positive_int
-
     p.add_argument("--steps", type=positive_int, default=60, help="recorded steps for the parity check")
 
 

@@ -134,7 +134,10 @@ def run(args) -> int:
         cfg = _resume_config(args)
     else:
         cfg = config_from_args(args)
-        output_dir(args.run_dir, "--run-dir") if args.run_dir else output_dir(args.out, "--out")
+        if args.run_dir:
+            output_dir(args.run_dir, "--run-dir")
+        else:
+            output_dir(args.out, "--out")
     console = Console()
     if args.resume:
         res = train(cfg, resume=args.resume, iterations=args.iterations, console=console)

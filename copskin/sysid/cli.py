@@ -120,16 +120,14 @@ def _simulate(args, console) -> int:
 
 
 def _fit(args, console) -> int:
-    import yaml
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
     from .actuators import ActuatorFile, load_actuators, save_actuators
     from .identify import DEFAULT_BUDGET, FitConfig, fit
-    from .recording import read_recording
-
-    from .space import IDENTIFIABLE
     from .probes import resolve_joints
+    from .recording import read_recording
+    from .space import IDENTIFIABLE
 
     input_file(args.recording, "RECORDING")
     output_file(args.out, "--out")

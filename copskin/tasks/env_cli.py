@@ -27,9 +27,9 @@ __all__ = ["add_arguments", "run", "write_video", "render_frames"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("task", help="task name (balance, insertion)")
     from copskin.tactile.representations import REPRESENTATIONS
 
+    parser.add_argument("task", help="task name (balance, insertion)")
     parser.add_argument("--obs", default="cop", choices=REPRESENTATIONS, help="contact representation (default cop)")
     parser.add_argument("--num-envs", type=positive_int, default=4, help="parallel environments (default 4)")
     parser.add_argument("--seed", type=int, default=0)
@@ -103,7 +103,12 @@ def run(args) -> int:
     if args.task not in tasks.TASKS:
         raise UsageError(f"TASK {args.task!r}: expected one of {sorted(tasks.TASKS)}")
     if args.video is not None:
+        from copskin.sim.render import gl_backend_error
+
         output_file(args.video, "--video")
+        err = gl_backend_error()
+        if err is not None:
+            raise UsageError(f"--video: {err}")
     overrides = {k: getattr(args, k) for k in ("ball", "shape", "init") if getattr(args, k) is not None}
     flags = " / ".join(f"--{k}" for k in overrides) or "TASK"
     with user_input(flags):  # an option of another task, or a value the task does not know
@@ -117,11 +122,6 @@ def run(args) -> int:
     if args.video is not None:
         import mujoco
 
-        from copskin.sim.render import gl_backend_error
-
-        err = gl_backend_error()
-        if err is not None:
-            raise UsageError(f"--video: {err}")
         m = task.model
         m.vis.global_.offwidth = max(int(args.size[0]), m.vis.global_.offwidth)
         m.vis.global_.offheight = max(int(args.size[1]), m.vis.global_.offheight)

@@ -86,3 +86,8 @@ def test_cli_train_eval_plot(tmp_path, capsys):
     assert main(["plot", str(run_dir), "--out", str(tmp_path / "c.png"), "--key", "mean_episode_length"]) == 0
     assert (tmp_path / "c.png").exists()
     assert list((run_dir / "git").glob("*.diff"))
+    # the argument checks let the real thing through: resume, export
+    assert main(["train", "--resume", str(run_dir), "--iterations", "1"]) == 0
+    assert (run_dir / "model_3.pt").exists()
+    assert main(["export", str(run_dir), "--steps", "5"]) == 0
+    assert {"policy.onnx", "policy.pt", "policy.yaml"} <= {q.name for q in (run_dir / "export").iterdir()}
