@@ -6,9 +6,9 @@ before they start work; :func:`copskin.cli.main` catches it (and only it) and pr
 ``copskin VERB: error: <message>``, to stderr with exit code 2 (``--debug``: the traceback).
 The message names the argument as the user typed it and says what was expected.
 
-:class:`Parser` gives argparse's own errors (a malformed command line) the same one-line
-form and exit code. The checks here (argparse ``type=`` functions and path checks) only look: they create,
-open for writing or delete nothing, so a verb that fails them has written nothing.
+:class:`Parser` gives argparse's own errors (a malformed command line) the same one-line form
+and exit code. The checks here (argparse ``type=`` functions and path checks) only look: they
+create, open for writing or delete nothing, so a verb that fails them has written nothing.
 Standard library only, so any layer may import it.
 """
 
@@ -19,8 +19,8 @@ import contextlib
 import os
 from pathlib import Path
 
-__all__ = ["UsageError", "Parser", "user_input", "positive_int", "nonnegative_int", "positive_float", "nonnegative_float",
-           "port", "input_file", "run_dir", "output_file", "output_dir"]
+__all__ = ["UsageError", "Parser", "user_input", "positive_int", "nonnegative_int", "positive_float",
+           "nonnegative_float", "port", "input_file", "run_dir", "output_file", "output_dir"]
 
 
 class UsageError(Exception):
