@@ -236,6 +236,8 @@ class RunConfig:
     init_from: str = ""
     critic_warmup: int = 0
     stage: str = ""
+    teacher_obs: str = "teacher"
+    teacher_model: ModelConfig = field(default_factory=lambda: ModelConfig(hidden_dims=(256, 128), rnn_hidden_dim=0))
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     distill: DistillConfig = field(default_factory=DistillConfig)
     task_overrides: dict = field(default_factory=dict)
@@ -292,14 +294,13 @@ class RunConfig:
         """The rsl-rl 5.x ``OnPolicyRunner`` config (``Distillation`` for ``algorithm="distillation"``)."""
         self.validate()
         if self.algorithm == "distillation":
-            teacher = RunConfig.load(Path(self.teacher).parent / "run.yaml")
             return {
                 "num_steps_per_env": int(self.num_steps_per_env),
                 "save_interval": int(self.save_interval),
-                "obs_groups": {"student": ["actor"], "teacher": [teacher.actor_obs]},
+                "obs_groups": {"student": ["actor"], "teacher": [self.teacher_obs]},
                 "algorithm": {"class_name": "Distillation", **dataclasses.asdict(self.distill)},
                 "student": self.actor.rsl_rl(actor=True),
-                "teacher": teacher.actor.rsl_rl(actor=True),
+                "teacher": self.teacher_model.rsl_rl(actor=True),
                 "logger": "tensorboard",
                 "check_for_nan": True,
                 "run_name": self.name,

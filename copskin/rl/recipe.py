@@ -121,7 +121,11 @@ def teacher_student(task: str, obs: str, seed: int = 0, out="runs", rc: RecipeCo
             raise ValueError(f"recipe: the distillation needs the teacher stage's checkpoints in {dirs['teacher']}")
         cfg = preset("cpu", task=task, obs=obs, arch="gru", seed=seed, num_envs=rc.distill_envs, save_interval=10,
                      nthread=nthread, task_overrides=dict(over))
+        from .config import RunConfig
+
+        tcfg = RunConfig.load(dirs["teacher"] / "run.yaml")
         cfg.algorithm, cfg.teacher, cfg.stage = "distillation", str(teacher_last), "distill"
+        cfg.teacher_obs, cfg.teacher_model = tcfg.actor_obs, tcfg.actor
         cfg.num_steps_per_env = 32
         cfg.actor.init_std = rc.student_std
         distill_last = _run_stage(cfg, dirs["distill"], rc.distill_iterations, console)

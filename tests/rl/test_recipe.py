@@ -78,7 +78,7 @@ def test_distillation_learns_to_imitate_the_teacher(tmp_path, small):
     teacher = train(tcfg, run_dir=tmp_path / "teacher", console=False)
     tck = teacher["run_dir"] / "model_1.pt"
     cfg = small(iterations=12, save_interval=4, num_envs=16)
-    cfg.algorithm, cfg.teacher = "distillation", str(tck)
+    cfg.algorithm, cfg.teacher, cfg.teacher_model = "distillation", str(tck), tcfg.actor
     cfg.num_steps_per_env = 16
     cfg.distill.learning_rate = 3e-3
     res = train(cfg, run_dir=tmp_path / "student", console=False)
