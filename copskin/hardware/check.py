@@ -23,7 +23,9 @@
    ``server.use_calibrated: false``.
 
 Exit status: 0 all good; 1 the check ran but found problems (dead or stuck taxels, no press
-seen, wrong hand, rejected frames); 2 no valid frame.
+seen, rejected frames); 2 a user error (:class:`copskin.errors.UsageError`, one line on
+stderr): a bad argument, or no valid frame from the server (the line says what arrived and why
+it was refused — a left hand, for one).
 """
 
 from __future__ import annotations
@@ -138,15 +140,36 @@ def calibration_from_check(idle: IdleReport, press: PressResult | None, keys: st
 
 # --- command line ----------------------------------------------------------------------------
 def add_arguments(parser) -> None:
-    sub = parser.add_subparsers(dest="hw_command", metavar="COMMAND", required=True)
+    from copskin.errors import positive_float
+
+    sub = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
     p = sub.add_parser("check", help="bring-up report of a XELA server; writes the calibration file")
     p.add_argument("--xela", required=True, help="ws://HOST:PORT of the XELA server")
     p.add_argument("--out", default=None, help="write the calibration YAML here (offsets, signs, wiring)")
     p.add_argument("--calibration", default=None, help="start from this calibration YAML (rotations, gains, wiring)")
-    p.add_argument("--seconds", type=float, default=3.0, help="idle window (s), nothing touching the hand")
+    p.add_argument("--seconds", type=positive_float, default=3.0, help="idle window (s), nothing touching the hand")
     p.add_argument("--no-press", action="store_true", help="skip the sign test")
-    p.add_argument("--press-timeout", type=float, default=20.0, help="how long to wait for the press (s)")
-    p.add_argument("--wait", type=float, default=10.0, help="how long to wait for the first valid frame (s)")
+    p.add_argument("--press-timeout", type=positive_float, default=20.0, help="how long to wait for the press (s)")
+    p.add_argument("--wait", type=positive_float, default=10.0, help="how long to wait for the first valid frame (s)")
+
+
+def _check_args(args):
+    """The starting calibration; every argument checked before connecting (UsageError)."""
+    import yaml
+
+    from copskin.errors import UsageError, input_file, output_file, user_input
+
+    from .calibration import XelaCalibration
+
+    if not args.xela.startswith(("ws://", "wss://")):
+        raise UsageError(f"--xela {args.xela!r}: expected ws://HOST:PORT")
+    if args.out:
+        output_file(args.out, "--out")
+    if not args.calibration:
+        return XelaCalibration.nominal_for()
+    input_file(args.calibration, "--calibration")
+    with user_input(f"--calibration {args.calibration}", (ValueError, yaml.YAMLError)):
+        return XelaCalibration.load(args.calibration)
 
 
 class _Collector:
@@ -175,30 +198,25 @@ def _collect(col: _Collector, seconds: float) -> list:
 def run(args) -> int:
     from rich.console import Console
 
+    from copskin.errors import UsageError
+
     from .bringup import BringupError, first_frame
-    from .calibration import XelaCalibration
     from .check_report import print_press, print_report
     from .xela import XelaClient
 
-    if args.hw_command != "check":
-        raise SystemExit(f"hw: unknown command {args.hw_command!r}")
-    if not (args.seconds > 0 and args.press_timeout > 0 and args.wait > 0):
-        raise SystemExit("--seconds, --press-timeout, --wait: expected positive numbers of seconds")
+    base = _check_args(args)
     console = Console()
-    base = XelaCalibration.load(args.calibration) if args.calibration else XelaCalibration.nominal_for()
     col = _Collector()
     with XelaClient(args.xela, calibration=base, tare_on_connect=False, use_server_calibration=False,
                     on_frame=col) as client:
         try:
             first = first_frame(client, args.wait)
         except BringupError as e:
-            console.print(f"[red]hw check: {e}[/red]")
-            return 2
+            raise UsageError(f"--xela {args.xela}: {e}") from None
         console.print(f"connected to {args.xela}: recording {args.seconds:g} s of the idle hand — do not touch it")
         frames = _collect(col, args.seconds)
         if len(frames) < 2:
-            console.print(f"[red]hw check: {len(frames)} frames in {args.seconds:g} s; {client.explain()}[/red]")
-            return 2
+            raise UsageError(f"--xela {args.xela}: {len(frames)} frames in {args.seconds:g} s; {client.explain()}")
         idle = analyze_idle([f.counts for f in frames], [f.arrival for f in frames], [f.seq for f in frames],
                             None if any(f.temp is None for f in frames) else [f.temp for f in frames])
         problems = print_report(console, args.xela, first, idle, client.stats(), client.layout)

@@ -51,16 +51,17 @@ import signal
 import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import torch
 
-from .policy import ObservationBuilder, Policy, load_sidecar
+from .policy import ObservationBuilder, Policy, _read_sidecar, load_sidecar
 
 __all__ = ["Policy", "ObservationBuilder", "DeployStats", "run_loop", "load_sidecar", "add_arguments", "run",
            "EXIT_NOT_READY", "EXIT_ABORTED"]
 
-EXIT_NOT_READY = 2  # start-up failed: no valid frame, not at rest
+EXIT_NOT_READY = 2  # start-up failed (no valid frame, not at rest): a UsageError, as every user error
 EXIT_ABORTED = 3  # the watchdog held longer than --max-hold ticks
 
 log = logging.getLogger(__name__)
@@ -172,6 +173,8 @@ def _frame_row(frame, T: int) -> dict:
 
 # --- command line ----------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from copskin.errors import nonnegative_int, positive_float, positive_int
+
     parser.add_argument("--policy", required=True, help="policy.onnx or policy.pt from `copskin export`")
     parser.add_argument("--sidecar", default=None, help="policy.yaml (default: next to the policy)")
     parser.add_argument("--xela", default=None, help="ws://HOST:PORT of the XELA server "
@@ -180,16 +183,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="'emulator': MuJoCo hand serving the XELA stream too; 'ideal': a first-order "
                         "stand-in (a real driver subclasses copskin.hardware.hand.Hand)")
     parser.add_argument("--calibration", default=None, help="XELA calibration YAML (counts → N, rotations)")
-    parser.add_argument("--steps", type=int, default=None, help="ticks to run (default: until Ctrl-C)")
-    parser.add_argument("--max-step", type=float, default=0.05, help="largest target change per tick (rad)")
-    parser.add_argument("--max-age", type=float, default=None,
+    parser.add_argument("--steps", type=positive_int, default=None, help="ticks to run (default: until Ctrl-C)")
+    parser.add_argument("--max-step", type=positive_float, default=0.05, help="largest target change per tick (rad)")
+    parser.add_argument("--max-age", type=positive_float, default=None,
                         help="watchdog: largest data age (s); default max(0.1, 2.5 / measured stream rate)")
-    parser.add_argument("--max-hold", type=int, default=10,
+    parser.add_argument("--max-hold", type=nonnegative_int, default=10,
                         help="stop the hand and exit 3 after this many consecutive held ticks (default 10)")
     parser.add_argument("--no-tare", action="store_true",
                         help="keep the calibration file's offsets (default: tare at rest on connect)")
-    parser.add_argument("--tare-seconds", type=float, default=1.0, help="length of the at-rest tare window (s)")
-    parser.add_argument("--rest-spread", type=float, default=150.0,
+    parser.add_argument("--tare-seconds", type=positive_float, default=1.0, help="length of the at-rest tare window (s)")
+    parser.add_argument("--rest-spread", type=positive_float, default=150.0,
                         help="refuse to start when a taxel moves more than this many counts during the tare")
     parser.add_argument("--no-contact-gate", action="store_true",
                         help="feed the CoP the raw taxel forces (default: connected active set + hysteresis, "
@@ -209,6 +212,51 @@ def _record_fields(obs_dim: int, T: int = 368) -> dict:
             "q": Field((16,), "f8", "rad"), "tau": Field((16,), "f8", "N·m"),
             "q_target": Field((16,), "f8", "rad"), "action": Field((16,), "f8"), "obs": Field((obs_dim,), "f4"),
             "held": Field((), "?")}
+
+
+def _check_args(args):
+    """``(sidecar, policy, calibration)`` of the command line, every argument checked before the
+    hand, the stream or the recorder start; a :class:`~copskin.errors.UsageError` names the path
+    as the user typed it."""
+    import yaml
+
+    from copskin.errors import UsageError, input_file, output_file, user_input
+
+    input_file(args.policy, "--policy")
+    if Path(args.policy).suffix not in (".onnx", ".pt"):
+        raise UsageError(f"--policy {args.policy}: expected a .onnx or .pt file from copskin export")
+    if args.sidecar is not None:
+        side_path = input_file(args.sidecar, "--sidecar")
+        where = f"--sidecar {args.sidecar}"
+    else:
+        side_path = Path(args.policy).with_name("policy.yaml")
+        if not side_path.is_file():
+            raise UsageError(f"--policy {args.policy}: no policy.yaml next to it (copskin export writes one; "
+                             f"or give --sidecar)")
+        where = f"--policy {args.policy}: its policy.yaml"
+    if args.xela is None and args.hand != "emulator":
+        raise UsageError(f"--xela: required with --hand {args.hand} (ws://HOST:PORT of the XELA server)")
+    if args.xela is not None and not args.xela.startswith(("ws://", "wss://")):
+        raise UsageError(f"--xela {args.xela!r}: expected ws://HOST:PORT")
+    if args.record:
+        if Path(args.record).is_file():
+            raise UsageError(f"--record {args.record}: exists; recordings are not overwritten, choose a new name")
+        output_file(args.record, "--record")
+    with user_input(where, (ValueError, KeyError, TypeError)):
+        side = _read_sidecar(side_path)
+        ObservationBuilder(side)  # the layout it promises can be built here
+    # a file that is no model: ONNX Runtime and TorchScript raise RuntimeError subclasses
+    flag = f"--policy {args.policy}"
+    with user_input(flag, (ValueError, RuntimeError), fields={"policy": flag}):
+        policy = Policy(args.policy)
+    calibration = None
+    if args.calibration:
+        from .calibration import XelaCalibration
+
+        input_file(args.calibration, "--calibration")
+        with user_input(f"--calibration {args.calibration}", (ValueError, yaml.YAMLError)):
+            calibration = XelaCalibration.load(args.calibration)
+    return side, policy, calibration
 
 
 def _start_stream(client, args, console, tare: bool, exact: bool = False) -> tuple[float, float]:
@@ -251,25 +299,14 @@ def _gate_noise(client, side: dict, console) -> float | None:
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
+    from copskin.errors import UsageError
+
     from .bringup import BringupError
     from .hand import IdealHand, SafetyConfig, SafetyLayer
     from .xela import XelaClient
 
+    side, policy, calibration = _check_args(args)
     console = Console()
-    if args.steps is not None and args.steps <= 0:
-        raise SystemExit("--steps: expected a positive number of ticks")
-    if args.max_hold < 0:
-        raise SystemExit("--max-hold: expected a number of ticks >= 0")
-    if not (args.rest_spread > 0 and args.tare_seconds > 0):
-        raise SystemExit("--rest-spread, --tare-seconds: expected positive numbers")
-    if args.max_age is not None and not args.max_age > 0:
-        raise SystemExit("--max-age: expected a positive number of seconds")
-    side = load_sidecar(args.policy, args.sidecar)
-    policy = Policy(args.policy)
-    calibration = None
-    if args.calibration:
-        from .calibration import XelaCalibration
-        calibration = XelaCalibration.load(args.calibration)
     emulator, tare = None, not args.no_tare
     if args.hand == "emulator":
         from .emulator import XelaEmulator
@@ -286,8 +323,6 @@ def run(args: argparse.Namespace) -> int:
             args.xela, calibration, tare = emulator.url, truth, False  # the emulated skin's truth: no tare
     else:
         hand = IdealHand(kp=float(side["action"].get("kp", 3.0)))
-    if args.xela is None:
-        raise SystemExit("--xela: required unless --hand emulator")
     act = side["action"]
     stopping = {"flag": False}
     previous = signal.signal(signal.SIGINT, lambda *_: stopping.update(flag=True))
@@ -299,9 +334,8 @@ def run(args: argparse.Namespace) -> int:
                         tare_max_spread=args.rest_spread) as client:
             try:
                 max_age, rate = _start_stream(client, args, console, tare, exact=emulator is not None)
-            except BringupError as e:
-                console.print(f"[red]deploy: {e}[/red]")
-                return EXIT_NOT_READY
+            except BringupError as e:  # the stream or the hand is not ready: the user's to fix
+                raise UsageError(f"--xela {args.xela}: {e}") from None
             client.stale_after = max_age
             safety = SafetyLayer(SafetyConfig(lower=np.array(act["joint_lower_rad"]),
                                               upper=np.array(act["joint_upper_rad"]), max_step=args.max_step,

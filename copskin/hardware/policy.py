@@ -28,15 +28,27 @@ log = logging.getLogger(__name__)
 
 def load_sidecar(policy_path: str | Path, sidecar: str | Path | None = None) -> dict:
     """The export's ``policy.yaml`` (next to the policy unless given)."""
-    import yaml
-
     path = Path(sidecar) if sidecar is not None else Path(policy_path).with_name("policy.yaml")
     if not path.exists():
         raise ValueError(f"sidecar: {path} not found; deploy needs the policy.yaml written by `copskin export`")
-    side = yaml.safe_load(path.read_text())
+    try:
+        return _read_sidecar(path)
+    except ValueError as e:
+        raise ValueError(f"sidecar {path}: {e}") from None
+
+
+def _read_sidecar(path: Path) -> dict:
+    import yaml
+
+    try:
+        side = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        raise ValueError(f"not valid YAML ({e})") from None
+    if not isinstance(side, dict):
+        raise ValueError("expected a YAML mapping, the policy.yaml written by `copskin export`")
     for key in ("observation", "control", "action", "representation"):
         if key not in side:
-            raise ValueError(f"sidecar {path}: missing '{key}'")
+            raise ValueError(f"missing '{key}'")
     return side
 
 

@@ -103,4 +103,5 @@ def test_hw_check_positional_server_and_problems(real_servers, tmp_path, capsys)
     assert cal.layout.sensor_keys["1"] == "thumb_tip" and cal.layout.position_keys is None
     left = real_servers(fmt="whole", rate=100.0, hand="left")
     assert main(["hw", "check", "--xela", left.url, "--seconds", "0.5", "--no-press", "--wait", "1"]) == 2
-    assert "wrong_hand" in " ".join(capsys.readouterr().out.split())
+    err = capsys.readouterr().err
+    assert err.startswith("copskin hw check: error: --xela") and "wrong_hand" in err and "left hand" in err

@@ -49,8 +49,9 @@ def test_deploy_refuses_to_start_when_not_at_rest(exported, real_servers, capsys
 
     srv = real_servers(fmt="whole", rate=100.0, noise=200.0)  # the skin moves by ~1000 counts
     assert _deploy(exported, srv.url, "--steps", "5") == EXIT_NOT_READY
-    out = capsys.readouterr().out
-    assert "tare refused: not at rest" in out and "max_spread 150" in out
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("copskin deploy: error: --xela ws://")  # the project's error style
+    assert "tare refused: not at rest" in err[0] and "max_spread 150" in err[0]
 
 
 def test_deploy_says_what_arrived_when_nothing_valid_did(exported, real_servers, capsys):
@@ -58,8 +59,8 @@ def test_deploy_says_what_arrived_when_nothing_valid_did(exported, real_servers,
 
     srv = real_servers(fmt="whole", rate=100.0, hand="left")
     assert _deploy(exported, srv.url, "--steps", "5") == EXIT_NOT_READY
-    out = " ".join(capsys.readouterr().out.split())
-    assert "no valid frame" in out and "rejected as wrong_hand" in out and "XR23AHLCPP" in out
+    err = capsys.readouterr().err
+    assert "no valid frame" in err and "rejected as wrong_hand" in err and "XR23AHLCPP" in err
 
 
 def test_deploy_on_a_5hz_server_does_not_hold(exported, real_servers, tmp_path, capsys):
