@@ -15,7 +15,9 @@
    move most, ``|Δz| ≥ max(200, 20 σ)`` for 3 consecutive frames. Counts rising under a press
    give the library's z sign −1 (a press is ``f_T,z < 0``: the taxel z axis is the outward
    normal and forces act on the link), falling +1. When the server sends ``calibrated``, its
-   z sign under the same press gives ``server.calibrated_sign`` (library = sign · server);
+   z sign under the same press gives ``server.calibrated_sign`` (library = sign · server).
+   With ``--press-module NAME`` the person is asked to press that pad, and a press seen on
+   another module is a problem: the stream map or the positional wiring is wrong;
 4. writes (``--out``, atomically) the calibration file the client and ``copskin deploy`` read:
    offsets = the idle means (a tare), the measured z sign on every taxel, the nominal gains
    (``nominal: true`` until gains are measured), the temperature at the tare as ``ref_k``,
@@ -149,6 +151,8 @@ def add_arguments(parser) -> None:
     p.add_argument("--calibration", default=None, help="start from this calibration YAML (rotations, gains, wiring)")
     p.add_argument("--seconds", type=positive_float, default=3.0, help="idle window (s), nothing touching the hand")
     p.add_argument("--no-press", action="store_true", help="skip the sign test")
+    p.add_argument("--press-module", default=None, metavar="NAME",
+                   help="ask for a press on this pad and check the stream reports it there (e.g. index_tip)")
     p.add_argument("--press-timeout", type=positive_float, default=20.0, help="how long to wait for the press (s)")
     p.add_argument("--wait", type=positive_float, default=10.0, help="how long to wait for the first valid frame (s)")
 
@@ -163,6 +167,10 @@ def _check_args(args):
 
     if not args.xela.startswith(("ws://", "wss://")):
         raise UsageError(f"--xela {args.xela!r}: expected ws://HOST:PORT")
+    from copskin.tactile.xela import module_names
+
+    if args.press_module is not None and args.press_module not in module_names():
+        raise UsageError(f"--press-module {args.press_module!r}: expected a module name from {list(module_names())}")
     if args.out:
         output_file(args.out, "--out")
     if not args.calibration:
@@ -222,8 +230,8 @@ def run(args) -> int:
         problems = print_report(console, args.xela, first, idle, client.stats(), client.layout)
         press = None
         if not args.no_press:
-            console.print(f"[bold]sign test: press one fingertip pad firmly now[/bold] (waiting up to "
-                          f"{args.press_timeout:g} s)")
+            pad = f"the {args.press_module} pad" if args.press_module else "one fingertip pad"
+            console.print(f"[bold]sign test: press {pad} firmly now[/bold] (waiting up to {args.press_timeout:g} s)")
             col.take()
             col.active = True
             deadline = time.monotonic() + args.press_timeout
@@ -234,7 +242,7 @@ def run(args) -> int:
                     cal = None if any(f.calibrated is None for f in got) else [f.calibrated for f in got]
                     press = detect_press(idle, [f.counts for f in got], cal, client.layout)
             col.active = False
-            problems += print_press(console, press)
+            problems += print_press(console, press, args.press_module)
     console.print("[green]all checks passed[/green]" if not problems else
                   f"[yellow]problems: {'; '.join(problems)}[/yellow]")
     if args.out:

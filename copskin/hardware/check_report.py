@@ -76,12 +76,17 @@ def print_report(console, url: str, first, idle, stats, layout) -> list[str]:
     return problems
 
 
-def print_press(console, press) -> list[str]:
-    """Print the sign test's result; returns the problems found."""
+def print_press(console, press, expected: str | None = None) -> list[str]:
+    """Print the sign test's result; returns the problems found (``expected``: the module the
+    person was asked to press)."""
     if press is None:
         console.print("[red]sign test: no press seen; z sign left nominal[/red]")
         return ["no press seen: the sign is not measured"]
     srv = "" if press.server_sign_z is None else f"; server calibrated z sign {press.server_sign_z:+d}"
     console.print(f"sign test: {press.module} pressed, z counts {press.dz:+.0f} → library z sign "
                   f"{press.sign_z:+d}{srv}")
+    if expected is not None and press.module != expected:
+        console.print(f"[red]the press on {expected} arrived as {press.module}: the stream map or the "
+                      f"server's wiring (server.sensor_keys) is wrong[/red]")
+        return [f"pressed {expected}, the stream says {press.module}"]
     return []

@@ -105,3 +105,24 @@ def test_hw_check_positional_server_and_problems(real_servers, tmp_path, capsys)
     assert main(["hw", "check", "--xela", left.url, "--seconds", "0.5", "--no-press", "--wait", "1"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("copskin hw check: error: --xela") and "wrong_hand" in err and "left hand" in err
+
+
+def test_hw_check_catches_a_press_that_arrives_on_the_wrong_module(real_servers, capsys):
+    """Asked to press index_tip, the person does, but a miswired positional server reports it
+    as another module: the check says so (exit 1)."""
+    from copskin.cli import main
+
+    order = list(LAYOUT.position_keys.values())
+    i, j = order.index("index_tip"), order.index("middle_tip")
+    order[i], order[j] = order[j], order[i]  # the server's positions of the two tips swapped
+    srv = real_servers(fmt="module", rate=100.0, position_order=order)
+    timer = threading.Timer(1.8, srv.press, ("index_tip", 1400.0))
+    timer.start()
+    try:
+        code = main(["hw", "check", "--xela", srv.url, "--seconds", "0.5", "--press-timeout", "10",
+                     "--press-module", "index_tip"])
+    finally:
+        timer.cancel()
+    text = " ".join(capsys.readouterr().out.split())
+    assert code == 1, text
+    assert "middle_tip pressed" in text and "arrived as middle_tip" in text
