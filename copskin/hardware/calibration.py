@@ -11,6 +11,9 @@ newton, ``sign ∈ {−1, +1}`` and ``R_i`` the calibrated taxel → sensor rota
 (:func:`copskin.tactile.cop.taxel_to_sensor`). The inverse (used by the emulator's response
 model) is ``counts = offset + sign · gain · (R_iᵀ f_S)``.
 
+Masked taxels (optional, ``masked (T,)`` bool: dead or stuck ones found at bring-up) are
+read as absent: zero force and ``valid = False``, whatever they report.
+
 Temperature (optional): with per-taxel coefficients ``temp_coeff[i, a]`` (counts per kelvin,
 default 0) and a reference ``temp_ref[i]`` (K: the temperature at the tare, else the file's),
 the counts are first corrected to ``counts − temp_coeff · (temp − temp_ref)``.
@@ -44,6 +47,7 @@ YAML file (``format: copskin.xela_calibration/1``)::
     modules:
       index_tip:
         temp_coeff: 0.0            # optional, counts per kelvin, same broadcasting as offset
+        masked: [3, 17]            # optional: taxels (0-based) that are dead or stuck; read as absent
         offset: [[x, y, z], ...]   # scalar, [x, y, z], or one triple per taxel
         gain: [650, 660, 712]      # same broadcasting; counts per newton, > 0
         sign: [1, -1, -1]          # same broadcasting; each ±1
@@ -109,9 +113,14 @@ class XelaCalibration:
     temp_ref: np.ndarray | None = None
     use_server: bool = False
     server_sign: np.ndarray | None = None
+    masked: np.ndarray | None = None
 
     def __post_init__(self):
         T = self.layout.num_taxels
+        mask = np.zeros(T, dtype=bool) if self.masked is None else np.asarray(self.masked)
+        if mask.shape != (T,) or mask.dtype != bool:
+            raise ValueError(f"masked: expected a bool array of shape ({T},), got {mask.dtype} {mask.shape}")
+        object.__setattr__(self, "masked", mask.copy())
         if self.temp_coeff is None:
             object.__setattr__(self, "temp_coeff", np.zeros((T, 3)))
         object.__setattr__(self, "temp_coeff", _broadcast(self.temp_coeff, T, "temp_coeff"))
@@ -196,6 +205,8 @@ class XelaCalibration:
                        "sign": self.sign[sl].astype(int).tolist(), "rotations": self.rotations[sl].tolist()}
             if np.any(self.temp_coeff[sl]):
                 mods[n]["temp_coeff"] = self.temp_coeff[sl].tolist()
+            if np.any(self.masked[sl]):
+                mods[n]["masked"] = np.flatnonzero(self.masked[sl]).tolist()
         d = {"format": FORMAT, "nominal": bool(self.nominal),
              "defaults": {"offset": NOMINAL_OFFSET, "gain": list(NOMINAL_GAIN),
                           "sign": [int(s) for s in NOMINAL_SIGN]}}
@@ -233,12 +244,18 @@ class XelaCalibration:
         arrs = {k: getattr(base, k).copy() for k in ("offset", "gain", "sign", "rotations")}
         nominal = bool(d.get("nominal", True))
         temp_coeff = np.zeros((layout.num_taxels, 3))
+        masked = np.zeros(layout.num_taxels, dtype=bool)
         for n in layout.names:
             sl = layout.slice(n)
             cnt = sl.stop - sl.start
             m = mods.get(n) or {}
             if "temp_coeff" in m:
                 temp_coeff[sl] = _broadcast(m["temp_coeff"], cnt, f"modules.{n}.temp_coeff")
+            if m.get("masked"):
+                idx = m["masked"]
+                if not isinstance(idx, list) or not all(isinstance(k, int) and 0 <= k < cnt for k in idx):
+                    raise ValueError(f"modules.{n}.masked: expected a list of taxel indices in 0..{cnt - 1}")
+                masked[sl.start + np.asarray(idx, dtype=np.int64)] = True
             for k, dflt in (("offset", NOMINAL_OFFSET), ("gain", NOMINAL_GAIN), ("sign", NOMINAL_SIGN)):
                 arrs[k][sl] = _broadcast(m.get(k, defaults.get(k, dflt)), cnt, f"modules.{n}.{k}")
             if "rotations" in m:
@@ -256,7 +273,7 @@ class XelaCalibration:
         if not isinstance(use, bool):
             raise ValueError(f"server.use_calibrated: expected true or false, got {use!r}")
         return cls(layout, arrs["offset"], arrs["gain"], arrs["sign"], arrs["rotations"], nominal,
-                   temp_coeff, ref, use, server.get("calibrated_sign"))
+                   temp_coeff, ref, use, server.get("calibrated_sign"), masked)
 
     @classmethod
     def load(cls, path: str | os.PathLike, layout: Layout | None = None) -> "XelaCalibration":

@@ -21,8 +21,8 @@
 4. writes (``--out``, atomically) the calibration file the client and ``copskin deploy`` read:
    offsets = the idle means (a tare), the measured z sign on every taxel, the nominal gains
    (``nominal: true`` until gains are measured), the temperature at the tare as ``ref_k``,
-   ``server.sensor_keys`` when the server keys by position (edit it if the wiring differs), and
-   ``server.use_calibrated: false``.
+   ``server.sensor_keys`` when the server keys by position (edit it if the wiring differs),
+   the dead and stuck taxels as ``masked`` (read as absent), and ``server.use_calibrated: false``.
 
 Exit status: 0 all good; 1 the check ran but found problems (dead or stuck taxels, no press
 seen, rejected frames); 2 a user error (:class:`copskin.errors.UsageError`, one line on
@@ -129,7 +129,7 @@ def calibration_from_check(idle: IdleReport, press: PressResult | None, keys: st
     base = XelaCalibration.nominal_for() if base is None else base
     if keys == "position" and not base.layout.explicit_keys:
         layout = Layout.allegro_right(sensor_keys=dict(base.layout.position_keys))
-        base = XelaCalibration(layout, base.offset, base.gain, base.sign, base.rotations, base.nominal)
+        base = replace(base, layout=layout)
     sign = base.sign.copy()
     server_sign = base.server_sign.copy()
     if press is not None:
@@ -137,7 +137,7 @@ def calibration_from_check(idle: IdleReport, press: PressResult | None, keys: st
         if press.server_sign_z is not None:
             server_sign[2] = press.server_sign_z
     return replace(base, offset=idle.mean.copy(), sign=sign, temp_ref=idle.temp, server_sign=server_sign,
-                   use_server=False, nominal=True)
+                   use_server=False, nominal=True, masked=base.masked | idle.dead | idle.stuck)
 
 
 # --- command line ----------------------------------------------------------------------------

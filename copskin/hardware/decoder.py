@@ -4,7 +4,8 @@
 :class:`~copskin.hardware.protocol.RawFrame`: taxel-frame forces
 ``f_T = sign · (counts − offset) / gain`` (counts temperature-corrected when the calibration
 has coefficients and the frame a ``temp``), zero on taxels absent from the frame, then
-sensor-frame forces ``f_S = R_i f_T``. One source per stream, never mixed: the counts, or —
+sensor-frame forces ``f_S = R_i f_T``; taxels the calibration masks (dead or stuck) read
+zero and ``valid = False``. One source per stream, never mixed: the counts, or —
 only when asked (``use_server_calibration``, default the calibration file's
 ``server.use_calibrated``) — the server's ``calibrated`` newtons times the file's per-axis
 ``server.calibrated_sign``; a frame without ``calibrated`` is then rejected (``no_calibrated``).
@@ -99,8 +100,9 @@ class XelaDecoder:
         else:
             forces_t = self.calibration.counts_to_taxel_forces(raw.counts, self.offset, raw.temp, self.temp_ref)
             source = "counts"
-        forces_t = np.where(raw.valid[:, None], forces_t, 0.0)
+        valid = raw.valid & ~self.calibration.masked
+        forces_t = np.where(valid[:, None], forces_t, 0.0)
         forces = self.calibration.taxel_to_sensor(forces_t)
-        return XelaFrame(raw.seq, raw.time, arrival, raw.counts, forces_t, forces, raw.valid,
+        return XelaFrame(raw.seq, raw.time, arrival, raw.counts, forces_t, forces, valid,
                          source, self.tared, self.layout, raw.temp, raw.calibrated, raw.format, raw.keys,
                          raw.models, raw.hand)

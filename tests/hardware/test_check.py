@@ -60,6 +60,7 @@ def test_calibration_from_check_positional_wiring():
     assert cal.layout.explicit_keys and cal.layout.sensor_keys["1"] == "thumb_tip"
     np.testing.assert_array_equal(cal.offset, rep.mean)
     assert cal.nominal and not cal.use_server
+    assert np.flatnonzero(cal.masked).tolist() == [7, 40]  # the dead and the stuck taxel
     wiring = {str(i + 1): n for i, n in enumerate(LAYOUT.names)}  # another order, given by the user
     base = XelaCalibration.from_dict({"format": "copskin.xela_calibration/1", "server": {"sensor_keys": wiring}})
     kept = calibration_from_check(rep, None, "position", base)

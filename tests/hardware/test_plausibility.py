@@ -121,6 +121,25 @@ def test_calibration_file_server_and_temperature_sections(tmp_path):
         XelaCalibration(base.layout, base.offset, base.gain, base.sign, base.rotations, server_sign=[1, 0, 1])
 
 
+def test_masked_taxels_read_as_absent(tmp_path):
+    base = XelaCalibration.nominal_for()
+    mask = np.zeros(T, bool)
+    sl = LAYOUT.slice("ring_tip")
+    mask[[sl.start + 3, sl.start + 17]] = True
+    cal = XelaCalibration(base.layout, base.offset, base.gain, base.sign, base.rotations, masked=mask)
+    cal.save(tmp_path / "m.yaml")
+    back = XelaCalibration.load(tmp_path / "m.yaml")
+    np.testing.assert_array_equal(back.masked, mask)
+    assert back.to_dict()["modules"]["ring_tip"]["masked"] == [3, 17]
+    c = np.full((T, 3), 32768, np.uint16)
+    c[:, 2] = 33468  # 1 N everywhere
+    f = XelaDecoder(back).decode(parse_frame(encode_whole(1, 1.0, c, LAYOUT), LAYOUT), 0.0)
+    assert not f.valid[mask].any() and f.valid[~mask].all()
+    assert np.all(f.forces_t[mask] == 0) and np.allclose(f.forces_t[~mask, 2], -1.0)
+    with pytest.raises(ValueError, match="masked"):
+        XelaCalibration.from_dict({"format": "copskin.xela_calibration/1", "modules": {"ring_tip": {"masked": [30]}}})
+
+
 def test_decoder_never_mixes_sources():
     """Server calibration off: the counts, even when 'calibrated' is present. On: the server's
     values times the sign, and a frame without them is refused."""
