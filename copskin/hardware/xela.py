@@ -13,7 +13,7 @@ Pipeline per message (all in the client's background event loop):
    frame that repeats the last ``message`` is accepted when its server ``time`` advances
    (``repeats``; some servers, the vendor's simulator among them, never increment
    ``message``; warned once per connection), else dropped; a frame whose ``message`` goes
-   backwards is dropped (``regressions`` counts every dropped frame);
+   backwards is dropped (``regressions`` counts every dropped frame; logged like rejects);
 3. counts → taxel-frame newtons ``sign · (counts − offset) / gain`` (or, only with
    ``use_server_calibration``, the server's ``calibrated`` field in the library's sign
    convention), then sensor frame ``f_S = R_i f_T`` (:class:`~.decoder.XelaDecoder`);
@@ -329,20 +329,23 @@ class XelaClient:
         text = message if isinstance(message, str) else repr(bytes(message[:80])) if isinstance(
             message, (bytes, bytearray, memoryview)) else repr(message)
         example = f"{e.detail} | {text[:120]!r}"
-        now = time.monotonic()
         with self._cond:
             self._rejected[e.reason] += 1
             self._examples[e.reason] = example
-            n = self._rejected[e.reason]
-            last = self._reject_logged.get(e.reason)
-            due = last is None or now - last[0] >= self.reject_log_period
-            if due:
-                self._reject_logged[e.reason] = (now, n)
+            due = self._log_due(e.reason, self._rejected[e.reason])
             self._cond.notify_all()
         if due:
-            since = n if last is None else n - last[1]
-            log.warning("xela: rejected %d frame(s) as %s since %s: %s", since, e.reason,
-                        "connecting" if last is None else f"{now - last[0]:.0f} s", example)
+            log.warning("xela: rejected %d frame(s) as %s %s: %s", due[0], e.reason, due[1], example)
+
+    def _log_due(self, key: str, n: int):
+        """Rate limit of the log (call under the lock): ``None``, or ``(count since the last
+        line, "so far" | "in the last X s")`` when a line for ``key`` is due."""
+        now = time.monotonic()
+        last = self._reject_logged.get(key)
+        if last is not None and now - last[0] < self.reject_log_period:
+            return None
+        self._reject_logged[key] = (now, n)
+        return (n, "so far") if last is None else (n - last[1], f"in the last {now - last[0]:.0f} s")
 
     def _handle(self, message, arrival: float) -> bool:
         """Process one message; True if it was accepted as a frame."""
@@ -358,18 +361,26 @@ class XelaClient:
                 return False
             last, last_t = self._last_seq, self._last_time
             repeat = last is not None and raw.seq == last and last_t is not None and raw.time > last_t
-            if last is not None and raw.seq <= last and not repeat:
+            drop = last is not None and raw.seq <= last and not repeat
+            due, warn_repeat = None, False
+            if drop:
                 self._n["regressions"] += 1
-                self._cond.notify_all()
-                return False
-            if repeat:
+                due = self._log_due("dropped", self._n["regressions"])
+            elif repeat:
                 self._n["repeats"] += 1
-                if not self._repeat_warned:
-                    self._repeat_warned = True
-                    log.warning("xela: the server repeats 'message' %d; accepting frames whose server time "
-                                "advances (%.4f -> %.4f s)", raw.seq, last_t, raw.time)
+                warn_repeat, self._repeat_warned = not self._repeat_warned, True
             elif last is not None:
                 self._n["missed"] += raw.seq - last - 1
+            self._cond.notify_all()
+        if drop:
+            if due:
+                log.warning("xela: dropped %d frame(s) %s whose sequence did not advance (e.g. message %d after %d, "
+                            "server time %.4f after %.4f s)", due[0], due[1], raw.seq, last, raw.time,
+                            last_t if last_t is not None else float("nan"))
+            return False
+        if warn_repeat:
+            log.warning("xela: the server repeats 'message' %d; accepting frames whose server time advances "
+                        "(%.4f -> %.4f s)", raw.seq, last_t, raw.time)
         try:
             frame = self.decoder.decode(raw, arrival)
         except FrameError as e:

@@ -203,3 +203,16 @@ def test_repeated_sequence_accepted_only_while_server_time_advances(layout):
     st = cl.stats()
     assert (st.accepted, st.repeats, st.regressions, st.missed) == (4, 2, 3, 0)
     assert cl.latest().seq == 6 and cl.latest().time == 1.60
+
+
+def test_dropped_frames_are_logged_rate_limited(layout, caplog):
+    import logging
+
+    cl = XelaClient("ws://127.0.0.1:9", tare_on_connect=False, reject_log_period=60.0)
+    c = np.full((368, 3), 32768, np.uint16)
+    with caplog.at_level(logging.WARNING, logger="copskin.hardware.xela"):
+        for seq in (10, 3, 4, 5):
+            cl._handle(encode_whole(seq, 1.0 + seq, c, layout), time.monotonic())
+    lines = [r.getMessage() for r in caplog.records if "dropped" in r.getMessage()]
+    assert len(lines) == 1 and "message 3 after 10" in lines[0] and "so far" in lines[0]
+    assert cl.stats().regressions == 3 and "3 dropped for their sequence number" in cl.explain()
