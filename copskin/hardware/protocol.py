@@ -130,6 +130,13 @@ def _integer_counts(vals, key: str) -> np.ndarray:
 def _hex_counts(data, key: str) -> np.ndarray:
     if not isinstance(data, str):
         raise FrameError("bad_type", f"sensor {key}: 'data' is {type(data).__name__}, not a string")
+    # fast path: every token exactly 4 hex digits ("7ED9,7F39,..."), as servers send them
+    compact = data.strip().replace(",\n", ",").replace(", ", ",")
+    if len(compact) % 5 == 4 and compact[4::5] == "," * (len(compact) // 5):
+        try:
+            return np.frombuffer(bytes.fromhex(compact.replace(",", "")), dtype=">u2").astype(np.int64)
+        except ValueError:
+            pass  # not hex: the general path names the bad token
     tokens = [t for t in _SEP.split(data) if t]
     bad = next((t for t in tokens if not _HEX_TOKEN.fullmatch(t)), None)
     if bad is not None:
@@ -189,12 +196,15 @@ def _calibrated(obj: dict, key: str, n: int) -> np.ndarray | None:
 def _temp(obj: dict, n: int) -> np.ndarray | None:
     """Per-taxel temperatures (K) of a sensor object, or None when absent or implausible."""
     t = obj.get("temp")
-    if not isinstance(t, list) or len(t) != n or not all(_is_number(v) for v in t):
+    if not isinstance(t, list) or len(t) != n:
         return None
     try:
-        arr = np.asarray(t, dtype=np.float64)
-    except OverflowError:
+        arr = np.array(t)
+    except (ValueError, TypeError, OverflowError):
         return None
+    if arr.ndim != 1 or arr.dtype.kind not in "iuf":  # numbers only (a bool reads 0/1: out of range)
+        return None
+    arr = arr.astype(np.float64)
     lo, hi = TEMP_RANGE_K
     if not (np.all(np.isfinite(arr)) and arr.min() >= lo and arr.max() <= hi):
         return None

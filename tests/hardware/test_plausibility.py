@@ -66,6 +66,9 @@ def test_temperature_kept_only_when_plausible():
     np.testing.assert_array_equal(raw.temp, np.full(T, 301.5))
     obj["1"]["temp"] = [28.0] * T  # Celsius, not kelvin: not trusted
     assert parse_frame(json.dumps(obj), LAYOUT).temp is None
+    for bad in (["301"] * T, [True] * T, [None] * T, [301.0] * (T - 1), [[301.0]] * T):
+        obj["1"]["temp"] = bad
+        assert parse_frame(json.dumps(obj), LAYOUT).temp is None
 
 
 def test_positional_keys_round_trip_and_mapping():
@@ -172,3 +175,21 @@ def test_positional_subset_server_is_refused_with_the_fix_named_and_read_with_ex
     for n in order:
         np.testing.assert_array_equal(raw.counts[sub.slice(n)], c[sub.slice(n)])
     assert raw.valid.sum() == sum(sub.count(n) for n in order)
+
+
+def test_hex_fast_path_agrees_with_the_general_parser():
+    """4-digit tokens take a vectorised path; odd spacing, short tokens and bad tokens take the
+    general one, with the same result or reason."""
+    from copskin.hardware.protocol import _hex_counts
+
+    vals = np.random.default_rng(4).integers(0, 65536, 90)
+    four = ",\n".join(f"{v:04X}" for v in vals)
+    short = ",".join(f"{v:X}" for v in vals)  # 1-4 digits
+    lower = " , ".join(f"{v:04x}" for v in vals)
+    for text in (four, short, lower):
+        np.testing.assert_array_equal(_hex_counts(text, "1"), vals)
+    assert len(_hex_counts("7E D9", "1")) == 2  # whitespace inside a token separates, as before
+    for bad in ("7ED9,GHIJ", "7ED9,12345", "7ED9,+1F2"):
+        with pytest.raises(FrameError) as info:
+            _hex_counts(bad, "1")
+        assert info.value.reason == "bad_hex"
