@@ -3,7 +3,8 @@
 ``copskin hw check --xela ws://HOST:5000 [--out skin.yaml] [--seconds 3] [--no-press]``
 
 1. connects (the client of :mod:`.xela`: every frame validated, rejects explained);
-2. records ``--seconds`` of the idle hand (nothing touching it) and reports: stream rate
+2. records ``--seconds`` of the idle hand (nothing touching it; a taxel moving more than
+   ``--rest-spread`` counts over the window is reported: the hand was not idle) and reports: stream rate
    ``(n − 1) / (t_last − t_first)`` over the arrival times; sequence behaviour (increments,
    repeats, gaps, drops); format and how sensors are keyed (whole hand, module ids, positions);
    model and hand side; per module the idle level (mean counts per axis), the noise (per-taxel
@@ -48,7 +49,8 @@ log = logging.getLogger(__name__)
 class IdleReport:
     """Statistics of an idle window of ``F`` frames, module order: ``mean``, ``std`` ``(T, 3)``
     counts; ``dead``, ``stuck`` ``(T,)`` bool; ``temp`` ``(T,)`` K mean or None; ``rate_hz``;
-    ``frames``; ``seq_steps`` the multiset of sequence differences as ``{step: count}``."""
+    ``frames``; ``seq_steps`` the multiset of sequence differences as ``{step: count}``;
+    ``spread (T, 3)`` max − min counts over the window (the at-rest test of :mod:`.tare`)."""
 
     mean: np.ndarray
     std: np.ndarray
@@ -58,6 +60,7 @@ class IdleReport:
     rate_hz: float
     frames: int
     seq_steps: dict = field(default_factory=dict)
+    spread: np.ndarray | None = None
 
 
 def analyze_idle(counts, arrivals, seqs, temps=None) -> IdleReport:
@@ -72,7 +75,7 @@ def analyze_idle(counts, arrivals, seqs, temps=None) -> IdleReport:
     steps, n = np.unique(np.diff(np.asarray(seqs, dtype=np.int64)), return_counts=True)
     temp = None if temps is None else np.asarray(temps, dtype=np.float64).mean(0)
     return IdleReport(c.mean(0), c.std(0), dead, stuck, temp, float(rate), len(c),
-                      {int(k): int(v) for k, v in zip(steps, n)})
+                      {int(k): int(v) for k, v in zip(steps, n)}, np.ptp(c, axis=0))
 
 
 @dataclass
@@ -150,6 +153,8 @@ def add_arguments(parser) -> None:
     p.add_argument("--out", default=None, help="write the calibration YAML here (offsets, signs, wiring)")
     p.add_argument("--calibration", default=None, help="start from this calibration YAML (rotations, gains, wiring)")
     p.add_argument("--seconds", type=positive_float, default=3.0, help="idle window (s), nothing touching the hand")
+    p.add_argument("--rest-spread", type=positive_float, default=150.0,
+                   help="a taxel moving more than this many counts in the idle window means it was not idle")
     p.add_argument("--no-press", action="store_true", help="skip the sign test")
     p.add_argument("--press-module", default=None, metavar="NAME",
                    help="ask for a press on this pad and check the stream reports it there (e.g. index_tip)")
@@ -222,12 +227,13 @@ def run(args) -> int:
         except BringupError as e:
             raise UsageError(f"--xela {args.xela}: {e}") from None
         console.print(f"connected to {args.xela}: recording {args.seconds:g} s of the idle hand — do not touch it")
-        frames = _collect(col, args.seconds)
+        with console.status(f"recording the idle hand ({args.seconds:g} s)"):
+            frames = _collect(col, args.seconds)
         if len(frames) < 2:
             raise UsageError(f"--xela {args.xela}: {len(frames)} frames in {args.seconds:g} s; {client.explain()}")
         idle = analyze_idle([f.counts for f in frames], [f.arrival for f in frames], [f.seq for f in frames],
                             None if any(f.temp is None for f in frames) else [f.temp for f in frames])
-        problems = print_report(console, args.xela, first, idle, client.stats(), client.layout)
+        problems = print_report(console, args.xela, first, idle, client.stats(), client.layout, args.rest_spread)
         press = None
         if not args.no_press:
             pad = f"the {args.press_module} pad" if args.press_module else "one fingertip pad"

@@ -31,8 +31,9 @@ def sequence_summary(steps: dict, stats) -> str:
     return ", ".join(parts)
 
 
-def print_report(console, url: str, first, idle, stats, layout) -> list[str]:
-    """Print the idle report; returns the problems found (empty: all good)."""
+def print_report(console, url: str, first, idle, stats, layout, rest_spread: float = 150.0) -> list[str]:
+    """Print the idle report; returns the problems found (empty: all good). A taxel whose
+    counts spread more than ``rest_spread`` over the window means the hand was not idle."""
     from rich.table import Table
 
     problems = []
@@ -71,6 +72,16 @@ def print_report(console, url: str, first, idle, stats, layout) -> list[str]:
                       f"{m[:, 2].mean():.0f}", f"{med:.1f} ({med / NOMINAL_COUNTS_PER_N * 1e3:.1f})",
                       f"{mx:.1f} ({mx / NOMINAL_COUNTS_PER_N * 1e3:.1f})", str(dead), str(stuck), style=style)
     console.print(table)
+    if idle.spread is not None:
+        moving = (idle.spread.max(axis=1) > rest_spread) & ~idle.dead
+        if moving.any():
+            from .tare import describe_row
+
+            worst = int(np.argmax(np.where(moving, idle.spread.max(axis=1), 0)))
+            problems.append(f"not idle: {int(moving.sum())} taxels moved more than {rest_spread:g} counts "
+                            f"(most: {describe_row(layout, worst)}, {idle.spread[worst].max():.0f}); the "
+                            "offsets written are not a rest level — check again untouched")
+            console.print(f"[red]{problems[-1]}[/red]")
     if idle.dead.any() or idle.stuck.any():
         problems.append(f"{int(idle.dead.sum())} dead and {int(idle.stuck.sum())} stuck taxels")
     return problems

@@ -127,3 +127,17 @@ def test_hw_check_catches_a_press_that_arrives_on_the_wrong_module(real_servers,
     text = " ".join(capsys.readouterr().out.split())
     assert code == 1, text
     assert "middle_tip pressed" in text and "arrived as middle_tip" in text
+
+
+def test_hw_check_says_when_the_hand_was_not_idle(real_servers, capsys):
+    from copskin.cli import main
+
+    srv = real_servers(fmt="whole", rate=100.0)
+    timer = threading.Timer(0.6, srv.press, ("thumb_tip", 900.0))  # a touch during the idle window
+    timer.start()
+    try:
+        code = main(["hw", "check", "--xela", srv.url, "--seconds", "1.5", "--no-press"])
+    finally:
+        timer.cancel()
+    text = " ".join(capsys.readouterr().out.split())
+    assert code == 1 and "not idle" in text and "thumb_tip/" in text
