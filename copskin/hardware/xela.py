@@ -49,7 +49,7 @@ import numpy as np
 from .calibration import XelaCalibration
 from .decoder import XelaDecoder, XelaFrame
 from .protocol import DEFAULT_MAX_BYTES, REJECT_REASONS, FrameError, RawFrame, parse_frame
-from .tare import NotAtRest, TareWindow
+from .tare import DEFAULT_MAX_SPREAD, NotAtRest, TareWindow
 from .xela_stats import XelaStats, backoff_delays, explain
 
 __all__ = ["XelaFrame", "XelaDecoder", "XelaClient", "XelaStats", "NotAtRest", "backoff_delays"]
@@ -75,8 +75,9 @@ class XelaClient:
         rate_window: window (s) of the rate estimate.
         recv_timeout: a connection with no message for this long is closed and retried (s).
         ping_interval, ping_timeout: WebSocket keep-alive pings (s; ``None`` turns them off).
-        tare_max_spread: a tare is refused when a taxel moves more than this (counts) over the
-            window; ``None`` accepts any window.
+        tare_max_spread: a tare is refused (offsets kept, a warning logged, the tare's future
+            raises :class:`~.tare.NotAtRest`) when a taxel moves more than this many counts over
+            the window (default 150 ≈ 0.2 N nominal); ``None`` accepts any window.
         reject_log_period: at most one log line per reject reason per this many seconds.
         on_frame: optional ``callable(XelaFrame)`` run in the client's thread for every accepted
             frame (keep it short: it delays the next frame); its exceptions are logged and
@@ -89,7 +90,7 @@ class XelaClient:
                  stale_after: float = 1.0, backoff_initial: float = 0.1, backoff_max: float = 5.0,
                  max_frame_bytes: int = DEFAULT_MAX_BYTES, open_timeout: float = 2.0, rate_window: float = 1.0,
                  on_frame=None, recv_timeout: float = 2.0, ping_interval: float | None = 5.0,
-                 ping_timeout: float | None = 5.0, tare_max_spread: float | None = None,
+                 ping_timeout: float | None = 5.0, tare_max_spread: float | None = DEFAULT_MAX_SPREAD,
                  reject_log_period: float = 5.0):
         if not isinstance(url, str) or not url.startswith(("ws://", "wss://")):
             raise ValueError(f"url: expected ws://HOST:PORT, got {url!r}")

@@ -48,7 +48,7 @@ def test_press_after_tare_reads_on_the_pressed_module_only(real_servers, clients
 
 def test_tare_refused_when_not_at_rest(real_servers, clients):
     srv = real_servers(fmt="whole", rate=100.0)
-    cl = clients(srv.url, tare_on_connect=False, tare_max_spread=150.0)
+    cl = clients(srv.url, tare_on_connect=False)  # the default tare_max_spread: 150 counts
     assert cl.wait_for(lambda s: s.accepted >= 3, WAIT)
     before = cl.decoder.offset.copy()
     fut = cl.request_tare(20)
