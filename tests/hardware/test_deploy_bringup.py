@@ -73,6 +73,9 @@ def test_deploy_on_a_5hz_server_does_not_hold(exported, real_servers, tmp_path, 
     held = read_recording(tmp_path / "slow.h5")["held"]
     assert held.sum() == 0
     assert "2.5 periods" in capsys.readouterr().out
+    # the old fixed default: a frame is 0–0.2 s old at a tick, so about half the ticks hold
+    assert _deploy(exported, srv.url, "--steps", "40", "--max-age", "0.1", "--record", str(tmp_path / "f.h5")) == 0
+    assert read_recording(tmp_path / "f.h5")["held"].mean() > 0.25
 
 
 def test_deploy_stops_the_hand_and_exits_nonzero_on_a_stall(exported, real_servers, capsys):
