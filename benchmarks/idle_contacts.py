@@ -4,8 +4,9 @@ with and without the hardware contact gate (copskin/hardware/contact_gate.py).
 Idle: ``--seconds`` of frames at ``--rate`` Hz, all 18 modules, either synthetic (the
 emulator's skin model: per-axis Gaussian noise ``--noise`` counts at the nominal 700 counts/N,
 tared exactly) or a recording (``--recording FILE``: its ``counts``, tared over the first
-``--tare-frames`` rows, decoded with ``--calibration`` or the nominal one; the hand must be idle
-throughout). Reported per module and over the hand: false-contact *onsets* per module per
+``--tare-frames`` rows, decoded with ``--calibration`` or the nominal one, at the rate of its
+``time`` dataset; the hand must be idle throughout — ``copskin hw check --no-press --seconds 60
+--record idle.h5`` records one). Reported per module and over the hand: false-contact *onsets* per module per
 minute (a frame active after an inactive one), the fraction of frames active, and the largest
 phantom force (N).
 
@@ -38,7 +39,12 @@ def idle_forces(args, layout):
         from copskin.hardware.recorder import read_recording
 
         cal = XelaCalibration.load(args.calibration) if args.calibration else XelaCalibration.nominal_for(layout)
-        counts = read_recording(args.recording, fields=["counts"])["counts"].astype(np.float64)
+        rec = read_recording(args.recording, fields=["counts", "time"])
+        dt = np.diff(rec["time"])
+        args.rate = float(1.0 / np.median(dt[dt > 0]))  # the recording's own rate
+        counts = rec["counts"].astype(np.float64)
+        if len(counts) <= args.tare_frames:
+            raise SystemExit(f"--recording: {len(counts)} rows, not more than --tare-frames {args.tare_frames}")
         offset = counts[:args.tare_frames].mean(0)
         return cal.taxel_to_sensor(cal.counts_to_taxel_forces(counts[args.tare_frames:], offset))
     cal = XelaCalibration.nominal_for(layout)

@@ -91,6 +91,7 @@ CASES = [
     (["hw", "check", "--xela", "ws://127.0.0.1:9", "--calibration", "nope.yaml"], "--calibration nope.yaml"),
     (["hw", "check", "--xela", "ws://127.0.0.1:9", "--calibration", "afile"], "--calibration afile"),
     (["hw", "check", "--xela", "ws://127.0.0.1:9", "--press-module", "pinky_tip"], "--press-module"),
+    (["hw", "check", "--xela", "ws://127.0.0.1:9", "--record", "afile"], "--record afile"),
     (["analyze", "probe", "empty"], "RUN empty"),
     (["analyze", "probe", "run", "--train", "0"], "--train"),
     (["analyze", "probe", "run", "--test", "4", "--rollout", "4"], "--rollout"),

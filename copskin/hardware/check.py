@@ -19,7 +19,10 @@
    z sign under the same press gives ``server.calibrated_sign`` (library = sign · server).
    With ``--press-module NAME`` the person is asked to press that pad, and a press seen on
    another module is a problem: the stream map or the positional wiring is wrong;
-4. writes (``--out``, atomically) the calibration file the client and ``copskin deploy`` read:
+4. ``--record FILE`` keeps the idle window as a recording (one row per frame: ``time`` Unix
+   arrival, ``monotonic``, ``xela_seq``, ``xela_time``, raw ``counts``, ``temp``), for
+   ``benchmarks/idle_contacts.py --recording`` and ``copskin emulate --source replay``;
+5. writes (``--out``, atomically) the calibration file the client and ``copskin deploy`` read:
    offsets = the idle means (a tare), the measured z sign on every taxel, the nominal gains
    (``nominal: true`` until gains are measured), the temperature at the tare as ``ref_k``,
    ``server.sensor_keys`` when the server keys by position (edit it if the wiring differs),
@@ -36,6 +39,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -152,6 +156,7 @@ def add_arguments(parser) -> None:
     p.add_argument("--xela", required=True, help="ws://HOST:PORT of the XELA server")
     p.add_argument("--out", default=None, help="write the calibration YAML here (offsets, signs, wiring)")
     p.add_argument("--calibration", default=None, help="start from this calibration YAML (rotations, gains, wiring)")
+    p.add_argument("--record", default=None, metavar="H5", help="keep the idle window as a recording (one row per frame)")
     p.add_argument("--seconds", type=positive_float, default=3.0, help="idle window (s), nothing touching the hand")
     p.add_argument("--rest-spread", type=positive_float, default=150.0,
                    help="a taxel moving more than this many counts in the idle window means it was not idle")
@@ -178,6 +183,10 @@ def _check_args(args):
         raise UsageError(f"--press-module {args.press_module!r}: expected a module name from {list(module_names())}")
     if args.out:
         output_file(args.out, "--out")
+    if args.record:
+        if Path(args.record).is_file():
+            raise UsageError(f"--record {args.record}: exists; recordings are not overwritten, choose a new name")
+        output_file(args.record, "--record")
     if not args.calibration:
         return XelaCalibration.nominal_for()
     input_file(args.calibration, "--calibration")
@@ -208,6 +217,23 @@ def _collect(col: _Collector, seconds: float) -> list:
     return col.take()
 
 
+def _record(path, frames, T: int) -> None:
+    """The idle window as a recording of the one schema (:mod:`.recorder`), one row per frame."""
+    from .recorder import Field, Recorder
+
+    unix_minus_mono = time.time() - time.monotonic()
+    fields = {"time": Field((), "f8", "s", "", "Unix time of the frame's arrival"),
+              "monotonic": Field((), "f8", "s", "", "time.monotonic() of the frame's arrival"),
+              "xela_seq": Field((), "i8", "", "", "server sequence number"),
+              "xela_time": Field((), "f8", "s", "", "server Unix time of the frame"),
+              "counts": Field((T, 3), "u2", "counts", "taxel", "raw counts, module order"),
+              "temp": Field((T,), "f4", "K", "", "per-taxel temperature (0: not sent)")}
+    with Recorder(path, fields, attrs={"source": "copskin hw check (idle window)"}) as rec:
+        for f in frames:
+            rec.append(time=f.arrival + unix_minus_mono, monotonic=f.arrival, xela_seq=f.seq, xela_time=f.time,
+                       counts=f.counts, temp=np.zeros(T, np.float32) if f.temp is None else f.temp)
+
+
 def run(args) -> int:
     from rich.console import Console
 
@@ -231,6 +257,9 @@ def run(args) -> int:
             frames = _collect(col, args.seconds)
         if len(frames) < 2:
             raise UsageError(f"--xela {args.xela}: {len(frames)} frames in {args.seconds:g} s; {client.explain()}")
+        if args.record:
+            _record(args.record, frames, client.layout.num_taxels)
+            console.print(f"recorded the idle window: {args.record} ({len(frames)} frames)")
         idle = analyze_idle([f.counts for f in frames], [f.arrival for f in frames], [f.seq for f in frames],
                             None if any(f.temp is None for f in frames) else [f.temp for f in frames])
         problems = print_report(console, args.xela, first, idle, client.stats(), client.layout, args.rest_spread)

@@ -95,10 +95,18 @@ def test_hw_check_on_a_real_shaped_server_writes_a_usable_calibration(real_serve
 
 def test_hw_check_positional_server_and_problems(real_servers, tmp_path, capsys):
     from copskin.cli import main
+    from copskin.hardware.recorder import read_recording
+    from copskin.hardware.sources import ReplaySource
 
     srv = real_servers(fmt="module", rate=100.0)
-    out = tmp_path / "skin.yaml"
-    assert main(["hw", "check", "--xela", srv.url, "--out", str(out), "--seconds", "0.5", "--no-press"]) == 0
+    out, rec = tmp_path / "skin.yaml", tmp_path / "idle.h5"
+    assert main(["hw", "check", "--xela", srv.url, "--out", str(out), "--seconds", "0.5", "--no-press",
+                 "--record", str(rec)]) == 0
+    r = read_recording(rec)
+    assert r.rows >= 10 and np.all(np.diff(r["xela_seq"]) == 1) and np.all(np.diff(r["monotonic"]) > 0)
+    assert np.abs(r["counts"][:, :, 2].astype(float) - srv.idle[:, 2]).max() < 30  # the idle level
+    assert np.abs((r["time"] - r["xela_time"])).max() < 0.5  # arrival vs server time, same clock
+    assert ReplaySource(rec).rate == pytest.approx(100.0, rel=0.5)
     assert "keyed by position" in " ".join(capsys.readouterr().out.split())
     cal = XelaCalibration.load(out)
     assert cal.layout.sensor_keys["1"] == "thumb_tip" and cal.layout.position_keys is None
