@@ -181,3 +181,65 @@ def test_required_server_calibration_missing_is_refused(real_servers, clients):
     cl = clients(srv.url, tare_on_connect=False, calibration=cal)
     assert cl.wait_for(lambda s: s.rejected["no_calibrated"] >= 3, WAIT)
     assert cl.stats().accepted == 0
+
+
+def test_server_that_never_answers_pings_is_dropped(layout, clients):
+    """A server that keeps sending but never reads (so never answers a ping): the keep-alive
+    closes the connection after ping_timeout and the client reconnects, although frames flow."""
+    import base64
+    import hashlib
+    import socket
+    import threading
+
+    from copskin.hardware.protocol import encode_whole
+
+    stop = threading.Event()
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen()
+    srv.settimeout(0.2)
+    payload = encode_whole(1, 1.0, np.full((368, 3), 33000, np.uint16), layout).encode()
+
+    def frame(seq):  # one unmasked text frame (server to client), 64-bit length
+        body = payload.replace(b'"message": 1,', f'"message": {seq},'.encode(), 1)
+        return bytes([0x81, 127]) + len(body).to_bytes(8, "big") + body
+
+    def handle(conn):
+        req = b""
+        while b"\r\n\r\n" not in req:
+            req += conn.recv(4096)
+        key = next(line.split(b":", 1)[1].strip() for line in req.split(b"\r\n")
+                   if line.lower().startswith(b"sec-websocket-key"))
+        accept = base64.b64encode(hashlib.sha1(key + b"258EAFA5-E914-47DA-95CA-C5AB0DC85B11").digest())
+        conn.sendall(b"HTTP/1.1 101 Switching Protocols\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                     b"Sec-WebSocket-Accept: " + accept + b"\r\n\r\n")
+        seq = 0
+        try:
+            while not stop.is_set():  # never reads again: pings go unanswered
+                seq += 1
+                conn.sendall(frame(seq))
+                time.sleep(0.02)
+        except OSError:
+            pass
+        finally:
+            conn.close()
+
+    def accept_loop():
+        while not stop.is_set():
+            try:
+                conn, _ = srv.accept()
+            except socket.timeout:
+                continue
+            threading.Thread(target=handle, args=(conn,), daemon=True).start()
+
+    threading.Thread(target=accept_loop, daemon=True).start()
+    try:
+        cl = clients(f"ws://127.0.0.1:{srv.getsockname()[1]}", tare_on_connect=False, recv_timeout=30.0,
+                     ping_interval=0.2, ping_timeout=0.3)
+        assert cl.wait_for(lambda s: s.accepted >= 3, WAIT)
+        assert cl.wait_for(lambda s: s.connections >= 2, WAIT)
+        st = cl.stats()
+        assert st.timeouts == 0 and "ping" in st.last_error.lower(), st.last_error
+    finally:
+        stop.set()
+        srv.close()
