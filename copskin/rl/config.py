@@ -55,15 +55,32 @@ class DistillConfig:
     """rsl-rl ``Distillation`` arguments (names as rsl-rl spells them): DAgger-style behaviour
     cloning — the student acts (its Gaussian with the actor's ``init_std`` explores), the
     teacher labels each step, the loss is ``loss_type`` between the student's mean action and
-    the teacher's, backpropagated through ``gradient_length`` steps of the recurrent state."""
+    the teacher's, backpropagated through ``gradient_length`` steps of the recurrent state;
+    ``mix_beta``/``mix_updates``/``label_clip``: DAgger's teacher-action mixture and clipped
+    labels (:mod:`copskin.rl.distillation`; 0 = rsl-rl's plain ``Distillation``)."""
 
     num_learning_epochs: int = 2
     gradient_length: int = 8
     learning_rate: float = 1e-3
     max_grad_norm: float = 1.0
     loss_type: str = "mse"
+    mix_beta: float = 0.0
+    mix_updates: int = 50
+    label_clip: float = 0.0
+
+    def rsl_rl(self, seed: int = 0) -> dict:
+        """The ``algorithm`` dict: rsl-rl's ``Distillation``, or
+        :class:`copskin.rl.distillation.MixedDistillation` when ``mix_beta > 0`` or ``label_clip > 0``."""
+        d = dataclasses.asdict(self)
+        mix = {k: d.pop(k) for k in ("mix_beta", "mix_updates", "label_clip")}
+        if mix["mix_beta"] > 0 or mix["label_clip"] > 0:
+            return {"class_name": "copskin.rl.distillation:MixedDistillation", **d, **mix, "mix_seed": int(seed)}
+        return {"class_name": "Distillation", **d}
 
     def validate(self) -> None:
+        if not 0.0 <= self.mix_beta <= 1.0 or self.mix_updates < 0 or self.label_clip < 0:
+            raise ValueError(f"DistillConfig mix_beta/mix_updates/label_clip: expected β in [0, 1], updates >= 0 and "
+                             f"clip >= 0, got {self.mix_beta}, {self.mix_updates}, {self.label_clip}")
         if self.num_learning_epochs < 1 or self.gradient_length < 1:
             raise ValueError(f"DistillConfig num_learning_epochs/gradient_length: expected >= 1, got "
                              f"{self.num_learning_epochs}, {self.gradient_length}")
@@ -298,7 +315,7 @@ class RunConfig:
                 "num_steps_per_env": int(self.num_steps_per_env),
                 "save_interval": int(self.save_interval),
                 "obs_groups": {"student": ["actor"], "teacher": [self.teacher_obs]},
-                "algorithm": {"class_name": "Distillation", **dataclasses.asdict(self.distill)},
+                "algorithm": self.distill.rsl_rl(self.seed),
                 "student": self.actor.rsl_rl(actor=True),
                 "teacher": self.teacher_model.rsl_rl(actor=True),
                 "logger": "tensorboard",

@@ -8,8 +8,11 @@ ordinary run directory (resumable, evaluable with ``copskin eval``), under ``<ou
 ``teacher-mlp1-s<seed>``          PPO teacher (MLP [256, 128]) on ``obs["teacher"]`` (true
                                   state delayed like the touch, :mod:`copskin.tasks.base`),
                                   curriculum 0 → 1 over delays/noise/randomization
-``<obs>-gru-s<seed>-distill``     rsl-rl ``Distillation``: the representation's GRU student
-                                  (the paper's network) imitates the teacher, DAgger-style
+``<obs>-gru-s<seed>-distill``     rsl-rl ``DistillationRunner``: the representation's GRU
+                                  student (the paper's network) imitates the teacher by DAgger
+                                  (teacher actions executed with a probability falling 1 → 0
+                                  over ``mix_updates``, labels clipped to the action bounds:
+                                  :mod:`copskin.rl.distillation`)
 ``<obs>-gru-s<seed>-ts``          PPO fine-tuning of the student with the asymmetric critic
                                   (critic warm-up with the actor frozen), full task
 ================================  ===========================================================
@@ -46,6 +49,8 @@ class RecipeConfig:
     finetune_warmup: int = 20
     finetune_lr: float = 1e-4
     student_std: float = 0.1
+    mix_beta: float = 1.0
+    mix_updates: int = 50
 
     def validate(self) -> None:
         for f in dataclasses.fields(self):
@@ -127,6 +132,7 @@ def teacher_student(task: str, obs: str, seed: int = 0, out="runs", rc: RecipeCo
         cfg.algorithm, cfg.teacher, cfg.stage = "distillation", str(teacher_last), "distill"
         cfg.teacher_obs, cfg.teacher_model = tcfg.actor_obs, tcfg.actor
         cfg.num_steps_per_env = 32
+        cfg.distill.mix_beta, cfg.distill.mix_updates, cfg.distill.label_clip = rc.mix_beta, rc.mix_updates, 1.0
         cfg.actor.init_std = rc.student_std
         distill_last = _run_stage(cfg, dirs["distill"], rc.distill_iterations, console)
     if "finetune" in stages and rc.finetune_iterations > 0:

@@ -108,10 +108,10 @@ def latest_checkpoint(run_dir) -> Path:
     return cps[-1][1]
 
 
-def _runner_class():
-    from rsl_rl.runners import OnPolicyRunner
+def _runner_class(distillation: bool = False):
+    from rsl_rl.runners import DistillationRunner, OnPolicyRunner
 
-    class Runner(OnPolicyRunner):
+    class Runner(DistillationRunner if distillation else OnPolicyRunner):
         """rsl-rl's runner with atomic checkpoints that also record the environment steps."""
 
         def save(self, path: str, infos: dict | None = None) -> None:
@@ -133,7 +133,7 @@ def _runner_class():
 def build_runner(cfg: RunConfig, env, log_dir: str | None, device: str):
     """An rsl-rl ``OnPolicyRunner`` (its construction report is swallowed)."""
     with contextlib.redirect_stdout(io.StringIO()):
-        return _runner_class()(env, cfg.rsl_rl_dict(), log_dir=log_dir, device=device)
+        return _runner_class(cfg.algorithm == "distillation")(env, cfg.rsl_rl_dict(), log_dir=log_dir, device=device)
 
 
 def _episode_means(ep_extras: list[dict]) -> dict[str, float]:

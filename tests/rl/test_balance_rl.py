@@ -42,16 +42,17 @@ def test_short_balance_run_and_protocol(tmp_path, small):
 
 
 def test_easy_variant_learns_over_untrained_and_zero_action(tmp_path, small):
-    """40 iterations (≈ 41 k env steps, ≈ 100 s on an idle 2-core machine; run in CI) beat both
-    the untrained policy and holding still by ≥ 0.2 s of deterministic time-to-fall on 16 seeded
-    evaluation episodes. Measured (seed 0): untrained 0.83 s, zero action 0.97 s; trained 1.11 s
-    after 20 iterations, 1.29 s after 40, 1.26 s after 60; margin after 40 iterations with seeds
-    0 / 1 / 2: +0.32 / +0.38 / +0.39 s (docs/rl.md)."""
+    """60 iterations (≈ 61 k env steps; run in CI) beat both the untrained policy and holding
+    still by ≥ 0.2 s of deterministic time-to-fall on 16 seeded evaluation episodes. Measured on
+    the balance physics of 10 ms × 5 substeps (seeds 0 / 1 / 2): untrained 0.83 / 0.84 / 0.88 s,
+    zero action 0.99 / 1.01 / 1.03 s; trained 1.43 / 1.59 / 1.40 s after 61 iterations (margins
+    +0.44 / +0.58 / +0.36 s), 1.18 / 1.44 / 1.32 s after 41 (+0.19 / +0.44 / +0.29 s, too close
+    to the margin; the old 5 ms × 10 physics gave +0.32 / +0.38 / +0.39 s there)."""
     from copskin.rl.checks import compare, improved
     from copskin.rl.runner import train
 
-    res = train(_easy_cfg(small, 41), out=tmp_path, console=False)
-    cmp = compare(res["run_dir"], trials=16, checkpoint=res["run_dir"] / "model_40.pt")
+    res = train(_easy_cfg(small, 61), out=tmp_path, console=False)
+    cmp = compare(res["run_dir"], trials=16, checkpoint=res["run_dir"] / "model_60.pt")
     print(cmp)
     assert improved(cmp, margin=0.2), cmp
     assert not improved(cmp, margin=5.0)  # the margin test itself is not vacuous

@@ -111,3 +111,63 @@ def test_recipe_runs_every_stage_and_resumes(tmp_path, small):
     assert [r["iteration"] for r in _rows(dirs["distill"])] == [0, 1, 2]
     assert (dirs["distill"] / "model_2.pt").exists()
 
+
+
+def test_ship_makes_a_run_directory_without_optimizer_that_evaluates_the_same(tmp_path, small):
+    """A shipped distilled student (export + run files + slim checkpoint) evaluates exactly as
+    its run does, and its checkpoint has no optimizer state."""
+    from copskin.rl.checks import compare
+    from copskin.rl.ship import ship
+
+    tcfg = small(iterations=1, arch="mlp", history=1)
+    tcfg.actor_obs = "teacher"
+    teacher = train(tcfg, run_dir=tmp_path / "teacher", console=False)
+    cfg = small(iterations=2, save_interval=1)
+    cfg.algorithm, cfg.teacher, cfg.teacher_model = "distillation", str(teacher["run_dir"] / "model_0.pt"), tcfg.actor
+    run = train(cfg, run_dir=tmp_path / "student", console=False)["run_dir"]
+    r = ship(run, tmp_path / "policies" / "drop" / "cop")
+    out = r["dir"]
+    for f in ("policy.onnx", "policy.pt", "policy.yaml", "parity.json", "run.yaml", "task.yaml", "model_1.pt"):
+        assert f in r["files"], r["files"]
+    saved = torch.load(out / "model_1.pt", weights_only=False)
+    assert "optimizer_state_dict" not in saved and "student_state_dict" in saved
+    a, b = compare(run, trials=4), compare(out, trials=4)
+    assert a["trained"] == b["trained"]
+    with pytest.raises(ValueError, match="run.yaml"):
+        ship(tmp_path, tmp_path / "x")
+
+
+def test_mixed_distillation_executes_the_teacher_with_probability_beta(tmp_path, small):
+    """β falls linearly to 0; at β = 1 the executed actions are the teacher's (clipped), at
+    β = 0 the student's; the labels are always the clipped teacher's."""
+    from tensordict import TensorDict
+
+    from copskin.rl.distillation import beta_at
+    from copskin.rl.runner import build_runner, make_env
+
+    assert [beta_at(k, 1.0, 4) for k in (0, 2, 4, 9)] == [1.0, 0.5, 0.0, 0.0] and beta_at(7, 0.3, 0) == 0.3
+    tcfg = small(iterations=1, arch="mlp", history=1)
+    tcfg.actor_obs = "teacher"
+    cfg = small(num_envs=64)
+    cfg.algorithm, cfg.teacher, cfg.teacher_model = "distillation", "unused.pt", tcfg.actor
+    cfg.distill.mix_beta, cfg.distill.mix_updates, cfg.distill.label_clip = 1.0, 2, 0.5
+    assert cfg.rsl_rl_dict()["algorithm"]["class_name"] == "copskin.rl.distillation:MixedDistillation"
+    env = make_env(cfg)
+    alg = build_runner(cfg, env, None, "cpu").alg
+    with torch.no_grad():
+        for p in alg.teacher.parameters():
+            p.mul_(30.0)  # a teacher whose raw outputs leave the action bounds
+    obs = env.get_observations()
+    a = alg.act(obs)
+    lab = alg.transition.privileged_actions
+    assert float(lab.abs().max()) <= 0.5 and float((lab.abs() == 0.5).float().mean()) > 0.1
+    assert torch.equal(a, lab)
+    alg.num_updates = 1
+    a = alg.act(obs)
+    own = torch.all(a == alg.transition.actions, dim=-1).float().mean()
+    assert 0.25 < float(own) < 0.75  # β = 0.5: about half the environments run the student
+    alg.num_updates = 2
+    assert torch.equal(alg.act(obs), alg.transition.actions)
+    plain = small()
+    plain.algorithm, plain.teacher = "distillation", "unused.pt"
+    assert plain.rsl_rl_dict()["algorithm"]["class_name"] == "Distillation"
