@@ -84,6 +84,14 @@ CASES = [
     (["deploy", "--policy", "exp/policy.onnx", "--sidecar", "afile"], "--sidecar afile"),
     (["deploy", "--policy", "exp/policy.onnx", "--sidecar", "afile", "--record", "afile/r.h5"], "--record"),
     (["deploy", "--policy", "exp/policy.onnx", "--sidecar", "afile", "--hand", "ideal"], "--xela"),
+    (["deploy", "--policy", "exp/policy.onnx", "--max-hold", "-1"], "--max-hold"),
+    (["hw", "check", "--xela", "http://robot:5000"], "--xela"),
+    (["hw", "check", "--xela", "ws://127.0.0.1:9", "--seconds", "0"], "--seconds"),
+    (["hw", "check", "--xela", "ws://127.0.0.1:9", "--out", "afile/skin.yaml"], "--out afile/skin.yaml"),
+    (["hw", "check", "--xela", "ws://127.0.0.1:9", "--calibration", "nope.yaml"], "--calibration nope.yaml"),
+    (["hw", "check", "--xela", "ws://127.0.0.1:9", "--calibration", "afile"], "--calibration afile"),
+    (["hw", "check", "--xela", "ws://127.0.0.1:9", "--press-module", "pinky_tip"], "--press-module"),
+    (["hw", "check", "--xela", "ws://127.0.0.1:9", "--record", "afile"], "--record afile"),
     (["analyze", "probe", "empty"], "RUN empty"),
     (["analyze", "probe", "run", "--train", "0"], "--train"),
     (["analyze", "probe", "run", "--test", "4", "--rollout", "4"], "--rollout"),
@@ -110,7 +118,7 @@ CASES = [
 
 #: verbs with actions: the prog of their messages is "copskin VERB ACTION"
 ACTIONS = {"sysid": ("probe", "simulate", "fit"), "analyze": ("probe", "mass", "collect"),
-           "calibrate": ("collect", "fit", "export", "align", "delay")}
+           "calibrate": ("collect", "fit", "export", "align", "delay"), "hw": ("check",)}
 
 
 def _prog(argv) -> str:

@@ -54,3 +54,44 @@ def clients():
     for c in made:
         c.stop()
 
+
+
+@pytest.fixture
+def real_servers():
+    """Factory of :class:`realserver.RealShapeServer` (real-message shapes) on loopback."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("hw_realserver", Path(__file__).with_name("realserver.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    RealShapeServer = mod.RealShapeServer
+    made = []
+
+    def make(**kw):
+        s = RealShapeServer(**kw).start()
+        made.append(s)
+        return s
+
+    yield make
+    for s in made:
+        s.stop()
+
+
+@pytest.fixture(scope="session")
+def exported(tmp_path_factory):
+    """A briefly trained balance policy (cop, GRU), exported with its sidecar (once per session)."""
+    pytest.importorskip("mujoco")
+    pytest.importorskip("rsl_rl")
+    pytest.importorskip("onnxruntime")
+    from copskin.rl.config import preset
+    from copskin.rl.export import export_run
+    from copskin.rl.runner import train
+
+    out = tmp_path_factory.mktemp("deploy")
+    cfg = preset("cpu", task="balance", obs="cop", arch="gru", num_envs=4, iterations=1,
+                 save_interval=1, num_steps_per_env=4)
+    cfg.actor.rnn_hidden_dim = cfg.critic.rnn_hidden_dim = 16
+    cfg.actor.hidden_dims = cfg.critic.hidden_dims = (16, 16)
+    run_dir = train(cfg, out=out, console=False)["run_dir"]
+    return export_run(run_dir, out=out / "export", steps=10)["dir"]
