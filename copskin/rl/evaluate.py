@@ -28,6 +28,8 @@ __all__ = ["evaluate_run", "evaluate_runs", "markdown_tables", "add_arguments", 
 
 
 def _label(cfg) -> str:
+    if getattr(cfg, "actor_obs", "actor") == "teacher":  # true state delayed like the touch: not a representation
+        return "teacher (privileged)" if cfg.arch == "mlp" and cfg.history == 1 else f"teacher ({cfg.arch})"
     return cfg.obs if cfg.arch == "gru" else f"{cfg.obs} (mlp{cfg.history})"
 
 
