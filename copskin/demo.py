@@ -138,6 +138,7 @@ STAGES = (
     ("calibration of taxel orientations", "copskin.calibration.demo_stage"),
     ("actuator identification", "copskin.sysid.demo_stage"),
     ("a short training run", "copskin.rl.demo_stage"),
+    ("the shipped cop policy balancing", "copskin.rl.policy_demo"),
 )
 
 

@@ -56,3 +56,23 @@ def test_easy_variant_learns_over_untrained_and_zero_action(tmp_path, small):
     print(cmp)
     assert improved(cmp, margin=0.2), cmp
     assert not improved(cmp, margin=5.0)  # the margin test itself is not vacuous
+
+
+def test_policy_demo_compares_with_zero_action_on_the_same_seeds(tmp_path, small):
+    """The demo's rollouts: zero action gives the same episodes twice (seeded), a fall time is
+    the last recorded step (distances stop there) and never beyond the cap."""
+    import numpy as np
+
+    from copskin.rl.policy_demo import compare_rollouts
+    from copskin.rl.runner import train
+
+    res = train(small(task="balance", num_envs=8, iterations=1, num_steps_per_env=8), out=tmp_path, console=False)
+    a = compare_rollouts(res["run_dir"], episodes=3, seconds=1.5)
+    b = compare_rollouts(res["run_dir"], episodes=3, seconds=1.5)
+    assert np.array_equal(a["zero"]["time_to_fall_s"], b["zero"]["time_to_fall_s"])
+    for name in ("policy", "zero"):
+        t, d = a[name]["time_to_fall_s"], a[name]["distance_m"]
+        assert np.all((t > 0) & (t <= 1.5))
+        steps = np.isfinite(d).sum(0)  # recorded steps per episode
+        fell = t < 1.5
+        assert np.allclose(steps[fell] + 1, np.round(t[fell] / a[name]["dt"]))
