@@ -1,0 +1,90 @@
+"""The tables of docs/results.md (issue 14) from the evaluation JSONs of the balance experiment.
+
+    python experiments/summarize_balance.py OUT [--seed 0] [--zero] [--json FILE]
+
+Reads ``OUT/balance/<run>/eval/results.json`` (``copskin eval``) and ``eval/train_check.json``
+(the training-ball check of ``experiments/balance_teacher_student.sh``) of the teacher, every
+distilled student (``<obs>-gru-s<seed>-distill``) and every fine-tuned one (``-ts``), and prints
+the paper's Table 2 layout (time-to-fall per evaluation ball and overall, mean ± std over the
+trials) with the training-ball check beside it. ``--zero`` adds zero action on the same
+protocol (the evaluation's seeds, deterministic), computed here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+REPS = ("cop", "vec", "pos", "mag", "taxel", "bin", "base")
+BALLS = ("tennis", "baseball", "moon", "field_hockey", "overall")
+
+
+def _row(path: Path) -> dict | None:
+    f = path / "eval" / "results.json"
+    if not f.exists():
+        return None
+    r = json.loads(f.read_text())
+    out = {row["condition"]: (row["time_to_fall_mean"], row["time_to_fall_std"]) for row in r["rows"]}
+    out["checkpoint"] = r["checkpoint"]
+    c = path / "eval" / "train_check.json"
+    if c.exists():
+        chk = json.loads(c.read_text())
+        out["train"] = chk["trained"]["duration_s"]
+        out["train_zero"] = chk["zero"]["duration_s"]
+        out["train_untrained"] = chk["untrained"]["duration_s"]
+    return out
+
+
+def zero_rows(trials: int = 10) -> dict:
+    """Zero action on the balance protocol (seeds as ``copskin eval`` of a seed-0 run)."""
+    import torch
+
+    from copskin import tasks
+    from copskin.rl.checks import ZeroPolicy
+    from copskin.rl.protocol import EVAL_SEED_OFFSET, protocol_for, rollout, summarize
+
+    torch.set_num_threads(1)
+    proto = protocol_for("balance", trials=trials)
+    per, groups = {}, {}
+    for i, c in enumerate(proto.conditions):
+        env = tasks.make("balance", num_envs=trials, obs="cop", seed=EVAL_SEED_OFFSET + i, **c.overrides)
+        r = rollout(ZeroPolicy(16), env)
+        per[c.name] = {k: v.tolist() for k, v in r.items()}
+        groups[c.name] = c.group
+    rows = summarize("time_to_fall", per, groups)
+    return {row["condition"]: (row["time_to_fall_mean"], row["time_to_fall_std"]) for row in rows}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("out")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--zero", action="store_true")
+    p.add_argument("--json", default=None)
+    a = p.parse_args(argv)
+    root = Path(a.out) / "balance"
+    table = []
+    t = _row(root / f"teacher-mlp1-s{a.seed}")
+    if t:
+        table.append(("teacher (privileged, delayed)", "PPO", t))
+    for stage, suffix in (("distilled", "distill"), ("fine-tuned", "ts")):
+        for rep in REPS:
+            r = _row(root / f"{rep}-gru-s{a.seed}-{suffix}")
+            if r:
+                table.append((rep, stage, r))
+    if a.zero:
+        table.append(("zero action", "-", zero_rows()))
+    print("| Representation | stage | " + " | ".join(BALLS) + " | training ball (of 10 s) |")
+    print("|---|---|" + "---|" * (len(BALLS) + 1))
+    for name, stage, r in table:
+        cells = [f"{r[b][0]:.2f} ± {r[b][1]:.2f}" if b in r else "-" for b in BALLS]
+        tr = f"{r['train']:.2f}" if "train" in r else "-"
+        print(f"| {name} | {stage} | " + " | ".join(cells) + f" | {tr} |")
+    if a.json:
+        Path(a.json).write_text(json.dumps([{"name": n, "stage": s, **r} for n, s, r in table], indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
