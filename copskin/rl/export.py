@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-__all__ = ["export_run", "record_observations", "check_parity", "sidecar", "add_arguments", "run"]
+__all__ = ["export_run", "record_observations", "check_parity", "sidecar", "replace_dir", "add_arguments", "run"]
 
 
 def record_observations(env, policy, steps: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -147,18 +147,24 @@ def export_run(run_dir, out=None, checkpoint=None, steps: int = 60, tol: float =
             raise RuntimeError(f"export parity: max difference {worst:.3g} exceeds {tol:g} ({parity})")
         (tmp / "policy.yaml").write_text(yaml.safe_dump(sidecar(cfg, env), sort_keys=False))
         (tmp / "parity.json").write_text(json.dumps(parity, indent=1))
-        if out.exists():
-            old = out.with_name(out.name + ".old")
-            shutil.rmtree(old, ignore_errors=True)
-            out.rename(old)
-            tmp.rename(out)
-            shutil.rmtree(old)
-        else:
-            tmp.rename(out)
+        replace_dir(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return {"dir": out, "files": sorted(p.name for p in out.iterdir()), "parity": parity}
+
+
+def replace_dir(tmp: Path, out: Path) -> None:
+    """Move the finished directory ``tmp`` to ``out``, replacing an existing ``out`` only
+    after ``tmp`` is complete (the old one is renamed aside, then removed)."""
+    if out.exists():
+        old = out.with_name(out.name + ".old")
+        shutil.rmtree(old, ignore_errors=True)
+        out.rename(old)
+        tmp.rename(out)
+        shutil.rmtree(old)
+    else:
+        tmp.rename(out)
 
 
 def add_arguments(p) -> None:

@@ -30,7 +30,7 @@ KEEP = ("actor_state_dict", "critic_state_dict", "student_state_dict", "teacher_
 def ship(run_dir, out, checkpoint=None) -> dict:
     """Ship ``run_dir`` (its newest checkpoint, or ``checkpoint``) to ``out`` (module docstring);
     returns ``{"dir", "checkpoint", "files", "bytes"}``."""
-    from .export import export_run
+    from .export import export_run, replace_dir
     from .runner import latest_checkpoint
 
     run_dir, out = Path(run_dir), Path(out)
@@ -51,14 +51,7 @@ def ship(run_dir, out, checkpoint=None) -> dict:
         torch.save(slim, tmp / ckpt.name)
         if (run_dir / "eval").is_dir():
             shutil.copytree(run_dir / "eval", tmp / "eval")
-        if out.exists():
-            old = out.with_name(out.name + ".old")
-            shutil.rmtree(old, ignore_errors=True)
-            out.rename(old)
-            tmp.rename(out)
-            shutil.rmtree(old)
-        else:
-            tmp.rename(out)
+        replace_dir(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
