@@ -37,9 +37,11 @@ from typing import Iterable, Protocol, Sequence
 import numpy as np
 import torch
 
-__all__ = ["Backend", "BatchBackend", "STAGES"]
+__all__ = ["Backend", "BatchBackend", "STAGES", "BACKENDS", "make_backend"]
 
 STAGES = ("none", "pos", "vel", "acc")
+#: backend names for :func:`make_backend` (``tasks.make(..., backend=...)``)
+BACKENDS = ("batch", "warp")
 # fields whose values mj_setConst reads (derived constants must follow them)
 _SETCONST_FIELDS = {"body_mass", "body_inertia", "body_ipos", "body_iquat", "dof_armature", "body_pos",
                     "body_quat", "jnt_pos", "geom_size", "qpos0", "qpos_spring"}
@@ -254,3 +256,20 @@ class BatchBackend:
         d = self.batch.get_data(int(i))
         mujoco.mj_forward(m, d)
         return m, d
+
+
+def make_backend(kind: str, model, num_envs: int, *, nthread: int = 1, outputs: Sequence[str] = ("sensordata",),
+                 max_qvel: float = 1e3, device: str | None = None):
+    """The backend a task talks to: ``"batch"`` → :class:`BatchBackend` (``nthread`` CPU threads);
+    ``"warp"`` → :class:`~copskin.sim.warp_backend.WarpBackend` on ``device`` (default the first
+    CUDA GPU) seen through :class:`~copskin.sim.mirror.HostMirror` (CPU float64 tensors, the
+    interface of :class:`BatchBackend`). Raises a one-line ImportError/RuntimeError when
+    MuJoCo Warp or a CUDA device is missing."""
+    if kind == "batch":
+        return BatchBackend(model, num_envs, nthread, outputs=outputs, max_qvel=max_qvel)
+    if kind == "warp":
+        from .mirror import HostMirror
+        from .warp_backend import WarpBackend
+
+        return HostMirror(WarpBackend(model, num_envs, device=device, outputs=outputs, max_qvel=max_qvel), outputs)
+    raise ValueError(f"backend: expected one of {BACKENDS}, got {kind!r}")

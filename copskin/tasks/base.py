@@ -45,8 +45,10 @@ Curriculum (:meth:`Task.set_difficulty`): a level ``s ∈ [0, 1]`` scales the ob
 and noise (:meth:`~.observations.ObservationPipeline.set_level`) and every randomization range
 drawn with :meth:`Task.draw` about its midpoint; 1 (the default) is the full task.
 
-Everything is on the CPU (``device = "cpu"``); the physics is float64, observations and
-rewards float32.
+Everything is on the CPU (``device = "cpu"``); observations and rewards are float32. The
+physics backend is ``cfg.backend``: ``"batch"`` (``mujoco.batch``, float64) or ``"warp"``
+(MuJoCo Warp on a GPU, float32, seen through :class:`~copskin.sim.mirror.HostMirror` as CPU
+float64 tensors: one state/output copy each way per control step).
 """
 
 from __future__ import annotations
@@ -99,7 +101,7 @@ class Task:
         from copskin.robot import allegro
         from copskin.robot.dynamics import joint_dof_ids
         from copskin.robot.hand_data import JOINT_NAMES
-        from copskin.sim.backend import BatchBackend
+        from copskin.sim.backend import make_backend
         from copskin.sim.contact import SimCoP
 
         cfg.validate()
@@ -120,8 +122,9 @@ class Task:
         self.spec = self.build_scene()
         self.model = allegro.compile_model(self.spec)
         outs = ("sensordata", "site_xpos", "site_xmat", "xpos", "xquat") + tuple(self.outputs)
-        self.backend = BatchBackend(self.model, self.num_envs, cfg.nthread, outputs=dict.fromkeys(outs),
-                                    max_qvel=cfg.max_qvel)
+        self.backend = make_backend(cfg.backend, self.model, self.num_envs, nthread=cfg.nthread,
+                                    outputs=tuple(dict.fromkeys(outs)), max_qvel=cfg.max_qvel,
+                                    device=cfg.warp_device or None)
         self.simcop = SimCoP(self.model, modules=cfg.observation.modules, normal_only=cfg.observation.normal_only)
         act, dof = joint_dof_ids(self.model)
         import mujoco

@@ -36,7 +36,10 @@ class TaskConfig:
     actuators: an ``actuators.yaml`` (``copskin sysid fit``), a folder of them or a list; the
     first identified for exactly ``kp``/``kv`` becomes the nominal actuator model (per-joint
     stiffness, damping, friction, armature), else ``$COPSKIN_ACTUATORS`` is searched, else the
-    nominal model is used (paper_spec Decisions).
+    nominal model is used (paper_spec Decisions);
+    backend: the physics backend, ``"batch"`` (``mujoco.batch`` on CPU threads) or ``"warp"``
+    (MuJoCo Warp, ``copskin[warp]``); warp_device: the Warp device for ``"warp"`` (``""``: the
+    first CUDA GPU, a clear error without one; ``"cpu"``: Warp's slow CPU device, for tests).
     """
 
     num_envs: int = 64
@@ -55,6 +58,8 @@ class TaskConfig:
     max_qvel: float = 200.0
     reset_settle_s: float = 0.0
     actuators: str | None = None
+    backend: str = "batch"
+    warp_device: str = ""
     action: ActionConfig = field(default_factory=ActionConfig)
     observation: ObsConfig = field(default_factory=ObsConfig)
 
@@ -67,6 +72,10 @@ class TaskConfig:
             raise ValueError(f"{type(self).__name__} num_envs: expected >= 1, got {self.num_envs}")
         if int(self.nthread) < 1:
             raise ValueError(f"{type(self).__name__} nthread: expected >= 1, got {self.nthread}")
+        from copskin.sim.backend import BACKENDS
+
+        if self.backend not in BACKENDS:
+            raise ValueError(f"{type(self).__name__} backend: expected one of {BACKENDS}, got {self.backend!r}")
         if not (self.timestep > 0 and math.isfinite(self.timestep)) or int(self.substeps) < 1:
             raise ValueError(f"{type(self).__name__} timestep/substeps: expected a positive step (s) and >= 1 "
                              f"substeps, got {self.timestep}, {self.substeps}")

@@ -1,0 +1,187 @@
+"""WarpBackend (MuJoCo Warp on Warp's CPU device) against BatchBackend (C MuJoCo): the same
+scene, per-world fields, state and controls agree in qpos, contact-sensor force and CoP over a
+short horizon; masked resets, subset steps, divergence and the host mirror behave as the CPU
+backend's. Skipped, with the reason, where mujoco_warp is not installed (``copskin[warp]``)."""
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("mujoco_warp", reason="MuJoCo Warp not installed: pip install 'copskin[warp]'")
+
+from copskin.sim.backend import BatchBackend, make_backend  # noqa: E402
+from copskin.sim.mirror import HostMirror  # noqa: E402
+from copskin.sim.warp_backend import WarpBackend  # noqa: E402
+
+torch.set_num_threads(1)
+
+# a pad on a servoed slide pressed by a spinning, sliding ball; a netforce contact sensor
+# (ball first: the force acting on the pad, world frame) and a site frame on the pad
+XML = """
+<mujoco>
+  <option timestep="0.002" integrator="implicitfast" cone="elliptic"/>
+  <worldbody>
+    <body name="pad" pos="0 0 0"><joint name="lift" type="slide" axis="0 0 1" damping="1"/>
+      <geom name="padg" type="box" size="0.1 0.1 0.01" mass="0.5"/>
+      <site name="padsite" pos="0.01 0 0.01" euler="0 0 30"/></body>
+    <body name="ball" pos="0.01 0.005 0.05"><freejoint/><geom name="b" size="0.04" mass="0.2" friction="0.5"/></body>
+  </worldbody>
+  <actuator><position name="servo" joint="lift" kp="200" kv="5"/></actuator>
+  <sensor><contact name="c" body1="ball" body2="pad" reduce="netforce" data="found force pos"/></sensor>
+</mujoco>
+"""
+N = 3
+OUT = ("sensordata", "xpos", "xquat", "site_xpos", "site_xmat")
+
+
+@pytest.fixture(scope="module")
+def model():
+    return mujoco.MjModel.from_xml_string(XML)
+
+
+@pytest.fixture()
+def pair(model):
+    cb = BatchBackend(model, N, 1, outputs=OUT)
+    wb = WarpBackend(model, N, device="cpu", outputs=OUT)
+    ball, bg = model.body("ball").id, model.geom("b").id
+    for b in (cb, wb):
+        b.set_field("body_mass", torch.tensor([0.1, 0.2, 0.4], dtype=torch.float64), index=ball)
+        b.set_field("geom_friction", torch.tensor([0.3, 0.6, 1.0]), index=(bg, 0))
+        b.set_field("actuator_gainprm", torch.tensor([150.0, 200.0, 300.0]), index=(0, 0))
+        b.set_field("actuator_biasprm", -torch.tensor([150.0, 200.0, 300.0]), index=(0, 1))
+        b.ctrl[:, 0] = torch.tensor([0.0, 0.01, 0.02])
+        b.qvel[:, 1:4] = torch.tensor([0.3, 0.0, 0.0])       # the ball slides along x
+        b.qvel[:, 4:7] = torch.tensor([0.0, 0.0, 5.0])       # and spins: quaternions move
+        b.forward()
+    return cb, wb
+
+
+def cop(be):
+    """Contact force and CoP in the pad site's frame from the netforce sensor: ``(N, 3)`` each."""
+    sd, p, R = (np.asarray(be.read(k).cpu(), dtype=np.float64) for k in ("sensordata", "site_xpos", "site_xmat"))
+    R = R[:, 0].reshape(-1, 3, 3)
+    f = np.einsum("nji,nj->ni", R, sd[:, 1:4])
+    c = np.einsum("nji,nj->ni", R, sd[:, 4:7] - p[:, 0])
+    return sd[:, 0], f, c
+
+
+def test_parity_with_batch_backend(pair):
+    cb, wb = pair
+    assert wb.qpos.dtype == torch.float32 and wb.qpos.shape == cb.qpos.shape
+    worst = dict(qpos=0.0, force=0.0, cop=0.0)
+    for k in range(20):  # 20 × 5 substeps = 0.2 s
+        assert not cb.step(5).any() and not wb.step(5).any()
+        worst["qpos"] = max(worst["qpos"], float((cb.qpos - wb.qpos.double()).abs().max()))
+        nc, fc, cc = cop(cb)
+        nw, fw, cw = cop(wb)
+        np.testing.assert_array_equal(nc, nw)  # one contact each, in every world
+        worst["force"] = max(worst["force"], float(np.abs(fc - fw).max() / np.abs(fc).max()))
+        worst["cop"] = max(worst["cop"], float(np.abs(cc - cw).max()))
+    assert (nc == 1).all() and np.abs(fc[:, 2]).min() > 0.5  # the pad really is pressed
+    assert float(cb.qpos[:, 0].std()) > 1e-3                   # and the worlds differ (per-world gains)
+    # float32 physics against float64 over 0.2 s of sliding contact (measured: qpos 2.8e-4,
+    # force 1.1 % at the first impact then < 0.2 %, CoP 5e-5 m)
+    assert worst["qpos"] < 6e-4, worst
+    assert worst["force"] < 2e-2, worst      # relative to the largest force
+    assert worst["cop"] < 2e-4, worst        # m
+    # quaternions: same convention (w first) and the spin is seen identically
+    q = cb.read("xquat")[:, 2]
+    assert float((q[:, 0] - 1).abs().min()) > 1e-2
+    assert torch.allclose(q, wb.read("xquat")[:, 2].double(), atol=1e-3)
+
+
+def test_views_are_zero_copy(model):
+    wb = WarpBackend(model, 2, device="cpu", outputs=("sensordata",))
+    wb.qpos[1, 0] = 0.25
+    assert float(wb.d.qpos.numpy()[1, 0]) == 0.25
+    assert wb.qpos.data_ptr() == wb.d.qpos.ptr
+    f = wb.field("body_mass")
+    assert f.shape == (2, model.nbody) and f.data_ptr() == wb.m.body_mass.ptr
+
+
+def test_masked_reset_and_subset_step(pair):
+    cb, wb = pair
+    for b in (cb, wb):
+        b.step(10)
+    before = wb.qpos.clone()
+    wb.reset(torch.tensor([False, True, False]))
+    assert torch.equal(wb.qpos[[0, 2]], before[[0, 2]])
+    assert torch.allclose(wb.qpos[1].double(), torch.from_numpy(cb.model.qpos0))
+    assert float(wb.ctrl[1, 0]) == 0.0 and float(wb.ctrl[0, 0]) == 0.0
+    # a subset step leaves the other worlds exactly where they were
+    wb.ctrl[:, 0] = 0.01
+    wb.forward()
+    snap_q, snap_v, snap_s = wb.qpos.clone(), wb.qvel.clone(), wb.read("sensordata").clone()
+    assert not wb.step(5, ids=torch.tensor([1])).any()
+    assert torch.equal(wb.qpos[[0, 2]], snap_q[[0, 2]]) and torch.equal(wb.qvel[[0, 2]], snap_v[[0, 2]])
+    assert torch.equal(wb.read("sensordata")[[0, 2]], snap_s[[0, 2]])
+    assert not torch.equal(wb.qpos[1], snap_q[1])
+    # and matches C MuJoCo stepping only that world
+    cb.reset(torch.tensor([1]))
+    cb.ctrl[:, 0] = 0.01
+    cb.forward()
+    cb.step(5, ids=torch.tensor([1]))
+    assert float((cb.qpos[1] - wb.qpos[1].double()).abs().max()) < 1e-4
+
+
+def test_divergence_is_flagged_not_raised(model):
+    wb = WarpBackend(model, 4, device="cpu", outputs=("sensordata",), max_qvel=1e3)
+    wb.qvel[2, 0] = 1e6
+    wb.qvel[1, 5] = float("nan")
+    bad = wb.step(2)
+    assert bad.tolist() == [False, True, True, False]
+    assert wb.diverged_total == 2
+    wb.reset(bad)
+    wb.forward()
+    assert not wb.step(2).any()
+    assert torch.isfinite(wb.qpos).all()
+
+
+def test_host_mirror_matches_batch(model):
+    """make_backend("warp") is what the tasks get: CPU float64 views, the BatchBackend calls."""
+    cb = make_backend("batch", model, N, outputs=OUT)
+    hm = make_backend("warp", model, N, outputs=OUT, device="cpu")
+    assert isinstance(hm, HostMirror) and hm.qpos.dtype == torch.float64 and hm.qpos.device.type == "cpu"
+    ball = model.body("ball").id
+    for b in (cb, hm):
+        b.field("body_mass")[:, ball] = [0.1, 0.2, 0.4]   # a live field write, as the tasks do
+        b.set_const()
+        b.qpos[:, 1] = torch.tensor([0.05, 0.06, 0.07])  # ball x, written between calls
+        b.ctrl[:, 0] = 0.01
+        b.forward()
+        b.step(10)
+    assert float((cb.qpos - hm.qpos).abs().max()) < 1e-4
+    assert float((cb.read("sensordata") - hm.read("sensordata")).abs().max()) < 2e-2  # N, ~4 N press
+    np.testing.assert_allclose(hm.dev.field("body_mass")[:, ball].numpy(), [0.1, 0.2, 0.4], rtol=1e-6)
+    m1, d1 = hm.get_data(2)
+    assert abs(m1.body_mass[ball] - 0.4) < 1e-6 and np.allclose(d1.qpos, hm.qpos[2].numpy())
+
+
+def test_bad_arguments(model):
+    wb = WarpBackend(model, 2, device="cpu")
+    with pytest.raises(ValueError, match="read name"):
+        wb.read("xquat")
+    with pytest.raises(ValueError, match="ids"):
+        wb.reset(torch.tensor([7]))
+    with pytest.raises(ValueError, match="nstep"):
+        wb.step(0)
+    with pytest.raises(ValueError, match="not a per-world model field"):
+        wb.field("geom_contype")
+    with pytest.raises(ValueError, match="finite"):
+        wb.set_field("body_mass", float("nan"))
+    with pytest.raises(ValueError, match="outputs"):
+        WarpBackend(model, 1, device="cpu", outputs=("no_such_field",))
+    with pytest.raises(ValueError, match="backend"):
+        make_backend("physx", model, 1)
+
+
+def test_missing_cuda_is_one_clear_line(model):
+    import warp as wp
+
+    wp.init()
+    if wp.is_cuda_available() and torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    with pytest.raises(RuntimeError, match="CUDA") as exc:
+        WarpBackend(model, 1)
+    assert "\n" not in str(exc.value)
