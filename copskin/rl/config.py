@@ -223,7 +223,10 @@ class RunConfig:
     iterations of this run (a resumed run adds its own); device: ``cpu`` | ``cuda`` |
     ``cuda:K``; num_steps_per_env: 0 picks the task's (:data:`STEPS_PER_ENV`);
     save_interval: checkpoint every k iterations (and always the last); task_overrides: extra
-    fields of the task's config (``tasks.make`` overrides, e.g. ``ball``, ``episode_s``).
+    fields of the task's config (``tasks.make`` overrides, e.g. ``ball``, ``episode_s``);
+    backend: the physics backend of the training environments, ``batch`` (``mujoco.batch``,
+    CPU threads) or ``warp`` (MuJoCo Warp on the learner's GPU; the ``gpu`` preset picks it
+    when Warp sees a CUDA device, docs/gpu.md).
 
     Teacher–student recipe (:mod:`copskin.rl.recipe`): actor_obs: ``actor`` or ``teacher``
     (:data:`ACTOR_OBS`); algorithm: ``ppo`` or ``distillation`` (the actor is the student; the
@@ -242,6 +245,7 @@ class RunConfig:
     iterations: int = 1500
     device: str = "cpu"
     preset: str = "cpu"
+    backend: str = "batch"
     num_steps_per_env: int = 0
     save_interval: int = 50
     nthread: int = 1
@@ -282,6 +286,10 @@ class RunConfig:
             raise ValueError(f"RunConfig device: expected 'cpu', 'cuda' or 'cuda:K', got {self.device!r}")
         if self.preset not in PRESETS:
             raise ValueError(f"RunConfig preset: expected one of {PRESETS}, got {self.preset!r}")
+        from copskin.sim.backend import BACKENDS
+
+        if self.backend not in BACKENDS:
+            raise ValueError(f"RunConfig backend: expected one of {BACKENDS}, got {self.backend!r}")
         if self.logger != "tensorboard":
             raise ValueError(f"RunConfig logger: expected 'tensorboard' (rsl-rl writes checkpoints through its "
                              f"writer), got {self.logger!r}")
@@ -385,7 +393,9 @@ def set_dotted(cfg, key: str, value):
 def preset(name: str, task: str = "balance", obs: str = "cop", arch: str = "gru", history: int | None = None,
            seed: int = 0, **overrides) -> RunConfig:
     """A :class:`RunConfig` from preset ``name`` (``cpu`` | ``gpu``) for ``task``/``obs``/``arch``;
-    ``overrides`` set any other field (``num_envs``, ``iterations``, ``device`` ...)."""
+    ``overrides`` set any other field (``num_envs``, ``iterations``, ``device``, ``backend`` ...).
+    The ``gpu`` preset's backend is ``warp`` when MuJoCo Warp is installed and sees a CUDA
+    device, else ``batch``."""
     if name not in PRESETS:
         raise ValueError(f"preset name: expected one of {PRESETS}, got {name!r}")
     if arch not in ARCHS:
@@ -395,6 +405,10 @@ def preset(name: str, task: str = "balance", obs: str = "cop", arch: str = "gru"
     model = gru_model if arch == "gru" else mlp_model
     base = dict(num_envs=128, iterations=1500, device="cpu", save_interval=50) if name == "cpu" else \
         dict(num_envs=4096, iterations=3000, device="cuda", save_interval=100, nthread=16)
+    if name == "gpu" and "backend" not in overrides:
+        from copskin.sim.warp_backend import warp_cuda_available
+
+        base["backend"] = "warp" if warp_cuda_available() else "batch"
     base.update(overrides)
     actor = model()
     actor.init_std = INIT_STD.get(task, actor.init_std)

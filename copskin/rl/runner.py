@@ -67,9 +67,11 @@ def task_name(task: str) -> str:
 
 
 def make_env(cfg: RunConfig, seed_offset: int = 0, **overrides):
-    """The run's VecEnv: ``tasks.make(task, num_envs, obs, seed + seed_offset, nthread, **task_overrides)``,
-    wrapped in :class:`~copskin.rl.history.HistoryWrapper` for ``arch="mlp"`` with ``history > 1``.
-    ``overrides`` (e.g. an evaluation condition) update the task overrides."""
+    """The run's VecEnv: ``tasks.make(task, num_envs, obs, seed + seed_offset, nthread, backend,
+    **task_overrides)``, wrapped in :class:`~copskin.rl.history.HistoryWrapper` for ``arch="mlp"``
+    with ``history > 1``. ``overrides`` (e.g. an evaluation condition) update the task overrides.
+    With ``backend="warp"`` the physics runs on the learner's GPU (``cuda:LOCAL_RANK`` under
+    torchrun) unless ``warp_device`` is given."""
     from copskin import tasks
 
     from .history import HistoryWrapper
@@ -77,6 +79,9 @@ def make_env(cfg: RunConfig, seed_offset: int = 0, **overrides):
     kw = dict(cfg.task_overrides)
     kw.update(overrides)
     kw.setdefault("nthread", cfg.nthread)
+    kw.setdefault("backend", cfg.backend)
+    if kw["backend"] == "warp" and cfg.device.startswith("cuda"):
+        kw.setdefault("warp_device", resolve_device(cfg.device))  # "cuda" or "cuda:K"
     num_envs = kw.pop("num_envs", cfg.num_envs)
     env = tasks.make(task_name(cfg.task), num_envs=num_envs, obs=cfg.obs, seed=cfg.seed + seed_offset, **kw)
     if cfg.arch == "mlp" and cfg.history > 1:
@@ -288,7 +293,7 @@ def train(cfg: RunConfig, out: str | os.PathLike = "runs", run_dir=None, resume=
     """Train (or continue) a run; returns ``{"run_dir", "iteration", "env_steps", "last": metrics row}``.
 
     ``resume``: a run directory; its ``run.yaml`` replaces ``cfg`` except ``iterations``
-    (``iterations`` or ``cfg.iterations`` more are run) and ``device``. Otherwise the run goes to
+    (``iterations`` or ``cfg.iterations`` more are run), ``device`` and ``backend``. Otherwise the run goes to
     ``run_dir`` or ``<out>/<task>/<cfg.name>``, which must not already hold checkpoints."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -300,6 +305,7 @@ def train(cfg: RunConfig, out: str | os.PathLike = "runs", run_dir=None, resume=
             raise ValueError(f"resume: expected a run directory with run.yaml, got {run_dir}")
         saved = RunConfig.load(run_dir / "run.yaml")
         saved.device = cfg.device
+        saved.backend = cfg.backend
         cfg = saved
         ckpt = latest_checkpoint(run_dir)
     else:
@@ -379,13 +385,16 @@ def load_policy(run_dir, checkpoint: str | os.PathLike | None = None, num_envs: 
                 env=None, **env_overrides):
     """``(cfg, env, runner, policy)`` for a run's checkpoint (newest by default): ``env`` or one
     built with ``num_envs`` and ``env_overrides``; ``policy`` is rsl-rl's inference actor
-    (deterministic output, ``policy.reset(dones)``, ``policy.get_hidden_state()``)."""
+    (deterministic output, ``policy.reset(dones)``, ``policy.get_hidden_state()``). The env's
+    physics is the CPU ``batch`` backend unless ``env_overrides`` name one (a run trained on
+    ``warp`` evaluates on any machine; the two agree to float32 precision, docs/gpu.md)."""
     run_dir = Path(run_dir)
     if not (run_dir / "run.yaml").exists():
         raise ValueError(f"run directory: expected run.yaml in {run_dir}")
     cfg = RunConfig.load(run_dir / "run.yaml")
     ckpt = Path(checkpoint) if checkpoint is not None else latest_checkpoint(run_dir)
     if env is None:
+        env_overrides.setdefault("backend", "batch")
         env = make_env(cfg, num_envs=num_envs, **env_overrides)
     runner = build_runner(cfg, env, None, device)
     # a distillation checkpoint may be shipped without its optimizer (copskin.rl.ship)

@@ -4,6 +4,7 @@ Examples::
 
     copskin train --task balance --obs cop --arch gru --seed 0                 # CPU preset
     copskin train --task insertion --obs vec --arch mlp --history 5 --seed 1 --preset gpu --device cuda
+    copskin train --task balance --preset gpu --device cuda --backend warp       # physics on the GPU
     copskin train --resume runs/balance/cop-gru-s0 --iterations 200            # continue
     copskin train --task balance --obs cop --recipe teacher-student            # teacher -> student
     torchrun --nproc_per_node 4 -m copskin train --task balance --preset gpu --device cuda --seed 0
@@ -16,6 +17,8 @@ from __future__ import annotations
 
 from copskin.errors import UsageError, output_dir, positive_int, user_input
 from copskin.tactile.representations import REPRESENTATIONS
+
+from copskin.sim.backend import BACKENDS
 
 from .config import ARCHS, PRESETS, preset
 
@@ -34,6 +37,9 @@ def add_arguments(p) -> None:
     p.add_argument("--steps-per-env", type=positive_int, default=None, help="override the task's steps per iteration")
     p.add_argument("--device", default=None, help="cpu | cuda | cuda:K (torch device of the learner)")
     p.add_argument("--preset", default="cpu", choices=PRESETS)
+    p.add_argument("--backend", default=None, choices=BACKENDS,
+                   help="physics: batch (mujoco.batch, CPU threads) or warp (MuJoCo Warp on the GPU, copskin[warp]); "
+                        "default batch, or warp for --preset gpu when Warp sees a CUDA device")
     p.add_argument("--save-interval", type=positive_int, default=None)
     p.add_argument("--nthread", type=positive_int, default=None, help="MuJoCo threads")
     p.add_argument("--torch-threads", type=positive_int, default=None)
@@ -96,7 +102,7 @@ def config_from_args(args):
     over = {}
     for k, attr in (("num_envs", "num_envs"), ("iterations", "iterations"), ("num_steps_per_env", "steps_per_env"),
                     ("save_interval", "save_interval"), ("nthread", "nthread"), ("torch_threads", "torch_threads"),
-                    ("device", "device")):
+                    ("device", "device"), ("backend", "backend")):
         v = getattr(args, attr, None)
         if v is not None:
             over[k] = v
@@ -114,7 +120,29 @@ def config_from_args(args):
                           **cfg.task_overrides)
     with user_input("--device"):
         resolve_device(cfg.device)
+    check_backend(cfg)
     return cfg
+
+
+def check_backend(cfg) -> None:
+    """``backend="warp"`` needs MuJoCo Warp and (unless ``--set warp_device=cpu``) a CUDA device
+    seen by Warp and by torch: a one-line :class:`UsageError` otherwise, before any work."""
+    if cfg.backend != "warp":
+        return
+    from copskin.sim.warp_backend import require_warp, warp_cuda_available
+
+    with user_input("--backend warp", (ImportError,)):
+        require_warp()
+    if str(cfg.task_overrides.get("warp_device", "")) == "cpu":
+        return
+    import torch
+
+    if not warp_cuda_available():
+        raise UsageError("--backend warp: Warp finds no CUDA device (no GPU or no driver); use --backend batch, "
+                         "or --set warp_device=cpu for a slow test on Warp's CPU device")
+    if not torch.cuda.is_available():
+        raise UsageError(f"--backend warp: this torch ({torch.__version__}) has no CUDA; install a CUDA build of "
+                         f"torch to share Warp's GPU memory")
 
 
 def _resume_config(args):
@@ -127,7 +155,10 @@ def _resume_config(args):
         cfg = RunConfig.load(d / "run.yaml")
         if args.device:
             cfg.device = args.device
+        if getattr(args, "backend", None):
+            cfg.backend = args.backend
         cfg.validate()
+    check_backend(cfg)
     return cfg
 
 

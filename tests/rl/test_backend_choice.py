@@ -1,0 +1,86 @@
+"""Choosing the physics backend: ``copskin train --backend``, the gpu preset's default, the
+run config and make_env; clear one-line errors where MuJoCo Warp or CUDA is missing."""
+
+import importlib.util
+
+import pytest
+import torch
+
+from copskin.errors import UsageError
+from copskin.rl.config import RunConfig, preset
+
+HAS_WARP = importlib.util.find_spec("mujoco_warp") is not None
+
+
+def _args(*extra):
+    from copskin.cli import build_parser
+
+    return build_parser("train").parse_args(["train", "--task", "balance", "--num-envs", "2", *extra])
+
+
+def test_default_is_batch_and_backend_is_saved(tmp_path):
+    from copskin.rl.train import config_from_args
+
+    assert preset("cpu").backend == "batch"
+    assert config_from_args(_args()).backend == "batch"
+    cfg = preset("cpu", backend="warp")
+    cfg.save(tmp_path / "run.yaml")
+    assert RunConfig.load(tmp_path / "run.yaml").backend == "warp"
+    with pytest.raises(ValueError, match="RunConfig backend"):
+        preset("cpu", backend="physx")
+
+
+def test_gpu_preset_picks_warp_only_with_cuda():
+    from copskin.sim.warp_backend import warp_cuda_available
+
+    cuda = warp_cuda_available()
+    assert preset("gpu").backend == ("warp" if cuda else "batch")
+    assert preset("gpu", backend="batch").backend == "batch"
+
+
+@pytest.mark.skipif(not HAS_WARP, reason="MuJoCo Warp not installed: pip install 'copskin[warp]'")
+def test_warp_without_cuda_is_a_one_line_usage_error():
+    from copskin.rl.train import config_from_args
+    from copskin.sim.warp_backend import warp_cuda_available
+
+    if warp_cuda_available() and torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    with pytest.raises(UsageError, match="--backend warp: .*CUDA") as exc:
+        config_from_args(_args("--backend", "warp"))
+    assert "\n" not in str(exc.value)
+    # Warp's CPU device, asked for explicitly, is accepted (slow; for tests)
+    cfg = config_from_args(_args("--backend", "warp", "--set", "warp_device=cpu"))
+    assert cfg.backend == "warp"
+
+
+def test_missing_mujoco_warp_is_a_one_line_error(monkeypatch):
+    import builtins
+
+    from copskin.rl.train import check_backend
+    from copskin.sim.warp_backend import require_warp
+
+    real = builtins.__import__
+
+    def no_warp(name, *a, **k):
+        if name.split(".")[0] in ("mujoco_warp", "warp"):
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+        return real(name, *a, **k)
+
+    monkeypatch.setattr(builtins, "__import__", no_warp)
+    with pytest.raises(ImportError, match=r"copskin\[warp\]") as exc:
+        require_warp()
+    assert "\n" not in str(exc.value)
+    with pytest.raises(UsageError, match=r"--backend warp: .*copskin\[warp\]"):
+        check_backend(preset("cpu", backend="warp"))
+
+
+@pytest.mark.skipif(not HAS_WARP, reason="MuJoCo Warp not installed: pip install 'copskin[warp]'")
+def test_make_env_builds_the_warp_backend():
+    from copskin.rl.runner import make_env
+    from copskin.sim.mirror import HostMirror
+
+    cfg = preset("cpu", task="balance", num_envs=2, backend="warp", task_overrides={"warp_device": "cpu"})
+    env = make_env(cfg)
+    assert isinstance(env.backend, HostMirror) and env.backend.dev.device == "cpu"
+    obs, rew, dones, _ = env.step(torch.zeros(2, 16))
+    assert torch.isfinite(obs["actor"]).all() and not dones.any()
