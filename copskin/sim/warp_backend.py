@@ -194,6 +194,7 @@ class WarpBackend:
                     raise ValueError(f"WarpBackend outputs: {name!r} is not a MuJoCo Warp Data array")
             self._sig = int(mujoco.mjtState.mjSTATE_INTEGRATION)
             self._state = wp.zeros((self.num_envs, mujoco.mj_stateSize(model, self._sig)), dtype=float)
+            self._simple = torch.from_numpy(np.nonzero(np.asarray(model.body_simple) == 2)[0]).to(self.torch_device)
             self._fields: dict[str, torch.Tensor] = {}
             self._graphs: dict[int, object] = {}
             self._div_total = torch.zeros((), dtype=torch.long, device=self.torch_device)
@@ -373,4 +374,17 @@ class WarpBackend:
         poses) for every world; the state is kept."""
         with self._scope():
             self.mjw.set_const(self.m, self.d)
+            self._simple_invweight()
         self._refresh_mats()
+
+    def _simple_invweight(self) -> None:
+        """mj_setConst's special case that MuJoCo Warp 4.1's ``set_const`` lacks: a body moved
+        only by slide joints (``body_simple == 2``) has ``body_invweight0 = (1/m, 0)``, not the
+        mean of the three translational diagonal entries of ``J M⁻¹ Jᵀ`` (a third of that for one
+        slide). The contact softness of such bodies depends on it."""
+        if not len(self._simple):
+            return
+        inv = self.wp.to_torch(self.m.body_invweight0)
+        mass = self.wp.to_torch(self.m.body_mass)[:, self._simple]
+        inv[:, self._simple, 0] = 1.0 / mass.clamp_min(1e-15).expand(inv.shape[0], -1)
+        inv[:, self._simple, 1] = 0.0

@@ -3,6 +3,8 @@ scene, per-world fields, state and controls agree in qpos, contact-sensor force 
 short horizon; masked resets, subset steps, divergence and the host mirror behave as the CPU
 backend's. Skipped, with the reason, where mujoco_warp is not installed (``copskin[warp]``)."""
 
+import os
+
 import mujoco
 import numpy as np
 import pytest
@@ -32,6 +34,9 @@ XML = """
 </mujoco>
 """
 N = 3
+#: the Warp device under test: cpu here; a GPU session runs the same tests with
+#: COPSKIN_TEST_WARP_DEVICE=cuda (docs/gpu.md)
+DEV = os.environ.get("COPSKIN_TEST_WARP_DEVICE", "cpu")
 OUT = ("sensordata", "xpos", "xquat", "site_xpos", "site_xmat")
 
 
@@ -43,7 +48,7 @@ def model():
 @pytest.fixture()
 def pair(model):
     cb = BatchBackend(model, N, 1, outputs=OUT)
-    wb = WarpBackend(model, N, device="cpu", outputs=OUT)
+    wb = WarpBackend(model, N, device=DEV, outputs=OUT)
     ball, bg = model.body("ball").id, model.geom("b").id
     for b in (cb, wb):
         b.set_field("body_mass", torch.tensor([0.1, 0.2, 0.4], dtype=torch.float64), index=ball)
@@ -72,7 +77,7 @@ def test_parity_with_batch_backend(pair):
     worst = dict(qpos=0.0, force=0.0, cop=0.0)
     for k in range(20):  # 20 × 5 substeps = 0.2 s
         assert not cb.step(5).any() and not wb.step(5).any()
-        worst["qpos"] = max(worst["qpos"], float((cb.qpos - wb.qpos.double()).abs().max()))
+        worst["qpos"] = max(worst["qpos"], float((cb.qpos - wb.qpos.double().cpu()).abs().max()))
         nc, fc, cc = cop(cb)
         nw, fw, cw = cop(wb)
         np.testing.assert_array_equal(nc, nw)  # one contact each, in every world
@@ -88,13 +93,14 @@ def test_parity_with_batch_backend(pair):
     # quaternions: same convention (w first) and the spin is seen identically
     q = cb.read("xquat")[:, 2]
     assert float((q[:, 0] - 1).abs().min()) > 1e-2
-    assert torch.allclose(q, wb.read("xquat")[:, 2].double(), atol=1e-3)
+    assert torch.allclose(q, wb.read("xquat")[:, 2].double().cpu(), atol=1e-3)
 
 
 def test_views_are_zero_copy(model):
-    wb = WarpBackend(model, 2, device="cpu", outputs=("sensordata",))
+    wb = WarpBackend(model, 2, device=DEV, outputs=("sensordata",))
     wb.qpos[1, 0] = 0.25
     assert float(wb.d.qpos.numpy()[1, 0]) == 0.25
+    assert wb.qpos.device == wb.torch_device
     assert wb.qpos.data_ptr() == wb.d.qpos.ptr
     f = wb.field("body_mass")
     assert f.shape == (2, model.nbody) and f.data_ptr() == wb.m.body_mass.ptr
@@ -107,7 +113,7 @@ def test_masked_reset_and_subset_step(pair):
     before = wb.qpos.clone()
     wb.reset(torch.tensor([False, True, False]))
     assert torch.equal(wb.qpos[[0, 2]], before[[0, 2]])
-    assert torch.allclose(wb.qpos[1].double(), torch.from_numpy(cb.model.qpos0))
+    assert torch.allclose(wb.qpos[1].double().cpu(), torch.from_numpy(cb.model.qpos0))
     assert float(wb.ctrl[1, 0]) == 0.0 and float(wb.ctrl[0, 0]) == 0.0
     # a subset step leaves the other worlds exactly where they were
     wb.ctrl[:, 0] = 0.01
@@ -122,15 +128,15 @@ def test_masked_reset_and_subset_step(pair):
     cb.ctrl[:, 0] = 0.01
     cb.forward()
     cb.step(5, ids=torch.tensor([1]))
-    assert float((cb.qpos[1] - wb.qpos[1].double()).abs().max()) < 1e-4
+    assert float((cb.qpos[1] - wb.qpos[1].double().cpu()).abs().max()) < 1e-4
 
 
 def test_divergence_is_flagged_not_raised(model):
-    wb = WarpBackend(model, 4, device="cpu", outputs=("sensordata",), max_qvel=1e3)
+    wb = WarpBackend(model, 4, device=DEV, outputs=("sensordata",), max_qvel=1e3)
     wb.qvel[2, 0] = 1e6
     wb.qvel[1, 5] = float("nan")
     bad = wb.step(2)
-    assert bad.tolist() == [False, True, True, False]
+    assert bad.device == wb.torch_device and bad.tolist() == [False, True, True, False]
     assert wb.diverged_total == 2
     wb.reset(bad)
     wb.forward()
@@ -141,7 +147,7 @@ def test_divergence_is_flagged_not_raised(model):
 def test_host_mirror_matches_batch(model):
     """make_backend("warp") is what the tasks get: CPU float64 views, the BatchBackend calls."""
     cb = make_backend("batch", model, N, outputs=OUT)
-    hm = make_backend("warp", model, N, outputs=OUT, device="cpu")
+    hm = make_backend("warp", model, N, outputs=OUT, device=DEV)
     assert isinstance(hm, HostMirror) and hm.qpos.dtype == torch.float64 and hm.qpos.device.type == "cpu"
     ball = model.body("ball").id
     for b in (cb, hm):
@@ -153,13 +159,13 @@ def test_host_mirror_matches_batch(model):
         b.step(10)
     assert float((cb.qpos - hm.qpos).abs().max()) < 1e-4
     assert float((cb.read("sensordata") - hm.read("sensordata")).abs().max()) < 2e-2  # N, ~4 N press
-    np.testing.assert_allclose(hm.dev.field("body_mass")[:, ball].numpy(), [0.1, 0.2, 0.4], rtol=1e-6)
+    np.testing.assert_allclose(hm.dev.field("body_mass")[:, ball].cpu().numpy(), [0.1, 0.2, 0.4], rtol=1e-6)
     m1, d1 = hm.get_data(2)
     assert abs(m1.body_mass[ball] - 0.4) < 1e-6 and np.allclose(d1.qpos, hm.qpos[2].numpy())
 
 
 def test_bad_arguments(model):
-    wb = WarpBackend(model, 2, device="cpu")
+    wb = WarpBackend(model, 2, device=DEV)
     with pytest.raises(ValueError, match="read name"):
         wb.read("xquat")
     with pytest.raises(ValueError, match="ids"):
@@ -171,7 +177,7 @@ def test_bad_arguments(model):
     with pytest.raises(ValueError, match="finite"):
         wb.set_field("body_mass", float("nan"))
     with pytest.raises(ValueError, match="outputs"):
-        WarpBackend(model, 1, device="cpu", outputs=("no_such_field",))
+        WarpBackend(model, 1, device=DEV, outputs=("no_such_field",))
     with pytest.raises(ValueError, match="backend"):
         make_backend("physx", model, 1)
 
@@ -185,3 +191,45 @@ def test_missing_cuda_is_one_clear_line(model):
     with pytest.raises(RuntimeError, match="CUDA") as exc:
         WarpBackend(model, 1)
     assert "\n" not in str(exc.value)
+
+
+def test_per_world_mass_updates_the_derived_constants(model):
+    """set_const per world: MuJoCo Warp's derived constants (subtree mass, inverse weights,
+    actuator acceleration) follow each world's mass as mj_setConst's do."""
+    cb = BatchBackend(model, N, 1)
+    wb = WarpBackend(model, N, device=DEV)
+    pad = model.body("pad").id
+    for b in (cb, wb):
+        b.set_field("body_mass", torch.tensor([0.25, 0.5, 2.0]), index=pad)
+    for name in ("body_subtreemass", "body_invweight0", "dof_invweight0", "actuator_acc0"):
+        ref = np.stack([getattr(cb.batch.get_model(i), name) for i in range(N)])
+        got = getattr(wb.m, name).numpy().reshape(ref.shape)
+        np.testing.assert_allclose(got, ref, rtol=2e-5, atol=1e-6, err_msg=name)
+    assert np.ptp(ref[:, 0]) > 0  # the worlds really differ (actuator_acc0 of the pad's servo)
+
+
+@pytest.mark.skipif(not DEV.startswith("cuda"), reason="CUDA graphs need a GPU (COPSKIN_TEST_WARP_DEVICE=cuda)")
+def test_cuda_graph_replay_equals_the_plain_loop(pair):
+    """A GPU session's check: substeps replayed from a captured graph give what the eager loop gives,
+    including after a field expansion (the graph is recaptured)."""
+    cb, wb = pair
+    model = wb.model
+    eager = WarpBackend(model, N, device=DEV, outputs=OUT, graph=False)
+    for b in (wb, eager):
+        b.qpos.copy_(wb.qpos)
+        b.qvel.copy_(wb.qvel)
+        b.ctrl.copy_(wb.ctrl)
+        for name in wb._fields:
+            b.field(name).copy_(wb.field(name))
+        b.set_const()
+        b.forward()
+    for _ in range(4):
+        wb.step(5)
+        eager.step(5)
+    assert wb.graph and not eager.graph and 5 in wb._graphs
+    assert float((wb.qpos - eager.qpos).abs().max()) < 1e-6
+    wb.set_field("dof_damping", 2.0)   # a new expanded field: the graph must be recaptured
+    eager.set_field("dof_damping", 2.0)
+    wb.step(5)
+    eager.step(5)
+    assert float((wb.qpos - eager.qpos).abs().max()) < 1e-6
