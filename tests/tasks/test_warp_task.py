@@ -3,6 +3,8 @@ mirror) against backend="batch": the same seed gives the same randomization, and
 steps agree in joint state, sensed contact force, CoP point and reward. Skipped where
 mujoco_warp is not installed (``copskin[warp]``)."""
 
+import os
+
 import pytest
 import torch
 
@@ -11,16 +13,17 @@ pytest.importorskip("mujoco_warp", reason="MuJoCo Warp not installed: pip instal
 from copskin import tasks  # noqa: E402
 
 torch.set_num_threads(1)
+DEV = os.environ.get("COPSKIN_TEST_WARP_DEVICE", "cpu")  # a GPU session sets cuda (docs/gpu.md)
 
 
 def test_balance_on_warp_matches_batch():
     kw = dict(num_envs=2, obs="cop", seed=3)
     eb = tasks.make("balance", **kw)
-    ew = tasks.make("balance", backend="warp", warp_device="cpu", **kw)
+    ew = tasks.make("balance", backend="warp", warp_device=DEV, **kw)
     assert ew.backend.qpos.dtype == torch.float64 and ew.backend.dev.qpos.dtype == torch.float32
     # per-world randomization reached the device: ball masses differ between worlds and match
     bm = eb.backend.field("body_mass")[:, eb.ball_id]
-    wm = ew.backend.dev.field("body_mass")[:, ew.ball_id].double().numpy()
+    wm = ew.backend.dev.field("body_mass")[:, ew.ball_id].double().cpu().numpy()
     assert abs(bm[0] - bm[1]) > 1e-3 and abs(wm - bm).max() < 1e-6
     worst = dict(qpos=0.0, force=0.0, point=0.0, reward=0.0, grazing=0.0)
     # zero actions: the hand holds its pose, the plate and ball settle and roll (0.3 s at 20 Hz).
