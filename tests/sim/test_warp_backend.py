@@ -85,11 +85,12 @@ def test_parity_with_batch_backend(pair):
         worst["cop"] = max(worst["cop"], float(np.abs(cc - cw).max()))
     assert (nc == 1).all() and np.abs(fc[:, 2]).min() > 0.5  # the pad really is pressed
     assert float(cb.qpos[:, 0].std()) > 1e-3                   # and the worlds differ (per-world gains)
-    # float32 physics against float64 over 0.2 s of sliding contact (measured: qpos 2.8e-4,
-    # force 1.1 % at the first impact then < 0.2 %, CoP 5e-5 m)
-    assert worst["qpos"] < 6e-4, worst
-    assert worst["force"] < 2e-2, worst      # relative to the largest force
-    assert worst["cop"] < 2e-4, worst        # m
+    # float32 physics against float64 over 0.2 s of sliding, spinning contact (measured:
+    # qpos 8e-7, force 1.2e-4 relative, CoP 1.3e-7 m; before the slide-only invweight fix in
+    # WarpBackend.set_const the pad's contact was softer on Warp: force 1.1 %, qpos 2.8e-4)
+    assert worst["qpos"] < 2e-5, worst
+    assert worst["force"] < 2e-3, worst      # relative to the largest force
+    assert worst["cop"] < 1e-5, worst        # m
     # quaternions: same convention (w first) and the spin is seen identically
     q = cb.read("xquat")[:, 2]
     assert float((q[:, 0] - 1).abs().min()) > 1e-2

@@ -44,9 +44,9 @@ def test_balance_on_warp_matches_batch():
         worst["reward"] = max(worst["reward"], float((rb - rw).abs().max()))
     assert bool(eb.contact.active.any())  # the fingertips touch the plate: forces are compared
     assert float(eb.contact.force.norm(dim=-1).max()) > 0.05
-    # float32 against float64 (measured at zero action: qpos 2e-5, force 2e-4 N, point 2e-6 m)
-    assert worst["qpos"] < 3e-4, worst
-    assert worst["force"] < 5e-3, worst    # N
-    assert worst["point"] < 1e-4, worst    # m, sensor frame
-    assert worst["reward"] < 1e-3, worst
+    # float32 against float64 (measured: qpos 2.4e-6, force 3.8e-5 N, point 1.1e-7 m, reward 1.5e-6)
+    assert worst["qpos"] < 5e-5, worst
+    assert worst["force"] < 1e-3, worst    # N
+    assert worst["point"] < 1e-5, worst    # m, sensor frame
+    assert worst["reward"] < 1e-4, worst
     assert worst["grazing"] < 2e-2, worst  # N
