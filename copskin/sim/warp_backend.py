@@ -22,7 +22,8 @@ reset, forward, read, set_field, set_const) on ``mujoco_warp`` (the optional ext
   MuJoCo Warp's ``set_const`` for every world.
 * **Substeps.** On CUDA, ``nstep`` substeps followed by the forward stages are captured once
   per ``nstep`` in a CUDA graph and replayed (a graph is re-captured after a model field is
-  expanded, since its arrays change); on the CPU device they run as a plain loop.
+  expanded, since its arrays change); on the CPU device they run as a plain loop unless
+  ``graph=True`` (Warp's CPU graphs replay the recorded launches).
 * **Divergence.** A world diverged when, after a step, its ``qpos``/``qvel`` hold a NaN/Inf,
   any ``|qvel| > max_qvel``, MuJoCo Warp flagged a bad ``qacc`` (``OverflowType.BADQACC``) or
   overflowed its contact/constraint capacity (``NEFC``, ``BROADPHASE``, ``NARROWPHASE``:
@@ -139,7 +140,8 @@ class WarpBackend:
         max_qvel: a world whose ``|qvel|`` exceeds this (rad/s, m/s) counts as diverged.
         nconmax, njmax: contacts and constraint rows allocated per world (MuJoCo Warp's
             defaults when None); an overflow flags the world as diverged.
-        graph: capture substeps in CUDA graphs (default: on CUDA; never on the CPU device).
+        graph: capture substeps in a graph and replay it (default: on CUDA; Warp can also
+            capture on its CPU device, which the tests use to check the capture logic).
     """
 
     def __init__(self, model, num_envs: int, device: str | None = None, outputs: Iterable[str] = ("sensordata",),
@@ -162,7 +164,7 @@ class WarpBackend:
         self.num_envs = int(num_envs)
         self.max_qvel = float(max_qvel)
         self.stage = stage
-        self.graph = self.device.startswith("cuda") if graph is None else bool(graph) and self.device.startswith("cuda")
+        self.graph = self.device.startswith("cuda") if graph is None else bool(graph)
         self._stream = (wp.stream_from_torch(torch.cuda.current_stream(self.torch_device))
                         if self.device.startswith("cuda") else None)
         with self._scope():

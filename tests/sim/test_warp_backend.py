@@ -209,13 +209,14 @@ def test_per_world_mass_updates_the_derived_constants(model):
     assert np.ptp(ref[:, 0]) > 0  # the worlds really differ (actuator_acc0 of the pad's servo)
 
 
-@pytest.mark.skipif(not DEV.startswith("cuda"), reason="CUDA graphs need a GPU (COPSKIN_TEST_WARP_DEVICE=cuda)")
-def test_cuda_graph_replay_equals_the_plain_loop(pair):
-    """A GPU session's check: substeps replayed from a captured graph give what the eager loop gives,
-    including after a field expansion (the graph is recaptured)."""
-    cb, wb = pair
-    model = wb.model
+def test_graph_replay_equals_the_plain_loop(model):
+    """Substeps replayed from a captured graph (CUDA graph on a GPU; Warp's CPU graph here) give
+    what the eager loop gives, including after a field expansion (the graph is recaptured)."""
+    wb = WarpBackend(model, N, device=DEV, outputs=OUT, graph=True)
     eager = WarpBackend(model, N, device=DEV, outputs=OUT, graph=False)
+    wb.set_field("body_mass", torch.tensor([0.1, 0.2, 0.4]), index=model.body("ball").id)
+    wb.ctrl[:, 0] = torch.tensor([0.0, 0.01, 0.02])
+    wb.qvel[:, 1] = 0.3
     for b in (wb, eager):
         b.qpos.copy_(wb.qpos)
         b.qvel.copy_(wb.qvel)
@@ -228,9 +229,16 @@ def test_cuda_graph_replay_equals_the_plain_loop(pair):
         wb.step(5)
         eager.step(5)
     assert wb.graph and not eager.graph and 5 in wb._graphs
-    assert float((wb.qpos - eager.qpos).abs().max()) < 1e-6
+    assert float(wb.read("sensordata")[:, 3].abs().min()) > 0.5  # in contact: a real solve is replayed
+    assert torch.equal(wb.qpos, eager.qpos) and torch.equal(wb.read("sensordata"), eager.read("sensordata"))
     wb.set_field("dof_damping", 2.0)   # a new expanded field: the graph must be recaptured
     eager.set_field("dof_damping", 2.0)
+    assert not wb._graphs
     wb.step(5)
     eager.step(5)
-    assert float((wb.qpos - eager.qpos).abs().max()) < 1e-6
+    assert 5 in wb._graphs and torch.equal(wb.qpos, eager.qpos)
+    # a subset step around the graph: the others untouched, the stepped world as eager
+    before = wb.qpos.clone()
+    wb.step(5, ids=torch.tensor([0]))
+    eager.step(5, ids=torch.tensor([0]))
+    assert torch.equal(wb.qpos[1:], before[1:]) and torch.equal(wb.qpos, eager.qpos)
