@@ -67,11 +67,14 @@ def task_name(task: str) -> str:
 
 
 def make_env(cfg: RunConfig, seed_offset: int = 0, **overrides):
-    """The run's VecEnv: ``tasks.make(task, num_envs, obs, seed + seed_offset, nthread, backend,
-    **task_overrides)``, wrapped in :class:`~copskin.rl.history.HistoryWrapper` for ``arch="mlp"``
-    with ``history > 1``. ``overrides`` (e.g. an evaluation condition) update the task overrides.
-    With ``backend="warp"`` the physics runs on the learner's GPU (``cuda:LOCAL_RANK`` under
-    torchrun) unless ``warp_device`` is given."""
+    """The run's VecEnv: ``tasks.make(task, num_envs, obs, seed + seed_offset, nthread, **task_overrides)``,
+    wrapped in :class:`~copskin.rl.history.HistoryWrapper` for ``arch="mlp"`` with ``history > 1``.
+    ``overrides`` (e.g. an evaluation condition) update the task overrides.
+
+    Physics: ``backend`` in ``overrides``, else ``"batch"`` — evaluation, checks and analysis run
+    on the CPU reference physics on any machine; :func:`train` passes ``backend=cfg.backend``.
+    With ``"warp"`` the physics runs on the learner's GPU (``cuda:LOCAL_RANK`` under torchrun)
+    unless ``warp_device`` is given."""
     from copskin import tasks
 
     from .history import HistoryWrapper
@@ -79,7 +82,7 @@ def make_env(cfg: RunConfig, seed_offset: int = 0, **overrides):
     kw = dict(cfg.task_overrides)
     kw.update(overrides)
     kw.setdefault("nthread", cfg.nthread)
-    kw.setdefault("backend", cfg.backend)
+    kw.setdefault("backend", "batch")
     if kw["backend"] == "warp" and cfg.device.startswith("cuda"):
         kw.setdefault("warp_device", resolve_device(cfg.device))  # "cuda" or "cuda:K"
     num_envs = kw.pop("num_envs", cfg.num_envs)
@@ -331,7 +334,7 @@ def train(cfg: RunConfig, out: str | os.PathLike = "runs", run_dir=None, resume=
         if rank == 0:
             _drop_unsaved_metrics(run_dir, start_it)
     torch.manual_seed(cfg.seed * 1000003 + start_it + rank)
-    env = make_env(cfg, seed_offset=rank + 7919 * start_it)
+    env = make_env(cfg, seed_offset=rank + 7919 * start_it, backend=cfg.backend)
     if rank == 0:
         if ckpt is None:
             cfg.save(run_dir / "run.yaml")
@@ -386,15 +389,13 @@ def load_policy(run_dir, checkpoint: str | os.PathLike | None = None, num_envs: 
     """``(cfg, env, runner, policy)`` for a run's checkpoint (newest by default): ``env`` or one
     built with ``num_envs`` and ``env_overrides``; ``policy`` is rsl-rl's inference actor
     (deterministic output, ``policy.reset(dones)``, ``policy.get_hidden_state()``). The env's
-    physics is the CPU ``batch`` backend unless ``env_overrides`` name one (a run trained on
-    ``warp`` evaluates on any machine; the two agree to float32 precision, docs/gpu.md)."""
+    physics is the CPU ``batch`` backend unless ``env_overrides`` name one (:func:`make_env`)."""
     run_dir = Path(run_dir)
     if not (run_dir / "run.yaml").exists():
         raise ValueError(f"run directory: expected run.yaml in {run_dir}")
     cfg = RunConfig.load(run_dir / "run.yaml")
     ckpt = Path(checkpoint) if checkpoint is not None else latest_checkpoint(run_dir)
     if env is None:
-        env_overrides.setdefault("backend", "batch")
         env = make_env(cfg, num_envs=num_envs, **env_overrides)
     runner = build_runner(cfg, env, None, device)
     # a distillation checkpoint may be shipped without its optimizer (copskin.rl.ship)

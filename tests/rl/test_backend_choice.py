@@ -80,7 +80,8 @@ def test_make_env_builds_the_warp_backend():
     from copskin.sim.mirror import HostMirror
 
     cfg = preset("cpu", task="balance", num_envs=2, backend="warp", task_overrides={"warp_device": "cpu"})
-    env = make_env(cfg)
+    assert not isinstance(make_env(cfg).backend, HostMirror)  # evaluation & co: the CPU reference
+    env = make_env(cfg, backend=cfg.backend)                  # what train() builds
     assert isinstance(env.backend, HostMirror) and env.backend.dev.device == "cpu"
     obs, rew, dones, _ = env.step(torch.zeros(2, 16))
     assert torch.isfinite(obs["actor"]).all() and not dones.any()
