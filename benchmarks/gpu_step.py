@@ -13,7 +13,7 @@ For each number of worlds ``n`` the task is built twice with the same seed
   itself (CUDA graph, no host copies; timed to a device synchronize).
 * **env step**: ``task.step(random actions)`` — actions, physics, CoP, observation pipeline,
   rewards, resets (with their settle). On warp this includes the host mirror's copies of the
-  state and outputs each step (their size is printed).
+  state and the outputs the task reads (measured: MB per control step, both ways).
 
 Printed per ``n``: env steps/s of warp and batch and the ratio warp / batch. The issue's aim on
 one H100-class GPU for balance: ≥ 100k env steps/s and ≥ 30× the CPU backend.
@@ -89,11 +89,12 @@ def median_rate(run, n: int, steps: int, repeats: int) -> float:
     return n * steps / statistics.median(run() for _ in range(repeats))
 
 
-def mirror_bytes(mirror) -> int:
-    """Bytes the host mirror copies each way per device call (state + bound outputs, float32)."""
-    n = mirror.qpos.numel() + mirror.qvel.numel() + mirror.ctrl.numel()
-    n += sum(t.numel() for t in mirror._out.values())
-    return 4 * n
+def copied_mb_per_step(task, steps: int, seed: int = 0) -> float:
+    """Host↔device MB (both ways) the mirror copied per control step over ``steps`` steps."""
+    b = task.backend
+    b0 = b.bytes_h2d + b.bytes_d2h
+    task_runner(task, steps, seed)()
+    return (b.bytes_h2d + b.bytes_d2h - b0) / steps / 1e6
 
 
 def main() -> None:
@@ -126,7 +127,7 @@ def main() -> None:
         tw = tasks.make(args.task, num_envs=n, obs=args.obs, seed=args.seed, backend="warp", warp_device=args.device)
         pw = median_rate(physics_runner(tw, tw.backend.dev, args.steps, args.seed), n, args.steps, args.repeats)
         ew = median_rate(task_runner(tw, args.steps, args.seed), n, args.steps, args.repeats)
-        mb = 2 * mirror_bytes(tw.backend) / 1e6
+        mb = copied_mb_per_step(tw, args.steps, args.seed)
         del tw
         if args.cpu_max_envs is None or n <= args.cpu_max_envs:
             tb = tasks.make(args.task, num_envs=n, obs=args.obs, seed=args.seed, nthread=args.nthread)

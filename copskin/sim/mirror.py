@@ -8,11 +8,12 @@ and keeps a host copy of its state, outputs and written model fields:
 * before every device call (``step``, ``reset``, ``forward``, ``set_const``) the host state
   ``qpos (N, nq)``, ``qvel (N, nv)``, ``ctrl (N, nu)`` and the model fields written since the
   last call are copied to the device;
-* after it, the state and every bound output are copied back (float32 values widened to
-  float64, so a round trip is exact).
+* after it, the state is copied back, and each bound output when it is next read (float32
+  values widened to float64, so a round trip is exact).
 
-So each control step costs one host→device and one device→host copy of the state and outputs
-(a few MB at 4096 worlds); the physics itself stays on the device. Moving the task layer onto
+So each control step costs one host→device and one device→host copy of the state and of the
+outputs the task reads (:attr:`HostMirror.bytes_h2d` / :attr:`HostMirror.bytes_d2h` count
+them); the physics itself stays on the device. Moving the task layer onto
 the device removes these copies (docs/gpu.md).
 
 :meth:`field` returns a live float64 numpy array, as ``BatchBackend.field`` does: write into
@@ -51,6 +52,10 @@ class HostMirror:
                      for name in dict.fromkeys(outputs) if name not in ("qpos", "qvel", "ctrl")}
         self._fields: dict[str, np.ndarray] = {}
         self._dirty: set[str] = set()
+        self._stale: set[str] = set()
+        #: bytes copied host→device and device→host so far (state, outputs, model fields)
+        self.bytes_h2d = 0
+        self.bytes_d2h = 0
         self._pull()
 
     @property
@@ -68,20 +73,21 @@ class HostMirror:
     # ------------------------------------------------------------------------------------
     def _push(self) -> None:
         d = self.dev
-        d.qpos.copy_(self.qpos)
-        d.qvel.copy_(self.qvel)
-        d.ctrl.copy_(self.ctrl)
+        for src, dst in ((self.qpos, d.qpos), (self.qvel, d.qvel), (self.ctrl, d.ctrl)):
+            dst.copy_(src)
+            self.bytes_h2d += dst.numel() * dst.element_size()
         for name in self._dirty:
-            d.field(name).copy_(torch.from_numpy(self._fields[name]))
+            dst = d.field(name)
+            dst.copy_(torch.from_numpy(self._fields[name]))
+            self.bytes_h2d += dst.numel() * dst.element_size()
         self._dirty.clear()
 
     def _pull(self) -> None:
         d = self.dev
-        self.qpos.copy_(d.qpos)
-        self.qvel.copy_(d.qvel)
-        self.ctrl.copy_(d.ctrl)
-        for name, t in self._out.items():
-            t.copy_(d.read(name))
+        for dst, src in ((self.qpos, d.qpos), (self.qvel, d.qvel), (self.ctrl, d.ctrl)):
+            dst.copy_(src)
+            self.bytes_d2h += src.numel() * src.element_size()
+        self._stale = set(self._out)  # outputs are copied when read
 
     def step(self, nstep: int = 1, ids=None) -> torch.Tensor:
         """As :meth:`BatchBackend.step`; the diverged mask ``(N,)`` is a CPU bool tensor."""
@@ -115,6 +121,11 @@ class HostMirror:
         """The host copy ``(N, ...)`` float64 of output ``name`` (as of the last call)."""
         if name in ("qpos", "qvel", "ctrl"):
             return getattr(self, name)
+        if name in self._stale:
+            src = self.dev.read(name)
+            self._out[name].copy_(src)
+            self.bytes_d2h += src.numel() * src.element_size()
+            self._stale.discard(name)
         try:
             return self._out[name]
         except KeyError:

@@ -161,6 +161,15 @@ def test_host_mirror_matches_batch(model):
     assert float((cb.qpos - hm.qpos).abs().max()) < 1e-4
     assert float((cb.read("sensordata") - hm.read("sensordata")).abs().max()) < 2e-2  # N, ~4 N press
     np.testing.assert_allclose(hm.dev.field("body_mass")[:, ball].cpu().numpy(), [0.1, 0.2, 0.4], rtol=1e-6)
+    # copies: the state each way per call, an output only when read after a call
+    state = 4 * N * (model.nq + model.nv + model.nu)
+    h0, d0 = hm.bytes_h2d, hm.bytes_d2h
+    hm.step(1)
+    assert (hm.bytes_h2d - h0, hm.bytes_d2h - d0) == (state, state)
+    s1 = hm.read("sensordata").clone()
+    hm.read("sensordata")
+    assert hm.bytes_d2h - d0 == state + 4 * N * model.nsensordata
+    assert torch.equal(s1, hm.dev.read("sensordata").double())
     m1, d1 = hm.get_data(2)
     assert abs(m1.body_mass[ball] - 0.4) < 1e-6 and np.allclose(d1.qpos, hm.qpos[2].numpy())
 
