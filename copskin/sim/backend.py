@@ -259,17 +259,21 @@ class BatchBackend:
 
 
 def make_backend(kind: str, model, num_envs: int, *, nthread: int = 1, outputs: Sequence[str] = ("sensordata",),
-                 max_qvel: float = 1e3, device: str | None = None):
+                 max_qvel: float = 1e3, device: str | None = None, nconmax: int | None = None,
+                 njmax: int | None = None):
     """The backend a task talks to: ``"batch"`` → :class:`BatchBackend` (``nthread`` CPU threads);
     ``"warp"`` → :class:`~copskin.sim.warp_backend.WarpBackend` on ``device`` (default the first
     CUDA GPU) seen through :class:`~copskin.sim.mirror.HostMirror` (CPU float64 tensors, the
-    interface of :class:`BatchBackend`). Raises a one-line ImportError/RuntimeError when
-    MuJoCo Warp or a CUDA device is missing."""
+    interface of :class:`BatchBackend`), with ``nconmax``/``njmax`` per world (None: MuJoCo
+    Warp's guess). Raises a one-line ImportError/RuntimeError when MuJoCo Warp or a CUDA device
+    is missing."""
     if kind == "batch":
         return BatchBackend(model, num_envs, nthread, outputs=outputs, max_qvel=max_qvel)
     if kind == "warp":
         from .mirror import HostMirror
         from .warp_backend import WarpBackend
 
-        return HostMirror(WarpBackend(model, num_envs, device=device, outputs=outputs, max_qvel=max_qvel), outputs)
+        dev = WarpBackend(model, num_envs, device=device, outputs=outputs, max_qvel=max_qvel, nconmax=nconmax,
+                          njmax=njmax)
+        return HostMirror(dev, outputs)
     raise ValueError(f"backend: expected one of {BACKENDS}, got {kind!r}")

@@ -124,7 +124,8 @@ class Task:
         outs = ("sensordata", "site_xpos", "site_xmat", "xpos", "xquat") + tuple(self.outputs)
         self.backend = make_backend(cfg.backend, self.model, self.num_envs, nthread=cfg.nthread,
                                     outputs=tuple(dict.fromkeys(outs)), max_qvel=cfg.max_qvel,
-                                    device=cfg.warp_device or None)
+                                    device=cfg.warp_device or None, nconmax=cfg.warp_nconmax or None,
+                                    njmax=cfg.warp_njmax or None)
         self.simcop = SimCoP(self.model, modules=cfg.observation.modules, normal_only=cfg.observation.normal_only)
         act, dof = joint_dof_ids(self.model)
         import mujoco

@@ -39,7 +39,10 @@ class TaskConfig:
     nominal model is used (paper_spec Decisions);
     backend: the physics backend, ``"batch"`` (``mujoco.batch`` on CPU threads) or ``"warp"``
     (MuJoCo Warp, ``copskin[warp]``); warp_device: the Warp device for ``"warp"`` (``""``: the
-    first CUDA GPU, a clear error without one; ``"cpu"``: Warp's slow CPU device, for tests).
+    first CUDA GPU, a clear error without one; ``"cpu"``: Warp's slow CPU device, for tests);
+    warp_nconmax, warp_njmax: contacts and constraint rows MuJoCo Warp allocates per world (0:
+    its own guess, 48 and 64 for balance, whose busiest world used 49 rows in 320 random-action
+    steps); a world that overflows them is flagged diverged.
     """
 
     num_envs: int = 64
@@ -60,6 +63,8 @@ class TaskConfig:
     actuators: str | None = None
     backend: str = "batch"
     warp_device: str = ""
+    warp_nconmax: int = 0
+    warp_njmax: int = 0
     action: ActionConfig = field(default_factory=ActionConfig)
     observation: ObsConfig = field(default_factory=ObsConfig)
 
@@ -76,6 +81,10 @@ class TaskConfig:
 
         if self.backend not in BACKENDS:
             raise ValueError(f"{type(self).__name__} backend: expected one of {BACKENDS}, got {self.backend!r}")
+        for k in ("warp_nconmax", "warp_njmax"):
+            if int(getattr(self, k)) < 0:
+                raise ValueError(f"{type(self).__name__} {k}: expected 0 (MuJoCo Warp's default) or a positive "
+                                 f"size per world, got {getattr(self, k)}")
         if not (self.timestep > 0 and math.isfinite(self.timestep)) or int(self.substeps) < 1:
             raise ValueError(f"{type(self).__name__} timestep/substeps: expected a positive step (s) and >= 1 "
                              f"substeps, got {self.timestep}, {self.substeps}")

@@ -50,3 +50,11 @@ def test_balance_on_warp_matches_batch():
     assert worst["point"] < 1e-5, worst    # m, sensor frame
     assert worst["reward"] < 1e-4, worst
     assert worst["grazing"] < 2e-2, worst  # N
+
+
+def test_warp_capacities_are_config():
+    env = tasks.make("balance", num_envs=1, obs="cop", seed=0, backend="warp", warp_device=DEV,
+                     warp_nconmax=32, warp_njmax=96)
+    assert (env.backend.dev.d.naconmax, env.backend.dev.d.njmax) == (32, 96)
+    with pytest.raises(ValueError, match="warp_njmax"):
+        tasks.make_config("balance", warp_njmax=-1)
