@@ -47,13 +47,15 @@ class RunExistsError(ValueError):
 
 def resolve_device(device: str, env: dict | None = None) -> str:
     """The torch device of this process: ``device`` unless ``WORLD_SIZE > 1`` (torchrun), where
-    it must be CUDA and becomes ``cuda:LOCAL_RANK`` (rsl-rl requires exactly that)."""
+    ``cuda`` becomes ``cuda:LOCAL_RANK`` (rsl-rl requires exactly that; NCCL) and ``cpu`` stays
+    (data-parallel CPU processes over gloo, :func:`_runner_class`)."""
     env = os.environ if env is None else env
     world = int(env.get("WORLD_SIZE", "1"))
-    if world <= 1:
+    if world <= 1 or device == "cpu":
         return device
     if not device.startswith("cuda"):
-        raise ValueError(f"device: multi-GPU training (WORLD_SIZE={world}) needs --device cuda, got {device!r}")
+        raise ValueError(f"device: multi-process training (WORLD_SIZE={world}) needs --device cuda or cpu, "
+                         f"got {device!r}")
     return f"cuda:{int(env.get('LOCAL_RANK', '0'))}"
 
 
@@ -120,7 +122,22 @@ def _runner_class(distillation: bool = False):
     from rsl_rl.runners import DistillationRunner, OnPolicyRunner
 
     class Runner(DistillationRunner if distillation else OnPolicyRunner):
-        """rsl-rl's runner with atomic checkpoints that also record the environment steps."""
+        """rsl-rl's runner with atomic checkpoints that also record the environment steps, and
+        multi-process training on the CPU: under torchrun with device ``cpu`` the ranks join a
+        gloo process group (rsl-rl itself only knows NCCL on ``cuda:LOCAL_RANK``); gradients,
+        normalizers and the adaptive learning rate are then reduced exactly as on GPUs."""
+
+        def _configure_multi_gpu(self) -> None:
+            world = int(os.getenv("WORLD_SIZE", "1"))
+            if world <= 1 or str(self.device) != "cpu":
+                return super()._configure_multi_gpu()
+            self.gpu_world_size, self.is_distributed = world, True
+            self.gpu_local_rank = int(os.getenv("LOCAL_RANK", "0"))
+            self.gpu_global_rank = int(os.getenv("RANK", "0"))
+            self.cfg["multi_gpu"] = {"global_rank": self.gpu_global_rank, "local_rank": self.gpu_local_rank,
+                                     "world_size": world}
+            if not torch.distributed.is_initialized():
+                torch.distributed.init_process_group(backend="gloo", rank=self.gpu_global_rank, world_size=world)
 
         def save(self, path: str, infos: dict | None = None) -> None:
             saved = self.alg.save()

@@ -15,6 +15,8 @@ Under ``torchrun`` (``WORLD_SIZE > 1``) each process trains on ``cuda:LOCAL_RANK
 
 from __future__ import annotations
 
+import os
+
 from copskin.errors import UsageError, output_dir, positive_int, user_input
 from copskin.tactile.representations import REPRESENTATIONS
 
@@ -187,6 +189,8 @@ def run(args) -> int:
         except RunExistsError as exc:  # raised before anything is written
             raise UsageError(f"{'--run-dir' if args.run_dir else '--out/--seed'}: {exc}") from exc
     last = res["last"] or {}
+    if int(os.environ.get("RANK", "0")) != 0:  # torchrun: rank 0 reports (the others log nothing)
+        return 0
     console.print(f"run {res['run_dir']}: iteration {res['iteration']}, {res['env_steps']} env steps, "
                   f"mean reward {last.get('mean_reward')}")
     return 0

@@ -72,8 +72,9 @@ def test_multi_gpu_device_path():
     assert resolve_device("cpu", {}) == "cpu"
     assert resolve_device("cuda", {"WORLD_SIZE": "1"}) == "cuda"
     assert resolve_device("cuda", {"WORLD_SIZE": "4", "LOCAL_RANK": "2"}) == "cuda:2"
+    assert resolve_device("cpu", {"WORLD_SIZE": "2", "LOCAL_RANK": "1"}) == "cpu"  # gloo ranks
     with pytest.raises(ValueError, match="WORLD_SIZE=2"):
-        resolve_device("cpu", {"WORLD_SIZE": "2", "LOCAL_RANK": "0"})
+        resolve_device("mps", {"WORLD_SIZE": "2", "LOCAL_RANK": "0"})
 
 
 def test_cli_parses_the_issue_arguments():
@@ -105,10 +106,22 @@ def test_every_representation_builds_and_acts(obs, small):
 
 
 def test_torchrun_environment_reaches_the_runner(tmp_path, small, monkeypatch):
-    """Under torchrun (WORLD_SIZE > 1) train() asks for cuda:LOCAL_RANK before building anything."""
+    """Under torchrun (WORLD_SIZE > 1) train() hands the runner cuda:LOCAL_RANK (NCCL), or cpu
+    (gloo ranks); rank 1 writes nothing."""
+    import copskin.rl.runner as runner_mod
+
+    seen = []
+
+    def fake_build(cfg, env, log_dir, device):
+        seen.append(device)
+        raise RuntimeError("stop before rsl-rl")
+
+    monkeypatch.setattr(runner_mod, "build_runner", fake_build)
     monkeypatch.setenv("WORLD_SIZE", "2")
     monkeypatch.setenv("LOCAL_RANK", "1")
     monkeypatch.setenv("RANK", "1")
-    with pytest.raises(ValueError, match="needs --device cuda"):
-        train(small(device="cpu"), out=tmp_path, console=False)
-    assert not (tmp_path / "drop").exists()
+    for device in ("cuda", "cpu"):
+        with pytest.raises(RuntimeError, match="stop before rsl-rl"):
+            train(small(device=device), out=tmp_path, console=False)
+    assert seen == ["cuda:1", "cpu"]
+    assert not list(tmp_path.rglob("run.yaml"))
