@@ -1,15 +1,18 @@
 """Choosing the physics backend: ``copskin train --backend``, the gpu preset's default, the
 run config and make_env; clear one-line errors where MuJoCo Warp or CUDA is missing."""
 
-import importlib.util
-
 import pytest
 import torch
 
 from copskin.errors import UsageError
 from copskin.rl.config import RunConfig, preset
 
-HAS_WARP = importlib.util.find_spec("mujoco_warp") is not None
+try:
+    import mujoco_warp  # noqa: F401
+
+    HAS_WARP = True
+except ImportError:
+    HAS_WARP = False
 
 
 def _args(*extra):

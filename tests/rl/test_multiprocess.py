@@ -2,7 +2,6 @@
 environments and physics backend, train two PPO iterations; rsl-rl's reductions keep the actors
 identical while the environments differ. Slow (two processes, ≈ 20 s each)."""
 
-import importlib.util
 import json
 import os
 import socket
@@ -24,8 +23,8 @@ def _free_port() -> int:
 @pytest.mark.slow
 @pytest.mark.parametrize("backend", ["batch", "warp"])
 def test_two_cpu_ranks_stay_in_sync(tmp_path, backend):
-    if backend == "warp" and importlib.util.find_spec("mujoco_warp") is None:
-        pytest.skip("MuJoCo Warp not installed: pip install 'copskin[warp]'")
+    if backend == "warp":
+        pytest.importorskip("mujoco_warp", reason="MuJoCo Warp not installed: pip install 'copskin[warp]'")
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2]), OMP_NUM_THREADS="1")
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port",
            str(_free_port()), str(WORKER), str(tmp_path), backend]
