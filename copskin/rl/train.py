@@ -8,6 +8,7 @@ Examples::
     copskin train --resume runs/balance/cop-gru-s0 --iterations 200            # continue
     copskin train --task balance --obs cop --recipe teacher-student            # teacher -> student
     torchrun --nproc_per_node 4 -m copskin train --task balance --preset gpu --device cuda --seed 0
+    torchrun --nproc_per_node 2 -m copskin train --task balance --device cpu --seed 0    # CPU ranks, gloo
 
 Under ``torchrun`` (``WORLD_SIZE > 1``) each process trains on ``cuda:LOCAL_RANK`` with its own
 ``--num-envs`` environments (seeded ``seed + RANK``); rsl-rl averages the gradients.
@@ -18,9 +19,8 @@ from __future__ import annotations
 import os
 
 from copskin.errors import UsageError, output_dir, positive_int, user_input
-from copskin.tactile.representations import REPRESENTATIONS
-
 from copskin.sim.backend import BACKENDS
+from copskin.tactile.representations import REPRESENTATIONS
 
 from .config import ARCHS, PRESETS, preset
 
