@@ -47,13 +47,15 @@ class RunExistsError(ValueError):
 
 def resolve_device(device: str, env: dict | None = None) -> str:
     """The torch device of this process: ``device`` unless ``WORLD_SIZE > 1`` (torchrun), where
-    it must be CUDA and becomes ``cuda:LOCAL_RANK`` (rsl-rl requires exactly that)."""
+    ``cuda`` becomes ``cuda:LOCAL_RANK`` (rsl-rl requires exactly that; NCCL) and ``cpu`` stays
+    (data-parallel CPU processes over gloo, :func:`_runner_class`)."""
     env = os.environ if env is None else env
     world = int(env.get("WORLD_SIZE", "1"))
-    if world <= 1:
+    if world <= 1 or device == "cpu":
         return device
     if not device.startswith("cuda"):
-        raise ValueError(f"device: multi-GPU training (WORLD_SIZE={world}) needs --device cuda, got {device!r}")
+        raise ValueError(f"device: multi-process training (WORLD_SIZE={world}) needs --device cuda or cpu, "
+                         f"got {device!r}")
     return f"cuda:{int(env.get('LOCAL_RANK', '0'))}"
 
 
@@ -69,7 +71,12 @@ def task_name(task: str) -> str:
 def make_env(cfg: RunConfig, seed_offset: int = 0, **overrides):
     """The run's VecEnv: ``tasks.make(task, num_envs, obs, seed + seed_offset, nthread, **task_overrides)``,
     wrapped in :class:`~copskin.rl.history.HistoryWrapper` for ``arch="mlp"`` with ``history > 1``.
-    ``overrides`` (e.g. an evaluation condition) update the task overrides."""
+    ``overrides`` (e.g. an evaluation condition) update the task overrides.
+
+    Physics: ``backend`` in ``overrides``, else ``"batch"`` — evaluation, checks and analysis run
+    on the CPU reference physics on any machine; :func:`train` passes ``backend=cfg.backend``.
+    With ``"warp"`` the physics runs on the learner's GPU (``cuda:LOCAL_RANK`` under torchrun)
+    unless ``warp_device`` is given."""
     from copskin import tasks
 
     from .history import HistoryWrapper
@@ -77,6 +84,9 @@ def make_env(cfg: RunConfig, seed_offset: int = 0, **overrides):
     kw = dict(cfg.task_overrides)
     kw.update(overrides)
     kw.setdefault("nthread", cfg.nthread)
+    kw.setdefault("backend", "batch")
+    if kw["backend"] == "warp" and cfg.device.startswith("cuda"):
+        kw.setdefault("warp_device", resolve_device(cfg.device))  # "cuda" or "cuda:K"
     num_envs = kw.pop("num_envs", cfg.num_envs)
     env = tasks.make(task_name(cfg.task), num_envs=num_envs, obs=cfg.obs, seed=cfg.seed + seed_offset, **kw)
     if cfg.arch == "mlp" and cfg.history > 1:
@@ -112,7 +122,22 @@ def _runner_class(distillation: bool = False):
     from rsl_rl.runners import DistillationRunner, OnPolicyRunner
 
     class Runner(DistillationRunner if distillation else OnPolicyRunner):
-        """rsl-rl's runner with atomic checkpoints that also record the environment steps."""
+        """rsl-rl's runner with atomic checkpoints that also record the environment steps, and
+        multi-process training on the CPU: under torchrun with device ``cpu`` the ranks join a
+        gloo process group (rsl-rl itself only knows NCCL on ``cuda:LOCAL_RANK``); gradients,
+        normalizers and the adaptive learning rate are then reduced exactly as on GPUs."""
+
+        def _configure_multi_gpu(self) -> None:
+            world = int(os.getenv("WORLD_SIZE", "1"))
+            if world <= 1 or str(self.device) != "cpu":
+                return super()._configure_multi_gpu()
+            self.gpu_world_size, self.is_distributed = world, True
+            self.gpu_local_rank = int(os.getenv("LOCAL_RANK", "0"))
+            self.gpu_global_rank = int(os.getenv("RANK", "0"))
+            self.cfg["multi_gpu"] = {"global_rank": self.gpu_global_rank, "local_rank": self.gpu_local_rank,
+                                     "world_size": world}
+            if not torch.distributed.is_initialized():
+                torch.distributed.init_process_group(backend="gloo", rank=self.gpu_global_rank, world_size=world)
 
         def save(self, path: str, infos: dict | None = None) -> None:
             saved = self.alg.save()
@@ -288,7 +313,7 @@ def train(cfg: RunConfig, out: str | os.PathLike = "runs", run_dir=None, resume=
     """Train (or continue) a run; returns ``{"run_dir", "iteration", "env_steps", "last": metrics row}``.
 
     ``resume``: a run directory; its ``run.yaml`` replaces ``cfg`` except ``iterations``
-    (``iterations`` or ``cfg.iterations`` more are run) and ``device``. Otherwise the run goes to
+    (``iterations`` or ``cfg.iterations`` more are run), ``device`` and ``backend``. Otherwise the run goes to
     ``run_dir`` or ``<out>/<task>/<cfg.name>``, which must not already hold checkpoints."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -300,6 +325,7 @@ def train(cfg: RunConfig, out: str | os.PathLike = "runs", run_dir=None, resume=
             raise ValueError(f"resume: expected a run directory with run.yaml, got {run_dir}")
         saved = RunConfig.load(run_dir / "run.yaml")
         saved.device = cfg.device
+        saved.backend = cfg.backend
         cfg = saved
         ckpt = latest_checkpoint(run_dir)
     else:
@@ -325,7 +351,7 @@ def train(cfg: RunConfig, out: str | os.PathLike = "runs", run_dir=None, resume=
         if rank == 0:
             _drop_unsaved_metrics(run_dir, start_it)
     torch.manual_seed(cfg.seed * 1000003 + start_it + rank)
-    env = make_env(cfg, seed_offset=rank + 7919 * start_it)
+    env = make_env(cfg, seed_offset=rank + 7919 * start_it, backend=cfg.backend)
     if rank == 0:
         if ckpt is None:
             cfg.save(run_dir / "run.yaml")
@@ -379,7 +405,8 @@ def load_policy(run_dir, checkpoint: str | os.PathLike | None = None, num_envs: 
                 env=None, **env_overrides):
     """``(cfg, env, runner, policy)`` for a run's checkpoint (newest by default): ``env`` or one
     built with ``num_envs`` and ``env_overrides``; ``policy`` is rsl-rl's inference actor
-    (deterministic output, ``policy.reset(dones)``, ``policy.get_hidden_state()``)."""
+    (deterministic output, ``policy.reset(dones)``, ``policy.get_hidden_state()``). The env's
+    physics is the CPU ``batch`` backend unless ``env_overrides`` name one (:func:`make_env`)."""
     run_dir = Path(run_dir)
     if not (run_dir / "run.yaml").exists():
         raise ValueError(f"run directory: expected run.yaml in {run_dir}")
