@@ -27,6 +27,8 @@ import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from copskin.io.configs import config_from_dict, config_to_dict, set_dotted
+from copskin.io.files import atomic_write_text
 from copskin.tactile.representations import REPRESENTATIONS
 
 __all__ = ["PPOConfig", "ModelConfig", "CurriculumConfig", "DistillConfig", "RunConfig", "ACTOR_OBS", "ALGORITHMS",
@@ -337,9 +339,6 @@ class RunConfig:
     def save(self, path) -> Path:
         import yaml
 
-        from copskin.tactile.geometry import atomic_write_text
-        from copskin.tasks.config import config_to_dict
-
         atomic_write_text(path, yaml.safe_dump(config_to_dict(self), sort_keys=False))
         return Path(path)
 
@@ -347,39 +346,8 @@ class RunConfig:
     def load(cls, path) -> "RunConfig":
         import yaml
 
-        from copskin.tasks.config import config_from_dict
-
         d = yaml.safe_load(Path(path).read_text())
         return config_from_dict(cls, d)
-
-
-def set_dotted(cfg, key: str, value):
-    """Set ``cfg.<a>.<b>... = value`` for a dotted ``key`` (e.g. ``"ppo.learning_rate"``,
-    ``"actor.init_std"``) of a nested dataclass config; ``value`` is cast to the current value's
-    type (a list for a tuple field). Unknown keys raise ``ValueError`` listing the valid ones."""
-    obj, parts = cfg, key.split(".")
-    for i, part in enumerate(parts):
-        names = [f.name for f in dataclasses.fields(obj)] if dataclasses.is_dataclass(obj) else []
-        if part not in names:
-            where = ".".join(parts[:i]) or type(cfg).__name__
-            raise ValueError(f"config key {key!r}: {where} has no field {part!r}; expected one of {names}")
-        if i < len(parts) - 1:
-            obj = getattr(obj, part)
-    old = getattr(obj, parts[-1])
-    if isinstance(old, (int, float)) and not isinstance(old, bool) and isinstance(value, str):
-        try:  # YAML 1.1 reads "3e-4" (no dot) as a string
-            value = float(value)
-        except ValueError:
-            pass
-    if isinstance(old, tuple):
-        value = tuple(value) if isinstance(value, (list, tuple)) else (value,)
-    elif isinstance(old, bool) or old is None or isinstance(value, type(old)):
-        pass
-    elif isinstance(old, (int, float)) and isinstance(value, (int, float)):
-        value = type(old)(value)
-    else:
-        raise ValueError(f"config key {key!r}: expected a {type(old).__name__}, got {value!r}")
-    setattr(obj, parts[-1], value)
 
 
 def preset(name: str, task: str = "balance", obs: str = "cop", arch: str = "gru", history: int | None = None,

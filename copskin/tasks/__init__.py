@@ -8,15 +8,17 @@
     obs, rew, dones, extras = env.step(actions)
 
 ``overrides`` set fields of the task's config (a :class:`~copskin.tasks.config.TaskConfig`
-subclass); names of :class:`~copskin.tasks.observations.ObsConfig` fields (``modules``,
-``normal_only``, ``taxel_mask``, ``joint_delay``, ``contact_delay``, ``noise`` — a
-``NoiseConfig`` or a bool) go to its ``observation`` part. The shared pipeline: :mod:`.actions`, :mod:`.observations`,
+subclass, :func:`~copskin.tasks.config.apply_overrides`): dotted keys reach any nested field
+(``**{"rewards.goal_distance.weight": 2.0}``, ``copskin train --set
+rewards.goal_distance.weight=2``); names of :class:`~copskin.tasks.observations.ObsConfig`
+fields (``modules``, ``normal_only``, ``taxel_mask``, ``joint_delay``, ``contact_delay``,
+``noise`` — a ``NoiseConfig`` or a bool) go to its ``observation`` part, names of its
+randomization table (``ball_mass``, ``peg_friction`` ...) to ``randomization``. The shared pipeline: :mod:`.actions`, :mod:`.observations`,
 :mod:`.noise`, :mod:`.delay`, :mod:`.base` (the hooks a task implements).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
 
 __all__ = ["make", "register", "TASKS", "make_config"]
@@ -50,25 +52,10 @@ def task_class(name: str):
 
 def make_config(name: str, num_envs: int = 64, obs: str = "cop", seed: int = 0, **overrides):
     """The config :func:`make` would build (see the module docstring for ``overrides``)."""
-    from .observations import ObsConfig
+    from .config import apply_overrides
 
-    cls = task_class(name)
-    obs_fields = {f.name for f in dataclasses.fields(ObsConfig)} - {"representation"}
-    obs_kw = {k: overrides.pop(k) for k in list(overrides) if k in obs_fields}
-    known = {f.name for f in dataclasses.fields(cls.Config)}
-    bad = set(overrides) - known
-    if bad:
-        raise ValueError(f"make overrides: unknown option(s) {sorted(bad)} for task {name!r}; expected fields of "
-                         f"{cls.Config.__name__} or ObsConfig")
-    cfg = cls.Config(num_envs=num_envs, obs=obs, seed=seed, **overrides)
-    if obs_kw:
-        if "modules" in obs_kw:
-            obs_kw["modules"] = tuple(obs_kw["modules"])
-        if isinstance(obs_kw.get("noise"), bool):  # noise=False: no observation noise
-            from .noise import NoiseConfig
-
-            obs_kw["noise"] = NoiseConfig(enabled=obs_kw["noise"])
-        cfg.observation = dataclasses.replace(cfg.observation, **obs_kw)
+    cfg = task_class(name).Config(num_envs=num_envs, obs=obs, seed=seed)
+    apply_overrides(cfg, overrides)
     cfg.validate()
     return cfg
 

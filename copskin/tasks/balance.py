@@ -33,10 +33,17 @@ ball_fallen            1(ball fallen)                                           
 action_diff            tanh(‖a_t − a_{t−1}‖² / 16)                                 −1.0
 =====================  ==========================================================  =======
 
+The table is data: ``cfg.rewards`` (:class:`BalanceRewards`, one row per term: signed weight
+and the kernel scale — the 0.05, 0.3, 0.15, 0.5 and 16 above; 0 N is plate_contact's threshold),
+saved in the run's ``task.yaml`` and overridden like any field (``--set
+rewards.goal_distance.weight=2``, ``--set rewards.plate_yaw.scale=0.25``); the terms are the
+small functions at the end of this module (:data:`REWARD_FUNCTIONS`).
+
 "Ball fallen" (termination): the ball's centre is more than its radius below the plate's
 default top surface (the paper's absolute 0.2 m threshold belongs to its scene's height).
 
-Randomization (paper Table 7, per episode): ball mass U(0.05, 0.25) kg; ball and plate
+Randomization (paper Table 7, per episode; the table is ``cfg.randomization``,
+:class:`BalanceRandomization`, e.g. ``--set ball_mass=[0.1,0.1]``): ball mass U(0.05, 0.25) kg; ball and plate
 friction — MuJoCo has one sliding coefficient per geom pair (the larger of the two geoms'),
 so of the table's static and dynamic ranges the dynamic one is sampled and used: ball and
 plate U(0.0, 0.01), hand U(1.8, 1.9); ball initial position: the table's U(−5, 5) cm per axis
@@ -64,31 +71,74 @@ the cap for those that did not fall) and ``fell`` (fraction).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 
 from .actions import ActionConfig
-from .base import RewardTerm, Task
+from .base import Task
 from .balance_scene import (BALLS, BASE_Z, SUPPORT_PITCH, SUPPORT_Q, TIP_FINGERS, build_balance_spec,
                             hand_quat, limit_collisions_to_tips, support_check)
-from .config import TaskConfig
+from .config import Randomization, RewardTermCfg, TaskConfig, reward_term
+from .quat import quat_mul_t, quat_rotate_t
 
-__all__ = ["BalanceConfig", "BalanceTask", "REWARD_WEIGHTS", "COLLIDE"]
+__all__ = ["BalanceConfig", "BalanceRewards", "BalanceRandomization", "BalanceTask", "REWARD_FUNCTIONS", "COLLIDE"]
 
 #: which hand geoms collide (``BalanceConfig.collide``): ``"all"`` every link and pad;
 #: ``"tips"`` only the distal links of the four supporting fingers (link box, tip pads, shield):
 #: nothing else on the palm-up hand can reach the plate or the ball before the episode ends
 COLLIDE = ("all", "tips")
 
-#: Table 6 weights, signed (penalties negative)
-REWARD_WEIGHTS = {"goal_distance": 1.0, "plate_contact": 0.2, "ball_plate_velocity": -1.0,
-                  "plate_position": -1.0, "plate_yaw": -1.0, "ball_fallen": -200.0, "action_diff": -1.0}
+@dataclass
+class BalanceRewards:
+    """Table 6, ball balancing: ``weight`` signed (penalties negative), ``scale`` the kernel
+    scale of the term's function (:data:`REWARD_FUNCTIONS`, module docstring)."""
+
+    goal_distance: RewardTermCfg = reward_term(1.0, 0.05)          # exp(−d / scale), m
+    plate_contact: RewardTermCfg = reward_term(0.2, 0.0)           # Σ 1(‖f_i‖ > scale), N
+    ball_plate_velocity: RewardTermCfg = reward_term(-1.0, 0.3)    # tanh(‖v_b − v_p‖ / scale), m/s
+    plate_position: RewardTermCfg = reward_term(-1.0, 0.15)        # tanh(‖p − p_default‖ / scale), m
+    plate_yaw: RewardTermCfg = reward_term(-1.0, 0.5)              # tanh(|yaw| / scale), rad
+    ball_fallen: RewardTermCfg = reward_term(-200.0)               # 1(ball fallen)
+    action_diff: RewardTermCfg = reward_term(-1.0, 16.0)           # tanh(‖a_t − a_{t−1}‖² / scale)
+
+
+@dataclass
+class BalanceRandomization(Randomization):
+    """Table 7, ball balancing (module docstring), per episode. Pairs ``(lo, hi)``: ``U(lo, hi)``;
+    numbers ``a``: offsets ``+U(−a, a)``. Frictions are the dynamic ranges (MuJoCo has one
+    sliding coefficient: the table's static ranges, ball and plate [0.01, 0.02], hand
+    [1.9, 2.0], are not sampled). ``ball_offset`` is the table's ±5 cm, drawn scaled by
+    ``ball_offset_scale`` (not a Table 7 row: the ball must start inside the support triangle)."""
+
+    ball_mass: tuple[float, float] = (0.05, 0.25)       # kg
+    ball_friction: tuple[float, float] = (0.0, 0.01)
+    ball_offset: float = 0.05                           # m, per plate axis
+    ball_offset_scale: float = 0.3
+    plate_mass: tuple[float, float] = (0.035, 0.055)    # kg (inertia scaled with it)
+    plate_friction: tuple[float, float] = (0.0, 0.01)
+    plate_offset: float = 0.005                         # m, per horizontal axis
+    hand_friction: tuple[float, float] = (1.8, 1.9)
+    hand_tilt: float = 0.02                             # rad, roll and pitch of the base
+    joint_offset: float = 0.05                          # rad, on the initial joint state
+
+    def validate(self, owner: str = "BalanceConfig") -> None:
+        super().validate(owner)
+        for k in ("plate_mass", "plate_friction", "ball_mass", "ball_friction", "hand_friction"):
+            lo, hi = getattr(self, k)
+            if not 0 <= lo <= hi:
+                raise ValueError(f"{owner} randomization.{k}: expected 0 <= lo <= hi, got {(lo, hi)}")
+        if self.plate_mass[0] <= 0 or self.ball_mass[0] <= 0:
+            raise ValueError(f"{owner} randomization.plate_mass/ball_mass: expected positive masses")
+        for k in ("ball_offset", "ball_offset_scale", "plate_offset", "hand_tilt", "joint_offset"):
+            if not getattr(self, k) >= 0:
+                raise ValueError(f"{owner} randomization.{k}: expected a half-range >= 0, got {getattr(self, k)}")
 
 
 @dataclass
 class BalanceConfig(TaskConfig):
-    """Ball balancing settings (module docstring). Ranges are ``(lo, hi)`` of uniform draws."""
+    """Ball balancing settings (module docstring); ``rewards`` and ``randomization`` are the
+    Table 6 / Table 7 tables (:class:`BalanceRewards`, :class:`BalanceRandomization`)."""
 
     kp: float = 6.0
     kv: float = 0.15
@@ -99,23 +149,15 @@ class BalanceConfig(TaskConfig):
     ball: str = "train"
     plate_half: float = 0.06
     plate_half_thickness: float = 0.0025
-    plate_mass: tuple[float, float] = (0.035, 0.055)
-    plate_friction: tuple[float, float] = (0.0, 0.01)
-    plate_offset: float = 0.005
-    ball_mass: tuple[float, float] = (0.05, 0.25)
-    ball_friction: tuple[float, float] = (0.0, 0.01)
-    ball_offset: float = 0.05
-    ball_offset_scale: float = 0.3
-    hand_friction: tuple[float, float] = (1.8, 1.9)
-    hand_tilt: float = 0.02
     hand_tilt_bias: tuple[float, float] = (0.0, 0.0)
-    joint_offset: float = 0.05
     joint_offset_targets: bool = False
     reward_dt: bool = True
     timestep: float = 0.01
     substeps: int = 5
     taxel_sites: bool = False
     collide: str = "tips"
+    randomization: BalanceRandomization = field(default_factory=BalanceRandomization)
+    rewards: BalanceRewards = field(default_factory=BalanceRewards)
 
     def __post_init__(self):
         if self.action is None:
@@ -123,32 +165,20 @@ class BalanceConfig(TaskConfig):
 
     def validate(self) -> None:
         super().validate()
+        r = self.randomization
         if self.collide not in COLLIDE:
             raise ValueError(f"BalanceConfig collide: expected one of {COLLIDE}, got {self.collide!r}")
         if self.ball not in BALLS:
             raise ValueError(f"BalanceConfig ball: expected one of {sorted(BALLS)}, got {self.ball!r}")
-        if not 0 < self.ball_offset * self.ball_offset_scale < self.plate_half:
-            raise ValueError("BalanceConfig ball_offset × ball_offset_scale: expected an offset inside the plate "
-                             f"(< {self.plate_half} m), got {self.ball_offset * self.ball_offset_scale}")
-        for k in ("plate_mass", "plate_friction", "ball_mass", "ball_friction", "hand_friction"):
-            lo, hi = getattr(self, k)
-            if not 0 <= lo <= hi:
-                raise ValueError(f"BalanceConfig {k}: expected 0 <= lo <= hi, got {(lo, hi)}")
-        if self.plate_mass[0] <= 0 or self.ball_mass[0] <= 0:
-            raise ValueError("BalanceConfig plate_mass/ball_mass: expected positive masses")
+        if not 0 < r.ball_offset * r.ball_offset_scale < self.plate_half:
+            raise ValueError("BalanceConfig randomization.ball_offset × ball_offset_scale: expected an offset inside "
+                             f"the plate (< {self.plate_half} m), got {r.ball_offset * r.ball_offset_scale}")
 
 
 def _yaw_rel(q: torch.Tensor) -> torch.Tensor:
     """Yaw (rad, about world z) of unit quaternions ``q (N, 4)`` (w, x, y, z) w.r.t. identity."""
     w, x, y, z = q.unbind(-1)
     return torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-
-
-def _quat_rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """Rotate vectors ``v (N, 3)`` by unit quaternions ``q (N, 4)`` (w, x, y, z)."""
-    w, u = q[:, :1], q[:, 1:]
-    t = 2 * torch.cross(u, v, dim=-1)
-    return v + w * t + torch.cross(u, t, dim=-1)
 
 
 class BalanceTask(Task):
@@ -173,7 +203,7 @@ class BalanceTask(Task):
         if c.collide == "tips":
             limit_collisions_to_tips(spec)
         return build_balance_spec(spec, self.ball_spec, c.plate_half, c.plate_half_thickness,
-                                  0.5 * (c.plate_mass[0] + c.plate_mass[1]))
+                                  0.5 * (c.randomization.plate_mass[0] + c.randomization.plate_mass[1]))
 
     def setup(self) -> None:
         import mujoco
@@ -221,43 +251,44 @@ class BalanceTask(Task):
 
     def reset_envs(self, ids: torch.Tensor) -> torch.Tensor:
         c, n, b = self.cfg, len(ids), self.backend
+        r = c.randomization
         rnd = c.randomize
         u = (lambda shape, lo, hi: self.draw(shape, lo, hi)) if rnd else (
             lambda shape, lo, hi: torch.full(shape if isinstance(shape, tuple) else (shape,), 0.5 * (lo + hi),
                                              dtype=torch.float64))
         # hand tilt (roll about x, pitch about y) of the fixed base
-        roll, pitch = u(n, -c.hand_tilt, c.hand_tilt), u(n, -c.hand_tilt, c.hand_tilt)
+        roll, pitch = u(n, -r.hand_tilt, r.hand_tilt), u(n, -r.hand_tilt, r.hand_tilt)
         roll, pitch = roll + float(c.hand_tilt_bias[0]), pitch + float(c.hand_tilt_bias[1])
         qr = torch.stack([torch.cos(roll / 2), torch.sin(roll / 2), 0 * roll, 0 * roll], -1)
         qp = torch.stack([torch.cos(pitch / 2), 0 * pitch, torch.sin(pitch / 2), 0 * pitch], -1)
         # (a fixed base's small rotation leaves mj_setConst's constants as they are)
-        b.set_field("body_quat", _quat_mul(_quat_mul(qr, qp), self.palm_quat0.expand(n, 4)), ids=ids,
+        b.set_field("body_quat", quat_mul_t(quat_mul_t(qr, qp), self.palm_quat0.expand(n, 4)), ids=ids,
                     index=self.palm_id, set_const=False)
         # hand joints
-        q0 = self.q_support + u((n, 16), -c.joint_offset, c.joint_offset)
+        q0 = self.q_support + u((n, 16), -r.joint_offset, r.joint_offset)
         q0 = torch.minimum(torch.maximum(q0, self.q_lower), self.q_upper)
         b.qpos[ids.unsqueeze(1), self.qpos_ids.unsqueeze(0)] = q0
         # masses and frictions (the ranges' midpoints without randomization)
-        mp = u(n, *c.plate_mass)
+        mp = u(n, *r.plate_mass)
         b.set_field("body_mass", mp, ids=ids, index=self.plate_id, set_const=False)
         b.set_field("body_inertia", self.plate_inertia0 * (mp / self.plate_mass0).unsqueeze(-1), ids=ids,
                     index=self.plate_id, set_const=False)
-        b.set_field("geom_friction", u(n, *c.plate_friction), ids=ids, index=(self.plate_geom, 0))
-        hf = u(n, *c.hand_friction)
+        b.set_field("geom_friction", u(n, *r.plate_friction), ids=ids, index=(self.plate_geom, 0))
+        hf = u(n, *r.hand_friction)
         b.set_field("geom_friction", hf.unsqueeze(-1).expand(n, len(self.hand_geoms)), ids=ids,
                     index=(self.hand_geoms, 0))
         if c.ball == "train":
-            mb = u(n, *c.ball_mass)
+            mb = u(n, *r.ball_mass)
             b.set_field("body_mass", mb, ids=ids, index=self.ball_id, set_const=False)
             b.set_field("body_inertia", self.ball_inertia0 * (mb / self.ball_mass0).unsqueeze(-1), ids=ids,
                         index=self.ball_id, set_const=False)
-            b.set_field("geom_friction", u(n, *c.ball_friction), ids=ids, index=(self.ball_geom, 0))
+            b.set_field("geom_friction", u(n, *r.ball_friction), ids=ids, index=(self.ball_geom, 0))
         b.set_const(ids)  # masses and inertias -> derived constants, once
         # the plate level just above the highest fingertip, the ball on it
         b.qpos[ids, self.plate_q:self.plate_q + 7] = torch.tensor([0, 0, 1.0, 1, 0, 0, 0], dtype=torch.float64)
         b.forward(ids)
         top = self._tips_top(ids)
-        pxy = self.plate_default[:2] + u((n, 2), -c.plate_offset, c.plate_offset)
+        pxy = self.plate_default[:2] + u((n, 2), -r.plate_offset, r.plate_offset)
         t = c.plate_half_thickness
         plate = torch.cat([pxy, (top + t + 2e-4).unsqueeze(-1),
                            torch.tensor([1.0, 0, 0, 0], dtype=torch.float64).expand(n, 4)], -1)
@@ -266,7 +297,7 @@ class BalanceTask(Task):
         park = torch.tensor([0.3, 0.0, self.ball_spec.radius, 1.0, 0, 0, 0], dtype=torch.float64)
         b.qpos[ids, self.ball_q:self.ball_q + 7] = park
         b.qvel[ids] = 0.0
-        off = c.ball_offset * c.ball_offset_scale
+        off = r.ball_offset * r.ball_offset_scale
         self._ball_offset[ids] = u((n, 2), -off, off) if rnd else torch.zeros(n, 2, dtype=torch.float64)
         if c.joint_offset_targets:
             return q0
@@ -278,7 +309,7 @@ class BalanceTask(Task):
         r, t = self.ball_spec.radius, self.cfg.plate_half_thickness
         local = torch.cat([self._ball_offset[ids], torch.full((n, 1), t + r + 2e-4, dtype=torch.float64)], -1)
         pq = b.qpos[ids, self.plate_q + 3:self.plate_q + 7]
-        pos = b.qpos[ids, self.plate_q:self.plate_q + 3] + _quat_rotate(pq, local)
+        pos = b.qpos[ids, self.plate_q:self.plate_q + 3] + quat_rotate_t(pq, local)
         b.qpos[ids, self.ball_q:self.ball_q + 7] = torch.cat(
             [pos, torch.tensor([1.0, 0, 0, 0], dtype=torch.float64).expand(n, 4)], -1)
         b.qvel[ids, self.ball_v:self.ball_v + 6] = 0.0
@@ -295,7 +326,7 @@ class BalanceTask(Task):
 
     def plate_angvel(self):
         """World-frame angular velocity (MuJoCo's free-joint qvel holds it in the body frame)."""
-        return _quat_rotate(self.plate_quat(), self.backend.qvel[:, self.plate_v + 3:self.plate_v + 6])
+        return quat_rotate_t(self.plate_quat(), self.backend.qvel[:, self.plate_v + 3:self.plate_v + 6])
 
     def ball_pos(self):
         return self.backend.qpos[:, self.ball_q:self.ball_q + 3]
@@ -306,7 +337,7 @@ class BalanceTask(Task):
     def goal_offset(self) -> torch.Tensor:
         """Ball − plate centre in the plate's frame ``(N, 3)`` (m); x, y lie in the plate plane."""
         qc = self.plate_quat() * torch.tensor([1.0, -1, -1, -1], dtype=torch.float64)
-        return _quat_rotate(qc, self.ball_pos() - self.plate_pos())
+        return quat_rotate_t(qc, self.ball_pos() - self.plate_pos())
 
     def goal_velocity(self) -> torch.Tensor:
         """Time derivative of :meth:`goal_offset` ``(N, 3)`` (m/s): the ball's velocity relative
@@ -314,7 +345,7 @@ class BalanceTask(Task):
         ``d/dt [Rᵀ (p_b − p_p)] = Rᵀ (v_b − v_p) − ω_p × r``, with ``r`` the plate-frame offset and
         ``ω_p`` the plate's angular velocity in its own frame (MuJoCo's free-joint qvel)."""
         qc = self.plate_quat() * torch.tensor([1.0, -1, -1, -1], dtype=torch.float64)
-        rel = _quat_rotate(qc, self.ball_linvel() - self.plate_linvel())
+        rel = quat_rotate_t(qc, self.ball_linvel() - self.plate_linvel())
         w_local = self.backend.qvel[:, self.plate_v + 3:self.plate_v + 6]
         return rel - torch.cross(w_local, self.goal_offset(), dim=-1)
 
@@ -357,19 +388,6 @@ class BalanceTask(Task):
             out += [f"{name}/{a}" for a in axes]
         return out
 
-    def reward_terms(self) -> list[RewardTerm]:
-        d = self.goal_offset()[:, :2].norm(dim=-1)
-        vals = {
-            "goal_distance": torch.exp(-d / 0.05),
-            "plate_contact": (self.contact.force_w.norm(dim=-1) > 0).sum(-1).to(torch.float64),
-            "ball_plate_velocity": torch.tanh((self.ball_linvel() - self.plate_linvel()).norm(dim=-1) / 0.3),
-            "plate_position": torch.tanh((self.plate_pos() - self.plate_default).norm(dim=-1) / 0.15),
-            "plate_yaw": torch.tanh(_yaw_rel(self.plate_quat()).abs() / 0.5),
-            "ball_fallen": self.ball_fallen().to(torch.float64),
-            "action_diff": torch.tanh(((self.actions - self.prev_actions) ** 2).sum(-1) / 16.0),
-        }
-        return [RewardTerm(k, REWARD_WEIGHTS[k], v) for k, v in vals.items()]
-
     def terminated(self) -> torch.Tensor:
         return self.ball_fallen()
 
@@ -380,8 +398,44 @@ class BalanceTask(Task):
         return {"time_to_fall_s": float(t.mean()), "fell": float(fell.double().mean())}
 
 
-def _quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                        aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
+
+# ---- reward terms (Table 6; the table is BalanceRewards) -------------------------------------
+def goal_distance(task: BalanceTask, scale: float) -> torch.Tensor:
+    """``exp(−‖d‖ / scale)``, ``d`` the ball's offset from the plate centre in the plate's plane."""
+    return torch.exp(-task.goal_offset()[:, :2].norm(dim=-1) / scale)
+
+
+def plate_contact(task: BalanceTask, scale: float) -> torch.Tensor:
+    """``Σ_i 1(‖f_i‖ > scale)`` over the observed modules (true world-frame force, N)."""
+    return (task.contact.force_w.norm(dim=-1) > scale).sum(-1).to(torch.float64)
+
+
+def ball_plate_velocity(task: BalanceTask, scale: float) -> torch.Tensor:
+    """``tanh(‖v_ball − v_plate‖ / scale)`` (world-frame linear velocities, m/s)."""
+    return torch.tanh((task.ball_linvel() - task.plate_linvel()).norm(dim=-1) / scale)
+
+
+def plate_position(task: BalanceTask, scale: float) -> torch.Tensor:
+    """``tanh(‖p_plate − p_plate,default‖ / scale)`` (m)."""
+    return torch.tanh((task.plate_pos() - task.plate_default).norm(dim=-1) / scale)
+
+
+def plate_yaw(task: BalanceTask, scale: float) -> torch.Tensor:
+    """``tanh(|yaw of the plate w.r.t. its default| / scale)`` (rad)."""
+    return torch.tanh(_yaw_rel(task.plate_quat()).abs() / scale)
+
+
+def ball_fallen(task: BalanceTask, scale=None) -> torch.Tensor:
+    """``1(ball fallen)`` (:meth:`BalanceTask.ball_fallen`)."""
+    return task.ball_fallen().to(torch.float64)
+
+
+def action_diff(task: BalanceTask, scale: float) -> torch.Tensor:
+    """``tanh(‖a_t − a_{t−1}‖² / scale)`` (clipped actions)."""
+    return torch.tanh(((task.actions - task.prev_actions) ** 2).sum(-1) / scale)
+
+
+#: term name -> function of the task and the row's scale (BalanceTask.reward_functions)
+REWARD_FUNCTIONS = {f.__name__: f for f in (goal_distance, plate_contact, ball_plate_velocity, plate_position,
+                                            plate_yaw, ball_fallen, action_diff)}
+BalanceTask.reward_functions = REWARD_FUNCTIONS

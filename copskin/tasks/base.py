@@ -11,12 +11,21 @@ named weighted terms, auto-reset, divergence handling, logging — lives here):
                            (``self.backend.qpos[ids]`` ...), randomize their model fields, and
                            return their initial joint targets ``(len(ids), 16)`` (rad)
 ``privileged()``           the critic's privileged terms ``(N, P)`` (true state, no noise)
-``reward_terms()``         a list of :class:`RewardTerm` (name, signed weight, value ``(N,)``)
+``reward_terms()``         a list of :class:`RewardTerm` (name, signed weight, value ``(N,)``);
+                           the default reads the config's reward table (below)
 ``terminated()``           ``(N,)`` bool: the episode ends for a task reason (not time)
 =========================  ==================================================================
 
-and may override ``teacher_state()`` (the true state a privileged teacher sees, default
-``privileged()``), ``episode_metrics(ids)`` (extra numbers logged when episodes of ``ids``
+Reward table (mjlab / IsaacLab style): a task declares ``cfg.rewards`` (a dataclass of
+:class:`~copskin.tasks.config.RewardTermCfg` rows: signed weight, kernel scale) and the class
+attribute ``reward_functions`` (term name → ``f(task, scale) -> (N,)``, a small function that
+reads the state and changes nothing); the default :meth:`Task.reward_terms` evaluates every
+row in the table's order. Episode bookkeeping that rewards or terminations read (first-reach
+flags, success times) lives in ``update_episode_state()``, which :meth:`Task.step` calls after
+the physics and contact and before the rewards.
+
+and may override ``update_episode_state()`` (above), ``teacher_state()`` (the true state a
+privileged teacher sees, default ``privileged()``), ``episode_metrics(ids)`` (extra numbers logged when episodes of ``ids``
 end, e.g. time-to-fall or success), ``privileged_layout()`` and ``post_settle(ids)`` (runs
 after the optional reset settle, ``cfg.reset_settle_s``: the new state first runs that long
 with its targets held, so objects come to rest before the episode starts; each settle costs
@@ -28,7 +37,7 @@ Step (one control period ``timestep × substeps``):
 2. physics: ``substeps`` substeps, forward stages at the new state; diverged simulations
    (NaN, exploding velocity, MuJoCo's bad-state warnings) are flagged, not raised;
 3. contact of the sensed modules (``self.contact``: :class:`~copskin.sim.contact.SimContact`
-   as torch tensors);
+   as torch tensors), then ``update_episode_state()``;
 4. ``r = Σ_k w_k · term_k`` (× control period if ``cfg.reward_dt``; 0 for diverged envs);
 5. ``dones = terminated | time_out | diverged``; ``extras["time_outs"]`` = truncation only;
    ``extras["log"]`` holds every weighted term's mean (``/reward/<name>``), finished
@@ -59,7 +68,7 @@ import numpy as np
 import torch
 
 from .actions import apply_actions
-from .config import TaskConfig
+from .config import TaskConfig, reward_rows
 from .delay import DelayBuffer
 from .observations import NUM_JOINTS, ObservationPipeline
 
@@ -94,6 +103,8 @@ class Task:
     Config: ClassVar[type[TaskConfig]] = TaskConfig
     #: output fields the task reads besides those the base binds
     outputs: ClassVar[tuple[str, ...]] = ()
+    #: reward term name -> ``f(task, scale) -> (N,)``: the functions of ``cfg.rewards``' rows
+    reward_functions: ClassVar[dict] = {}
 
     def __init__(self, cfg: TaskConfig):
         from copskin.robot import allegro
@@ -103,6 +114,11 @@ class Task:
         from copskin.sim.contact import SimCoP
 
         cfg.validate()
+        if cfg.rewards is not None:
+            rows = {name for name, _ in reward_rows(cfg.rewards)}
+            if rows != set(self.reward_functions):
+                raise ValueError(f"{type(self).__name__} rewards: the table's terms {sorted(rows)} and the "
+                                 f"task's reward functions {sorted(self.reward_functions)} differ")
         self.cfg = cfg
         self.num_envs = int(cfg.num_envs)
         self.num_actions = NUM_JOINTS
@@ -175,8 +191,17 @@ class Task:
         """The true state ``(N, S)`` a privileged teacher sees (delayed like the touch)."""
         return self.privileged()
 
+    def update_episode_state(self) -> None:
+        """Optional: update per-episode bookkeeping from the new state (after physics and
+        contact, before rewards and terminations; module docstring)."""
+
     def reward_terms(self) -> list[RewardTerm]:
-        raise NotImplementedError
+        """The rows of ``cfg.rewards`` evaluated by :attr:`reward_functions`: ``[RewardTerm(name,
+        row.weight, f_name(self, row.scale)), ...]`` in the table's order (reads state only)."""
+        if self.cfg.rewards is None:
+            raise NotImplementedError(f"{type(self).__name__}: no reward table (cfg.rewards) and no reward_terms()")
+        return [RewardTerm(name, row.weight, self.reward_functions[name](self, row.scale))
+                for name, row in reward_rows(self.cfg.rewards)]
 
     def terminated(self) -> torch.Tensor:
         raise NotImplementedError
@@ -249,6 +274,7 @@ class Task:
         diverged = self.backend.step(self.cfg.substeps).clone()
         self.episode_length_buf += 1
         self._refresh_contact()
+        self.update_episode_state()
 
         terms = self.reward_terms()
         reward = torch.zeros(self.num_envs, dtype=torch.float64)
@@ -311,8 +337,9 @@ class Task:
         if self.cfg.randomize:
             n = len(ids)
             # one factor per joint and episode (Table 7: P ×U(0.8, 1.2), D ×U(0.7, 1.3))
-            self.kp[ids] = self.kp_nominal * self.draw((n, NUM_JOINTS), *self.cfg.kp_scale)
-            self.kv[ids] = self.kv_nominal * self.draw((n, NUM_JOINTS), *self.cfg.kv_scale)
+            r = self.cfg.randomization
+            self.kp[ids] = self.kp_nominal * self.draw((n, NUM_JOINTS), *r.kp_scale)
+            self.kv[ids] = self.kv_nominal * self.draw((n, NUM_JOINTS), *r.kv_scale)
             apply_to_batch(self.backend.batch, self.model, kp=self.kp.numpy(), kv=self.kv.numpy())
         settle = int(round(self.cfg.reset_settle_s / self.cfg.timestep))
         if settle > 0:  # let the reset state come to rest (targets held) before the episode starts

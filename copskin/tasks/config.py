@@ -1,22 +1,78 @@
 """Task configuration: the settings every task shares, saved as YAML next to a run's outputs.
 
-Task-specific configs subclass :class:`TaskConfig` (``BalanceConfig``, ``InsertionConfig``).
-:func:`config_to_dict` / :func:`config_from_dict` round-trip any nested dataclass config
-through plain data; :meth:`TaskConfig.save` writes YAML atomically.
+Task-specific configs subclass :class:`TaskConfig` (``BalanceConfig``, ``InsertionConfig``);
+each holds two tables, as mjlab / IsaacLab manager-based tasks declare them:
+
+* ``rewards``: one :class:`RewardTermCfg` (signed weight, kernel scale) per term, the field
+  name being the term's name, in the paper's Table 6 order (``None`` for a task whose
+  :meth:`~copskin.tasks.base.Task.reward_terms` computes its own list);
+* ``randomization``: a :class:`Randomization` subclass, one field per Table 7 row (a pair
+  ``(lo, hi)``: ``U(lo, hi)``; a number ``a``: an offset ``+U(−a, a)``; ``kp_scale`` /
+  ``kv_scale``: factors ``×U(lo, hi)`` on the nominal gains). Observation noise and delays
+  (Table 7's general part) are :class:`~copskin.tasks.observations.ObsConfig`'s.
+
+:func:`apply_overrides` is the one override mechanism (``tasks.make(**overrides)``,
+``copskin train --set``, :meth:`TaskConfig.load`): dotted keys (``rewards.goal_distance.weight``,
+``randomization.ball_mass``, ``observation.noise.enabled``) go through
+:func:`copskin.io.configs.set_dotted`; a plain key is a field of the config, else of its
+``observation`` part, else a row of its ``randomization`` table (``ball_mass=(0.1, 0.1)`` is
+``randomization.ball_mass=(0.1, 0.1)``). :meth:`TaskConfig.save` writes YAML atomically.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from copskin.io.configs import config_from_dict, config_to_dict, set_dotted
+from copskin.io.files import atomic_write_text
 
 from .actions import ActionConfig
 from .observations import ObsConfig
 
-__all__ = ["TaskConfig", "config_to_dict", "config_from_dict"]
+__all__ = ["TaskConfig", "RewardTermCfg", "Randomization", "reward_term", "reward_rows", "apply_overrides",
+           "config_to_dict", "config_from_dict"]
+
+
+@dataclass
+class RewardTermCfg:
+    """One row of a reward table: ``weight · term(scale)`` is added to the reward.
+
+    weight: signed (penalties negative; the paper's table prints their magnitudes);
+    scale: the term's kernel scale or threshold in its own units (e.g. the 0.05 m of
+    ``exp(−d / 0.05)``), ``None`` for a term without one (an indicator).
+    """
+
+    weight: float
+    scale: float | None = None
+
+
+def reward_term(weight: float, scale: float | None = None):
+    """A dataclass field defaulting to ``RewardTermCfg(weight, scale)`` (for reward tables)."""
+    return field(default_factory=lambda: RewardTermCfg(float(weight), None if scale is None else float(scale)))
+
+
+def reward_rows(table) -> list[tuple[str, RewardTermCfg]]:
+    """``[(name, row), ...]`` of a reward table dataclass, in its declared (Table 6) order."""
+    return [(f.name, getattr(table, f.name)) for f in dataclasses.fields(table)]
+
+
+@dataclass
+class Randomization:
+    """Table 7's general rows shared by every task: per-episode, per-joint factors on the
+    nominal PD gains, ``kp ← kp · U(*kp_scale)``, ``kv ← kv · U(*kv_scale)`` (paper:
+    ×U(0.8, 1.2), ×U(0.7, 1.3)). Tasks subclass it with their own rows (module docstring)."""
+
+    kp_scale: tuple[float, float] = (0.8, 1.2)
+    kv_scale: tuple[float, float] = (0.7, 1.3)
+
+    def validate(self, owner: str = "TaskConfig") -> None:
+        for k in ("kp_scale", "kv_scale"):
+            lo, hi = getattr(self, k)
+            if not 0 < lo <= hi:
+                raise ValueError(f"{owner} randomization.{k}: expected 0 < lo <= hi, got {(lo, hi)}")
 
 
 @dataclass
@@ -27,8 +83,9 @@ class TaskConfig:
     the rest of the observation settings); seed: seeds the task's torch.Generator;
     nthread: MuJoCo threads; timestep (s) × substeps = the control period (5 ms × 10 = 20 Hz);
     episode_s: episode cap (s), truncation (``time_outs``); kp, kv: nominal PD gains
-    (N·m/rad, N·m·s/rad); kp_scale, kv_scale: per-episode multiplicative randomization
-    ranges (paper Table 7: ×U(0.8, 1.2), ×U(0.7, 1.3)); randomize: False turns every
+    (N·m/rad, N·m·s/rad); randomization: the Table 7 table (:class:`Randomization`: here
+    the gain factors; a task's subclass adds its rows); rewards: the Table 6 table (a task's
+    dataclass of :class:`RewardTermCfg`, ``None`` here); randomize: False turns every
     randomization (gains, task terms, noise) off; reward_dt: multiply the weighted reward sum
     by the control period (False: weights multiply the terms per control step, as printed);
     max_qvel: |q̇| (rad/s, m/s) above which a simulation counts as diverged;
@@ -48,8 +105,6 @@ class TaskConfig:
     episode_s: float = 10.0
     kp: float = 6.0
     kv: float = 0.15
-    kp_scale: tuple[float, float] = (0.8, 1.2)
-    kv_scale: tuple[float, float] = (0.7, 1.3)
     randomize: bool = True
     reward_dt: bool = False
     max_qvel: float = 200.0
@@ -57,6 +112,8 @@ class TaskConfig:
     actuators: str | None = None
     action: ActionConfig = field(default_factory=ActionConfig)
     observation: ObsConfig = field(default_factory=ObsConfig)
+    randomization: Randomization = field(default_factory=Randomization)
+    rewards: object = None
 
     @property
     def control_dt(self) -> float:
@@ -74,10 +131,13 @@ class TaskConfig:
             raise ValueError(f"{type(self).__name__} episode_s: expected a positive duration (s), got {self.episode_s}")
         if not (self.kp > 0 and self.kv >= 0):
             raise ValueError(f"{type(self).__name__} kp/kv: expected kp > 0 and kv >= 0, got {self.kp}, {self.kv}")
-        for k in ("kp_scale", "kv_scale"):
-            lo, hi = getattr(self, k)
-            if not 0 < lo <= hi:
-                raise ValueError(f"{type(self).__name__} {k}: expected 0 < lo <= hi, got {(lo, hi)}")
+        self.randomization.validate(type(self).__name__)
+        if self.rewards is not None:
+            for name, row in reward_rows(self.rewards):
+                if not math.isfinite(row.weight) or (row.scale is not None and not (math.isfinite(row.scale)
+                                                                                    and row.scale >= 0)):
+                    raise ValueError(f"{type(self).__name__} rewards.{name}: expected a finite weight and a "
+                                     f"finite scale >= 0, got weight {row.weight}, scale {row.scale}")
         self.observation.representation = self.obs
         if not self.randomize:
             self.observation.noise.enabled = False
@@ -91,51 +151,50 @@ class TaskConfig:
         """Write the config as YAML (atomically); returns the path."""
         import yaml
 
-        from copskin.tactile.geometry import atomic_write_text
-
         d = {"class": type(self).__name__, **self.to_dict()}
         atomic_write_text(path, yaml.safe_dump(d, sort_keys=False))
         return Path(path)
 
     @classmethod
     def load(cls, path):
+        """A config saved by :meth:`save` (keys resolved as :func:`apply_overrides` does, so a
+        file written before the tables existed, with flat ``ball_mass`` ..., loads too)."""
         import yaml
 
         d = yaml.safe_load(Path(path).read_text())
         d.pop("class", None)
-        return config_from_dict(cls, d)
+        cfg = cls()
+        apply_overrides(cfg, d)
+        return cfg
 
 
-def config_to_dict(cfg) -> dict:
-    """A dataclass config as plain data (tuples become lists)."""
-    def plain(v):
-        if dataclasses.is_dataclass(v):
-            return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
-        if isinstance(v, (tuple, list)):
-            return [plain(x) for x in v]
-        if isinstance(v, dict):
-            return {k: plain(x) for k, x in v.items()}
-        return v
+def resolve_key(cfg: TaskConfig, key: str) -> str:
+    """The dotted path of override ``key`` in ``cfg`` (module docstring): dotted keys as they
+    are; a plain key: a field of ``cfg``, else ``observation.<key>``, else ``randomization.<key>``.
+    An unknown key raises ``ValueError`` listing the valid ones."""
+    if "." in key:
+        return key
+    names = lambda obj: [f.name for f in dataclasses.fields(obj)]  # noqa: E731
+    if key in names(cfg):
+        return key
+    if key in names(cfg.observation) and key != "representation":
+        return f"observation.{key}"
+    if key in names(cfg.randomization):
+        return f"randomization.{key}"
+    raise ValueError(f"unknown option {key!r}: not a field of {type(cfg).__name__} ({names(cfg)}), of its observation "
+                     f"({names(cfg.observation)}) or of its randomization table ({names(cfg.randomization)}); "
+                     f"nested keys are dotted, e.g. rewards.<term>.weight")
 
-    return plain(cfg)
 
+def apply_overrides(cfg: TaskConfig, overrides: dict) -> TaskConfig:
+    """Set each ``key: value`` of ``overrides`` on ``cfg`` (keys resolved by :func:`resolve_key`,
+    values cast by :func:`~copskin.io.configs.set_dotted`); ``noise=True/False`` switches the
+    observation noise on or off. Returns ``cfg`` (not validated)."""
+    from .noise import NoiseConfig
 
-def config_from_dict(cls, d: dict):
-    """Inverse of :func:`config_to_dict` for dataclass ``cls``; unknown keys raise."""
-    hints = typing.get_type_hints(cls)
-    known = {f.name: f for f in dataclasses.fields(cls)}
-    bad = set(d) - set(known)
-    if bad:
-        raise ValueError(f"{cls.__name__}: unknown field(s) {sorted(bad)}")
-    kw = {}
-    for k, v in d.items():
-        t = hints.get(k)
-        if isinstance(t, type) and dataclasses.is_dataclass(t) and isinstance(v, dict):
-            kw[k] = config_from_dict(t, v)
-        elif isinstance(v, list) and isinstance(getattr(cls, k, None) if k in cls.__dict__ else None, tuple):
-            kw[k] = tuple(v)
-        elif isinstance(v, list) and typing.get_origin(t) is tuple:
-            kw[k] = tuple(v)
-        else:
-            kw[k] = v
-    return cls(**kw)
+    for key, value in overrides.items():
+        path = resolve_key(cfg, key)
+        if path == "observation.noise" and isinstance(value, bool):
+            value = NoiseConfig(enabled=value)
+        set_dotted(cfg, path, value)
+    return cfg

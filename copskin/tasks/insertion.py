@@ -26,11 +26,18 @@ hand_pose_deviation    ``1 − exp(−0.5 (‖q − q_default‖ / 0.2)²)``,   
                        ``q_default`` the stored grasp's joint angles
 =====================  ===================================================  ========
 
+The table is data: ``cfg.rewards`` (:class:`InsertionRewards`: signed weight and kernel scale
+per term — 0.015, 1.0 N, 0.6, 0.2 above), saved in ``task.yaml`` and overridable (``--set
+rewards.goal_reached.weight=100``); the terms are the small functions at the end of this
+module (:data:`REWARD_FUNCTIONS`), which read the state only: the first-reach and success
+bookkeeping is :meth:`InsertionTask.update_episode_state`.
+
 ``f_i`` is the true (noise-free, full 3D) contact force on module ``i``. ``ε`` = 3 mm: inside
 the hole the head's centre is at most the clearance (≤ 1.8 mm) off the axis, so ``d ≤ ε``
 means the head's bottom is within ~3 mm of the floor: it reached the bottom.
 
-Randomization (Table 7, insertion part; the general part — gains, noise, delays — is the
+Randomization (Table 7, insertion part, ``cfg.randomization``: :class:`InsertionRandomization`;
+the general part — gains, noise, delays — is the
 shared pipeline's):
 
 =================================  ============================================================
@@ -82,19 +89,64 @@ import torch
 
 from . import shapes as S
 from .actions import ActionConfig
-from .base import RewardTerm, Task
-from .config import TaskConfig
+from .base import Task
+from .config import Randomization, RewardTermCfg, TaskConfig, reward_term
 from .insertion_scene import LIFT_KP, add_hand_lift
 from .quat import peg_tilt, quat_mul_t, quat_rotate_t, rpy_quat_t
 
-__all__ = ["InsertionConfig", "InsertionTask", "SHAPES"]
+__all__ = ["InsertionConfig", "InsertionRewards", "InsertionRandomization", "InsertionTask", "REWARD_FUNCTIONS", "SHAPES"]
 
 SHAPES = S.SHAPES
 
 
 @dataclass
+class InsertionRewards:
+    """Table 6, peg-in-hole insertion: ``weight`` signed (penalties negative), ``scale`` the
+    kernel scale of the term's function (:data:`REWARD_FUNCTIONS`, module docstring)."""
+
+    goal_distance: RewardTermCfg = reward_term(1.0, 0.015)         # exp(−0.5 (d / scale)), m
+    goal_reached: RewardTermCfg = reward_term(400.0)               # 1(d ≤ ε), first time only
+    good_contact: RewardTermCfg = reward_term(0.25, 1.0)           # Σ 1(‖f_i‖ ≥ scale), N
+    rotation_deviation: RewardTermCfg = reward_term(-1.0, 0.6)     # 1 − exp(−0.5 (θ / scale)²), rad
+    hand_pose_deviation: RewardTermCfg = reward_term(-1.0, 0.2)    # 1 − exp(−0.5 (‖Δq‖ / scale)²), rad
+
+
+@dataclass
+class InsertionRandomization(Randomization):
+    """Table 7, peg-in-hole insertion (module docstring), per episode. Pairs ``(lo, hi)``:
+    ``U(lo, hi)``; numbers ``a``: offsets ``+U(−a, a)`` (m, rad). Both friction ranges are
+    sampled, the dynamic one is simulated (the static one is logged only)."""
+
+    peg_mass: tuple[float, float] = (0.03, 0.04)                   # kg
+    peg_friction_static: tuple[float, float] = (0.2, 0.4)
+    peg_friction: tuple[float, float] = (0.1, 0.2)
+    peg_tilt: float = 0.2                                          # rad, roll and pitch at the pivot
+    peg_yaw: tuple[float, float] = (0.0, 2 * math.pi)              # rad, the peg's world yaw
+    hole_friction_static: tuple[float, float] = (0.3, 0.5)
+    hole_friction: tuple[float, float] = (0.1, 0.3)
+    hand_friction_static: tuple[float, float] = (0.5, 0.7)
+    hand_friction: tuple[float, float] = (0.3, 0.5)
+    hand_pos: float = 0.005                                        # m, per axis
+    hand_tilt: float = 0.02                                        # rad, roll and pitch
+    hand_dof: float = 0.05                                         # rad, on the initial targets
+
+    def validate(self, owner: str = "InsertionConfig") -> None:
+        super().validate(owner)
+        for k in ("peg_mass", "peg_friction", "hole_friction", "hand_friction", "peg_friction_static",
+                  "hole_friction_static", "hand_friction_static", "peg_yaw"):
+            lo, hi = getattr(self, k)
+            if not lo <= hi or (k != "peg_yaw" and lo <= 0):
+                raise ValueError(f"{owner} randomization.{k}: expected 0 < lo <= hi, got {(lo, hi)}")
+        for k in ("peg_tilt", "hand_pos", "hand_tilt", "hand_dof"):
+            if not getattr(self, k) >= 0:
+                raise ValueError(f"{owner} randomization.{k}: expected a half-range >= 0, got {getattr(self, k)}")
+
+
+@dataclass
 class InsertionConfig(TaskConfig):
-    """Insertion settings (module docstring); ranges are (lo, hi), lengths m, angles rad."""
+    """Insertion settings (module docstring); lengths m, angles rad; ``rewards`` and
+    ``randomization`` are the Table 6 / Table 7 tables (:class:`InsertionRewards`,
+    :class:`InsertionRandomization`)."""
 
     kp: float = 3.0
     kv: float = 0.1
@@ -109,20 +161,10 @@ class InsertionConfig(TaskConfig):
     hold_modules: int = 2
     drop_distance: float = 0.05
     drop_tilt: float = 1.0
-    peg_mass: tuple[float, float] = (0.03, 0.04)
-    peg_friction_static: tuple[float, float] = (0.2, 0.4)
-    peg_friction: tuple[float, float] = (0.1, 0.2)
-    hole_friction_static: tuple[float, float] = (0.3, 0.5)
-    hole_friction: tuple[float, float] = (0.1, 0.3)
-    hand_friction_static: tuple[float, float] = (0.5, 0.7)
-    hand_friction: tuple[float, float] = (0.3, 0.5)
-    peg_tilt: float = 0.2
-    peg_yaw: tuple[float, float] = (0.0, 2 * math.pi)
-    hand_pos: float = 0.005
-    hand_tilt: float = 0.02
-    hand_dof: float = 0.05
     grasp_file: str = ""
     hand_lift: bool = False
+    randomization: InsertionRandomization = field(default_factory=InsertionRandomization)
+    rewards: InsertionRewards = field(default_factory=InsertionRewards)
 
     def validate(self) -> None:
         super().validate()
@@ -132,14 +174,8 @@ class InsertionConfig(TaskConfig):
             raise ValueError(f"InsertionConfig init: expected 'nominal' or 'ood', got {self.init!r}")
         if not self.goal_eps > 0:
             raise ValueError(f"InsertionConfig goal_eps: expected a positive distance (m), got {self.goal_eps}")
-        for k in ("peg_mass", "peg_friction", "hole_friction", "hand_friction", "peg_friction_static",
-                  "hole_friction_static", "hand_friction_static", "peg_yaw"):
-            lo, hi = getattr(self, k)
-            if not lo <= hi or (k != "peg_yaw" and lo <= 0):
-                raise ValueError(f"InsertionConfig {k}: expected 0 < lo <= hi, got {(lo, hi)}")
-        for k in ("peg_tilt", "hand_pos", "hand_tilt", "hand_dof", "ood_shift"):
-            if not getattr(self, k) >= 0:
-                raise ValueError(f"InsertionConfig {k}: expected a half-range >= 0, got {getattr(self, k)}")
+        if not self.ood_shift >= 0:
+            raise ValueError(f"InsertionConfig ood_shift: expected a shift >= 0 (m), got {self.ood_shift}")
 
     def shape_of_env(self, i: int) -> str:
         """Environment ``i``'s shape: ``shape``, or with ``"all"`` the shapes in turn (i mod 6)."""
@@ -185,7 +221,7 @@ class InsertionTask(Task):
         if self.cfg.hand_lift:
             self.lift = (int(m.jnt_qposadr[m.joint("palm/lift").id]), m.actuator("palm/lift").id)
             self.backend.ctrl[:, self.lift[1]] = self.lift_offset()
-        select_shapes(self.backend.batch, m, ids, self.shape_names, masses=np.mean(self.cfg.peg_mass))
+        select_shapes(self.backend.batch, m, ids, self.shape_names, masses=np.mean(self.cfg.randomization.peg_mass))
         # a renderer draws with the compiled model, not a simulation's: show environment 0's
         # shape there (visual only; the simulations' collision bits are per simulation)
         for s in S.SHAPES:
@@ -220,7 +256,7 @@ class InsertionTask(Task):
         self.peg_geoms = torch.from_numpy(np.array([m.geom("peg/handle").id]
                                                    + [ids.head_geoms[s] for s in S.SHAPES]))
         z = lambda dtype=torch.float64: torch.zeros(N, dtype=dtype)  # noqa: E731
-        self.reached_once, self.success_flag = z(torch.bool), z(torch.bool)
+        self.reached_once, self.first_reached, self.success_flag = z(torch.bool), z(torch.bool), z(torch.bool)
         self.success_time = torch.full((N,), float("nan"), dtype=torch.float64)
         self.last_success = z(torch.bool)
         self.last_time = torch.full((N,), float("nan"), dtype=torch.float64)
@@ -244,14 +280,15 @@ class InsertionTask(Task):
     # ---- reset -----------------------------------------------------------------------------
     def reset_envs(self, ids: torch.Tensor) -> torch.Tensor:
         cfg, n = self.cfg, len(ids)
+        r = cfg.randomization
         rnd = cfg.randomize
         U = lambda shape, lo, hi: self.uniform(shape, lo, hi) if rnd else torch.full(  # noqa: E731
             shape if isinstance(shape, tuple) else (shape,), 0.5 * (lo + hi), dtype=torch.float64)
         k = self.shape_index[ids]
         b = self.backend
         # hand base pose (per simulation model fields)
-        dpos = U((n, 3), -cfg.hand_pos, cfg.hand_pos) if rnd else torch.zeros((n, 3), dtype=torch.float64)
-        tilt = U((n, 2), -cfg.hand_tilt, cfg.hand_tilt) if rnd else torch.zeros((n, 2), dtype=torch.float64)
+        dpos = U((n, 3), -r.hand_pos, r.hand_pos) if rnd else torch.zeros((n, 3), dtype=torch.float64)
+        tilt = U((n, 2), -r.hand_tilt, r.hand_tilt) if rnd else torch.zeros((n, 2), dtype=torch.float64)
         palm_quat = quat_mul_t(rpy_quat_t(tilt[:, 0], tilt[:, 1], torch.zeros(n, dtype=torch.float64)),
                                self.palm_quat0.expand(n, 4))
         palm_pos = self.palm_pos0 + dpos
@@ -260,16 +297,16 @@ class InsertionTask(Task):
         b.field("body_pos")[idn, self.ids.palm_body] = palm_pos.numpy()
         b.field("body_quat")[idn, self.ids.palm_body] = palm_quat.numpy()
         # peg mass (inertia scaled from the shape's own), frictions
-        mass = U(n, *cfg.peg_mass)
+        mass = U(n, *r.peg_mass)
         ipos = torch.tensor(np.stack([self.mass_props[int(j)][1] for j in k]))
         inertia = torch.tensor(np.stack([self.mass_props[int(j)][2] / self.mass_props[int(j)][0] for j in k]))
         b.field("body_mass")[idn, self.ids.peg_body] = mass.numpy()
         b.field("body_ipos")[idn, self.ids.peg_body] = ipos.numpy()
         b.field("body_inertia")[idn, self.ids.peg_body] = (mass[:, None] * inertia).numpy()
         b.set_const(ids)
-        mu_s = torch.stack([U(n, *cfg.peg_friction_static), U(n, *cfg.hole_friction_static),
-                            U(n, *cfg.hand_friction_static)], -1)
-        mu = torch.stack([U(n, *cfg.peg_friction), U(n, *cfg.hole_friction), U(n, *cfg.hand_friction)], -1)
+        mu_s = torch.stack([U(n, *r.peg_friction_static), U(n, *r.hole_friction_static),
+                            U(n, *r.hand_friction_static)], -1)
+        mu = torch.stack([U(n, *r.peg_friction), U(n, *r.hole_friction), U(n, *r.hand_friction)], -1)
         self.static_friction[ids], self.dynamic_friction[ids] = mu_s, mu
         fr = b.field("geom_friction")
         sub = fr[idn]
@@ -289,15 +326,16 @@ class InsertionTask(Task):
         pos0 = palm_pos + quat_rotate_t(palm_quat, pos_b)
         # the sampled yaw is the peg's yaw in the world (0: aligned with the hole), so the yaw
         # the grasp left the peg at is taken out first; the rotation is about the peg's own axis
-        yaw = U(n, *cfg.peg_yaw) - self.g_yaw[k]
+        yaw = U(n, *r.peg_yaw) - self.g_yaw[k]
         zero = torch.zeros(n, dtype=torch.float64)
         quat1 = quat_mul_t(quat0, rpy_quat_t(zero, zero, yaw))
-        tilt = U((n, 2), -cfg.peg_tilt, cfg.peg_tilt) if rnd else torch.zeros((n, 2), dtype=torch.float64)
+        tilt = U((n, 2), -r.peg_tilt, r.peg_tilt) if rnd else torch.zeros((n, 2), dtype=torch.float64)
         q_t = rpy_quat_t(tilt[:, 0], tilt[:, 1], zero)
         c = pos0 + quat_rotate_t(quat0, pivot)
         qpos[ids, self.qa:self.qa + 3] = c + quat_rotate_t(q_t, pos0 - c)
         qpos[ids, self.qa + 3:self.qa + 7] = quat_mul_t(q_t, quat1)
         self.reached_once[ids] = False
+        self.first_reached[ids] = False
         self.success_flag[ids] = False
         self.success_time[ids] = float("nan")
         self.pivot_p[ids] = pivot
@@ -306,7 +344,7 @@ class InsertionTask(Task):
             b.ctrl[ids, self.lift[1]] = self.lift_offset()
         targets = self.g_targets[k]
         if rnd:
-            targets = targets + self.uniform((n, 16), -cfg.hand_dof, cfg.hand_dof)
+            targets = targets + self.uniform((n, 16), -r.hand_dof, r.hand_dof)
         return targets
 
     def camera(self, env: int = 0):
@@ -349,31 +387,22 @@ class InsertionTask(Task):
         return (["peg/px", "peg/py", "peg/pz", "peg/qw", "peg/qx", "peg/qy", "peg/qz", "goal/rx", "goal/ry",
                  "goal/rz", "goal/reached"])
 
-    # ---- rewards (Table 6) -------------------------------------------------------------------
-    def reward_terms(self) -> list[RewardTerm]:
-        d = self.goal_vector().norm(dim=-1)
-        reached = d <= self.cfg.goal_eps
-        first = reached & ~self.reached_once
+    # ---- episode bookkeeping ---------------------------------------------------------------
+    def update_episode_state(self) -> None:
+        """After physics and contact, before rewards: ``first_reached`` = the goal reached now for
+        the first time this episode; the success flag (goal reached while held) and the time of
+        the first success."""
+        reached = self.goal_reached()
+        self.first_reached = reached & ~self.reached_once
         self.reached_once |= reached
-        good = (self.contact.force_w.norm(dim=-1) >= 1.0).sum(-1).to(torch.float64)
-        theta = peg_tilt(self.peg_quat())
-        dq = (self.joint_pos() - self.q_default).norm(dim=-1)
         success = reached & self.held()
         new = success & ~self.success_flag
         self.success_time[new] = self.episode_length_buf[new].to(torch.float64) * self.control_dt
         self.success_flag |= success
-        return [
-            # as printed in Table 6: no square inside the exponential (its neighbours have one)
-            RewardTerm("goal_distance", 1.0, torch.exp(-0.5 * (d / 0.015))),
-            RewardTerm("goal_reached", 400.0, first.to(torch.float64)),
-            RewardTerm("good_contact", 0.25, good),
-            RewardTerm("rotation_deviation", -1.0, 1.0 - torch.exp(-0.5 * (theta / 0.6) ** 2)),
-            RewardTerm("hand_pose_deviation", -1.0, 1.0 - torch.exp(-0.5 * (dq / 0.2) ** 2)),
-        ]
 
     def success(self) -> torch.Tensor:
         """``(N,)`` bool: the episode has succeeded (goal reached while held), as of the last
-        reward evaluation (the rsl-rl evaluation protocol reads it at termination)."""
+        step's :meth:`update_episode_state` (the rsl-rl evaluation protocol reads it at termination)."""
         return self.success_flag.clone()
 
     def dropped(self) -> torch.Tensor:
@@ -401,3 +430,37 @@ class InsertionTask(Task):
         if bool(ok.any()):
             out["completion_time_s"] = float(self.success_time[ids][ok].mean())
         return out
+
+
+# ---- reward terms (Table 6; the table is InsertionRewards) -----------------------------------
+def goal_distance(task: InsertionTask, scale: float) -> torch.Tensor:
+    """``exp(−0.5 (d_goal / scale))`` (m), as printed: no square inside the exponential (its
+    neighbours have one)."""
+    return torch.exp(-0.5 * (task.goal_vector().norm(dim=-1) / scale))
+
+
+def goal_reached(task: InsertionTask, scale=None) -> torch.Tensor:
+    """``1(d_goal ≤ ε)`` on the first step of the episode that reaches it
+    (:meth:`InsertionTask.update_episode_state`)."""
+    return task.first_reached.to(torch.float64)
+
+
+def good_contact(task: InsertionTask, scale: float) -> torch.Tensor:
+    """``Σ_i 1(‖f_i‖ ≥ scale)`` over the observed modules (true world-frame force, N)."""
+    return (task.contact.force_w.norm(dim=-1) >= scale).sum(-1).to(torch.float64)
+
+
+def rotation_deviation(task: InsertionTask, scale: float) -> torch.Tensor:
+    """``1 − exp(−0.5 (θ / scale)²)``, θ the tilt of the peg's axis from world z (rad)."""
+    return 1.0 - torch.exp(-0.5 * (peg_tilt(task.peg_quat()) / scale) ** 2)
+
+
+def hand_pose_deviation(task: InsertionTask, scale: float) -> torch.Tensor:
+    """``1 − exp(−0.5 (‖q − q_default‖ / scale)²)``, q_default the stored grasp's angles (rad)."""
+    return 1.0 - torch.exp(-0.5 * ((task.joint_pos() - task.q_default).norm(dim=-1) / scale) ** 2)
+
+
+#: term name -> function of the task and the row's scale (InsertionTask.reward_functions)
+REWARD_FUNCTIONS = {f.__name__: f for f in (goal_distance, goal_reached, good_contact, rotation_deviation,
+                                            hand_pose_deviation)}
+InsertionTask.reward_functions = REWARD_FUNCTIONS

@@ -86,6 +86,30 @@ def test_dotted_run_overrides_from_the_command_line():
         train_cli.config_from_args(p.parse_args(["--set", "reward_dt"]))
 
 
+def test_task_table_overrides_from_the_command_line(tmp_path):
+    """``--set`` reaches the task's reward and randomization tables by dotted key; the run's
+    task config carries them, and a wrong term is named with the valid ones."""
+    import argparse
+
+    from copskin import tasks
+    from copskin.errors import UsageError
+    from copskin.rl import train as train_cli
+
+    p = argparse.ArgumentParser()
+    train_cli.add_arguments(p)
+    args = p.parse_args(["--set", "rewards.goal_distance.weight=2", "--set", "randomization.ball_mass=[0.1, 0.2]",
+                         "--set", "rewards.action_diff.scale=8"])
+    cfg = train_cli.config_from_args(args)
+    assert cfg.task_overrides == {"rewards.goal_distance.weight": 2, "randomization.ball_mass": [0.1, 0.2],
+                                  "rewards.action_diff.scale": 8}
+    back = RunConfig.load(cfg.save(tmp_path / "run.yaml"))
+    tcfg = tasks.make_config(back.task, **back.task_overrides)
+    assert tcfg.rewards.goal_distance.weight == 2.0 and tcfg.rewards.action_diff.scale == 8.0
+    assert tcfg.randomization.ball_mass == (0.1, 0.2)
+    with pytest.raises(UsageError, match=r"^--set: .*rewards has no field 'goal'; expected one of \['goal_distance'"):
+        train_cli.config_from_args(p.parse_args(["--set", "rewards.goal.weight=2"]))
+
+
 @pytest.mark.parametrize("arch", ["gru", "mlp"])
 def test_scaled_output_layer_starts_near_the_zero_action(arch):
     import torch

@@ -9,7 +9,7 @@ import torch
 
 from copskin import tasks
 from copskin.tactile.representations import REPRESENTATIONS
-from copskin.tasks.balance import REWARD_WEIGHTS, _quat_mul
+from copskin.tasks.quat import quat_mul_t as _quat_mul
 from copskin.tasks.balance_scene import BALLS, SUPPORT_PITCH, SUPPORT_Q, support_check
 
 torch.set_num_threads(1)
@@ -66,7 +66,10 @@ def test_reward_terms_by_hand_for_a_crafted_state():
     env.actions = torch.full((2, 16), 0.5, dtype=torch.float64)
     env.prev_actions = torch.zeros(2, 16, dtype=torch.float64)
     terms = {t.name: (t.weight, t.value) for t in env.reward_terms()}
-    assert {k: w for k, (w, _) in terms.items()} == REWARD_WEIGHTS
+    # Table 6 weights (penalties signed)
+    assert {k: w for k, (w, _) in terms.items()} == {"goal_distance": 1.0, "plate_contact": 0.2,
+                                                      "ball_plate_velocity": -1.0, "plate_position": -1.0,
+                                                      "plate_yaw": -1.0, "ball_fallen": -200.0, "action_diff": -1.0}
     v = {k: val for k, (_, val) in terms.items()}
     assert torch.allclose(v["goal_distance"][0], torch.tensor(math.exp(-math.hypot(0.01, 0.02) / 0.05),
                                                               dtype=torch.float64), atol=1e-9)
@@ -233,7 +236,7 @@ def test_goal_velocity_is_the_derivative_of_the_plate_frame_offset():
     assert float((fd - v).abs().max()) < 0.03 * scale
     # the plate's rotation matters: its relative velocity alone is far off
     qc = env.plate_quat() * torch.tensor([1.0, -1, -1, -1], dtype=torch.float64)
-    from copskin.tasks.balance import _quat_rotate
+    from copskin.tasks.quat import quat_rotate_t as _quat_rotate
 
     naive = _quat_rotate(qc, env.ball_linvel() - env.plate_linvel())
     assert float((fd - naive).abs().max()) > 0.2 * scale

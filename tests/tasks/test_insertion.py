@@ -48,7 +48,7 @@ def test_shapes_cycle_and_only_one_collides(env):
 
 
 def test_randomization_in_table_ranges(env):
-    cfg, b, ids = env.cfg, env.backend, env.ids
+    cfg, b, ids = env.cfg.randomization, env.backend, env.ids
     mass = b.field("body_mass")[:, ids.peg_body]
     assert np.all((mass >= 0.03) & (mass <= 0.04)) and np.ptp(mass) > 0
     mu = env.dynamic_friction.numpy()
@@ -113,6 +113,7 @@ def test_reward_terms_by_hand():
     b.forward()
     e._refresh_contact()
     e.reached_once[:] = False
+    e.update_episode_state()
     terms = {t.name: t for t in e.reward_terms()}
     np.testing.assert_allclose(terms["goal_distance"].value, [math.exp(-0.5 * (0.01 / 0.015)), 1.0], atol=1e-9)
     np.testing.assert_allclose(terms["goal_reached"].value, [0.0, 1.0])
@@ -135,7 +136,9 @@ def test_reward_terms_by_hand():
     weights = {t.name: t.weight for t in terms.values()}
     assert weights == {"goal_distance": 1.0, "goal_reached": 400.0, "good_contact": 0.25,
                        "rotation_deviation": -1.0, "hand_pose_deviation": -1.0}
-    # the goal-reached reward is given once per episode
+    # reading the terms changes nothing; the goal-reached reward is given once per episode
+    assert torch.equal({t.name: t for t in e.reward_terms()}["goal_reached"].value, terms["goal_reached"].value)
+    e.update_episode_state()
     again = {t.name: t for t in e.reward_terms()}
     np.testing.assert_allclose(again["goal_reached"].value, [0.0, 0.0])
 
@@ -247,6 +250,7 @@ def test_goal_reached_without_the_hand_is_no_success():
     b.forward()
     e._refresh_contact()
     e.reached_once[:] = False
+    e.update_episode_state()
     terms = {t.name: t for t in e.reward_terms()}
     assert float(terms["goal_reached"].value[0]) == 1.0
     assert not bool(e.held()[0]) and not bool(e.success()[0])

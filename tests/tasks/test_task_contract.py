@@ -150,7 +150,8 @@ def test_config_yaml_round_trip(tmp_path):
     sys.path.insert(0, str(Path(__file__).parent))
     from conftest import DropConfig
 
-    cfg = DropConfig(num_envs=8, obs="vec", seed=3, kp_scale=(0.9, 1.1))
+    cfg = DropConfig(num_envs=8, obs="vec", seed=3)
+    cfg.randomization.kp_scale = (0.9, 1.1)
     cfg.validate()
     path = cfg.save(tmp_path / "cfg.yaml")
     back = DropConfig.load(path)
