@@ -53,7 +53,7 @@ _HEAD = {"ball_x": "x pos", "ball_y": "y pos", "ball_vx": "x vel", "ball_vy": "y
 def _save_yaml(obj, path: Path) -> None:
     import yaml
 
-    from copskin.tactile.geometry import atomic_write_text
+    from copskin.io.files import atomic_write_text
 
     d = asdict(obj)
     atomic_write_text(path, yaml.safe_dump(json.loads(json.dumps(d)), sort_keys=False))
@@ -84,7 +84,7 @@ def _finite(x):
 
 
 def _write_json(path: Path, obj) -> None:
-    from copskin.tactile.geometry import atomic_write_text
+    from copskin.io.files import atomic_write_text
 
     atomic_write_text(path, json.dumps(_finite(obj), indent=1, allow_nan=False))
 
@@ -143,7 +143,7 @@ def _probe_block(train: LatentSet, test: LatentSet, cfg: ProbeAnalysis, critic: 
 
 def run_probe(run_dir, cfg: ProbeAnalysis | None = None, out=None, console=None) -> dict:
     """The linear-probe analysis of run ``run_dir`` (module docstring); returns the JSON dict."""
-    from copskin.tactile.geometry import atomic_write_text
+    from copskin.io.files import atomic_write_text
 
     from .probe import plot_probe
 

@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from copskin.tactile.geometry import SensorArray, atomic_write_text
+from copskin.io.files import atomic_write_text
+from copskin.tactile.geometry import SensorArray
 
 __all__ = ["ROTATIONS_SCHEMA", "save_calibration", "load_calibration", "apply_calibration"]
 

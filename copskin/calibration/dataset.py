@@ -20,6 +20,8 @@ whole-hand recording schema (docs/recording.md). ``taxels`` is accepted as anoth
 
 :func:`load_recording` checks every field and raises ``ValueError`` naming the file, the field
 and what was expected; :func:`save_recording` writes through a temporary file and renames it.
+Opening, attribute decoding and the atomic write are :mod:`copskin.io.recording`'s (the one
+recording schema's low-level module); this module adds the calibration checks.
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from copskin.io.recording import attr_value, open_read, write_atomic, write_dataset
 
 __all__ = ["SCHEMA", "CalibrationRecording", "save_recording", "load_recording", "finger_of_module",
            "finger_joints", "UNITS"]
@@ -140,40 +144,26 @@ class CalibrationRecording:
 
 def save_recording(rec: CalibrationRecording, path: str | os.PathLike) -> Path:
     """Write ``rec`` to ``path`` (HDF5, schema above) through a temporary file, then rename."""
-    import h5py
-
     rec.validate()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        with h5py.File(tmp, "w") as fh:
-            fh.attrs["schema"] = SCHEMA
-            for k in ("hand", "finger", "module", "side"):
-                fh.attrs[k] = getattr(rec, k)
-            fh.attrs["joint_names"] = list(rec.joint_names)
-            for k, v in rec.attrs.items():
-                fh.attrs[k] = v
-            for name in ("q", "tau", "taxel_forces", "time", "tau_tare"):
-                x = getattr(rec, name)
-                if x is None:
-                    continue
-                ds = fh.create_dataset(name, data=np.asarray(x, dtype=np.float64), compression="gzip",
-                                       compression_opts=1)
-                ds.attrs["units"], ds.attrs["frame"], ds.attrs["doc"] = UNITS[name], _FRAMES[name], _DOCS[name]
-            fh.flush()
-        os.replace(tmp, path)
-    except BaseException:
-        if tmp.exists():
-            tmp.unlink()
-        raise
+    with write_atomic(path) as fh:
+        fh.attrs["schema"] = SCHEMA
+        for k in ("hand", "finger", "module", "side"):
+            fh.attrs[k] = getattr(rec, k)
+        fh.attrs["joint_names"] = list(rec.joint_names)
+        for k, v in rec.attrs.items():
+            fh.attrs[k] = v
+        for name in ("q", "tau", "taxel_forces", "time", "tau_tare"):
+            x = getattr(rec, name)
+            if x is not None:
+                write_dataset(fh, name, np.asarray(x, dtype=np.float64), UNITS[name], _FRAMES[name], _DOCS[name],
+                              compression="gzip", compression_opts=1)
     return path
 
 
 def _attr(fh, name, src, default=None):
     if name in fh.attrs:
-        v = fh.attrs[name]
-        return v.decode() if isinstance(v, bytes) else (str(v) if isinstance(v, np.str_) else v)
+        return attr_value(fh.attrs[name])
     if default is not None:
         return default
     raise ValueError(f"{src}: missing root attribute {name!r} (expected {name!r} = "
@@ -183,17 +173,9 @@ def _attr(fh, name, src, default=None):
 
 def load_recording(path: str | os.PathLike) -> CalibrationRecording:
     """Read and validate a calibration recording; errors name the file, field and problem."""
-    import h5py
-
     path = Path(path)
     src = str(path)
-    if not path.exists():
-        raise ValueError(f"{src}: no such file")
-    try:
-        fh = h5py.File(path, "r")
-    except OSError as exc:
-        raise ValueError(f"{src}: not a readable HDF5 file ({exc})") from exc
-    with fh:
+    with open_read(path) as fh:
         schema = _attr(fh, "schema", src, default=SCHEMA)
         if schema != SCHEMA:
             raise ValueError(f"{src}: schema {schema!r}; expected {SCHEMA!r} (a single-finger calibration "
@@ -210,18 +192,16 @@ def load_recording(path: str | os.PathLike) -> CalibrationRecording:
                     continue
                 raise ValueError(f"{src}: missing dataset {name!r} (expected {UNITS[name]}, see docs/calibration.md)")
             ds = fh[key]
-            units = ds.attrs.get("units", UNITS[name])
-            units = units.decode() if isinstance(units, bytes) else str(units)
+            units = str(attr_value(ds.attrs.get("units", UNITS[name])))
             if units not in _UNIT_ALIASES[UNITS[name]]:
                 raise ValueError(f"{src}: dataset {key!r} has units {units!r}, expected {UNITS[name]!r}")
-            frame = ds.attrs.get("frame", _FRAMES[name])
-            frame = frame.decode() if isinstance(frame, bytes) else str(frame)
+            frame = str(attr_value(ds.attrs.get("frame", _FRAMES[name])))
             if name == "taxel_forces" and frame != "taxel":
                 raise ValueError(f"{src}: dataset {key!r} is in the {frame!r} frame; calibration needs raw "
                                  f"forces in each taxel's own frame (frame='taxel')")
             data[name] = np.asarray(ds[()], dtype=np.float64)
         if "joint_names" in fh.attrs:
-            names = [n.decode() if isinstance(n, bytes) else str(n) for n in fh.attrs["joint_names"]]
+            names = [str(n) for n in attr_value(fh.attrs["joint_names"])]
             if tuple(names) != finger_joints(finger):
                 raise ValueError(f"{src}: attribute joint_names={names}, expected {list(finger_joints(finger))} "
                                  f"(the {finger} finger in canonical order)")

@@ -77,10 +77,8 @@ def rotations_from(source, module: str) -> np.ndarray:
 
 def export_whole_hand(path, finger: str, module: str, rotations=None) -> CalibrationRecording:
     """One module's calibration recording from a whole-hand recording (see the module docstring)."""
-    import h5py
-
     from copskin.hardware.protocol import Layout
-    from copskin.hardware.recorder import read_recording
+    from copskin.io.recording import read_recording
     from copskin.tactile.cop import sensor_to_taxel
 
     import torch
@@ -96,9 +94,7 @@ def export_whole_hand(path, finger: str, module: str, rotations=None) -> Calibra
     for n, u in _NEED.items():
         if rec.units.get(n, "") != u:
             raise ValueError(f"{path}: dataset {n!r} has units {rec.units.get(n)!r}, expected {u!r}")
-    with h5py.File(path, "r", libver="latest", swmr=True) as f:
-        frame = f["taxels"].attrs.get("frame", b"")
-        frame = frame.decode() if isinstance(frame, bytes) else str(frame)
+    frame = str(rec.frames.get("taxels", ""))
     if frame != "sensor":
         raise ValueError(f"{path}: 'taxels' frame is {frame!r}; expected 'sensor' (each module's sensor frame)")
     order = rec.attrs.get("taxel_order", "modules")

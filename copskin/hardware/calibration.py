@@ -66,7 +66,7 @@ import torch
 import yaml
 
 from ..tactile.cop import sensor_to_taxel, taxel_to_sensor
-from ..tactile.geometry import atomic_write_text
+from ..io.files import atomic_write_text
 from ..tactile import xela
 from .protocol import Layout
 

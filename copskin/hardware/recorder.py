@@ -11,36 +11,25 @@ Crash safety: the file is written in HDF5's single-writer/multiple-reader mode (
 HDF5 file. Rows are buffered in memory and written (every dataset resized, filled, flushed)
 once per ``flush_period`` seconds, by :meth:`Recorder.append` and by a background timer, so a
 process killed at any instant loses at most the last period. A reader takes the shortest
-dataset length as the number of complete rows. SWMR fixes the set of datasets before the
+dataset length as the number of complete rows. The schema, :class:`Field`, :class:`Recording`
+and :func:`read_recording` are :mod:`copskin.io.recording`'s (re-exported here). SWMR fixes the set of datasets before the
 first row: declare them all up front (:func:`hardware_fields` gives the hardware set).
 """
 
 from __future__ import annotations
 
-import os
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ..io.recording import SCHEMA, Field, Recording, read_recording
+
 __all__ = ["Field", "Recorder", "Recording", "read_recording", "hardware_fields", "tactile_row", "JOINT_NAMES",
            "SCHEMA"]
 
-SCHEMA = "copskin.recording/1"
 JOINT_NAMES = tuple(f"{f}_{k}" for f in ("index", "middle", "ring", "thumb") for k in range(4))
-
-
-@dataclass(frozen=True)
-class Field:
-    """One dataset: ``shape`` per row, numpy ``dtype``, ``units`` and ``frame`` (free text)."""
-
-    shape: tuple = ()
-    dtype: str = "float64"
-    units: str = ""
-    frame: str = ""
-    doc: str = ""
 
 
 def hardware_fields(num_joints: int = 16, num_taxels: int = 368, num_modules: int = 18) -> dict[str, Field]:
@@ -184,51 +173,3 @@ class Recorder:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-@dataclass
-class Recording:
-    """A recording read back: ``data`` name → array ``(rows, ...)``, ``attrs`` root attributes,
-    ``units`` name → units string, ``rows`` the complete rows."""
-
-    data: dict
-    attrs: dict
-    units: dict
-    rows: int
-
-    @property
-    def joint_names(self) -> tuple[str, ...]:
-        return tuple(self.attrs.get("joint_names", ()))
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self.data[name]
-
-
-def _attr(v):
-    if isinstance(v, bytes):
-        return v.decode()
-    if isinstance(v, np.ndarray):
-        return [x.decode() if isinstance(x, bytes) else x for x in v.tolist()]
-    return v.item() if isinstance(v, np.generic) else v
-
-
-def read_recording(path, fields=None) -> Recording:
-    """Read a recording (also one whose writer was killed: SWMR read mode, rows = the
-    shortest dataset). ``fields`` limits which datasets are loaded."""
-    import h5py
-
-    path = os.fspath(path)
-    if not os.path.exists(path):
-        raise ValueError(f"path: no recording at {path}")
-    with h5py.File(path, "r", libver="latest", swmr=True) as f:
-        if _attr(f.attrs.get("schema")) != SCHEMA:
-            raise ValueError(f"path: {path} is not a {SCHEMA} recording")
-        names = list(f.keys()) if fields is None else list(fields)
-        unknown = [n for n in names if n not in f]
-        if unknown:
-            raise ValueError(f"fields: {unknown} not in {path}")
-        rows = min((f[n].shape[0] for n in f.keys()), default=0)
-        data = {n: f[n][:rows] for n in names}
-        units = {n: _attr(f[n].attrs.get("units", "")) for n in names}
-        attrs = {k: _attr(v) for k, v in f.attrs.items()}
-    return Recording(data, attrs, units, rows)

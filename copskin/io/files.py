@@ -1,30 +1,32 @@
 """Atomic file writes: a reader never sees a half-written file.
 
-``atomic_write_text(path, text)`` and ``atomic_write_bytes(path, data)`` write to a temporary
-file in the target's folder, flush, ``fsync``, then ``os.replace`` it onto ``path`` (atomic on
-POSIX and Windows for the same file system); on any error the temporary file is removed and
-``path`` is left as it was.
+``atomic_path(path)`` yields a temporary path in ``path``'s folder; when the block ends without
+error the temporary file is renamed onto ``path`` (``os.replace``: atomic on one file system),
+on any error it is removed and ``path`` is left as it was. ``atomic_write_text(path, text)``
+writes, flushes and ``fsync``\\ s through it; HDF5 writers (:mod:`.recording`) open the
+temporary path with h5py.
 """
 
 from __future__ import annotations
 
 import os
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["atomic_write_text", "atomic_write_bytes"]
+__all__ = ["atomic_path", "atomic_write_text"]
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file, flush, fsync, then rename."""
+@contextmanager
+def atomic_path(path: str | os.PathLike, suffix: str = ".tmp"):
+    """Yield a temporary ``Path`` next to ``path`` (its folder is created) and rename it onto
+    ``path`` when the block succeeds; remove it when the block raises."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=suffix, dir=path.parent)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
+        yield Path(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -34,16 +36,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file, flush, fsync, then rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())

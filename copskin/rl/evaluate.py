@@ -144,7 +144,7 @@ def _csv(results: list[dict]) -> str:
 
 
 def _write(out_dir: Path, results: list[dict], stem: str = "results") -> dict[str, Path]:
-    from copskin.tactile.geometry import atomic_write_text
+    from copskin.io.files import atomic_write_text
 
     out_dir = Path(out_dir)
     paths = {"json": out_dir / f"{stem}.json", "csv": out_dir / f"{stem}.csv", "md": out_dir / "tables.md"

@@ -262,7 +262,7 @@ def _instrument(runner, run_dir: Path, progress, bar: dict, wall0: float, env_st
 def _drop_unsaved_metrics(run_dir: Path, start_it: int) -> None:
     """Before a resume at ``start_it``: metrics lines of iterations ≥ ``start_it`` (logged by a
     run that died after its last checkpoint) move to ``metrics.discarded.jsonl``."""
-    from copskin.tactile.geometry import atomic_write_text
+    from copskin.io.files import atomic_write_text
 
     path = run_dir / "metrics.jsonl"
     if not path.exists():
@@ -292,7 +292,7 @@ def train(cfg: RunConfig, out: str | os.PathLike = "runs", run_dir=None, resume=
     ``run_dir`` or ``<out>/<task>/<cfg.name>``, which must not already hold checkpoints."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from copskin.tactile.geometry import atomic_write_text
+    from copskin.io.files import atomic_write_text
 
     if resume is not None:
         run_dir = Path(resume)

@@ -37,7 +37,7 @@ import yaml
 
 from copskin.robot.dynamics import HandDynamics
 from copskin.robot.hand_data import JOINT_NAMES
-from copskin.tactile.geometry import atomic_write_text
+from copskin.io.files import atomic_write_text
 
 __all__ = ["ActuatorFile", "save_actuators", "load_actuators", "find_actuator_file", "dynamics_for_gains",
            "SCHEMA", "ENV_VAR"]

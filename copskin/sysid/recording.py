@@ -1,6 +1,7 @@
 """Probe plans and recordings of played-back probes as HDF5 files (the project's one schema).
 
-Layout (``docs/sysid.md``), shared with ``copskin.hardware.recorder`` (``docs/recording.md``):
+Layout (``docs/sysid.md``): the project's one schema, :mod:`copskin.io.recording` (which opens,
+reads and atomically writes it; ``docs/recording.md``):
 
 * row-aligned root datasets, one row per sample: ``time`` ``(N,)`` s, ``q_target`` ``(N, 16)``
   rad (commanded joint targets) and, in a recording, ``q`` ``(N, 16)`` rad (measured joint
@@ -22,21 +23,18 @@ outside the recorded time all raise ``ValueError`` naming the problem.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import yaml
 
+from copskin.io.recording import SCHEMA, attr_value, complete_rows, open_read, write_atomic, write_dataset
 from copskin.robot.hand_data import JOINT_NAMES
 
 from .probes import ProbeConfig, ProbePlan, Segment
 
 __all__ = ["SysidRecording", "write_plan", "write_recording", "read_recording", "SCHEMA"]
-
-SCHEMA = "copskin.recording/1"
 
 
 @dataclass
@@ -65,25 +63,8 @@ class SysidRecording:
         return tuple(j for j in JOINT_NAMES if j in s)
 
 
-def _atomic_h5(path: Path, write) -> None:
-    import h5py
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as f:
-            write(f)
-            f.flush()
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _write(path, rec: SysidRecording) -> None:
-    def write(f):
+    with write_atomic(path) as f:
         f.attrs["schema"] = SCHEMA
         f.attrs["joint_names"] = list(JOINT_NAMES)
         f.attrs["kp"], f.attrs["kv"] = float(rec.kp), float(rec.kv)
@@ -97,12 +78,8 @@ def _write(path, rec: SysidRecording) -> None:
         for name, arr, units, doc in (("time", rec.time, "s", "plan clock"),
                                       ("q_target", rec.q_target, "rad", "commanded joint targets"),
                                       ("q", rec.q, "rad", "measured joint angles")):
-            if arr is None:
-                continue
-            ds = f.create_dataset(name, data=np.asarray(arr, dtype=np.float64))
-            ds.attrs["units"], ds.attrs["frame"], ds.attrs["doc"] = units, "", doc
-
-    _atomic_h5(Path(path), write)
+            if arr is not None:
+                write_dataset(f, name, np.asarray(arr, dtype=np.float64), units, "", doc)
 
 
 def write_plan(path, plan: ProbePlan) -> None:
@@ -119,7 +96,7 @@ def write_recording(path, rec: SysidRecording) -> None:
 
 
 def _text(v) -> str:
-    return v.decode() if isinstance(v, bytes) else str(v)
+    return str(attr_value(v))
 
 
 def _first_bad(arr: np.ndarray) -> int:
@@ -167,19 +144,8 @@ def read_recording(path, *, require_q: bool = True, max_gap: float = 5.0) -> Sys
         require_q: raise if the measured ``q`` is missing (a plan, not a recording).
         max_gap: the largest sample interval accepted, in multiples of the median.
     """
-    import h5py
-
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"path: no such recording {path}")
-    try:
-        f = h5py.File(path, "r", swmr=True)
-    except (OSError, ValueError):
-        try:
-            f = h5py.File(path, "r")
-        except OSError as exc:
-            raise ValueError(f"path: {path} is not a readable HDF5 file ({exc})") from exc
-    with f:
+    with open_read(path) as f:
         need = ("time", "q_target") + (("q",) if require_q else ())
         missing = [k for k in need if k not in f]
         if missing:
@@ -193,7 +159,7 @@ def read_recording(path, *, require_q: bool = True, max_gap: float = 5.0) -> Sys
             raise ValueError(f"{path}: joint_names {names} are not the 16 canonical joints "
                              f"(unknown {unknown}, missing {lacking}); expected {list(JOINT_NAMES)}")
         keys = ["time", "q_target"] + (["q"] if "q" in f else [])
-        rows = min(f[k].shape[0] for k in keys)
+        rows = complete_rows(f, keys)
         data = {k: np.asarray(f[k][:rows], dtype=np.float64) for k in keys}
         attrs = {k: (f.attrs[k]) for k in f.attrs}
     order = [names.index(j) for j in JOINT_NAMES]

@@ -97,7 +97,7 @@ def save_grasps(grasps: dict, scene: InsertionSceneConfig, worst: WorstCase, pat
 
     import yaml
 
-    from copskin.tactile.geometry import atomic_write_text
+    from copskin.io.files import atomic_write_text
 
     def plain(x):
         if isinstance(x, (np.floating, float)):
@@ -129,11 +129,14 @@ def load_grasps(path=GRASP_FILE) -> tuple[dict, InsertionSceneConfig]:
 
 
 # ------------------------------------------------------------------------------------------
-def _quat_mul(a, b):
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+def _quat_mul(a, b) -> np.ndarray:
+    """The Hamilton product of :func:`copskin.tasks.quat.quat_mul_t` on numpy quaternions (float64)."""
+    import torch
+
+    from .quat import quat_mul_t
+
+    return quat_mul_t(torch.as_tensor(np.asarray(a, dtype=np.float64)),
+                      torch.as_tensor(np.asarray(b, dtype=np.float64))).numpy()
 
 
 def _mat(q):
