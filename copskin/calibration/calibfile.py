@@ -22,28 +22,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from copskin.io.configs import plain
 from copskin.io.files import atomic_write_text
 from copskin.tactile.geometry import SensorArray
 
 __all__ = ["ROTATIONS_SCHEMA", "save_calibration", "load_calibration", "apply_calibration"]
 
 ROTATIONS_SCHEMA = "copskin.taxel_rotations/1"
-
-
-def _plain(x):
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _plain(x.tolist())
-    if isinstance(x, (np.floating,)):
-        return float(x)
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
 
 
 def save_calibration(path: str | os.PathLike, module: str, rotations, *, angle_std_deg=None,
@@ -61,7 +46,7 @@ def save_calibration(path: str | os.PathLike, module: str, rotations, *, angle_s
                             "active_samples": int(active_samples[i]) if active_samples is not None else None,
                             "flagged": i in flagged_set} for i in range(n)]
     d["flagged"] = sorted(int(i) for i in flagged)
-    d.update(_plain(extra or {}))
+    d.update(plain(extra or {}))
     path = Path(path)
     atomic_write_text(path, yaml.safe_dump(d, sort_keys=False, default_flow_style=None, width=120))
     return path

@@ -1,7 +1,7 @@
 """Dataclass configs as plain data (YAML-ready) and the one dotted-key override mechanism.
 
-``config_to_dict(cfg)`` turns a nested dataclass into dicts, lists and scalars (tuples become
-lists); ``config_from_dict(cls, d)`` is its inverse (unknown keys raise); ``set_dotted(cfg,
+``plain(x)`` turns dataclasses, dicts, sequences and numpy values into YAML-safe data (every
+file copskin writes as YAML goes through it); ``config_to_dict(cfg)`` is it for a config; ``config_from_dict(cls, d)`` is its inverse (unknown keys raise); ``set_dotted(cfg,
 "a.b.c", value)`` sets one nested field, casting ``value`` to the field's current type. Every
 command line ``--set`` / ``--rl`` and :func:`copskin.tasks.make` override goes through
 ``set_dotted``.
@@ -12,20 +12,36 @@ from __future__ import annotations
 import dataclasses
 import typing
 
-__all__ = ["config_to_dict", "config_from_dict", "set_dotted"]
+__all__ = ["plain", "config_to_dict", "config_from_dict", "set_dotted"]
+
+
+def plain(v):
+    """``v`` as YAML-safe plain data: dataclasses → dicts of their fields, dicts → dicts with
+    ``str`` keys, tuples / lists / numpy arrays → (nested) lists, numpy scalars → Python ``float``
+    / ``int`` / ``bool``; anything else as it is."""
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
+    if isinstance(v, dict):
+        return {str(k): plain(x) for k, x in v.items()}
+    if isinstance(v, (tuple, list)):
+        return [plain(x) for x in v]
+    try:
+        import numpy as np
+    except ImportError:  # pragma: no cover
+        return v
+    if isinstance(v, np.ndarray):
+        return plain(v.tolist())
+    if isinstance(v, np.bool_):
+        return bool(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.floating):
+        return float(v)
+    return v
 
 
 def config_to_dict(cfg) -> dict:
-    """A dataclass config as plain data (tuples become lists)."""
-    def plain(v):
-        if dataclasses.is_dataclass(v):
-            return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
-        if isinstance(v, (tuple, list)):
-            return [plain(x) for x in v]
-        if isinstance(v, dict):
-            return {k: plain(x) for k, x in v.items()}
-        return v
-
+    """A dataclass config as plain data (:func:`plain`: tuples become lists)."""
     return plain(cfg)
 
 

@@ -37,6 +37,7 @@ import yaml
 
 from copskin.robot.dynamics import HandDynamics
 from copskin.robot.hand_data import JOINT_NAMES
+from copskin.io.configs import plain
 from copskin.io.files import atomic_write_text
 
 __all__ = ["ActuatorFile", "save_actuators", "load_actuators", "find_actuator_file", "dynamics_for_gains",
@@ -64,18 +65,6 @@ class ActuatorFile:
             math.isclose(self.kv, kv, rel_tol=rtol, abs_tol=1e-12)
 
 
-def _plain(v):
-    if isinstance(v, np.ndarray):
-        return [float(x) for x in v.ravel()]
-    if isinstance(v, (np.floating, np.integer)):
-        return v.item()
-    if isinstance(v, dict):
-        return {str(k): _plain(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_plain(x) for x in v]
-    return v
-
-
 def save_actuators(path, act: ActuatorFile) -> Path:
     """Write ``act`` to ``path`` (YAML, atomic); returns the path."""
     for name, g in (("kp", act.kp), ("kv", act.kv)):
@@ -86,7 +75,7 @@ def save_actuators(path, act: ActuatorFile) -> Path:
            "timestep": None if act.timestep is None else float(act.timestep),
            "joints": list(act.joints), "parameters": list(act.parameters),
            "joint_names": list(JOINT_NAMES),
-           "dynamics": {k: _plain(v) for k, v in dyn.items()}, "fit": _plain(act.fit)}
+           "dynamics": plain(dyn), "fit": plain(act.fit)}
     path = Path(path)
     atomic_write_text(path, yaml.safe_dump(doc, sort_keys=False))
     return path

@@ -97,17 +97,11 @@ def save_grasps(grasps: dict, scene: InsertionSceneConfig, worst: WorstCase, pat
 
     import yaml
 
+    from copskin.io.configs import plain
     from copskin.io.files import atomic_write_text
 
-    def plain(x):
-        if isinstance(x, (np.floating, float)):
-            return float(x)
-        if isinstance(x, (list, tuple, np.ndarray)):
-            return [plain(v) for v in x]
-        return x
-
     d = {"version": 1, "scene": scene.to_dict(), "worst_case": dataclasses.asdict(worst), "meta": meta or {},
-         "grasps": {s: {k: plain(v) for k, v in dataclasses.asdict(g).items()} for s, g in grasps.items()}}
+         "grasps": {s: plain(g) for s, g in grasps.items()}}
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, yaml.safe_dump(d, sort_keys=False))

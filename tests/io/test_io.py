@@ -100,3 +100,15 @@ def test_one_reader_reads_every_recording_kind(tmp_path):
     sp = read_recording(tmp_path / "plan.h5")
     np.testing.assert_array_equal(sp["q_target"], plan.q_target)
     assert sp.units["q_target"] == "rad" and sp.attrs["schema"] == SCHEMA
+
+
+def test_plain_is_yaml_safe_data():
+    import yaml
+
+    from copskin.io.configs import plain
+
+    d = plain({"a": np.arange(3, dtype=np.int64), 1: (np.float32(0.5), np.bool_(True)), "c": _Row(2.0),
+               "m": np.eye(2)})
+    assert d == {"a": [0, 1, 2], "1": [0.5, True], "c": {"weight": 2.0, "scale": None}, "m": [[1.0, 0.0], [0.0, 1.0]]}
+    assert type(d["a"][0]) is int and type(d["1"][0]) is float and type(d["1"][1]) is bool
+    assert yaml.safe_load(yaml.safe_dump(d)) == d
