@@ -3,7 +3,7 @@ module's calibration recording (``copskin.calibration/1``) — ``copskin calibra
 
 The whole-hand log holds all 16 joints (canonical order, ``joint_names``) and all 368 taxels in
 **module order** (``taxel_order = "modules"``: module ``m``'s taxel ``k`` at row
-``offset(m) + k``, :class:`copskin.hardware.protocol.Layout`), its ``taxels`` in each module's
+``offset(m) + k``, :func:`copskin.tactile.xela.module_slices`), its ``taxels`` in each module's
 **sensor frame** — the decoder already applied taxel rotations ``R_i`` (the nominal ones unless
 a calibration file was loaded). The calibration needs the module's readings in the **taxel
 frames**, so the export
@@ -77,9 +77,9 @@ def rotations_from(source, module: str) -> np.ndarray:
 
 def export_whole_hand(path, finger: str, module: str, rotations=None) -> CalibrationRecording:
     """One module's calibration recording from a whole-hand recording (see the module docstring)."""
-    from copskin.hardware.protocol import Layout
     from copskin.io.recording import read_recording
     from copskin.tactile.cop import sensor_to_taxel
+    from copskin.tactile.xela import NUM_TAXELS, module_slices
 
     import torch
 
@@ -100,10 +100,9 @@ def export_whole_hand(path, finger: str, module: str, rotations=None) -> Calibra
     order = rec.attrs.get("taxel_order", "modules")
     if order != "modules":
         raise ValueError(f"{path}: taxel_order is {order!r}; only module order ('modules') is supported")
-    layout = Layout.allegro_right()
     taxels = np.asarray(rec["taxels"], dtype=np.float64)
-    if taxels.ndim != 3 or taxels.shape[1:] != (layout.num_taxels, 3):
-        raise ValueError(f"{path}: 'taxels' has shape {taxels.shape}; expected (rows, {layout.num_taxels}, 3)")
+    if taxels.ndim != 3 or taxels.shape[1:] != (NUM_TAXELS, 3):
+        raise ValueError(f"{path}: 'taxels' has shape {taxels.shape}; expected (rows, {NUM_TAXELS}, 3)")
     names = list(rec.joint_names)
     joints = finger_joints(finger)
     absent = [j for j in joints if j not in names]
@@ -115,7 +114,7 @@ def export_whole_hand(path, finger: str, module: str, rotations=None) -> Calibra
     if q.ndim != 2 or q.shape[1] != len(names) or tau.shape != q.shape:
         raise ValueError(f"{path}: q {q.shape} and tau {tau.shape} must be (rows, {len(names)})")
     R = rotations_from(rotations, module)
-    f_s = taxels[:, layout.slice(module)]
+    f_s = taxels[:, module_slices()[module]]
     f_t = sensor_to_taxel(torch.from_numpy(np.ascontiguousarray(f_s)), torch.from_numpy(R)).numpy()
     src = rotations if isinstance(rotations, (str, os.PathLike)) else ("nominal" if rotations is None else "array")
     out = CalibrationRecording(q=q[:, cols].copy(), tau=tau[:, cols].copy(), taxel_forces=f_t,

@@ -35,7 +35,7 @@ from .geometry import SensorArray
 from . import xela_tip
 
 __all__ = ["PATCH_PITCH", "PALM_PITCH_X", "PALM_PITCH_Y", "PALM_PITCH", "MODULES", "NUM_TAXELS",
-           "patch4x4", "palm4x6", "fingertip", "allegro_right", "module_names", "stream_order",
+           "patch4x4", "palm4x6", "fingertip", "allegro_right", "module_names", "module_slices", "stream_order",
            "stream_indices", "stream_to_modules", "modules_to_stream"]
 
 PATCH_PITCH = 4.6667e-3  # m, x and y
@@ -66,6 +66,16 @@ NUM_TAXELS = sum(_TAXELS[m] for _, _, m in MODULES)  # 368
 def module_names() -> tuple[str, ...]:
     """The 18 canonical module names in :data:`MODULES` order."""
     return tuple(name for name, _, _ in MODULES)
+
+
+def module_slices() -> dict[str, slice]:
+    """Module name → its rows in **module order** (the modules of :data:`MODULES` concatenated:
+    taxel ``k`` of module ``m`` at row ``offset(m) + k``, :data:`NUM_TAXELS` rows in all)."""
+    out, off = {}, 0
+    for name, _, model in MODULES:
+        out[name] = slice(off, off + _TAXELS[model])
+        off += _TAXELS[model]
+    return out
 
 
 def _flat_patch(name, module_id, model, cols, pitch_x, pitch_y, x0, y0, layer, pitch):

@@ -195,3 +195,14 @@ def test_stream_errors_name_the_argument():
         xela.modules_to_stream(dict(d, palm_1=np.zeros((2, 24, 3))))
     with pytest.raises(ValueError, match="mixes"):
         xela.modules_to_stream(dict(d, palm_1=torch.zeros(24, 3)))
+
+
+def test_module_slices_are_the_hardware_layouts_module_order():
+    from copskin.hardware.layout import Layout
+    from copskin.tactile.xela import NUM_TAXELS, allegro_right, module_names, module_slices
+
+    sl, lay, arrays = module_slices(), Layout.allegro_right(), allegro_right()
+    assert list(sl) == list(module_names()) and sl["index_proximal_a"] == slice(0, 16)
+    assert sl["palm_3"].stop == NUM_TAXELS == 368
+    for name, s in sl.items():
+        assert s == lay.slice(name) and s.stop - s.start == arrays[name].num_taxels
