@@ -54,6 +54,21 @@ def reward_term(weight: float, scale: float | None = None):
     return field(default_factory=lambda: RewardTermCfg(float(weight), None if scale is None else float(scale)))
 
 
+def _check_row(where: str, row: RewardTermCfg, default: RewardTermCfg) -> None:
+    """A row keeps its default's kind of scale: none (an indicator), a threshold (default 0:
+    ``>= 0``) or a kernel scale (default > 0: ``> 0``, it divides); the weight is finite."""
+    if not math.isfinite(row.weight):
+        raise ValueError(f"{where}.weight: expected a finite number, got {row.weight}")
+    if default.scale is None:
+        if row.scale is not None:
+            raise ValueError(f"{where}.scale: this term has no scale (it is an indicator), got {row.scale}")
+        return
+    kernel = default.scale > 0
+    if row.scale is None or not math.isfinite(row.scale) or not (row.scale > 0 if kernel else row.scale >= 0):
+        raise ValueError(f"{where}.scale: expected a finite {'kernel scale > 0' if kernel else 'threshold >= 0'}, "
+                         f"got {row.scale}")
+
+
 def reward_rows(table) -> list[tuple[str, RewardTermCfg]]:
     """``[(name, row), ...]`` of a reward table dataclass, in its declared (Table 6) order."""
     return [(f.name, getattr(table, f.name)) for f in dataclasses.fields(table)]
@@ -133,11 +148,9 @@ class TaskConfig:
             raise ValueError(f"{type(self).__name__} kp/kv: expected kp > 0 and kv >= 0, got {self.kp}, {self.kv}")
         self.randomization.validate(type(self).__name__)
         if self.rewards is not None:
+            defaults = dict(reward_rows(type(self.rewards)()))
             for name, row in reward_rows(self.rewards):
-                if not math.isfinite(row.weight) or (row.scale is not None and not (math.isfinite(row.scale)
-                                                                                    and row.scale >= 0)):
-                    raise ValueError(f"{type(self).__name__} rewards.{name}: expected a finite weight and a "
-                                     f"finite scale >= 0, got weight {row.weight}, scale {row.scale}")
+                _check_row(f"{type(self).__name__} rewards.{name}", row, defaults[name])
         self.observation.representation = self.obs
         if not self.randomize:
             self.observation.noise.enabled = False

@@ -65,8 +65,14 @@ def test_bad_override_keys_name_the_valid_ones():
         tasks.make_config("insertion", 1, **{"rewards.goal_distance.wieght": 2.0})
     with pytest.raises(ValueError, match=r"unknown option 'bal_mass'.*ball_mass"):
         tasks.make_config("balance", 1, bal_mass=(0.1, 0.2))
-    with pytest.raises(ValueError, match=r"rewards.plate_yaw: expected a finite weight and a finite scale >= 0"):
-        tasks.make_config("balance", 1, **{"rewards.plate_yaw.scale": -1.0})
+    with pytest.raises(ValueError, match=r"rewards.plate_yaw.scale: expected a finite kernel scale > 0, got 0.0"):
+        tasks.make_config("balance", 1, **{"rewards.plate_yaw.scale": 0})
+    with pytest.raises(ValueError, match=r"rewards.plate_contact.scale: expected a finite threshold >= 0"):
+        tasks.make_config("balance", 1, **{"rewards.plate_contact.scale": -1.0})
+    with pytest.raises(ValueError, match=r"rewards.ball_fallen.scale: this term has no scale"):
+        tasks.make_config("balance", 1, **{"rewards.ball_fallen.scale": 1.0})
+    with pytest.raises(ValueError, match=r"rewards.goal_reached.weight: expected a finite number"):
+        tasks.make_config("insertion", 1, **{"rewards.goal_reached.weight": float("nan")})
     with pytest.raises(ValueError, match=r"randomization.ball_mass: expected 0 <= lo <= hi"):
         tasks.make_config("balance", 1, ball_mass=(0.3, 0.1))
 
