@@ -14,6 +14,9 @@ __all__ = ["quat_mul_t", "rpy_quat_t", "quat_rotate_t", "peg_tilt"]
 
 
 def quat_mul_t(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """The Hamilton product ``a ⊗ b`` of ``(..., 4)`` quaternions (w, x, y, z): ``R(a ⊗ b) =
+    R(a) R(b)`` — the rotation ``b`` then ``a``. copskin's one quaternion product (numpy callers
+    go through it too)."""
     w1, x1, y1, z1 = a.unbind(-1)
     w2, x2, y2, z2 = b.unbind(-1)
     return torch.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
