@@ -97,17 +97,11 @@ def save_grasps(grasps: dict, scene: InsertionSceneConfig, worst: WorstCase, pat
 
     import yaml
 
-    from copskin.tactile.geometry import atomic_write_text
-
-    def plain(x):
-        if isinstance(x, (np.floating, float)):
-            return float(x)
-        if isinstance(x, (list, tuple, np.ndarray)):
-            return [plain(v) for v in x]
-        return x
+    from copskin.io.configs import plain
+    from copskin.io.files import atomic_write_text
 
     d = {"version": 1, "scene": scene.to_dict(), "worst_case": dataclasses.asdict(worst), "meta": meta or {},
-         "grasps": {s: {k: plain(v) for k, v in dataclasses.asdict(g).items()} for s, g in grasps.items()}}
+         "grasps": {s: plain(g) for s, g in grasps.items()}}
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, yaml.safe_dump(d, sort_keys=False))
@@ -129,11 +123,14 @@ def load_grasps(path=GRASP_FILE) -> tuple[dict, InsertionSceneConfig]:
 
 
 # ------------------------------------------------------------------------------------------
-def _quat_mul(a, b):
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+def _quat_mul(a, b) -> np.ndarray:
+    """The Hamilton product of :func:`copskin.tasks.quat.quat_mul_t` on numpy quaternions (float64)."""
+    import torch
+
+    from .quat import quat_mul_t
+
+    return quat_mul_t(torch.as_tensor(np.asarray(a, dtype=np.float64)),
+                      torch.as_tensor(np.asarray(b, dtype=np.float64))).numpy()
 
 
 def _mat(q):
