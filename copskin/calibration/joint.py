@@ -124,7 +124,8 @@ class JointResult:
     and ``points`` ``(S, 3)``, the cost per accepted iteration, the noise levels used, the RMS
     torque and reading residuals of the joint model, the reduced χ², ``angle_std_deg (N,)`` and
     the tare correction ``tare_offset (G, 4)`` (N·m, added to the tared torques' model; ``None``
-    when not estimated) with ``tare_note`` saying why not."""
+    when not estimated) with ``tare_note`` saying why not; ``dropped_directions``: per-frame
+    directions that carried no information at the solution (:func:`_block_pinv`)."""
 
     rotations: torch.Tensor
     gains: torch.Tensor
@@ -140,6 +141,7 @@ class JointResult:
     iterations: int
     tare_offset: np.ndarray | None = None
     tare_note: str = ""
+    dropped_directions: int = 0
 
 
 def _torque_basis(problem: FitProblem, p0: torch.Tensor):
@@ -152,6 +154,20 @@ def _torque_basis(problem: FitProblem, p0: torch.Tensor):
     C0 = kin.torque_maps(q, p)
     D = np.stack([(kin.torque_maps(q, p + h * np.eye(3)[k]) - C0) / h for k in range(3)], 1)
     return torch.from_numpy(C0), torch.from_numpy(D)
+
+
+def _block_pinv(V: torch.Tensor, rtol: float = 1e-10) -> tuple[torch.Tensor, int]:
+    """Pseudo-inverse of symmetric positive semi-definite blocks ``V (S, k, k)`` and the number
+    of directions dropped. Per block ``V = Σ_j λ_j e_j e_jᵀ`` (``eigh``); directions with
+    ``λ_j ≤ rtol · max_j |λ_j|`` carry no information (a frame whose torques see nothing leaves
+    the force along its readings' direction free in the parallel model) and get 0 instead of
+    ``1/λ_j``: the frame then contributes nothing along them, where ``inv`` (issue 16, item 5)
+    raised on a singular block or returned ``~1/eps`` entries that leaked into the reduced
+    system through rounding."""
+    lam, vec = torch.linalg.eigh(V)
+    keep = lam > rtol * lam.abs().amax(-1, keepdim=True).clamp_min(1e-300)
+    inv = torch.where(keep, 1.0 / torch.where(keep, lam, torch.ones_like(lam)), torch.zeros_like(lam))
+    return (vec * inv.unsqueeze(-2)) @ vec.transpose(-1, -2), int((~keep).sum())
 
 
 def _skew(u: torch.Tensor) -> torch.Tensor:
@@ -210,6 +226,12 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
     if forces is None:  # f = C⁺ τ at the start points
         forces = torch.linalg.lstsq(C0, tau.unsqueeze(-1)).solution.squeeze(-1)
     f = forces.detach().clone()
+    # a frame whose torques give no force (a blind frame: its torque map vanishes) starts at the
+    # readings' sum: at f = 0 the parallel model's direction d = f/‖f‖ is undefined and its
+    # Jacobian zero, so such a frame would never move and its readings would stay residuals
+    blind = f.norm(dim=-1) < 1e-9
+    if bool(blind.any()):
+        f[blind] = torch.einsum("nij,snj->si", R, a[blind])
 
     G, tare_note = 0, ""
     if not cfg.tare:
@@ -317,8 +339,8 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         V, gl, U, gth, W = linearise(ls, f, p, b, rt, rf, C, u, wbn)
         accepted = False
         for _ in range(12):
-            Vd = V + mu * torch.diag_embed(torch.diagonal(V, dim1=-2, dim2=-1)) + 1e-12 * torch.eye(6, dtype=torch.float64)
-            Vinv = torch.linalg.inv(Vd)
+            Vd = V + mu * torch.diag_embed(torch.diagonal(V, dim1=-2, dim2=-1))
+            Vinv, _ = _block_pinv(Vd)
             WV = W @ Vinv  # (S, K, 6)
             Ud = U + mu * torch.diag(torch.diagonal(U))
             WV2 = WV.permute(1, 0, 2).reshape(K, S * 6)
@@ -356,9 +378,10 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
     dof = max(rt.numel() + n_f + 3 * S + 4 * G - 6 * S - E.shape[1], 1)  # prior rows count as data
     chi2 = 2.0 * cost[-1] / dof
     std = np.full(N, np.nan)
+    dropped = 0
     if A is not None:
         V, _, U, _, W = linearise(ls, f, p, b, rt, rf, C, u, wbn)
-        Vinv = torch.linalg.inv(V + 1e-12 * torch.eye(6, dtype=torch.float64))
+        Vinv, dropped = _block_pinv(V)
         A = U - (W @ Vinv).permute(1, 0, 2).reshape(K, S * 6) @ W.permute(1, 0, 2).reshape(K, S * 6).T
         Ap = E.T @ A @ E
         cov = torch.linalg.pinv(Ap, hermitian=True) * chi2
@@ -369,4 +392,4 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
                        taxel_noise=float(sf), rms_tau=float(torch.sqrt((rt * rt).mean())) * float(st),
                        rms_taxel=float(torch.sqrt((rf * rf).mean())) * float(sf), chi2=chi2,
                        angle_std_deg=std, iterations=its, tare_offset=b.numpy() if G else None,
-                       tare_note=tare_note)
+                       tare_note=tare_note, dropped_directions=dropped)
