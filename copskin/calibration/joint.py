@@ -80,7 +80,10 @@ class JointConfig:
     frames), ``sigma_per_pitch`` (the mapping's spread), ``damping`` (LM start), ``tol``
     (stop when the relative cost decrease of an accepted step is below it),
     ``point_prior_pitch`` (std of the points' Gaussian prior about their start, in pitches),
-    ``tare`` (estimate the tare correction, up to ``max_tare_groups`` groups)."""
+    ``tare`` (estimate the tare correction, up to ``max_tare_groups`` groups), ``tare_bound``
+    (the correction may not exceed this many prior standard deviations ``σ_τ/√n_g`` per
+    component; an estimate beyond is clipped to it and the rest refitted with the offsets
+    fixed, and said so: issue 16 saw estimates 8–14× the prior that tripled the error)."""
 
     iterations: int = 30
     gains: str = "global"
@@ -93,6 +96,7 @@ class JointConfig:
     model: str = "cop"
     tare: bool = True
     max_tare_groups: int = 16
+    tare_bound: float = 3.0
 
     def validate(self) -> None:
         if int(self.iterations) < 0:
@@ -109,6 +113,8 @@ class JointConfig:
             raise ValueError(f"JointConfig point_prior_pitch: expected > 0, got {self.point_prior_pitch}")
         if not self.sigma_per_pitch > 0:
             raise ValueError(f"JointConfig sigma_per_pitch: expected > 0, got {self.sigma_per_pitch}")
+        if not self.tare_bound > 0:
+            raise ValueError(f"JointConfig tare_bound: expected > 0 prior standard deviations, got {self.tare_bound}")
         if int(self.max_tare_groups) < 1:
             raise ValueError(f"JointConfig max_tare_groups: expected >= 1, got {self.max_tare_groups}")
 
@@ -388,6 +394,20 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         rot_idx = torch.arange(3 * N).reshape(N, 3)
         blocks = torch.stack([cov[idx][:, idx] for idx in rot_idx])
         std = np.degrees(np.sqrt(np.clip(torch.linalg.eigvalsh(blocks)[:, -1].numpy(), 0.0, None)))
+    if G and float((b / sb[:, None]).abs().max()) > float(cfg.tare_bound):
+        # the data want a tare error its idle frames say is improbable: model error (a response
+        # the readings' model does not hold) finds an outlet there. Bound it and refit the rest.
+        ratio = float((b / sb[:, None]).abs().max())
+        bound = float(cfg.tare_bound) * sb[:, None]
+        b_fix = torch.maximum(torch.minimum(b, bound), -bound)
+        shifted = FitProblem(**{**problem.__dict__, "tau": problem.tau - b_fix[grp]})
+        out = refine_joint(shifted, rotations, gain, JointConfig(**{**cfg.to_dict(), "tare": False,
+                                                                    "tau_noise": float(st), "taxel_noise": float(sf)}),
+                           forces=forces, progress=progress)
+        out.tare_offset = b_fix.numpy()
+        out.tare_note = (f"bounded: the estimate reached {ratio:.1f}x its prior std (sigma_tau/sqrt(n_g)); clipped "
+                         f"to {cfg.tare_bound:g}x and the rest refitted with it fixed")
+        return out
     return JointResult(rotations=R, gains=ls.exp(), forces=f, points=p, cost=cost, tau_noise=float(st),
                        taxel_noise=float(sf), rms_tau=float(torch.sqrt((rt * rt).mean())) * float(st),
                        rms_taxel=float(torch.sqrt((rf * rf).mean())) * float(sf), chi2=chi2,

@@ -201,7 +201,7 @@ class FitResult:
         if chi2 is not None and chi2 > 1.5 and not self.joint.get("rejected"):
             out.append(f"the joint refinement's reduced chi-square is {chi2:.2f} (1 when the mapping explains "
                        f"readings and torques to their noise): the sensor's response is not the CoP mapping's")
-        if str(self.joint.get("tare_note", "")).startswith("not corrected"):
+        if str(self.joint.get("tare_note", "")).startswith(("not corrected", "bounded")):
             out.append(f"the tare's common error was {self.joint['tare_note']}")
         if self.joint.get("skipped"):
             out.append(f"the joint refinement was skipped: {self.joint['skipped']}")

@@ -34,7 +34,8 @@ from copskin.tactile.geometry import SensorArray
 
 from .dataset import CalibrationRecording
 
-__all__ = ["FitProblem", "prepare", "tare_torques", "frame_classes", "cop_points", "POINT_METHODS"]
+__all__ = ["FitProblem", "prepare", "tare_torques", "frame_classes", "cop_points", "POINT_METHODS", "check_channels",
+           "torque_consistent_idle"]
 
 POINT_METHODS = ("gaussian", "paper")
 
@@ -137,6 +138,69 @@ def tare_torques(rec: CalibrationRecording, rows: np.ndarray, idle: np.ndarray, 
     return out, group.astype(np.int64), np.minimum(sizes, int(neighbors)).astype(np.int64)
 
 
+def check_channels(rec: CalibrationRecording) -> None:
+    """A dead or stuck channel is an error naming it: a joint torque ``tau[:, k]`` or a taxel
+    axis ``taxel_forces[:, i, a]`` that takes one value over the whole recording (a
+    disconnected sensor reads a constant, usually 0; any live channel carries noise). Before:
+    a dead torque channel gave a fit with exit code 0 (issue 16)."""
+    names = list(rec.joint_names) if getattr(rec, "joint_names", None) else [f"joint {k}" for k in range(4)]
+    for k in range(rec.tau.shape[1]):
+        col = rec.tau[:, k]
+        if np.ptp(col) == 0.0:
+            raise ValueError(f"{rec.source}: torque channel tau[:, {k}] ({names[k]}) reads {col[0]:g} N·m in all "
+                             f"{len(col)} frames: a dead or disconnected joint torque sensor; fix the channel "
+                             f"or record again")
+    flat = np.ptp(rec.taxel_forces, axis=0) == 0.0  # (N, 3)
+    if flat.any():
+        i, ax = (int(v) for v in np.argwhere(flat)[0])
+        raise ValueError(f"{rec.source}: reading channel taxel_forces[:, {i}, {'xyz'[ax]}] (taxel {i}, axis "
+                         f"{'xyz'[ax]}) reads {rec.taxel_forces[0, i, ax]:g} N in all frames"
+                         f" ({int(flat.sum())} such channels): a dead taxel; fix it or record again")
+
+
+def torque_consistent_idle(rec: CalibrationRecording, idle: np.ndarray, tolerance: float = 0.02,
+                           threshold: float = 4.0) -> np.ndarray:
+    """The idle frames whose torques agree with the other idle frames of their pose.
+
+    A contact too weak (or too far from the taxels) to show in the readings still loads the
+    joints: counted as idle it biases the tare and inflates the measured noise (a recording
+    with 0.05–0.5 N contacts on an insensitive spot: 2 → 27 mN·m, issue 16). Idle frames are
+    clustered by pose (leader clustering, max-norm ``tolerance`` rad); per cluster ``c`` the
+    median torque ``m_c``; per joint the robust scale ``s_k = 1.4826 · median |τ_k − m_c,k|``
+    over all idle frames (MAD; a minority of outliers does not move it). A frame is kept when
+    ``|τ_k − m_c,k| ≤ threshold · s_k`` for every joint; medians and scales are re-estimated from
+    the kept frames until the set settles (a third of the frames may be weak contacts). At 4
+    robust std a Gaussian idle frame is dropped with probability ≈ 2.5e-4 (four joints).
+    Returns the new idle mask ``(T,)``."""
+    rows = np.nonzero(idle)[0]
+    if len(rows) < 10:
+        return idle
+    qi, ti = rec.q[rows], rec.tau[rows]
+    leaders: list = []
+    cluster = np.empty(len(rows), dtype=np.int64)
+    for j, qj in enumerate(qi):
+        for c, lead in enumerate(leaders):
+            if np.abs(qj - qi[lead]).max() <= tolerance:
+                cluster[j] = c
+                break
+        else:
+            cluster[j] = len(leaders)
+            leaders.append(j)
+    keep = np.ones(len(rows), dtype=bool)
+    for _ in range(10):  # re-estimated from the frames kept until it settles
+        med = np.stack([np.median(ti[keep & (cluster == c)], axis=0) if (keep & (cluster == c)).any()
+                        else np.median(ti[cluster == c], axis=0) for c in range(len(leaders))])
+        dev = np.abs(ti - med[cluster])
+        scale = np.maximum(1.4826 * np.median(dev[keep], axis=0), 1e-9)
+        new = (dev <= threshold * scale).all(axis=1)
+        if (new == keep).all():
+            break
+        keep = new
+    out = np.zeros_like(idle)
+    out[rows[keep]] = True
+    return out
+
+
 def _idle_noise(rec: CalibrationRecording, idle: np.ndarray, tolerance: float) -> float | None:
     """RMS (N·m) of idle frames' torques about their tare: the torque noise floor the fit can
     reach (slightly low: a frame is among its own tare neighbours). None with < 10 idle frames."""
@@ -179,9 +243,14 @@ def cop_points(forces_t: torch.Tensor, array: SensorArray, eps: float, sigma: fl
 def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps: float = DEFAULT_EPS,
             idle_threshold: float | None = None, contact_threshold: float = 0.05,
             point: str = "gaussian", sigma: float | None = None, tare_tolerance: float = 0.02,
-            min_contacts: int = 20, kinematics=None) -> FitProblem:
+            min_contacts: int = 20, kinematics=None, tare_readings: bool = False) -> FitProblem:
     """Select, tare and precompute (see the module docstring). ``array``: the module's nominal
-    geometry (default ``copskin.tactile.xela.allegro_right()[rec.module]``)."""
+    geometry (default ``copskin.tactile.xela.allegro_right()[rec.module]``). A dead or constant
+    channel is an error (:func:`check_channels`); idle frames are those quiet in the readings
+    *and* consistent in the torques (:func:`torque_consistent_idle`); ``tare_readings``: subtract
+    each taxel axis's median over the idle frames from all readings (offsets left by the sensor's
+    own tare; off by default: with readings tared at the sensor it only adds the median's own
+    error, ≈ 1.25 σ_f/√n, common to every frame)."""
     from copskin.tactile.xela import allegro_right
 
     from .kinematics import ModuleKinematics
@@ -194,6 +263,18 @@ def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps:
     if not contact_threshold >= idle_threshold:
         raise ValueError(f"contact_threshold ({contact_threshold} N) must be >= idle_threshold ({idle_threshold} N)")
     idle, contact = frame_classes(rec.taxel_forces, idle_threshold, contact_threshold)
+    if not contact.any():
+        raise ValueError(f"{rec.source}: no frame has a taxel force above {contact_threshold} N; the recording "
+                         f"holds no contact to calibrate from")
+    check_channels(rec)
+    idle_by_readings = int(idle.sum())
+    idle = torque_consistent_idle(rec, idle, tare_tolerance)
+    if tare_readings and idle.sum() >= 10:
+        # the readings' own tare: offsets left after the sensor's tare (drift) read in every frame
+        offsets = np.median(rec.taxel_forces[idle], axis=0)
+        rec = rec.__class__(**{**rec.__dict__, "taxel_forces": rec.taxel_forces - offsets})
+    else:
+        offsets = None
     rows = np.nonzero(contact)[0]
     if len(rows) == 0:
         raise ValueError(f"{rec.source}: no frame has a taxel force above {contact_threshold} N; the recording "
@@ -214,6 +295,8 @@ def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps:
         warnings.warn(f"{rec.source}: all {len(rows)} contacts lie within {spread * 1e3:.2f} mm of one point; "
                       f"only the taxels there are excited and the others will be flagged", stacklevel=2)
     counts = dict(frames=rec.num_frames, contact=int(len(rows)), idle=int(idle.sum()),
+                  idle_rejected_by_torque=idle_by_readings - int(idle.sum()),
+                  reading_offset_max_N=None if offsets is None else float(np.abs(offsets).max()),
                   ambiguous=int(rec.num_frames - len(rows) - idle.sum()), contact_spread_mm=spread * 1e3,
                   idle_tau_rms=_idle_noise(rec, idle, tare_tolerance), idle_taxel_std=_idle_taxel_std(rec, idle))
     return FitProblem(forces_t=f_t, active=act, points=pts, torque_maps=torch.from_numpy(C),
