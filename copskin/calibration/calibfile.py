@@ -8,6 +8,7 @@ Schema ``copskin.taxel_rotations/1``::
     rotations: [[[r00, r01, r02], [..], [..]], ...]   # (N, 3, 3), taxel frame → sensor frame
     confidence: [{taxel: 0, angle_std_deg: 0.4, active_samples: 812, flagged: false}, ...]
     flagged: [..]          # taxels too rarely excited to trust (listed, not dropped)
+    status: accepted       # or rejected: no mapping explained held-out torques; rotations are nominal
     ...                    # anything else (mapping parameters, residuals, the fit config)
 
 ``f_S = R_i f_T`` as in :class:`copskin.tactile.geometry.SensorArray`; :func:`apply_calibration`
@@ -86,9 +87,14 @@ def load_calibration(path: str | os.PathLike) -> dict:
     return d
 
 
-def apply_calibration(array: SensorArray, path: str | os.PathLike) -> SensorArray:
-    """``array`` with the calibrated rotations of ``path`` (the module names must agree)."""
+def apply_calibration(array: SensorArray, path: str | os.PathLike, *, allow_rejected: bool = False) -> SensorArray:
+    """``array`` with the calibrated rotations of ``path`` (the module names must agree). A file
+    whose ``status`` is ``rejected`` (``copskin calibrate fit`` found no mapping that explains
+    held-out torques and kept the nominal rotations) is refused unless ``allow_rejected``."""
     d = load_calibration(path)
+    if d.get("status") == "rejected" and not allow_rejected:
+        raise ValueError(f"{path}: this calibration was rejected ({d.get('rejected', 'no reason recorded')}); it "
+                         f"holds the nominal rotations; pass allow_rejected=True to use them anyway")
     if d["module"] != array.name:
         raise ValueError(f"{path}: calibration is for module {d['module']!r}, not {array.name!r}")
     if d["rotations"].shape[0] != array.num_taxels:

@@ -9,7 +9,11 @@ from pathlib import Path
 from copskin.errors import (UsageError, input_file, nonnegative_float, nonnegative_int, output_dir, output_file,
                             positive_float, positive_int, user_input)
 
-__all__ = ["add_arguments", "run"]
+__all__ = ["add_arguments", "run", "REJECTED_EXIT"]
+
+#: exit code of ``copskin calibrate fit`` when no candidate explains held-out torques (docs/calibration.md)
+REJECTED_EXIT = 3
+CANDIDATES = ("configured", "paper", "refined", "sum")  # copskin.calibration.validation.CANDIDATES (no torque import here)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -58,6 +62,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="trust the tare (idle-frame mean) exactly instead of estimating its common error")
     f.add_argument("--no-gain", action="store_true", help="keep the force gain at 1")
     f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--mapping", default="auto", choices=("auto",) + CANDIDATES,
+                   help="torque mapping, chosen by held-out torque residual: auto (every candidate), configured "
+                        "(the fit the other flags describe), paper (the paper's plain recipe), refined (refined CoP "
+                        "points, global gain), sum (force sum, global gain)")
+    f.add_argument("--folds", type=positive_int, default=4, help="cross-validation folds over the contact frames (>= 2)")
+    f.add_argument("--accept-ratio", type=positive_float, default=1.5,
+                   help="accept a fit whose held-out torque RMS is at most this times the idle frames' noise floor "
+                        "(and below the nominal rotations'); otherwise the calibration is rejected: the nominal "
+                        "rotations are written with status 'rejected' and the exit code is 3")
     f.add_argument("--plots", default=None, help="folder for the figures (default: next to --out)")
     e = sub.add_parser("export", help="one module's calibration recording from a whole-hand hardware recording")
     e.add_argument("recording", help="whole-hand recording (copskin.recording/1, docs/recording.md)")
@@ -185,15 +198,37 @@ def _fit(args) -> int:
         cfg.validate()
     with user_input("DATA"):  # the recording's own problems: no idle frames, too few contacts, ...
         prob = prepare(rec, point=args.point, contact_threshold=args.contact_threshold)
+    if args.folds < 2:
+        raise UsageError(f"--folds {args.folds}: expected >= 2 (the fit is judged on frames it was not fitted on)")
+    if prob.num_samples < 2 * args.folds:
+        raise UsageError(f"--folds {args.folds}: DATA {args.data} has only {prob.num_samples} contact frames")
     console = Console()
     torch.set_num_threads(1)
-    res = fit_orientations(prob, cfg)
+    from .validation import select_and_fit
+
+    names = CANDIDATES if args.mapping == "auto" else (args.mapping,)
+    sel = select_and_fit(prob, cfg, names, folds=args.folds, seed=args.seed, accept_ratio=args.accept_ratio)
+    vt = Table(title=f"{rec.module}: held-out torque RMS ({args.folds}-fold cross-validation over contact frames)")
+    for c in ("mapping", "held-out (mN·m)", "nominal, same mapping (mN·m)", "noise floor (mN·m)", "verdict"):
+        vt.add_column(c, justify="left" if c in ("mapping", "verdict") else "right")
+    for n, sc in sel.scores.items():
+        vt.add_row(n, f"{sc.rms * 1e3:.2f}", f"{sc.rms_nominal * 1e3:.2f}",
+                   "?" if sc.floor is None else f"{sc.floor * 1e3:.2f}",
+                   "chosen" if n == sel.chosen else ("accepted" if sc.accepted else "rejected"))
+    console.print(vt)
+    if not sel.accepted:
+        return _rejected(args, rec, prob, sel, out, truth, console)
+    res = sel.result
+    res.angle_std_deg = sel.angle_std_deg
+    res.flagged = [int(i) for i in np.nonzero((res.angle_std_deg > res.config.flag_deg)
+                                               | (res.active_samples < res.config.min_samples))[0]]
     extra = {"mapping": {"sigma": res.sigma, "lam": res.lam, "gain": res.gain, "point": args.point},
              "residual_Nm": {"rms_nominal": res.rms_nominal, "rms_init": res.rms_init, "rms_after": res.rms_after,
                              "drop": res.residual_drop, "excess_drop": _finite_or_none(res.excess_drop)},
              "joint": {k: v for k, v in res.joint.items() if k != "cost"},
              "taxel_gains": None if res.taxel_gains is None else [float(x) for x in res.taxel_gains],
-             "recording": {"path": str(args.data), **res.counts}, "fit": cfg.to_dict(), "seconds": res.seconds}
+             "recording": {"path": str(args.data), **res.counts}, "fit": res.config.to_dict(), "seconds": res.seconds,
+             "status": "accepted", "validation": sel.summary()}
     table = Table(title=f"{rec.module}: orientation fit on {prob.num_samples} contact frames")
     table.add_column("quantity")
     table.add_column("value", justify="right")
@@ -237,6 +272,31 @@ def _fit(args) -> int:
     p2 = plot_taxel_errors(res, plots / f"{stem}_taxels.png", truth)
     console.print(f"wrote {out}, {p1}, {p2}")
     return 0
+
+
+def _rejected(args, rec, prob, sel, out, truth, console) -> int:
+    """No candidate explains held-out torques: write the *nominal* rotations with status
+    ``rejected`` (:func:`.calibfile.apply_calibration` refuses the file without
+    ``allow_rejected``), say why on one line of stderr, return :data:`REJECTED_EXIT`."""
+    import sys
+
+    import numpy as np
+
+    from .calibfile import save_calibration
+    from .orientation import orientation_errors_deg
+
+    extra = {"status": "rejected", "rejected": sel.reasons(), "validation": sel.summary(),
+             "recording": {"path": str(args.data), **prob.counts}}
+    if truth is not None:
+        e0 = orientation_errors_deg(prob.array.rotations_np, truth)
+        extra["errors_deg"] = {"nominal": {"median": float(np.median(e0)), "p95": float(np.percentile(e0, 95)),
+                                           "max": float(e0.max())}}
+        console.print(f"error vs truth of the nominal rotations written: median / p95 / max "
+                      f"{np.median(e0):.2f} / {np.percentile(e0, 95):.2f} / {e0.max():.2f}°")
+    save_calibration(out, rec.module, prob.array.rotations_np, extra=extra)
+    print(f"{args._prog}: error: calibration rejected, nominal rotations kept in {out} (status 'rejected'; "
+          f"apply_calibration refuses it without allow_rejected): {sel.reasons()}", file=sys.stderr)
+    return REJECTED_EXIT
 
 
 def _export(args) -> int:

@@ -10,12 +10,23 @@ def test_collect_fit_delay_cli(tmp_path, capsys):
     truth = tmp_path / "d.truth.yaml"
     assert truth.exists()
     out = tmp_path / "rot.yaml"
+    # 60 presses, 10 Adam steps: no mapping explains the held-out torques (and 6 idle frames give
+    # no noise floor): rejected, exit 3, the nominal rotations written with status 'rejected'
     assert main(["calibrate", "fit", str(data), "--out", str(out), "--truth", str(truth), "--steps", "10",
-                 "--rounds", "1"]) == 0
+                 "--rounds", "1"]) == 3
+    assert "calibration rejected" in capsys.readouterr().err
     d = yaml.safe_load(out.read_text())
-    assert d["module"] == "index_tip" and np.asarray(d["rotations"]).shape == (30, 3, 3)
-    assert len(d["confidence"]) == 30 and d["residual_Nm"]["rms_after"] < d["residual_Nm"]["rms_nominal"]
-    assert (tmp_path / "rot_loss.png").stat().st_size > 1000
+    assert d["module"] == "index_tip" and d["status"] == "rejected" and np.asarray(d["rotations"]).shape == (30, 3, 3)
+    from copskin.calibration.calibfile import apply_calibration
+    from copskin.tactile.xela import allegro_right
+
+    tip = allegro_right()["index_tip"]
+    np.testing.assert_allclose(np.asarray(d["rotations"]), tip.rotations_np, atol=1e-12)
+    import pytest
+
+    with pytest.raises(ValueError, match="rejected"):
+        apply_calibration(tip, out)
+    assert apply_calibration(tip, out, allow_rejected=True).rotations_np.shape == (30, 3, 3)
     assert main(["calibrate", "delay", str(data)]) == 0
     assert "tactile delay" in capsys.readouterr().out
 
@@ -36,6 +47,8 @@ def test_collect_cop_fit_export_cli(tmp_path, capsys, whole_hand):
     d = yaml.safe_load(out.read_text())
     assert d["errors_deg"]["fitted"]["median"] < 0.5 and d["errors_deg"]["fitted"]["p95"] < 3.0
     assert d["joint"]["chi2"] < 1.2 and len(d["taxel_gains"]) == 16 and not d["warnings"]
+    assert d["status"] == "accepted" and d["validation"]["chosen"] == "configured"
+    assert (tmp_path / "rot_loss.png").stat().st_size > 1000
     assert "reduced χ²" in capsys.readouterr().out
 
     from copskin.calibration.dataset import load_recording

@@ -1,0 +1,243 @@
+"""Held-out validation of an orientation fit: cross-validation over frames, model selection
+across torque mappings, and the decision whether the result may be used (issue 16).
+
+A fit's own residual and curvature judge it by its own model. On a skin whose response the
+mapping does not hold, the fit lowers the in-sample torque residual by rotating the taxels
+away from the truth (the default fit returned rotations 3–5× worse than nominal with exit 0 on
+an elastic half-space skin). So every candidate mapping is judged on frames it was not fitted
+on, and the result is used only when it explains those frames' torques to their noise floor and
+better than the nominal rotations do.
+
+**Cross-validation.** The contact frames are split into ``K`` folds (a seeded permutation).
+For fold ``k`` the candidate is fitted on the other folds (rotations ``R^(k)``, its gains and
+points) and predicts the held-out frames' torques ``τ̂_t`` with its own torque predictor
+(:func:`heldout_predict`); the nominal rotations are scored with the same predictor, with the
+mapping's global gain refitted by least squares at the nominal rotations on the training folds.
+Held-out RMS over all frames ``e = sqrt(mean_t,k (τ̂_tk − τ_tk)²)``, for the fit and for nominal.
+Folds stop early once the squared errors so far already put ``e`` above the acceptance bound
+(the rest can only add; ``e`` is then over the folds run): a skin the mapping does not hold
+costs one fold.
+
+**Noise floor.** ``σ_τ`` the idle frames' torque RMS about their tare
+(:func:`.problem.prepare`), times ``√(3/4)`` for the parallel model's predictor (it fits one
+magnitude per frame on the held-out torques themselves). A candidate is **accepted** when
+``e ≤ accept_ratio · floor`` (default 1.5, the ratio above which :meth:`FitResult.warnings`
+says the mapping does not explain the torques) and ``e < e_nominal`` (it predicts unseen frames
+better than nominal). The first accepted candidate in the order given wins (``configured``, the
+joint model, first): among models that all reach the floor the held-out torques cannot rank
+them — where the nominal residual is itself near the floor (a phalanx patch) the paper's CoP
+fit scored 2.60 against the joint model's 2.85 mN·m at 13° against 0.1° error — and the joint
+model uses the readings' consistency, which the torques do not see. With none accepted the
+calibration is **rejected** and the nominal rotations stand.
+
+**Uncertainty.** Per taxel the grouped jackknife over the folds,
+``σ_i = sqrt((K − 1)/K · Σ_k θ_ik²)`` with ``θ_ik`` the angle between ``R_i^(k)`` and the
+full-data rotation, and the model's own worst-axis std scaled by the held-out excess,
+``σ_model,i · max(1, e / floor)``; the larger of the two is reported (degrees).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import torch
+
+from copskin.tactile.rotations import geodesic_angle
+
+from .orientation import FitConfig, FitResult, fit_orientations, predict_torques
+from .problem import FitProblem
+
+__all__ = ["CANDIDATES", "candidate_configs", "subset", "heldout_predict", "CVScore", "Selection",
+           "cross_validate", "select_and_fit"]
+
+#: the mappings compared by held-out torque residual (``configured``: the fit the flags describe)
+CANDIDATES = ("configured", "paper", "refined", "sum")
+
+
+def candidate_configs(configured: FitConfig, names=CANDIDATES) -> dict:
+    """``{name: FitConfig}``: ``configured`` as given; ``paper`` the paper's plain recipe (CoP
+    force at the rotation-invariant point, 100 Adam steps, no gain, no joint refinement, no tare
+    correction); ``refined`` the same with a global gain and three rounds of refined CoP points;
+    ``sum`` the force-sum mapping ``f = g Σ_i R_i f_T,i`` with a global gain."""
+    base = dict(steps=configured.steps, lr=configured.lr, seed=configured.seed, flag_deg=configured.flag_deg,
+                min_samples=configured.min_samples, tau_noise=configured.tau_noise,
+                taxel_noise=configured.taxel_noise)
+    table = {"configured": configured,
+             "paper": FitConfig(**base, joint=0, learn_gain=False, tare_correction=False, rounds=1),
+             "refined": FitConfig(**base, joint=0, learn_gain=True, tare_correction=False, rounds=3),
+             "sum": FitConfig(**base, joint=0, learn_gain=True, mapping="sum", tare_correction=False)}
+    unknown = [n for n in names if n not in table]
+    if unknown:
+        raise ValueError(f"mapping candidates: unknown {unknown}; expected names from {list(table)}")
+    return {n: table[n] for n in names}
+
+
+def subset(problem: FitProblem, idx: np.ndarray) -> FitProblem:
+    """The problem restricted to contact frames ``idx`` (tare groups and counts kept)."""
+    t = torch.as_tensor(np.asarray(idx, dtype=np.int64))
+    return replace(problem, forces_t=problem.forces_t[t], active=problem.active[t], points=problem.points[t],
+                   torque_maps=problem.torque_maps[t], tau=problem.tau[t], rows=problem.rows[idx],
+                   counts=dict(problem.counts), q=None if problem.q is None else problem.q[idx],
+                   tare_group=None if problem.tare_group is None else problem.tare_group[idx])
+
+
+def _kind(res: FitResult) -> str:
+    j = res.joint
+    if j.get("model") and not j.get("rejected") and not j.get("skipped"):
+        return j["model"]
+    return "sum" if res.config.mapping == "sum" else "cop-adam"
+
+
+def heldout_predict(res: FitResult, test: FitProblem, rotations) -> np.ndarray:
+    """``τ̂ (S_test, 4)`` of ``res``'s torque predictor on other frames at ``rotations (N, 3, 3)``:
+    the parallel model's readings direction with a per-frame magnitude
+    (:func:`.joint_stage.direction_predict`), the joint CoP model with its taxel gains, or the
+    Adam fit's mapping (CoP or force sum) with its σ, λ and global gain, at ``test``'s points."""
+    R = torch.as_tensor(np.asarray(rotations), dtype=torch.float64)
+    kind = _kind(res)
+    f64 = lambda x: torch.tensor(float(x), dtype=torch.float64)  # noqa: E731
+    with torch.no_grad():
+        if kind == "parallel":
+            from .joint_stage import direction_predict
+
+            return direction_predict(test, R)
+        if kind == "cop":
+            s = torch.as_tensor(np.asarray(res.taxel_gains), dtype=torch.float64)
+            return predict_torques(test, s[:, None, None] * R, f64(res.sigma), f64(res.lam), f64(1.0)).numpy()
+        spread = "sum" if kind == "sum" else None
+        return predict_torques(test, R, f64(res.sigma), f64(res.lam), f64(res.gain), spread).numpy()
+
+
+def _nominal_predict(res: FitResult, train: FitProblem, test: FitProblem, nominal) -> np.ndarray:
+    """The nominal rotations through the same predictor, its global gain refitted on ``train``."""
+    kind = _kind(res)
+    if kind == "parallel":
+        return heldout_predict(res, test, nominal)
+    R = torch.as_tensor(np.asarray(nominal), dtype=torch.float64)
+    spread = "sum" if kind == "sum" else None
+    one = torch.tensor(1.0, dtype=torch.float64)
+    s, lam = torch.tensor(res.sigma, dtype=torch.float64), torch.tensor(res.lam, dtype=torch.float64)
+    with torch.no_grad():
+        p = predict_torques(train, R, s, lam, one, spread)
+        g = float((p * train.tau).sum() / (p * p).sum().clamp_min(1e-300))
+        return predict_torques(test, R, s, lam, torch.tensor(g, dtype=torch.float64), spread).numpy()
+
+
+@dataclass
+class CVScore:
+    """Held-out torque RMS (N·m) of a candidate and of the nominal rotations under its predictor,
+    the noise floor it is judged against, the fold rotations ``(K, N, 3, 3)``, and the decision."""
+
+    name: str
+    rms: float
+    rms_nominal: float
+    floor: float | None
+    fold_rotations: np.ndarray
+    accepted: bool = False
+    reason: str = ""
+
+    @property
+    def ratio(self) -> float:
+        return self.rms / self.floor if self.floor else math.inf
+
+
+def cross_validate(problem: FitProblem, config: FitConfig, name: str = "configured", folds: int = 4,
+                   seed: int = 0, accept_ratio: float = 1.5) -> CVScore:
+    """``K``-fold cross-validation of one candidate (module docstring). The torque noise is the
+    idle frames' (``problem.counts["idle_tau_rms"]``), or ``config.tau_noise`` when given."""
+    if int(folds) < 2:
+        raise ValueError(f"folds: expected >= 2 for a held-out check, got {folds}")
+    S = problem.num_samples
+    if S < 2 * int(folds):
+        raise ValueError(f"folds: {folds} folds of {S} contact frames leave fewer than 2 per fold")
+    perm = np.random.default_rng(seed).permutation(S)
+    parts = np.array_split(perm, int(folds))
+    err = np.zeros((S, 4))
+    err_nom = np.zeros((S, 4))
+    Rs = []
+    floor_factor = 1.0
+    nominal = problem.array.rotations_np
+    noise = config.tau_noise or problem.counts.get("idle_tau_rms")
+    done = 0
+    for k, test_idx in enumerate(parts):
+        if noise and done and (err ** 2).sum() / (4 * S) > (accept_ratio * noise) ** 2:
+            break  # rejected whatever the remaining folds give (their errors only add): stop early
+        done += len(test_idx)
+        train_idx = np.sort(np.concatenate([parts[j] for j in range(len(parts)) if j != k]))
+        train, test = subset(problem, train_idx), subset(problem, np.sort(test_idx))
+        res = fit_orientations(train, config)
+        Rs.append(res.rotations)
+        tau = test.tau.numpy()
+        err[np.sort(test_idx)] = heldout_predict(res, test, res.rotations) - tau
+        err_nom[np.sort(test_idx)] = _nominal_predict(res, train, test, nominal) - tau
+        if _kind(res) == "parallel":
+            floor_factor = math.sqrt(0.75)
+    floor = noise * floor_factor if noise else None
+    seen = np.concatenate(parts[:len(Rs)])
+    score = CVScore(name=name, rms=float(np.sqrt((err[seen] ** 2).mean())),
+                    rms_nominal=float(np.sqrt((err_nom[seen] ** 2).mean())),
+                    floor=floor, fold_rotations=np.stack(Rs))
+    if floor is None:
+        score.reason = ("no idle frames to measure the torque noise floor (record the hand at rest too, or give "
+                        "the torque noise)")
+    elif score.rms > accept_ratio * floor:
+        score.reason = (f"held-out torque RMS {score.rms * 1e3:.2f} mN·m is {score.ratio:.1f}x the noise floor "
+                        f"{floor * 1e3:.2f} mN·m (accepted up to {accept_ratio:g}x): the mapping does not explain "
+                        f"the torques")
+    elif not score.rms < score.rms_nominal:
+        score.reason = (f"held-out torque RMS {score.rms * 1e3:.2f} mN·m is not below the nominal rotations' "
+                        f"{score.rms_nominal * 1e3:.2f} mN·m")
+    else:
+        score.accepted = True
+    return score
+
+
+@dataclass
+class Selection:
+    """The outcome of :func:`select_and_fit`: the chosen candidate's full-data fit (``None``
+    when every candidate was rejected), every candidate's score, the per-taxel std (deg) from
+    held-out data, and ``accepted``."""
+
+    result: FitResult | None
+    chosen: str | None
+    scores: dict = field(default_factory=dict)
+    angle_std_deg: np.ndarray | None = None
+    fits: dict = field(default_factory=dict)
+
+    @property
+    def accepted(self) -> bool:
+        return self.result is not None
+
+    def summary(self) -> dict:
+        return {"chosen": self.chosen, "accepted": self.accepted,
+                "candidates": {n: {"heldout_rms_Nm": s.rms, "heldout_rms_nominal_Nm": s.rms_nominal,
+                                   "noise_floor_Nm": s.floor, "accepted": s.accepted, "reason": s.reason}
+                               for n, s in self.scores.items()}}
+
+    def reasons(self) -> str:
+        return "; ".join(f"{n}: {s.reason}" for n, s in self.scores.items() if not s.accepted)
+
+
+def jackknife_std_deg(fold_rotations: np.ndarray, full: np.ndarray) -> np.ndarray:
+    """Grouped-jackknife std (deg) per taxel, ``sqrt((K−1)/K Σ_k θ_ik²)`` (module docstring)."""
+    K = len(fold_rotations)
+    th = geodesic_angle(torch.as_tensor(fold_rotations), torch.as_tensor(full)[None].expand_as(torch.as_tensor(fold_rotations)))
+    return np.degrees(np.sqrt((K - 1) / K * (th.numpy() ** 2).sum(0)))
+
+
+def select_and_fit(problem: FitProblem, configured: FitConfig, names=CANDIDATES, folds: int = 4, seed: int = 0,
+                   accept_ratio: float = 1.5) -> Selection:
+    """Score every candidate by cross-validation, fit the best accepted one on all frames and
+    attach its held-out uncertainty; ``result`` is ``None`` when none is accepted."""
+    scores = {n: cross_validate(problem, cfg, n, folds, seed, accept_ratio)
+              for n, cfg in candidate_configs(configured, names).items()}
+    ok = [n for n, s in scores.items() if s.accepted]
+    if not ok:
+        return Selection(None, None, scores)
+    best = ok[0]  # the first accepted, in the order given (the fullest model first)
+    res = fit_orientations(problem, candidate_configs(configured, [best])[best])
+    jk = jackknife_std_deg(scores[best].fold_rotations, res.rotations)
+    model = np.nan_to_num(np.asarray(res.angle_std_deg, dtype=np.float64), nan=0.0) * max(1.0, scores[best].ratio)
+    return Selection(res, best, scores, np.maximum(jk, model), {best: res})
