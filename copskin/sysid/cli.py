@@ -54,6 +54,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     f.add_argument("--threads", type=positive_int, default=None)
     f.add_argument("--replay", choices=("continuous", "segments"), default="continuous")
     f.add_argument("--command-delay", type=nonnegative_float, default=0.0, help="s from a target to its effect")
+    f.add_argument("--fit-delay", type=positive_float, default=None, metavar="MAX_S",
+                   help="also identify the command delay: fit at every simulation timestep from 0 to MAX_S and "
+                        "keep the best (each fit gets the full budget)")
     f.add_argument("--hand-config", default=None, help="HandConfig YAML: the hand's mounting during the probes")
     f.add_argument("--plot", default=None, help="write the before/after figure (PNG)")
     f.add_argument("--truth", default=None, help="actuator file of the true parameters (simulated recordings)")
@@ -124,7 +127,7 @@ def _fit(args, console) -> int:
     from rich.table import Table
 
     from .actuators import ActuatorFile, load_actuators, save_actuators
-    from .identify import DEFAULT_BUDGET, FitConfig, fit
+    from .identify import DEFAULT_BUDGET, FitConfig, fit, fit_with_delay
     from .probes import resolve_joints
     from .recording import read_recording
     from .space import IDENTIFIABLE
@@ -163,8 +166,13 @@ def _fit(args, console) -> int:
                   TextColumn("RMS {task.fields[rms]:.3f} mrad"), TimeElapsedColumn(), console=console,
                   transient=True) as prog:
         task = prog.add_task(f"fit ({args.method})", total=total, rms=float("nan"))
-        res = fit(rec, cfg, progress=lambda n, best: prog.update(task, completed=min(n, total),
-                                                                  rms=1e3 * best ** 0.5))
+        tick = lambda n, best: prog.update(task, completed=min(n, total), rms=1e3 * best ** 0.5)  # noqa: E731
+        if args.fit_delay is not None:
+            step = float((hand or rec.hand_config or {}).get("timestep", 0.005))
+            grid = [k * step for k in range(int(args.fit_delay / step + 1e-9) + 1)]
+            res = fit_with_delay(rec, cfg, delays=grid, progress=tick)
+        else:
+            res = fit(rec, cfg, progress=tick)
     table = Table(title=f"identified actuators ({args.method}, {res.rollouts} rollouts, {res.seconds:.1f} s)")
     table.add_column("joint")
     for p in res.space.names:
@@ -181,12 +189,22 @@ def _fit(args, console) -> int:
                 cells.append(f"{100 * (vals[i, k] / tv[i, k] - 1):+.2f}")
         table.add_row(j, *cells)
     console.print(table)
-    console.print(f"RMS error {res.rms_before_mrad:.3f} mrad (nominal) → {res.rms_after_mrad:.3f} mrad")
+    console.print(f"RMS error {res.rms_before_mrad:.3f} mrad (nominal) → {res.rms_after_mrad:.3f} mrad "
+                  f"({res.rms_after_mrad / res.noise_mrad:.2f}x the measurement noise {res.noise_mrad:.3f} mrad)"
+                  if res.noise_mrad else f"RMS error {res.rms_before_mrad:.3f} mrad (nominal) → {res.rms_after_mrad:.3f} mrad")
+    if res.delay_scan:
+        console.print("command delay scan (ms: J in mrad²): " + ", ".join(
+            f"{1e3 * d:.0f}: {1e6 * c:.3f}" for d, c in res.delay_scan)
+            + f"; identified {1e3 * res.config.command_delay:.0f} ms")
+    for w in res.warnings():
+        console.print(f"[yellow]warning: {w}[/yellow]")
     timestep = float((hand or rec.hand_config or {}).get("timestep", 0.005))
     save_actuators(args.out, ActuatorFile(
         rec.kp, rec.kv, res.dynamics, res.space.joints, res.space.names, timestep,
         {"method": args.method, "rms_before_mrad": res.rms_before_mrad, "rms_after_mrad": res.rms_after_mrad,
          "rollouts": res.rollouts, "seconds": res.seconds, "recording": str(args.recording),
+         "noise_mrad": res.noise_mrad, "warnings": res.warnings(), "command_delay_s": res.config.command_delay,
+         "delay_scan": res.delay_scan,
          "config": cfg.to_dict()}))
     console.print(f"wrote {args.out} (gains kp={rec.kp:g}, kv={rec.kv:g})")
     if args.plot:

@@ -34,7 +34,25 @@ from .recording import SysidRecording
 from .replay import Replay
 from .space import ParameterSpace, default_bounds
 
-__all__ = ["FitConfig", "FitResult", "Objective", "fit", "nominal_dynamics", "DEFAULT_BUDGET"]
+__all__ = ["FitConfig", "FitResult", "Objective", "fit", "fit_with_delay", "nominal_dynamics", "DEFAULT_BUDGET",
+           "noise_floor", "NOISE_WARN_RATIO"]
+
+#: a fit whose RMS residual exceeds this many times the measurement noise does not explain the motion
+NOISE_WARN_RATIO = 1.5
+
+
+def noise_floor(q: np.ndarray) -> float:
+    """Measurement noise of joint angles ``q (T, J)`` (rad, std), from their third differences:
+    for white noise ``Δ³q`` has variance ``20 σ²``, while smooth motion contributes
+    ``q⃛ Δt³`` (≈ 0.03 mrad for a 3 Hz, 0.2 rad chirp at 200 Hz); the median absolute value
+    (``0.6745 · √20 σ`` for Gaussian noise) makes steps and other jumps irrelevant:
+    ``σ̂ = median |Δ³q| / (0.6745 √20)`` over every joint and sample. A perfect fit leaves an
+    RMS residual of ``σ̂``; the noise-free recording gives 0."""
+    d3 = np.diff(np.asarray(q, dtype=np.float64), n=3, axis=0)
+    d3 = d3[np.isfinite(d3)]
+    if d3.size == 0:
+        raise ValueError("q: expected at least 4 finite samples to estimate the measurement noise")
+    return float(np.median(np.abs(d3)) / (0.6744897501960817 * math.sqrt(20.0)))
 
 #: rollouts per method when ``budget`` is not given (stack.md's comparison budgets)
 DEFAULT_BUDGET = {"lsq": 400, "cmaes": 1000, "bo": 300}
@@ -141,6 +159,28 @@ class FitResult:
     seconds: float
     history: list = field(default_factory=list)
     config: FitConfig = field(default_factory=FitConfig)
+    noise: float | None = None
+    delay_scan: list | None = None
+
+    @property
+    def noise_mrad(self) -> float | None:
+        """The recording's measurement noise (:func:`noise_floor`), mrad."""
+        return None if self.noise is None else 1e3 * self.noise
+
+    def warnings(self) -> list[str]:
+        """Reasons not to trust the parameters: a residual above :data:`NOISE_WARN_RATIO` × the
+        measurement noise means the model does not explain the motion (an unmodelled command
+        delay, backlash, a wrong gain), and the parameters absorb the difference (issue 16: a
+        10 ms delay not in the model left 3.5× the noise and parameters up to 88 % wrong)."""
+        if not self.noise:
+            return []
+        ratio = self.rms_after_mrad / self.noise_mrad
+        if ratio <= NOISE_WARN_RATIO:
+            return []
+        return [f"the RMS residual after the fit ({self.rms_after_mrad:.3f} mrad) is {ratio:.1f}x the recording's "
+                f"measurement noise ({self.noise_mrad:.3f} mrad, from the third differences of q): the model does "
+                f"not explain the motion (an unmodelled command delay? try --command-delay), so the parameters "
+                f"absorb model error"]
 
     @property
     def rms_before_mrad(self) -> float:
@@ -206,4 +246,27 @@ def fit(rec: SysidRecording, config: FitConfig | None = None, *, progress: Calla
         if after > before:  # never hand back something worse than the start
             current, after = nominal, before
         rollouts = rp.rollouts
-    return FitResult(current, nominal, space, before, after, rollouts, time.perf_counter() - t0, history, cfg)
+    cols = [JOINT_NAMES.index(j) for j in joints]
+    return FitResult(current, nominal, space, before, after, rollouts, time.perf_counter() - t0, history, cfg,
+                     noise=noise_floor(rec.q[:, cols]))
+
+
+def fit_with_delay(rec: SysidRecording, config: FitConfig | None = None, *, delays: Sequence[float],
+                   progress: Callable[[int, float], None] | None = None, **overrides) -> FitResult:
+    """The command delay as a parameter: :func:`fit` at each of ``delays`` (s; a grid, e.g. the
+    simulation timestep's multiples up to the largest plausible delay), each with the config's
+    budget, and the fit with the lowest objective ``J`` returned (its ``config.command_delay``
+    is the identified delay; ``history`` is that fit's). ``delay_scan`` on the result lists
+    ``(delay, J)`` for every grid point. The delay enters the replay as a shift of the targets
+    (``zoh_controls``), so it is scanned rather than differentiated."""
+    grid = [float(d) for d in delays]
+    if not grid or any(not (d >= 0 and math.isfinite(d)) for d in grid):
+        raise ValueError(f"delays: expected non-negative finite seconds, got {list(delays)}")
+    best, scan = None, []
+    for d in grid:
+        res = fit(rec, config, progress=progress, **{**overrides, "command_delay": d})
+        scan.append((d, res.cost_after))
+        if best is None or res.cost_after < best.cost_after:
+            best = res
+    best.delay_scan = scan
+    return best
