@@ -43,7 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     f = sub.add_parser("fit", help="identify per-joint actuator parameters from a recording")
     f.add_argument("recording", help="recording file (.h5)")
     f.add_argument("--out", required=True, help="actuator file to write (.yaml)")
-    f.add_argument("--method", choices=("lsq", "cmaes", "bo"), default="lsq")
+    f.add_argument("--method", choices=("lsq", "cmaes", "bo"), default="lsq",
+                   help="lsq (default; reaches the noise floor); cmaes and bo are for comparison only: at their "
+                        "default budgets their parameters can end worse than the nominal start (docs/sysid.md)")
     f.add_argument("--joints", default=None, help="joints to fit (default: the probed ones)")
     f.add_argument("--parameters", default="kp,kv,frictionloss",
                    help="comma-separated, from kp,kv,frictionloss,armature,damping")
