@@ -13,7 +13,7 @@ __all__ = ["add_arguments", "run", "REJECTED_EXIT"]
 
 #: exit code of ``copskin calibrate fit`` when no candidate explains held-out torques (docs/calibration.md)
 REJECTED_EXIT = 3
-CANDIDATES = ("configured", "paper", "refined", "sum")  # copskin.calibration.validation.CANDIDATES (no torque import here)
+CANDIDATES = ("configured", "taxel-gain", "paper", "refined", "sum")  # copskin.calibration.validation.CANDIDATES (no torque import here)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -64,8 +64,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--mapping", default="auto", choices=("auto",) + CANDIDATES,
                    help="torque mapping, chosen by held-out torque residual: auto (every candidate), configured "
-                        "(the fit the other flags describe), paper (the paper's plain recipe), refined (refined CoP "
-                        "points, global gain), sum (force sum, global gain)")
+                        "(the fit the other flags describe), taxel-gain (the same with a learned gain per taxel), "
+                        "paper (the paper's plain recipe), refined (refined CoP points, global gain), sum (force sum, "
+                        "global gain); auto tries them in this order and stops at the first accepted")
     f.add_argument("--folds", type=positive_int, default=4, help="cross-validation folds over the contact frames (>= 2)")
     f.add_argument("--accept-ratio", type=positive_float, default=1.5,
                    help="accept a fit whose held-out torque RMS is at most this times the idle frames' noise floor "

@@ -53,18 +53,21 @@ __all__ = ["CANDIDATES", "candidate_configs", "subset", "heldout_predict", "CVSc
            "cross_validate", "select_and_fit"]
 
 #: the mappings compared by held-out torque residual (``configured``: the fit the flags describe)
-CANDIDATES = ("configured", "paper", "refined", "sum")
+CANDIDATES = ("configured", "taxel-gain", "paper", "refined", "sum")
 
 
 def candidate_configs(configured: FitConfig, names=CANDIDATES) -> dict:
     """``{name: FitConfig}``: ``configured`` as given; ``paper`` the paper's plain recipe (CoP
     force at the rotation-invariant point, 100 Adam steps, no gain, no joint refinement, no tare
     correction); ``refined`` the same with a global gain and three rounds of refined CoP points;
-    ``sum`` the force-sum mapping ``f = g Σ_i R_i f_T,i`` with a global gain."""
+    ``sum`` the force-sum mapping ``f = g Σ_i R_i f_T,i`` with a global gain; ``taxel-gain``
+    the configured fit with a learned gain per taxel in the joint model (``gains="taxel"``: the
+    free similarity ``s_i R_i``, :mod:`.joint`)."""
     base = dict(steps=configured.steps, lr=configured.lr, seed=configured.seed, flag_deg=configured.flag_deg,
                 min_samples=configured.min_samples, tau_noise=configured.tau_noise,
                 taxel_noise=configured.taxel_noise)
     table = {"configured": configured,
+             "taxel-gain": replace(configured, gains="taxel"),
              "paper": FitConfig(**base, joint=0, learn_gain=False, tare_correction=False, rounds=1),
              "refined": FitConfig(**base, joint=0, learn_gain=True, tare_correction=False, rounds=3),
              "sum": FitConfig(**base, joint=0, learn_gain=True, mapping="sum", tare_correction=False)}
@@ -95,7 +98,7 @@ def heldout_predict(res: FitResult, test: FitProblem, rotations) -> np.ndarray:
     the parallel model's readings direction with a per-frame magnitude
     (:func:`.joint_stage.direction_predict`), the joint CoP model with its taxel gains, or the
     Adam fit's mapping (CoP or force sum) with its σ, λ and global gain, at ``test``'s points."""
-    R = torch.as_tensor(np.asarray(rotations), dtype=torch.float64)
+    R = torch.tensor(np.array(rotations, dtype=np.float64))
     kind = _kind(res)
     f64 = lambda x: torch.tensor(float(x), dtype=torch.float64)  # noqa: E731
     with torch.no_grad():
@@ -115,7 +118,7 @@ def _nominal_predict(res: FitResult, train: FitProblem, test: FitProblem, nomina
     kind = _kind(res)
     if kind == "parallel":
         return heldout_predict(res, test, nominal)
-    R = torch.as_tensor(np.asarray(nominal), dtype=torch.float64)
+    R = torch.tensor(np.array(nominal, dtype=np.float64))
     spread = "sum" if kind == "sum" else None
     one = torch.tensor(1.0, dtype=torch.float64)
     s, lam = torch.tensor(res.sigma, dtype=torch.float64), torch.tensor(res.lam, dtype=torch.float64)
@@ -223,16 +226,21 @@ class Selection:
 def jackknife_std_deg(fold_rotations: np.ndarray, full: np.ndarray) -> np.ndarray:
     """Grouped-jackknife std (deg) per taxel, ``sqrt((K−1)/K Σ_k θ_ik²)`` (module docstring)."""
     K = len(fold_rotations)
-    th = geodesic_angle(torch.as_tensor(fold_rotations), torch.as_tensor(full)[None].expand_as(torch.as_tensor(fold_rotations)))
+    a = torch.tensor(np.array(fold_rotations, dtype=np.float64))
+    th = geodesic_angle(a, torch.tensor(np.array(full, dtype=np.float64))[None].expand_as(a))
     return np.degrees(np.sqrt((K - 1) / K * (th.numpy() ** 2).sum(0)))
 
 
 def select_and_fit(problem: FitProblem, configured: FitConfig, names=CANDIDATES, folds: int = 4, seed: int = 0,
                    accept_ratio: float = 1.5) -> Selection:
     """Score every candidate by cross-validation, fit the best accepted one on all frames and
-    attach its held-out uncertainty; ``result`` is ``None`` when none is accepted."""
-    scores = {n: cross_validate(problem, cfg, n, folds, seed, accept_ratio)
-              for n, cfg in candidate_configs(configured, names).items()}
+    attach its held-out uncertainty; ``result`` is ``None`` when none is accepted. Candidates
+    after the first accepted one are not scored (absent from ``scores``)."""
+    scores = {}
+    for n, cfg in candidate_configs(configured, names).items():
+        scores[n] = cross_validate(problem, cfg, n, folds, seed, accept_ratio)
+        if scores[n].accepted:
+            break  # the first accepted wins: the later candidates need not be scored
     ok = [n for n, s in scores.items() if s.accepted]
     if not ok:
         return Selection(None, None, scores)

@@ -47,6 +47,7 @@ def test_cli_rejects_and_keeps_nominal(tmp_path, halfspace_tip, capsys):
     assert "calibration rejected" in err and "noise floor" in err and len(err.strip().splitlines()) == 1
     d = yaml.safe_load(out.read_text())
     assert d["status"] == "rejected" and d["validation"]["chosen"] is None
+    assert list(d["validation"]["candidates"]) == ["configured", "taxel-gain", "paper", "refined", "sum"]
     from copskin.tactile.xela import allegro_right
 
     tip = allegro_right()["index_tip"]
@@ -64,7 +65,8 @@ def test_accepted_fit_reports_heldout_uncertainty_of_the_right_size():
     prob = prepare(rec, kinematics=kin)
     sel = select_and_fit(prob, FitConfig(), names=("configured", "paper"), folds=3)
     assert sel.accepted and sel.chosen == "configured"
-    assert sel.scores["configured"].ratio < 1.5 and not sel.scores["paper"].accepted
+    assert sel.scores["configured"].ratio < 1.5
+    assert "paper" not in sel.scores  # the first accepted wins: the rest is not scored
     e = orientation_errors_deg(sel.result.rotations, Rt)
     assert np.median(e) < 1.0
     ratio = np.median(e) / np.median(sel.angle_std_deg)
