@@ -11,9 +11,12 @@ orientation error (deg) of: the nominal rotations; the fit the tools returned be
 calibrate fit`` returns now (held-out selection: the chosen fit, or the nominal rotations when
 rejected), with its verdict, the candidates' held-out torque RMS over the noise floor, and its
 wall time. ``--clean``: the same skin without shear, gain error, crosstalk and offsets.
+``--family kernel``: the project's own elastic layer instead (``synthetic_recording``, exact
+Jacobians, constant gravity; one pose), with the same per-taxel corruption applied to its
+readings by the helper's ``corrupt`` unless ``--clean``.
 
     PYTHONPATH=. python benchmarks/calibration_independent.py [--frames 2400] [--seed 0] [--clean]
-        [--modules index_tip index_middle] [--poses 1 3]
+        [--family halfspace|kernel] [--modules index_tip index_middle] [--poses 1 3]
 """
 
 from __future__ import annotations
@@ -40,7 +43,9 @@ def _stats(R, truth):
 
 
 def main() -> None:
-    from halfspace import halfspace_recording
+    from halfspace import corrupt, halfspace_recording
+
+    from copskin.calibration.synthetic import synthetic_recording
 
     from copskin.calibration.orientation import FitConfig, fit_orientations
     from copskin.calibration.problem import prepare
@@ -50,6 +55,7 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=2400)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--clean", action="store_true")
+    ap.add_argument("--family", choices=("halfspace", "kernel"), default="halfspace")
     ap.add_argument("--modules", nargs="*", default=["index_tip", "index_middle"])
     ap.add_argument("--poses", nargs="*", type=int, default=[1, 3])
     args = ap.parse_args()
@@ -61,8 +67,15 @@ def main() -> None:
     for module in args.modules:
         for P in args.poses:
             idle = args.frames // 10
-            rec, Rt, kin = halfspace_recording(module, T=args.frames - idle, idle=idle, seed=args.seed,
-                                               poses=POSES[P], **kw)
+            if args.family == "halfspace":
+                rec, Rt, kin = halfspace_recording(module, T=args.frames - idle, idle=idle, seed=args.seed,
+                                                   poses=POSES[P], **kw)
+            else:
+                rec, Rt, kin = synthetic_recording(module, T=args.frames - idle, idle=idle, response="kernel",
+                                                   tau_noise=0.002, taxel_noise=0.005, seed=args.seed,
+                                                   pose=POSES[P][0])
+                if not args.clean:
+                    rec = corrupt(rec, seed=args.seed)
             prob = prepare(rec, kinematics=kin)
             before = fit_orientations(prob, FitConfig())
             paper = fit_orientations(prob, FitConfig(joint=0, learn_gain=False, tare_correction=False))

@@ -34,7 +34,10 @@ from copskin.tactile.geometry import SensorArray
 
 from .dataset import CalibrationRecording
 
-__all__ = ["FitProblem", "prepare", "tare_torques", "frame_classes", "cop_points", "POINT_METHODS", "check_channels",
+#: a reading channel's idle median this many standard errors from zero is an offset to tare away
+READING_OFFSET_Z = 5.0
+
+__all__ = ["READING_OFFSET_Z", "FitProblem", "prepare", "tare_torques", "frame_classes", "cop_points", "POINT_METHODS", "check_channels",
            "torque_consistent_idle"]
 
 POINT_METHODS = ("gaussian", "paper")
@@ -243,14 +246,17 @@ def cop_points(forces_t: torch.Tensor, array: SensorArray, eps: float, sigma: fl
 def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps: float = DEFAULT_EPS,
             idle_threshold: float | None = None, contact_threshold: float = 0.05,
             point: str = "gaussian", sigma: float | None = None, tare_tolerance: float = 0.02,
-            min_contacts: int = 20, kinematics=None, tare_readings: bool = False) -> FitProblem:
+            min_contacts: int = 20, kinematics=None, tare_readings: bool | str = "auto") -> FitProblem:
     """Select, tare and precompute (see the module docstring). ``array``: the module's nominal
     geometry (default ``copskin.tactile.xela.allegro_right()[rec.module]``). A dead or constant
     channel is an error (:func:`check_channels`); idle frames are those quiet in the readings
     *and* consistent in the torques (:func:`torque_consistent_idle`); ``tare_readings``: subtract
     each taxel axis's median over the idle frames from all readings (offsets left by the sensor's
-    own tare; off by default: with readings tared at the sensor it only adds the median's own
-    error, ≈ 1.25 σ_f/√n, common to every frame)."""
+    own tare): ``True``, ``False``, or ``"auto"`` (default) — only when some channel's idle
+    median is more than :data:`READING_OFFSET_Z` times its own standard error
+    (``1.2533 · 1.4826 · MAD / √n``) from zero, since for readings already tared at the sensor it
+    would only add that error, common to every frame. A 5 mN offset per axis at 5 mN noise took
+    the default fit on the project's elastic layer from 0.3° to 25° median error (issue 16)."""
     from copskin.tactile.xela import allegro_right
 
     from .kinematics import ModuleKinematics
@@ -269,12 +275,15 @@ def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps:
     check_channels(rec)
     idle_by_readings = int(idle.sum())
     idle = torque_consistent_idle(rec, idle, tare_tolerance)
+    offsets, offset_z = None, None
     if tare_readings and idle.sum() >= 10:
         # the readings' own tare: offsets left after the sensor's tare (drift) read in every frame
-        offsets = np.median(rec.taxel_forces[idle], axis=0)
-        rec = rec.__class__(**{**rec.__dict__, "taxel_forces": rec.taxel_forces - offsets})
-    else:
-        offsets = None
+        med = np.median(rec.taxel_forces[idle], axis=0)
+        spread = 1.4826 * np.median(np.abs(rec.taxel_forces[idle] - med), axis=0)
+        offset_z = float(np.max(np.abs(med) / np.maximum(1.2533 * spread / np.sqrt(idle.sum()), 1e-12)))
+        if tare_readings is True or offset_z > READING_OFFSET_Z:
+            offsets = med
+            rec = rec.__class__(**{**rec.__dict__, "taxel_forces": rec.taxel_forces - offsets})
     rows = np.nonzero(contact)[0]
     if len(rows) == 0:
         raise ValueError(f"{rec.source}: no frame has a taxel force above {contact_threshold} N; the recording "
@@ -297,6 +306,7 @@ def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps:
     counts = dict(frames=rec.num_frames, contact=int(len(rows)), idle=int(idle.sum()),
                   idle_rejected_by_torque=idle_by_readings - int(idle.sum()),
                   reading_offset_max_N=None if offsets is None else float(np.abs(offsets).max()),
+                  reading_offset_z=offset_z,
                   ambiguous=int(rec.num_frames - len(rows) - idle.sum()), contact_spread_mm=spread * 1e3,
                   idle_tau_rms=_idle_noise(rec, idle, tare_tolerance), idle_taxel_std=_idle_taxel_std(rec, idle))
     return FitProblem(forces_t=f_t, active=act, points=pts, torque_maps=torch.from_numpy(C),

@@ -37,7 +37,7 @@ import math
 
 import numpy as np
 
-__all__ = ["halfspace_stress", "cell_forces", "halfspace_recording", "random_rotations"]
+__all__ = ["halfspace_stress", "cell_forces", "halfspace_recording", "random_rotations", "corrupt"]
 
 _GL = np.polynomial.legendre.leggauss(3)
 
@@ -196,3 +196,15 @@ def halfspace_recording(module="index_tip", T=600, idle=60, seed=0, max_deg=30.0
     Fa = np.concatenate([F, np.full((idle, 3), np.nan)])[perm]
     Pa = np.concatenate([pts, np.full((idle, 3), np.nan)])[perm]
     return rec, Rt, kin, {"force": Fa, "point": Pa, "taxels_s": f_all[perm]}
+
+
+def corrupt(rec, gain_err=0.10, crosstalk=0.05, offset=0.005, seed=0):
+    """``rec`` with its raw readings corrupted per taxel as in :func:`halfspace_recording`:
+    ``f ← K_i f + o_i``, ``K_i = diag(1 + γ_i) + X_i`` (per axis ``γ ~ N(0, gain_err²)``,
+    off-diagonal ``X ~ N(0, crosstalk²)``), ``o_i ~ N(0, offset²)`` (N), in every frame."""
+    rng = np.random.default_rng(1000 + seed)
+    N = rec.taxel_forces.shape[1]
+    K = np.eye(3) * (1 + gain_err * rng.standard_normal((N, 1, 3))) + crosstalk * rng.standard_normal((N, 3, 3)) * (1 - np.eye(3))
+    o = offset * rng.standard_normal((N, 3))
+    f = np.einsum("nab,tnb->tna", K, rec.taxel_forces) + o
+    return rec.__class__(**{**rec.__dict__, "taxel_forces": f})

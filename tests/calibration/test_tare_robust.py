@@ -72,3 +72,22 @@ def test_tare_correction_is_bounded_by_its_prior():
     assert jr.tare_note.startswith("bounded"), jr.tare_note
     assert np.abs(jr.tare_offset).max() <= 3.0 * sb * (1 + 1e-9)
     assert np.abs(jr.tare_offset).max() > 2.9 * sb
+
+
+def test_reading_offsets_are_tared_when_the_idle_frames_show_them():
+    """5 mN offsets per taxel axis (5 mN noise) on the project's elastic layer: the fit went from
+    0.3 to 25° median error; the idle frames show them, so the readings are tared (auto)."""
+    from copskin.calibration.orientation import FitConfig, fit_orientations, orientation_errors_deg
+
+    from .halfspace import corrupt
+
+    rec0, Rt, kin = synthetic_recording("index_tip", T=300, idle=60, response="kernel", tau_noise=0.002,
+                                        taxel_noise=0.005, seed=0)
+    rec = corrupt(rec0, gain_err=0.0, crosstalk=0.0, offset=0.005, seed=0)
+    prob = prepare(rec, kinematics=kin)
+    assert prob.counts["reading_offset_z"] > 5 and 0.005 < prob.counts["reading_offset_max_N"] < 0.03
+    e = orientation_errors_deg(fit_orientations(prob, FitConfig()).rotations, Rt)
+    assert np.median(e) < 1.0 and np.percentile(e, 95) < 3.0, (np.median(e), np.percentile(e, 95))
+    # without offsets nothing is subtracted
+    clean = prepare(rec0, kinematics=kin)
+    assert clean.counts["reading_offset_max_N"] is None and clean.counts["reading_offset_z"] < 5
