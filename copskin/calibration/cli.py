@@ -68,10 +68,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "paper (the paper's plain recipe), refined (refined CoP points, global gain), sum (force sum, "
                         "global gain); auto tries them in this order and stops at the first accepted")
     f.add_argument("--folds", type=positive_int, default=4, help="cross-validation folds over the contact frames (>= 2)")
-    f.add_argument("--accept-ratio", type=positive_float, default=1.5,
+    f.add_argument("--accept-ratio", type=positive_float, default=None,
                    help="accept a fit whose held-out torque RMS is at most this times the idle frames' noise floor "
-                        "(and below the nominal rotations'); otherwise the calibration is rejected: the nominal "
-                        "rotations are written with status 'rejected' and the exit code is 3")
+                        "(and below the nominal rotations'); default: consistent with noise at 3 sigma of the two "
+                        "estimates' sampling error (about 1.08 at 2400 frames). Otherwise the calibration is "
+                        "rejected: the nominal rotations are written with status 'rejected' and the exit code is 3")
     f.add_argument("--plots", default=None, help="folder for the figures (default: next to --out)")
     e = sub.add_parser("export", help="one module's calibration recording from a whole-hand hardware recording")
     e.add_argument("recording", help="whole-hand recording (copskin.recording/1, docs/recording.md)")

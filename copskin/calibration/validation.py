@@ -20,10 +20,18 @@ costs one fold.
 
 **Noise floor.** ``σ_τ`` the idle frames' torque RMS about their tare
 (:func:`.problem.prepare`), times ``√(3/4)`` for the parallel model's predictor (it fits one
-magnitude per frame on the held-out torques themselves). A candidate is **accepted** when
-``e ≤ accept_ratio · floor`` (default 1.5, the ratio above which :meth:`FitResult.warnings`
-says the mapping does not explain the torques) and ``e < e_nominal`` (it predicts unseen frames
-better than nominal). The first accepted candidate in the order given wins (``configured``, the
+magnitude per frame on the held-out torques themselves). A candidate is **accepted** when its
+held-out residual is consistent with noise alone, ``e ≤ b · floor``, and ``e < e_nominal`` (it
+predicts unseen frames better than nominal). The bound is a ``z``-sigma test (``accept_z``, 3)
+on the two estimates' own sampling error: ``b = 1 + z sqrt(1/(2 M_idle) + 1/(2 M_ho))`` with
+``M_idle = 4 n_idle`` and ``M_ho = 4 S`` (× 3/4 for the parallel model) the squared terms
+behind the floor and ``e`` (the relative std of an RMS of ``M`` Gaussian terms is
+``1/sqrt(2M)``): ≈ 1.08 for 240 idle and 2160 contact frames, 1.19 for 40 and 300.
+``accept_ratio`` replaces ``b`` by a fixed ratio. (First this was a fixed 1.5, the ratio above
+which :meth:`FitResult.warnings` says the mapping does not explain the torques; on the
+independent half-space skin that let through fits at 1.2–1.5× the floor with errors up to 2×
+nominal on the phalanx, so the bound is now the statistical one — a change made *after* seeing
+that skin's results, docs/calibration.md.) The first accepted candidate in the order given wins (``configured``, the
 joint model, first): among models that all reach the floor the held-out torques cannot rank
 them — where the nominal residual is itself near the floor (a phalanx patch) the paper's CoP
 fit scored 2.60 against the joint model's 2.85 mN·m at 13° against 0.1° error — and the joint
@@ -140,6 +148,7 @@ class CVScore:
     fold_rotations: np.ndarray
     accepted: bool = False
     reason: str = ""
+    bound: float | None = None
 
     @property
     def ratio(self) -> float:
@@ -147,9 +156,10 @@ class CVScore:
 
 
 def cross_validate(problem: FitProblem, config: FitConfig, name: str = "configured", folds: int = 4,
-                   seed: int = 0, accept_ratio: float = 1.5) -> CVScore:
+                   seed: int = 0, accept_ratio: float | None = None, accept_z: float = 3.0) -> CVScore:
     """``K``-fold cross-validation of one candidate (module docstring). The torque noise is the
-    idle frames' (``problem.counts["idle_tau_rms"]``), or ``config.tau_noise`` when given."""
+    idle frames' (``problem.counts["idle_tau_rms"]``), or ``config.tau_noise`` when given (then
+    its own sampling error is taken as nil)."""
     if int(folds) < 2:
         raise ValueError(f"folds: expected >= 2 for a held-out check, got {folds}")
     S = problem.num_samples
@@ -163,9 +173,12 @@ def cross_validate(problem: FitProblem, config: FitConfig, name: str = "configur
     floor_factor = 1.0
     nominal = problem.array.rotations_np
     noise = config.tau_noise or problem.counts.get("idle_tau_rms")
+    n_idle = 0 if config.tau_noise else int(problem.counts.get("idle") or 0)
+    stop_ratio = accept_ratio if accept_ratio is not None else 1.0 + accept_z * math.sqrt(
+        (0.5 / (4 * n_idle) if n_idle else 0.0) + 0.5 / (3 * S))
     done = 0
     for k, test_idx in enumerate(parts):
-        if noise and done and (err ** 2).sum() / (4 * S) > (accept_ratio * noise) ** 2:
+        if noise and done and (err ** 2).sum() / (4 * S) > (stop_ratio * noise) ** 2:
             break  # rejected whatever the remaining folds give (their errors only add): stop early
         done += len(test_idx)
         train_idx = np.sort(np.concatenate([parts[j] for j in range(len(parts)) if j != k]))
@@ -185,10 +198,18 @@ def cross_validate(problem: FitProblem, config: FitConfig, name: str = "configur
     if floor is None:
         score.reason = ("no idle frames to measure the torque noise floor (record the hand at rest too, or give "
                         "the torque noise)")
-    elif score.rms > accept_ratio * floor:
-        score.reason = (f"held-out torque RMS {score.rms * 1e3:.2f} mN·m is {score.ratio:.1f}x the noise floor "
-                        f"{floor * 1e3:.2f} mN·m (accepted up to {accept_ratio:g}x): the mapping does not explain "
-                        f"the torques")
+    if accept_ratio is not None:
+        bound = float(accept_ratio)
+    else:
+        m_ho = 4 * len(seen) * (0.75 if floor_factor < 1 else 1.0)
+        bound = 1.0 + accept_z * math.sqrt((0.5 / (4 * n_idle) if n_idle else 0.0) + 0.5 / m_ho)
+    score.bound = bound
+    if floor is None:
+        pass
+    elif score.rms > bound * floor:
+        score.reason = (f"held-out torque RMS {score.rms * 1e3:.2f} mN·m is {score.ratio:.2f}x the noise floor "
+                        f"{floor * 1e3:.2f} mN·m (consistent with noise up to {bound:.3f}x): the mapping does not "
+                        f"explain the torques")
     elif not score.rms < score.rms_nominal:
         score.reason = (f"held-out torque RMS {score.rms * 1e3:.2f} mN·m is not below the nominal rotations' "
                         f"{score.rms_nominal * 1e3:.2f} mN·m")
@@ -216,7 +237,8 @@ class Selection:
     def summary(self) -> dict:
         return {"chosen": self.chosen, "accepted": self.accepted,
                 "candidates": {n: {"heldout_rms_Nm": s.rms, "heldout_rms_nominal_Nm": s.rms_nominal,
-                                   "noise_floor_Nm": s.floor, "accepted": s.accepted, "reason": s.reason}
+                                   "noise_floor_Nm": s.floor, "bound": s.bound, "accepted": s.accepted,
+                                   "reason": s.reason}
                                for n, s in self.scores.items()}}
 
     def reasons(self) -> str:
@@ -232,13 +254,13 @@ def jackknife_std_deg(fold_rotations: np.ndarray, full: np.ndarray) -> np.ndarra
 
 
 def select_and_fit(problem: FitProblem, configured: FitConfig, names=CANDIDATES, folds: int = 4, seed: int = 0,
-                   accept_ratio: float = 1.5) -> Selection:
+                   accept_ratio: float | None = None, accept_z: float = 3.0) -> Selection:
     """Score every candidate by cross-validation, fit the best accepted one on all frames and
     attach its held-out uncertainty; ``result`` is ``None`` when none is accepted. Candidates
     after the first accepted one are not scored (absent from ``scores``)."""
     scores = {}
     for n, cfg in candidate_configs(configured, names).items():
-        scores[n] = cross_validate(problem, cfg, n, folds, seed, accept_ratio)
+        scores[n] = cross_validate(problem, cfg, n, folds, seed, accept_ratio, accept_z)
         if scores[n].accepted:
             break  # the first accepted wins: the later candidates need not be scored
     ok = [n for n, s in scores.items() if s.accepted]
