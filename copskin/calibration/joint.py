@@ -80,7 +80,10 @@ class JointConfig:
     frames), ``sigma_per_pitch`` (the mapping's spread), ``damping`` (LM start), ``tol``
     (stop when the relative cost decrease of an accepted step is below it),
     ``point_prior_pitch`` (std of the points' Gaussian prior about their start, in pitches),
-    ``tare`` (estimate the tare correction, up to ``max_tare_groups`` groups)."""
+    ``tare`` (estimate the tare correction, up to ``max_tare_groups`` groups), ``tare_bound``
+    (the correction may not exceed this many prior standard deviations ``σ_τ/√n_g`` per
+    component; an estimate beyond is clipped to it and the rest refitted with the offsets
+    fixed, and said so: issue 16 saw estimates 8–14× the prior that tripled the error)."""
 
     iterations: int = 30
     gains: str = "global"
@@ -93,6 +96,7 @@ class JointConfig:
     model: str = "cop"
     tare: bool = True
     max_tare_groups: int = 16
+    tare_bound: float = 3.0
 
     def validate(self) -> None:
         if int(self.iterations) < 0:
@@ -109,6 +113,8 @@ class JointConfig:
             raise ValueError(f"JointConfig point_prior_pitch: expected > 0, got {self.point_prior_pitch}")
         if not self.sigma_per_pitch > 0:
             raise ValueError(f"JointConfig sigma_per_pitch: expected > 0, got {self.sigma_per_pitch}")
+        if not self.tare_bound > 0:
+            raise ValueError(f"JointConfig tare_bound: expected > 0 prior standard deviations, got {self.tare_bound}")
         if int(self.max_tare_groups) < 1:
             raise ValueError(f"JointConfig max_tare_groups: expected >= 1, got {self.max_tare_groups}")
 
@@ -124,7 +130,8 @@ class JointResult:
     and ``points`` ``(S, 3)``, the cost per accepted iteration, the noise levels used, the RMS
     torque and reading residuals of the joint model, the reduced χ², ``angle_std_deg (N,)`` and
     the tare correction ``tare_offset (G, 4)`` (N·m, added to the tared torques' model; ``None``
-    when not estimated) with ``tare_note`` saying why not."""
+    when not estimated) with ``tare_note`` saying why not; ``dropped_directions``: per-frame
+    directions that carried no information at the solution (:func:`_block_pinv`)."""
 
     rotations: torch.Tensor
     gains: torch.Tensor
@@ -140,6 +147,7 @@ class JointResult:
     iterations: int
     tare_offset: np.ndarray | None = None
     tare_note: str = ""
+    dropped_directions: int = 0
 
 
 def _torque_basis(problem: FitProblem, p0: torch.Tensor):
@@ -152,6 +160,20 @@ def _torque_basis(problem: FitProblem, p0: torch.Tensor):
     C0 = kin.torque_maps(q, p)
     D = np.stack([(kin.torque_maps(q, p + h * np.eye(3)[k]) - C0) / h for k in range(3)], 1)
     return torch.from_numpy(C0), torch.from_numpy(D)
+
+
+def _block_pinv(V: torch.Tensor, rtol: float = 1e-10) -> tuple[torch.Tensor, int]:
+    """Pseudo-inverse of symmetric positive semi-definite blocks ``V (S, k, k)`` and the number
+    of directions dropped. Per block ``V = Σ_j λ_j e_j e_jᵀ`` (``eigh``); directions with
+    ``λ_j ≤ rtol · max_j |λ_j|`` carry no information (a frame whose torques see nothing leaves
+    the force along its readings' direction free in the parallel model) and get 0 instead of
+    ``1/λ_j``: the frame then contributes nothing along them, where ``inv`` (issue 16, item 5)
+    raised on a singular block or returned ``~1/eps`` entries that leaked into the reduced
+    system through rounding."""
+    lam, vec = torch.linalg.eigh(V)
+    keep = lam > rtol * lam.abs().amax(-1, keepdim=True).clamp_min(1e-300)
+    inv = torch.where(keep, 1.0 / torch.where(keep, lam, torch.ones_like(lam)), torch.zeros_like(lam))
+    return (vec * inv.unsqueeze(-2)) @ vec.transpose(-1, -2), int((~keep).sum())
 
 
 def _skew(u: torch.Tensor) -> torch.Tensor:
@@ -210,6 +232,12 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
     if forces is None:  # f = C⁺ τ at the start points
         forces = torch.linalg.lstsq(C0, tau.unsqueeze(-1)).solution.squeeze(-1)
     f = forces.detach().clone()
+    # a frame whose torques give no force (a blind frame: its torque map vanishes) starts at the
+    # readings' sum: at f = 0 the parallel model's direction d = f/‖f‖ is undefined and its
+    # Jacobian zero, so such a frame would never move and its readings would stay residuals
+    blind = f.norm(dim=-1) < 1e-9
+    if bool(blind.any()):
+        f[blind] = torch.einsum("nij,snj->si", R, a[blind])
 
     G, tare_note = 0, ""
     if not cfg.tare:
@@ -317,8 +345,8 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         V, gl, U, gth, W = linearise(ls, f, p, b, rt, rf, C, u, wbn)
         accepted = False
         for _ in range(12):
-            Vd = V + mu * torch.diag_embed(torch.diagonal(V, dim1=-2, dim2=-1)) + 1e-12 * torch.eye(6, dtype=torch.float64)
-            Vinv = torch.linalg.inv(Vd)
+            Vd = V + mu * torch.diag_embed(torch.diagonal(V, dim1=-2, dim2=-1))
+            Vinv, _ = _block_pinv(Vd)
             WV = W @ Vinv  # (S, K, 6)
             Ud = U + mu * torch.diag(torch.diagonal(U))
             WV2 = WV.permute(1, 0, 2).reshape(K, S * 6)
@@ -356,17 +384,32 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
     dof = max(rt.numel() + n_f + 3 * S + 4 * G - 6 * S - E.shape[1], 1)  # prior rows count as data
     chi2 = 2.0 * cost[-1] / dof
     std = np.full(N, np.nan)
+    dropped = 0
     if A is not None:
         V, _, U, _, W = linearise(ls, f, p, b, rt, rf, C, u, wbn)
-        Vinv = torch.linalg.inv(V + 1e-12 * torch.eye(6, dtype=torch.float64))
+        Vinv, dropped = _block_pinv(V)
         A = U - (W @ Vinv).permute(1, 0, 2).reshape(K, S * 6) @ W.permute(1, 0, 2).reshape(K, S * 6).T
         Ap = E.T @ A @ E
         cov = torch.linalg.pinv(Ap, hermitian=True) * chi2
         rot_idx = torch.arange(3 * N).reshape(N, 3)
         blocks = torch.stack([cov[idx][:, idx] for idx in rot_idx])
         std = np.degrees(np.sqrt(np.clip(torch.linalg.eigvalsh(blocks)[:, -1].numpy(), 0.0, None)))
+    if G and float((b / sb[:, None]).abs().max()) > float(cfg.tare_bound):
+        # the data want a tare error its idle frames say is improbable: model error (a response
+        # the readings' model does not hold) finds an outlet there. Bound it and refit the rest.
+        ratio = float((b / sb[:, None]).abs().max())
+        bound = float(cfg.tare_bound) * sb[:, None]
+        b_fix = torch.maximum(torch.minimum(b, bound), -bound)
+        shifted = FitProblem(**{**problem.__dict__, "tau": problem.tau - b_fix[grp]})
+        out = refine_joint(shifted, rotations, gain, JointConfig(**{**cfg.to_dict(), "tare": False,
+                                                                    "tau_noise": float(st), "taxel_noise": float(sf)}),
+                           forces=forces, progress=progress)
+        out.tare_offset = b_fix.numpy()
+        out.tare_note = (f"bounded: the estimate reached {ratio:.1f}x its prior std (sigma_tau/sqrt(n_g)); clipped "
+                         f"to {cfg.tare_bound:g}x and the rest refitted with it fixed")
+        return out
     return JointResult(rotations=R, gains=ls.exp(), forces=f, points=p, cost=cost, tau_noise=float(st),
                        taxel_noise=float(sf), rms_tau=float(torch.sqrt((rt * rt).mean())) * float(st),
                        rms_taxel=float(torch.sqrt((rf * rf).mean())) * float(sf), chi2=chi2,
                        angle_std_deg=std, iterations=its, tare_offset=b.numpy() if G else None,
-                       tare_note=tare_note)
+                       tare_note=tare_note, dropped_directions=dropped)
