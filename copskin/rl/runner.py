@@ -415,8 +415,8 @@ def load_policy(run_dir, checkpoint: str | os.PathLike | None = None, num_envs: 
     if env is None:
         env = make_env(cfg, num_envs=num_envs, **env_overrides)
     runner = build_runner(cfg, env, None, device)
-    # a distillation checkpoint may be shipped without its optimizer (copskin.rl.ship)
-    load_cfg = {"student": True, "teacher": True} if cfg.algorithm == "distillation" else None
+    # inference needs no optimizer state: a shipped checkpoint has none (copskin.rl.ship)
+    load_cfg = {"student": True, "teacher": True} if cfg.algorithm == "distillation" else {"actor": True, "critic": True}
     runner.load(str(ckpt), load_cfg=load_cfg, map_location=device)
     policy = runner.get_inference_policy(device)
     return cfg, env, runner, policy
