@@ -4,7 +4,8 @@
 
 Reads ``OUT/balance/<run>/eval/results.json`` (``copskin eval``) and ``eval/train_check.json``
 (the training-ball check of ``experiments/balance_teacher_student.sh``) of the teacher, every
-distilled student (``<obs>-gru-s<seed>-distill``) and every fine-tuned one (``-ts``), and prints
+distilled student (``<obs>-gru-s<seed>-distill``), every fine-tuned one (``-ts``) and the
+fine-tuning continued to twice its budget (``-ts-long``, a copy resumed), and prints
 the paper's Table 2 layout (time-to-fall per evaluation ball and overall, mean ± std over the
 trials) with the training-ball check beside it. ``--zero`` adds zero action on the same
 protocol (the evaluation's seeds, deterministic), computed here.
@@ -68,7 +69,7 @@ def main(argv=None) -> int:
     t = _row(root / f"teacher-mlp1-s{a.seed}")
     if t:
         table.append(("teacher (privileged, delayed)", "PPO", t))
-    for stage, suffix in (("distilled", "distill"), ("fine-tuned", "ts")):
+    for stage, suffix in (("distilled", "distill"), ("fine-tuned", "ts"), ("fine-tuned, 2× (800 it.)", "ts-long")):
         for rep in REPS:
             r = _row(root / f"{rep}-gru-s{a.seed}-{suffix}")
             if r:
