@@ -18,7 +18,8 @@ Rewards (Table 6, weights as printed; penalties carry negative weights):
 =====================  ===================================================  ========
 goal_distance          ``exp(−0.5 (d_goal / 0.015))``  (printed without a     +1.0
                        square, unlike its neighbours: kept as printed)
-goal_reached           ``1(d_goal ≤ ε)``, once per episode (first step only)  +400.0
+goal_reached           ``1(d_goal ≤ ε)``, once per episode (first step only;   +400.0
+                       with ``goal_needs_hold``, only while the peg is held)
 good_contact           ``Σ_i 1(‖f_i‖ ≥ 1.0 N)`` over the observed modules     +0.25
 rotation_deviation     ``1 − exp(−0.5 (θ / 0.6)²)``, θ the tilt of the        −1.0
                        peg's axis from world ``z`` (rad)
@@ -46,13 +47,18 @@ peg friction static; dynamic       U(0.2, 0.4); U(0.1, 0.2)
 hole friction static; dynamic      U(0.3, 0.5); U(0.1, 0.3)
 hand friction static; dynamic      U(0.5, 0.7); U(0.3, 0.5)
 peg initial roll & pitch           + U(−0.2, 0.2) rad, about world x, y, at the grasp pivot
-peg initial yaw                    U(0, 2π): the peg's yaw in the world, 0 aligned with the
-                                   hole; turned about the peg's own axis (the handle is a
-                                   cylinder: the grasp's contacts do not move)
+peg initial yaw                    U(0, 2π), drawn as the same U(−π, π): the peg's yaw in the
+                                   world, 0 aligned with the hole; turned about the peg's own
+                                   axis (the handle is a cylinder: the grasp's contacts do not
+                                   move)
 hand initial position              + U(−0.5, 0.5) cm per axis (the palm body, per simulation)
 hand initial roll & pitch          + U(−0.02, 0.02) rad
 hand initial DOF pos               + U(−0.05, 0.05) rad, on the initial joint *targets*
 =================================  ============================================================
+
+Every draw goes through :meth:`Task.draw`: under a curriculum (``Task.set_difficulty(s)``)
+each range shrinks to ``s`` times its half-width about its midpoint, so ``s = 0`` is the
+nominal reset with the peg's head aligned with its hole (yaw 0 is the midpoint of U(−π, π)).
 
 Friction: MuJoCo has one sliding coefficient per contact (the binding decision: the dynamic
 value is used; the static one is sampled and logged only). IsaacLab (the paper's simulator,
@@ -67,8 +73,20 @@ settle (``reset_settle_s`` = 0.2 s, targets held) before the episode starts.
 Success: goal reached while the peg is held (≥ 2 fingertip modules in contact, so dropping
 the peg into the hole does not count); the episode then ends (``terminate_on_success``).
 Failure: the peg dropped (its grasp pivot more than ``drop_distance`` from where the grasp
-holds it, relative to the palm, or tilted more than ``drop_tilt``). Completion time: the
+holds it, relative to the palm, or tilted more than ``drop_tilt``), or released: held by
+fewer than ``hold_modules`` tip modules for ``release_s`` (0.25 s) in a row.
+
+Decision (``goal_needs_hold``, default on): the goal bonus is paid only when the goal is
+reached while held. As printed, ``1(d ≤ ε)`` pays 400 for a peg that is let go above the hole
+and falls in (measured: an untrained teacher's episodes reached the goal in ~25 % of episodes
+and succeeded in 2–4 %, the rest by opening the fingers), which is the opposite of the task
+("keep the grasp and insert"); ``goal_needs_hold=false`` restores the printed term. Completion time: the
 time of the first success. Episode cap ``episode_s`` = 10 s (the paper gives none).
+
+Teacher state (:meth:`InsertionTask.teacher_state`, 24): the privileged terms, the yaw error
+to the nearest orientation that fits the hole, the shape one-hot, the peg's velocities.
+``taxel_sites=False`` (default): the model carries no taxel sites (the CoP pipeline reads the
+module frames only; ``True`` adds the 368 sites for rendering).
 
 ``hand_lift=True`` (scripted checks only) puts the palm on a vertical servoed slide.
 
@@ -121,7 +139,7 @@ class InsertionRandomization(Randomization):
     peg_friction_static: tuple[float, float] = (0.2, 0.4)
     peg_friction: tuple[float, float] = (0.1, 0.2)
     peg_tilt: float = 0.2                                          # rad, roll and pitch at the pivot
-    peg_yaw: tuple[float, float] = (0.0, 2 * math.pi)              # rad, the peg's world yaw
+    peg_yaw: tuple[float, float] = (-math.pi, math.pi)             # rad, the peg's world yaw (≡ U(0, 2π))
     hole_friction_static: tuple[float, float] = (0.3, 0.5)
     hole_friction: tuple[float, float] = (0.1, 0.3)
     hand_friction_static: tuple[float, float] = (0.5, 0.7)
@@ -159,10 +177,13 @@ class InsertionConfig(TaskConfig):
     goal_eps: float = 0.003
     terminate_on_success: bool = True
     hold_modules: int = 2
+    goal_needs_hold: bool = True
+    release_s: float = 0.25
     drop_distance: float = 0.05
     drop_tilt: float = 1.0
     grasp_file: str = ""
     hand_lift: bool = False
+    taxel_sites: bool = False
     randomization: InsertionRandomization = field(default_factory=InsertionRandomization)
     rewards: InsertionRewards = field(default_factory=InsertionRewards)
 
@@ -174,6 +195,8 @@ class InsertionConfig(TaskConfig):
             raise ValueError(f"InsertionConfig init: expected 'nominal' or 'ood', got {self.init!r}")
         if not self.goal_eps > 0:
             raise ValueError(f"InsertionConfig goal_eps: expected a positive distance (m), got {self.goal_eps}")
+        if not self.release_s >= 0:
+            raise ValueError(f"InsertionConfig release_s: expected a duration >= 0 (s), got {self.release_s}")
         if not self.ood_shift >= 0:
             raise ValueError(f"InsertionConfig ood_shift: expected a shift >= 0 (m), got {self.ood_shift}")
 
@@ -201,7 +224,7 @@ class InsertionTask(Task):
                 or self.scene_cfg.kv != self.cfg.kv:
             raise ValueError("InsertionConfig timestep/kp/kv: the stored grasps were found with timestep "
                              f"{self.scene_cfg.timestep}, kp {self.scene_cfg.kp}, kv {self.scene_cfg.kv}")
-        spec = self.hand_spec(**hand_options(self.scene_cfg))
+        spec = self.hand_spec(**hand_options(self.scene_cfg), taxel_sites=self.cfg.taxel_sites)
         if self.cfg.hand_lift:
             add_hand_lift(spec)
         return add_objects(spec, self.scene_cfg)
@@ -217,6 +240,8 @@ class InsertionTask(Task):
         N = self.num_envs
         self.shape_names = [self.cfg.shape_of_env(i) for i in range(N)]
         self.shape_index = torch.tensor([S.SHAPES.index(s) for s in self.shape_names])
+        self.shape_onehot = torch.nn.functional.one_hot(self.shape_index, len(S.SHAPES)).to(torch.float64)
+        self.sym_period = torch.tensor([S.SYMMETRY[s] for s in self.shape_names], dtype=torch.float64)
         self.lift = None
         if self.cfg.hand_lift:
             self.lift = (int(m.jnt_qposadr[m.joint("palm/lift").id]), m.actuator("palm/lift").id)
@@ -257,6 +282,7 @@ class InsertionTask(Task):
                                                    + [ids.head_geoms[s] for s in S.SHAPES]))
         z = lambda dtype=torch.float64: torch.zeros(N, dtype=dtype)  # noqa: E731
         self.reached_once, self.first_reached, self.success_flag = z(torch.bool), z(torch.bool), z(torch.bool)
+        self.unheld_steps = z(torch.long)
         self.success_time = torch.full((N,), float("nan"), dtype=torch.float64)
         self.last_success = z(torch.bool)
         self.last_time = torch.full((N,), float("nan"), dtype=torch.float64)
@@ -282,13 +308,13 @@ class InsertionTask(Task):
         cfg, n = self.cfg, len(ids)
         r = cfg.randomization
         rnd = cfg.randomize
-        U = lambda shape, lo, hi: self.uniform(shape, lo, hi) if rnd else torch.full(  # noqa: E731
+        U = lambda shape, lo, hi: self.draw(shape, lo, hi) if rnd else torch.full(  # noqa: E731
             shape if isinstance(shape, tuple) else (shape,), 0.5 * (lo + hi), dtype=torch.float64)
         k = self.shape_index[ids]
         b = self.backend
         # hand base pose (per simulation model fields)
-        dpos = U((n, 3), -r.hand_pos, r.hand_pos) if rnd else torch.zeros((n, 3), dtype=torch.float64)
-        tilt = U((n, 2), -r.hand_tilt, r.hand_tilt) if rnd else torch.zeros((n, 2), dtype=torch.float64)
+        dpos = U((n, 3), -r.hand_pos, r.hand_pos)
+        tilt = U((n, 2), -r.hand_tilt, r.hand_tilt)
         palm_quat = quat_mul_t(rpy_quat_t(tilt[:, 0], tilt[:, 1], torch.zeros(n, dtype=torch.float64)),
                                self.palm_quat0.expand(n, 4))
         palm_pos = self.palm_pos0 + dpos
@@ -329,12 +355,13 @@ class InsertionTask(Task):
         yaw = U(n, *r.peg_yaw) - self.g_yaw[k]
         zero = torch.zeros(n, dtype=torch.float64)
         quat1 = quat_mul_t(quat0, rpy_quat_t(zero, zero, yaw))
-        tilt = U((n, 2), -r.peg_tilt, r.peg_tilt) if rnd else torch.zeros((n, 2), dtype=torch.float64)
+        tilt = U((n, 2), -r.peg_tilt, r.peg_tilt)
         q_t = rpy_quat_t(tilt[:, 0], tilt[:, 1], zero)
         c = pos0 + quat_rotate_t(quat0, pivot)
         qpos[ids, self.qa:self.qa + 3] = c + quat_rotate_t(q_t, pos0 - c)
         qpos[ids, self.qa + 3:self.qa + 7] = quat_mul_t(q_t, quat1)
         self.reached_once[ids] = False
+        self.unheld_steps[ids] = 0
         self.first_reached[ids] = False
         self.success_flag[ids] = False
         self.success_time[ids] = float("nan")
@@ -344,7 +371,7 @@ class InsertionTask(Task):
             b.ctrl[ids, self.lift[1]] = self.lift_offset()
         targets = self.g_targets[k]
         if rnd:
-            targets = targets + self.uniform((n, 16), -r.hand_dof, r.hand_dof)
+            targets = targets + self.draw((n, 16), -r.hand_dof, r.hand_dof)
         return targets
 
     def camera(self, env: int = 0):
@@ -383,6 +410,21 @@ class InsertionTask(Task):
         return torch.cat([self.peg_pos(), self.peg_quat(), self.goal_vector(),
                           self.goal_reached().to(torch.float64).unsqueeze(-1)], -1)
 
+    def yaw_error(self) -> torch.Tensor:
+        """``(N,)`` the peg's yaw off the nearest orientation that fits its hole (rad, in
+        ``[−P/2, P/2)``, ``P`` the head's symmetry period :data:`~.shapes.SYMMETRY`; 0 for the circle)."""
+        period = self.sym_period
+        yaw = self.peg_yaw()
+        safe = torch.where(period > 0, period, torch.ones_like(period))
+        err = torch.remainder(yaw + 0.5 * safe, safe) - 0.5 * safe
+        return torch.where(period > 0, err, torch.zeros_like(err))
+
+    def teacher_state(self) -> torch.Tensor:
+        """The critic's privileged terms (11), the yaw error to the hole (:meth:`yaw_error`, 1),
+        the shape (one-hot, 6) and the peg's linear and angular velocity (world, 6): ``(N, 24)``."""
+        v = self.backend.qvel[:, self.ids.peg_dof:self.ids.peg_dof + 6]
+        return torch.cat([self.privileged(), self.yaw_error().unsqueeze(-1), self.shape_onehot, v], -1)
+
     def privileged_layout(self) -> list[str]:
         return (["peg/px", "peg/py", "peg/pz", "peg/qw", "peg/qx", "peg/qy", "peg/qz", "goal/rx", "goal/ry",
                  "goal/rz", "goal/reached"])
@@ -390,12 +432,16 @@ class InsertionTask(Task):
     # ---- episode bookkeeping ---------------------------------------------------------------
     def update_episode_state(self) -> None:
         """After physics and contact, before rewards: ``first_reached`` = the goal reached now for
-        the first time this episode; the success flag (goal reached while held) and the time of
+        the first time this episode (while held, with ``goal_needs_hold``); the count of steps
+        in a row the peg is not held; the success flag (goal reached while held) and the time of
         the first success."""
         reached = self.goal_reached()
-        self.first_reached = reached & ~self.reached_once
-        self.reached_once |= reached
-        success = reached & self.held()
+        held = self.held()
+        counted = reached & held if self.cfg.goal_needs_hold else reached
+        self.first_reached = counted & ~self.reached_once
+        self.reached_once |= counted
+        self.unheld_steps = torch.where(held, torch.zeros_like(self.unheld_steps), self.unheld_steps + 1)
+        success = reached & held
         new = success & ~self.success_flag
         self.success_time[new] = self.episode_length_buf[new].to(torch.float64) * self.control_dt
         self.success_flag |= success
@@ -407,11 +453,15 @@ class InsertionTask(Task):
 
     def dropped(self) -> torch.Tensor:
         """The peg left the grasp: its grasp pivot is ``drop_distance`` from where the palm holds
-        it, or it tilted more than ``drop_tilt``."""
+        it, it tilted more than ``drop_tilt``, or (``release_s > 0``) it has not been held for
+        ``release_s``."""
         q = self.peg_quat()
         c = self.peg_pos() + quat_rotate_t(q / q.norm(dim=-1, keepdim=True), self.pivot_p)
         held_at = self.palm_pos + quat_rotate_t(self.palm_quat, self.hold_b)
-        return ((c - held_at).norm(dim=-1) > self.cfg.drop_distance) | (peg_tilt(q) > self.cfg.drop_tilt)
+        out = ((c - held_at).norm(dim=-1) > self.cfg.drop_distance) | (peg_tilt(q) > self.cfg.drop_tilt)
+        if self.cfg.release_s > 0:
+            out = out | (self.unheld_steps.to(torch.float64) * self.control_dt >= self.cfg.release_s - 1e-9)
+        return out
 
     def terminated(self) -> torch.Tensor:
         done = self.dropped()

@@ -23,7 +23,7 @@ def env():
 
 def test_observation_layout(env):
     pipe = env.obs_pipe
-    assert env.obs_dims == {"actor": 32 + 24, "critic": 32 + 24 + 11, "teacher": 32 + 11}
+    assert env.obs_dims == {"actor": 32 + 24, "critic": 32 + 24 + 11, "teacher": 32 + 24}
     layout = pipe.actor_layout() + env.privileged_layout()
     assert len(layout) == env.obs_dims["critic"]
     assert not any(k.startswith(("peg/", "goal/")) for k in pipe.actor_layout())
@@ -237,10 +237,11 @@ def test_random_actions_do_not_diverge():
     assert ended > 0  # resets were exercised
 
 
-def test_goal_reached_without_the_hand_is_no_success():
-    """The peg dropped into the hole with the fingers open: the goal-reached reward is paid
-    (Table 6 as printed), the episode does not count as a success."""
-    e = tasks.make("insertion", 1, "cop", 0, shape="circle", randomize=False)
+@pytest.mark.parametrize("needs_hold", [True, False])
+def test_goal_reached_without_the_hand_is_no_success(needs_hold):
+    """The peg dropped into the hole with the fingers open: no success; the goal-reached
+    reward is paid only with the printed term (``goal_needs_hold=false``)."""
+    e = tasks.make("insertion", 1, "cop", 0, shape="circle", randomize=False, goal_needs_hold=needs_hold)
     b = e.backend
     b.qpos[0, e.qpos_ids] = e.q_lower.clamp(min=-0.1)  # fingers extended, away from the peg
     b.qpos[0, e.qpos_ids[12]] = e.q_lower[12]
@@ -252,5 +253,47 @@ def test_goal_reached_without_the_hand_is_no_success():
     e.reached_once[:] = False
     e.update_episode_state()
     terms = {t.name: t for t in e.reward_terms()}
-    assert float(terms["goal_reached"].value[0]) == 1.0
+    assert float(terms["goal_reached"].value[0]) == (0.0 if needs_hold else 1.0)
+    assert bool(e.goal_reached()[0])
     assert not bool(e.held()[0]) and not bool(e.success()[0])
+
+
+def test_yaw_error_wraps_to_the_symmetry_of_each_shape():
+    """The teacher's yaw error: a peg turned by k·P + δ (P its symmetry period) is δ off its
+    hole; the circle is never off."""
+    import math
+
+    from copskin.tasks import shapes as S
+
+    for shape in S.SHAPES:
+        P = S.SYMMETRY[shape]
+        for yaw, want in ((0.3, 0.3), (-0.2, -0.2)):
+            full = yaw + (2 * P if P > 0 else 1.0)
+            wrapped = math.remainder(full, 2 * math.pi)
+            e = tasks.make("insertion", 1, "cop", 0, shape=shape, randomize=False, peg_yaw=(wrapped, wrapped))
+            e.reset()
+            got = float(e.yaw_error()[0])
+            assert abs(got - (want if P > 0 else 0.0)) < 0.02, (shape, yaw, got)
+            assert e.teacher_state().shape == (1, 24)
+
+
+def test_a_released_peg_ends_the_episode_without_the_goal_bonus():
+    """Opening the thumb lets the aligned peg fall: held by < 2 tips, the episode ends within
+    release_s of the release (plus the fall), unsuccessful, and the goal bonus is never paid;
+    with the printed term (goal_needs_hold=false) the same fall would be paid if it reached."""
+    from copskin.robot.hand_data import JOINT_NAMES
+
+    e = tasks.make("insertion", 1, "cop", 0, shape="circle", randomize=False)
+    e.reset()
+    a = torch.zeros(1, 16)
+    a[0, JOINT_NAMES.index("thumb_0")] = -1.0
+    bonus, ended_at = 0.0, None
+    for t in range(60):
+        _, _, dones, _ = e.step(a)
+        bonus += float(e.first_reached.double().sum()) if not bool(dones[0]) else 0.0
+        if bool(dones[0]):
+            ended_at = t
+            break
+    assert ended_at is not None and ended_at < 40, ended_at
+    assert not bool(e.last_success[0])
+    assert bonus == 0.0

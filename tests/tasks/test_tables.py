@@ -43,7 +43,7 @@ def test_insertion_defaults_are_table_6_and_7():
     assert (r.peg_friction_static, r.peg_friction) == ((0.2, 0.4), (0.1, 0.2))
     assert (r.hole_friction_static, r.hole_friction) == ((0.3, 0.5), (0.1, 0.3))
     assert (r.hand_friction_static, r.hand_friction) == ((0.5, 0.7), (0.3, 0.5))
-    assert r.peg_tilt == 0.2 and r.peg_yaw == (0.0, 2 * math.pi)
+    assert r.peg_tilt == 0.2 and r.peg_yaw == (-math.pi, math.pi)
     assert r.hand_pos == 0.005 and r.hand_tilt == 0.02 and r.hand_dof == 0.05
     assert r.kp_scale == (0.8, 1.2) and r.kv_scale == (0.7, 1.3)
 
@@ -163,10 +163,12 @@ BALANCE_O = [17.885491923079826, 14.836454424570547, 13.38223043234757, 10.33968
             12.7641859909927, 14.846855919258815, 14.192732430517935, 12.585090260050492, 14.747562492615543,
             15.507668774895137, 13.120242317294469, 12.882780554762576, 12.845136717986861,
             11.870879042384331]
-#: _rollout("insertion", 2, 4, shape="all")
-INSERTION_R = [[0.7155060768127441, 1.1445162296295166], [0.45493024587631226, 0.9001611471176147],
-              [0.4379543960094452, 0.8997423648834229], [0.41690725088119507, 1.1307333707809448]]
-INSERTION_O = [8.01001477339014, 6.997332891512997, 12.024483866553055, 6.141042814590037]
+#: _rollout("insertion", 2, 4, shape="all"), re-recorded when the yaw range became U(−π, π)
+#: (the same distribution as U(0, 2π), other draws); identical with taxel_sites=True (sites do
+#: not change the physics)
+INSERTION_R = [[0.7155060768127441, 1.1445162296295166], [0.4549480080604553, 0.9001611471176147],
+              [0.4380705654621124, 0.8997423648834229], [0.41698789596557617, 1.1307333707809448]]
+INSERTION_O = [8.349676119556534, 7.339792310993289, 12.37238616051036, 6.492127054341836]
 
 
 def test_default_tables_are_bit_identical_to_before():
