@@ -3,9 +3,13 @@
     copskin env balance --video out.mp4            # 4 s, zero actions, environment 0 filmed
     copskin env balance --ball tennis --policy random --seconds 6 --video tennis.mp4
     copskin env insertion --shape hexagon --video peg.mp4
+    copskin env insertion --policy policies/insertion/cop --shape square --seconds 10 --video cop.mp4
 
 ``--policy zero`` holds the reset pose (all increments 0); ``random`` draws actions
-U(−1, 1) from ``--seed``. The summary lists every reward term's mean per step, the episodes
+U(−1, 1) from ``--seed``; a directory (a run, or a shipped ``policies/<task>/<obs>/``) runs
+that policy's newest checkpoint, deterministically (the Gaussian's mean), on the task and
+representation it was trained with (``--obs`` is then ignored); the summary adds the
+episodes' success rate when the task reports one. The summary lists every reward term's mean per step, the episodes
 that ended (terminated / truncated) and the diverged simulations. The video (MP4 through
 imageio-ffmpeg, the ``video`` extra) shows environment 0 at the control rate (20 fps = real
 time); a ``.gif`` name writes a GIF, and without an ffmpeg backend the frames go to a PNG
@@ -34,7 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--num-envs", type=positive_int, default=4, help="parallel environments (default 4)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--seconds", type=positive_float, default=4.0, help="simulated time (default 4 s)")
-    parser.add_argument("--policy", choices=("zero", "random"), default="zero")
+    parser.add_argument("--policy", default="zero", metavar="zero|random|DIR",
+                        help="zero, random, or a run / shipped policy directory (default zero)")
     parser.add_argument("--video", type=Path, default=None, metavar="FILE",
                         help="film environment 0 (.mp4, or .gif)")
     parser.add_argument("--size", type=positive_int, nargs=2, default=(640, 480), metavar=("W", "H"))
@@ -115,7 +120,23 @@ def run(args) -> int:
         cfg = tasks.make_config(args.task, num_envs=args.num_envs, obs=args.obs, seed=args.seed, **overrides)
     console = Console()
     torch.set_num_threads(1)
-    task = tasks.task_class(args.task)(cfg)
+    policy, venv = None, None
+    if args.policy not in ("zero", "random"):
+        from copskin.rl.runner import base_env, load_policy
+
+        pdir = Path(args.policy)
+        if not (pdir / "run.yaml").exists():
+            raise UsageError(f"--policy {args.policy!r}: expected zero, random, or a directory with run.yaml "
+                             "(a run or a shipped policies/<task>/<obs>/)")
+        with user_input("--policy"):
+            # the environment's seed: the run's seed + --seed
+            run_cfg, venv, _, policy = load_policy(pdir, num_envs=args.num_envs, seed_offset=args.seed, **overrides)
+        if run_cfg.task.split(":")[-1] != args.task and run_cfg.task != args.task:
+            raise UsageError(f"--policy {args.policy!r}: trained on task {run_cfg.task!r}, not {args.task!r}")
+        task = base_env(venv)
+        policy.reset()
+    else:
+        task = tasks.task_class(args.task)(cfg)
     steps = max(1, int(round(args.seconds / task.control_dt)))
     gen = torch.Generator().manual_seed(args.seed)
     frames, renderer, cam = [], None, None
@@ -132,20 +153,31 @@ def run(args) -> int:
         frames.append(render_frames(task, renderer, cam))
     sums: dict[str, float] = {}
     ended = truncated = 0
-    for _ in range(steps):
-        if args.policy == "zero":
-            act = torch.zeros(task.num_envs, task.num_actions)
-        else:
-            act = torch.rand(task.num_envs, task.num_actions, generator=gen) * 2 - 1
-        _, rew, dones, extras = task.step(act)
-        for k, v in extras["log"].items():
-            if k.startswith("/reward/"):
-                sums[k[8:]] = sums.get(k[8:], 0.0) + v / steps
-        ended += int(extras["terminated"].sum())
-        truncated += int(extras["time_outs"].sum())
-        if renderer is not None:
-            frames.append(render_frames(task, renderer, cam))
-    table = Table(title=f"{args.task}: {args.num_envs} envs × {steps} steps ({args.policy} policy, obs {args.obs})")
+    successes = []
+    obs = venv.get_observations() if venv is not None else None
+    with torch.inference_mode():  # the policy's recurrent state is an inference tensor
+        for _ in range(steps):
+            if policy is not None:
+                act = policy(obs)
+                obs, rew, dones, extras = venv.step(act)
+                policy.reset(dones)
+            else:
+                if args.policy == "zero":
+                    act = torch.zeros(task.num_envs, task.num_actions)
+                else:
+                    act = torch.rand(task.num_envs, task.num_actions, generator=gen) * 2 - 1
+                _, rew, dones, extras = task.step(act)
+            done_ids = dones.bool().nonzero().flatten()
+            if len(done_ids) and isinstance(getattr(task, "last_success", None), torch.Tensor):
+                successes += task.last_success[done_ids].tolist()
+            for k, v in extras["log"].items():
+                if k.startswith("/reward/"):
+                    sums[k[8:]] = sums.get(k[8:], 0.0) + v / steps
+            ended += int(extras["terminated"].sum())
+            truncated += int(extras["time_outs"].sum())
+            if renderer is not None:
+                frames.append(render_frames(task, renderer, cam))
+    table = Table(title=f"{args.task}: {args.num_envs} envs × {steps} steps ({args.policy} policy, obs {task.cfg.obs})")
     table.add_column("reward term")
     table.add_column("mean per step", justify="right")
     for k, v in sums.items():
@@ -153,6 +185,8 @@ def run(args) -> int:
     console.print(table)
     console.print(f"episodes terminated {ended}, truncated {truncated}, diverged {task.diverged_total}; "
                   f"observation dims {task.obs_dims}")
+    if successes:
+        console.print(f"episodes ended with success: {sum(successes)} of {len(successes)}")
     if renderer is not None:
         renderer.close()
         out = write_video(frames, args.video, fps=1.0 / task.control_dt)

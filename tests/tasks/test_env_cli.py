@@ -33,6 +33,24 @@ def test_env_verb_prints_summary(capsys, monkeypatch):
     assert "goal_distance" in text and "ball_fallen" in text and "observation dims" in text
 
 
+def test_env_verb_runs_a_shipped_policy(capsys):
+    """``--policy DIR`` runs a shipped policy on its own representation (the table names it),
+    and refuses a directory without run.yaml or one trained on another task."""
+    from pathlib import Path
+
+    from copskin import cli
+
+    pdir = Path(__file__).resolve().parents[2] / "policies" / "balance" / "vec"
+    rc = cli.main(["env", "balance", "--num-envs", "2", "--seconds", "0.3", "--policy", str(pdir)])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "obs vec" in text and "ball_fallen" in text
+    assert cli.main(["env", "balance", "--seconds", "0.1", "--policy", str(pdir.parent)]) == 2
+    assert "expected zero, random, or a directory with run.yaml" in capsys.readouterr().err
+    assert cli.main(["env", "insertion", "--seconds", "0.1", "--policy", str(pdir)]) == 2
+    assert "trained on task 'balance'" in capsys.readouterr().err
+
+
 def test_env_verb_video(tmp_path):
     # in a subprocess: MuJoCo reads MUJOCO_GL once, at its first import
     import os
