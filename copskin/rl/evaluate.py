@@ -9,7 +9,12 @@ go to ``--out`` (default: the first run's parent directory, ``eval.{md,csv,json}
 
 Tables (markdown): balancing — time-to-fall (s, mean ± std) per evaluation ball and overall;
 insertion — success rate and completion time (s, mean ± std of successful trials) per shape
-and overall, and the overall success under OOD initialisation and 40 % masked taxels.
+and overall, and the overall success under OOD initialisation, 40 % masked taxels and the
+unmasked taxel round trip (``roundtrip``, the masked condition's reference). The episode cap
+of the evaluation (the task config's ``eval_cap_s``: balancing 20 s, insertion 30 s) is
+recorded as ``eval_cap_s`` in the JSON and under the tables. ``--set KEY=VALUE`` overrides
+the task config of every condition (on top of the run's ``task_overrides``), e.g. ``--set
+eval_cap_s=40``.
 """
 
 from __future__ import annotations
@@ -34,22 +39,26 @@ def _label(cfg) -> str:
 
 
 def evaluate_run(run_dir, trials: int = 10, checkpoint=None, protocol: Protocol | None = None,
-                 console=None, write: bool = True) -> dict:
-    """Evaluate one run; returns ``{"run", "label", "kind", "checkpoint", "trials": {cond: per-trial
-    lists}, "groups", "rows"}`` and (``write``) writes ``<run>/eval/results.{json,csv}``, ``tables.md``."""
+                 console=None, write: bool = True, overrides: dict | None = None) -> dict:
+    """Evaluate one run; returns ``{"run", "label", "kind", "checkpoint", "eval_cap_s",
+    "task_overrides", "conditions": {cond: its overrides}, "trials": {cond: per-trial lists},
+    "groups", "rows"}`` and (``write``) writes ``<run>/eval/results.{json,csv}``, ``tables.md``.
+    ``overrides``: task config overrides for every condition (a condition's own win), also
+    where the protocol reads ``eval_cap_s``."""
     from .config import RunConfig
     from .runner import latest_checkpoint, load_policy, make_env
 
     run_dir = Path(run_dir)
     cfg = RunConfig.load(run_dir / "run.yaml")
-    proto = protocol or protocol_for(cfg.task, trials=trials)
+    overrides = dict(overrides or {})
+    proto = protocol or protocol_for(cfg.task, trials=trials, task_overrides={**cfg.task_overrides, **overrides})
     proto.validate()
     ckpt = Path(checkpoint) if checkpoint is not None else latest_checkpoint(run_dir)
     torch.set_num_threads(int(cfg.torch_threads))
     per, groups = {}, {}
     for i, cond in enumerate(proto.conditions):
         # one batch of `trials` environments; evaluation seeds are distinct from the training seeds
-        env = make_env(cfg, seed_offset=EVAL_SEED_OFFSET + i, num_envs=proto.trials, **cond.overrides)
+        env = make_env(cfg, seed_offset=EVAL_SEED_OFFSET + i, num_envs=proto.trials, **{**overrides, **cond.overrides})
         _, _, _, policy = load_policy(run_dir, ckpt, env=env)
         res = rollout(policy, env)
         per[cond.name] = {k: v.tolist() for k, v in res.items()}
@@ -58,7 +67,9 @@ def evaluate_run(run_dir, trials: int = 10, checkpoint=None, protocol: Protocol 
             console.print(f"  eval {run_dir.name} {cond.name}: " + _brief(proto.kind, per[cond.name]))
     rows = summarize(proto.kind, per, groups)
     out = {"run": str(run_dir), "label": _label(cfg), "kind": proto.kind, "checkpoint": ckpt.name,
-           "trials_per_condition": proto.trials, "trials": per, "groups": groups, "rows": rows}
+           "trials_per_condition": proto.trials, "eval_cap_s": proto.eval_cap_s, "task_overrides": overrides,
+           "conditions": {c.name: c.overrides for c in proto.conditions}, "trials": per, "groups": groups,
+           "rows": rows}
     if write:
         _write(run_dir / "eval", [out])
     return out
@@ -76,9 +87,12 @@ def _pool(results: list[dict]) -> list[dict]:
     pooled: dict[str, dict] = {}
     for r in results:
         p = pooled.setdefault(r["label"], {"label": r["label"], "kind": r["kind"], "runs": [], "trials": {},
-                                           "groups": r["groups"]})
+                                           "groups": r["groups"], "eval_cap_s": r.get("eval_cap_s")})
         if p["kind"] != r["kind"]:
             raise ValueError(f"eval runs: cannot pool {r['kind']} and {p['kind']} results for {r['label']!r}")
+        if p["eval_cap_s"] != r.get("eval_cap_s"):
+            raise ValueError(f"eval runs: cannot pool results with eval_cap_s {p['eval_cap_s']} and "
+                             f"{r.get('eval_cap_s')} s for {r['label']!r}")
         p["runs"].append(r["run"])
         for c, rec in r["trials"].items():
             dst = p["trials"].setdefault(c, {k: [] for k in rec})
@@ -126,8 +140,10 @@ def markdown_tables(results: list[dict]) -> str:
             lines.append(f"| {res['label']} | " + " | ".join(
                 _fmt(by[c]["completion_mean"], by[c]["completion_std"]) if c in by else "–" for c in cols) + " |")
     n = results[0].get("trials_per_condition") or rows0[0]["trials"]
+    cap = results[0].get("eval_cap_s")
     lines += ["", f"{n} trials per condition per run; deterministic policy; evaluation seeds "
-                  f"seed + {EVAL_SEED_OFFSET} + condition index."]
+                  f"seed + {EVAL_SEED_OFFSET} + condition index"
+                  + (f"; episode cap {cap:g} s (eval_cap_s)." if cap is not None else ".")]
     return "\n".join(lines) + "\n"
 
 
@@ -155,10 +171,11 @@ def _write(out_dir: Path, results: list[dict], stem: str = "results") -> dict[st
     return paths
 
 
-def evaluate_runs(runs, trials: int = 10, out=None, console=None) -> tuple[list[dict], str]:
+def evaluate_runs(runs, trials: int = 10, out=None, console=None,
+                  overrides: dict | None = None) -> tuple[list[dict], str]:
     """Evaluate several runs; write each run's files and (more than one run) the pooled tables
-    to ``out``; returns ``(pooled results, markdown)``."""
-    results = [evaluate_run(r, trials=trials, console=console) for r in runs]
+    to ``out``; returns ``(pooled results, markdown)``. ``overrides``: as :func:`evaluate_run`."""
+    results = [evaluate_run(r, trials=trials, console=console, overrides=overrides) for r in runs]
     pooled = _pool(results)
     md = markdown_tables(pooled)
     if len(results) > 1:
@@ -173,23 +190,35 @@ def add_arguments(p) -> None:
     p.add_argument("--trials", type=positive_int, default=10, help="trials per condition (default 10, as the paper)")
     p.add_argument("--checkpoint", default=None, help="a checkpoint file (single run; default: the newest)")
     p.add_argument("--out", default=None, help="where the pooled tables of several runs go")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="task config override for every condition (YAML value), e.g. --set eval_cap_s=40")
 
 
 def run(args) -> int:
     from rich.console import Console
 
-    from copskin.errors import output_dir
+    from copskin import tasks
+    from copskin.errors import output_dir, user_input
 
-    from .config import check_run_dirs
+    from .config import RunConfig, check_run_dirs
+    from .runner import task_name
+    from .train import _pairs
 
     check_run_dirs(args.runs, checkpoint=args.checkpoint)
     if args.out is not None:
         output_dir(args.out, "--out")
+    over = _pairs(getattr(args, "set", []), "--set")
+    if over:
+        for r in args.runs:  # the run's task config under --set: checked before any rollout
+            cfg = RunConfig.load(Path(r) / "run.yaml")
+            with user_input("--set"):
+                tasks.make_config(task_name(cfg.task), num_envs=1, **{**cfg.task_overrides, **over})
     console = Console()
     if args.checkpoint is not None:
-        res = evaluate_run(args.runs[0], trials=args.trials, checkpoint=args.checkpoint, console=console)
+        res = evaluate_run(args.runs[0], trials=args.trials, checkpoint=args.checkpoint, console=console,
+                           overrides=over)
         console.print(markdown_tables([res]))
         return 0
-    _, md = evaluate_runs(args.runs, trials=args.trials, out=args.out, console=console)
+    _, md = evaluate_runs(args.runs, trials=args.trials, out=args.out, console=console, overrides=over)
     console.print(md)
     return 0

@@ -5,18 +5,26 @@ a metric kind:
 
 - ``time_to_fall`` (ball balancing): per trial, the time (s) until the episode terminates
   for a task reason (the ball fell); a trial that reaches the episode cap scores the cap
-  (``episode_s`` of the task config is the evaluation cap). Conditions: one per evaluation
-  ball (``ball=<name>``); summary: ``overall``.
+  (the balance task runs its evaluation balls with ``episode_s = eval_cap_s``, 20 s).
+  Conditions: one per evaluation ball (``ball=<name>``); summary: ``overall``.
 - ``success`` (insertion): per trial, success (the task's ``last_success`` for the episode
   that ended — insertion keeps it across its auto-reset —, or its ``success()`` flag at the
   step the episode ended, or — for a task with neither — a task termination that is not a
   divergence) and the completion time (s; the task's ``last_time``, else the end time) of
-  successful trials. Conditions: one per shape,
-  in three groups: ``nominal``, ``ood`` (``init="ood"``) and ``masked``
-  (``taxel_mask=0.4``: 40 % of the raw taxels dropped every step); summary: each group overall.
+  successful trials. Every condition runs with ``episode_s = eval_cap_s`` (the task config's,
+  30 s, not the 10 s training episode). Conditions: one per shape,
+  in four groups: ``nominal``, ``ood`` (``init="ood"``), ``masked`` (``taxel_mask=0.4``:
+  40 % of the raw taxels dropped every step, the CoP re-estimated from the rest) and
+  ``roundtrip`` (``round_trip=True``: the same ``cop_to_taxels`` → ``taxels_to_cop`` round
+  trip with no taxel dropped, so ``masked`` against ``roundtrip`` is the mask's effect alone);
+  summary: each group overall.
+
+:attr:`Protocol.eval_cap_s` records the cap (s) the conditions run with (``copskin eval``
+writes it into ``results.json``).
 
 Every trial is one environment; the ``trials`` environments of a condition run as one batch,
-seeded ``seed + 10_000 + condition index`` (never the training seeds), with the deterministic
+seeded ``seed + 10_000 + condition index`` (never the training seeds; ``roundtrip`` comes last,
+so the other conditions keep their indices), with the deterministic
 policy (the Gaussian's mean) and the recurrent state reset at each trial start. Only each
 environment's first episode counts.
 """
@@ -42,11 +50,13 @@ class Condition:
 
 @dataclass
 class Protocol:
-    """``kind``: ``time_to_fall`` | ``success``; ``trials`` per condition."""
+    """``kind``: ``time_to_fall`` | ``success``; ``trials`` per condition; ``eval_cap_s``: the
+    episode cap (s) of the conditions (recorded; None when unknown)."""
 
     kind: str
     conditions: list[Condition]
     trials: int = 10
+    eval_cap_s: float | None = None
 
     def validate(self) -> None:
         if self.kind not in ("time_to_fall", "success"):
@@ -73,10 +83,26 @@ def _names(obj) -> list[str]:
     return [getattr(o, "name", o) for o in obj]
 
 
-def protocol_for(task: str, trials: int = 10, mask: float = 0.4) -> Protocol:
+def _eval_cap(task: str, task_overrides: dict | None) -> float | None:
+    """``eval_cap_s`` of ``task``'s config under ``task_overrides`` (validated), None if it has none."""
+    from copskin import tasks
+
+    from .runner import task_name
+
+    cfg = tasks.make_config(task_name(task), num_envs=1, **dict(task_overrides or {}))
+    cap = getattr(cfg, "eval_cap_s", None)
+    return None if cap is None else float(cap)
+
+
+def protocol_for(task: str, trials: int = 10, mask: float = 0.4, task_overrides: dict | None = None) -> Protocol:
     """The paper's protocol for ``task``: ``balance`` → time-to-fall per evaluation ball (the
     task module's ``EVAL_BALLS``, else its ``BALLS`` other than ``"train"``); ``insertion`` → success per shape (``SHAPES``), nominal /
-    OOD init / ``mask`` masked taxels; any other task → time-to-fall on its nominal config."""
+    OOD init / ``mask`` masked taxels / unmasked round trip, each with the override ``episode_s =
+    eval_cap_s``; any other task → time-to-fall on its nominal config.
+
+    ``task_overrides`` (a run's ``task_overrides``, plus any given to ``copskin eval --set``) are
+    where ``eval_cap_s`` is read from (else the task config's default); they are not added to
+    the conditions."""
     short = task.split(":")[-1]
     if task == "balance":
         mod = _task_module(task)
@@ -86,16 +112,22 @@ def protocol_for(task: str, trials: int = 10, mask: float = 0.4) -> Protocol:
         if not balls:
             raise ValueError("protocol balance: the balance task module defines no evaluation balls "
                              "(EVAL_BALLS, or BALLS besides 'train')")
-        return Protocol("time_to_fall", [Condition(b, "balls", {"ball": b}) for b in _names(balls)], trials)
+        # the balance task itself runs an evaluation ball with episode_s = eval_cap_s
+        return Protocol("time_to_fall", [Condition(b, "balls", {"ball": b}) for b in _names(balls)], trials,
+                        eval_cap_s=_eval_cap(task, task_overrides))
     if task == "insertion":
         mod = _task_module(task)
         shapes = getattr(mod, "SHAPES", None)
         if shapes is None:
             from copskin.tasks.shapes import SHAPES as shapes
+        cap = _eval_cap(task, task_overrides)
         conds = [Condition(s, "nominal", {"shape": s}) for s in _names(shapes)]
         conds += [Condition(f"ood/{s}", "ood", {"shape": s, "init": "ood"}) for s in _names(shapes)]
         conds += [Condition(f"masked/{s}", "masked", {"shape": s, "taxel_mask": mask}) for s in _names(shapes)]
-        return Protocol("success", conds, trials)
+        conds += [Condition(f"roundtrip/{s}", "roundtrip", {"shape": s, "round_trip": True}) for s in _names(shapes)]
+        for c in conds:
+            c.overrides["episode_s"] = cap
+        return Protocol("success", conds, trials, eval_cap_s=cap)
     return Protocol("time_to_fall", [Condition(short, "nominal", {})], trials)
 
 

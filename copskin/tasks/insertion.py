@@ -81,7 +81,9 @@ reached while held. As printed, ``1(d ≤ ε)`` pays 400 for a peg that is let g
 and falls in (measured: an untrained teacher's episodes reached the goal in ~25 % of episodes
 and succeeded in 2–4 %, the rest by opening the fingers), which is the opposite of the task
 ("keep the grasp and insert"); ``goal_needs_hold=false`` restores the printed term. Completion time: the
-time of the first success. Episode cap ``episode_s`` = 10 s (the paper gives none).
+time of the first success. Episode cap ``episode_s`` = 10 s for training (the paper gives none);
+the evaluation protocol (:func:`copskin.rl.protocol.protocol_for`) runs its trials with
+``episode_s = eval_cap_s`` (30 s: the paper's completion times reach 27 s).
 
 Teacher state (:meth:`InsertionTask.teacher_state`, 24): the privileged terms, the yaw error
 to the nearest orientation that fits the hole, the shape one-hot, the peg's velocities.
@@ -170,6 +172,7 @@ class InsertionConfig(TaskConfig):
     kv: float = 0.1
     action: ActionConfig = field(default_factory=lambda: ActionConfig(scale=0.03))
     episode_s: float = 10.0
+    eval_cap_s: float = 30.0
     reset_settle_s: float = 0.2
     shape: str = "all"
     init: str = "nominal"
@@ -193,6 +196,8 @@ class InsertionConfig(TaskConfig):
             raise ValueError(f"InsertionConfig shape: expected 'all' or one of {S.SHAPES}, got {self.shape!r}")
         if self.init not in ("nominal", "ood"):
             raise ValueError(f"InsertionConfig init: expected 'nominal' or 'ood', got {self.init!r}")
+        if not self.eval_cap_s > 0:
+            raise ValueError(f"InsertionConfig eval_cap_s: expected a positive duration (s), got {self.eval_cap_s}")
         if not self.goal_eps > 0:
             raise ValueError(f"InsertionConfig goal_eps: expected a positive distance (m), got {self.goal_eps}")
         if not self.release_s >= 0:

@@ -11,6 +11,10 @@ fingertips) delayed per environment by U(``contact_delay``) s, then noised
 (:mod:`.noise`). ``taxel`` uses ``cop_to_taxels`` of that CoP (sensor-frame taxel forces).
 With ``taxel_mask > 0`` a fraction of the raw taxels is dropped every step and every
 representation is recomputed from the masked taxels (``taxels_to_cop``), as on hardware.
+With ``round_trip=True`` (and no mask) the CoP goes through the same ``cop_to_taxels`` →
+``taxels_to_cop`` round trip with every taxel kept: the estimator's round-trip bias alone,
+the unmasked reference for the masked condition (``taxel`` itself is unchanged: its taxels are
+``cop_to_taxels`` of the CoP either way).
 
 Critic: the actor vector followed by the task's privileged terms (noise- and delay-free).
 Teacher (optional, :class:`~.base.Task`): what a privileged teacher sees, delayed like the
@@ -44,7 +48,8 @@ class ObsConfig:
     representation: contact encoding name; modules: observed sensor modules; normal_only: keep
     only the surface-normal CoP force (paper default); joint_delay (s); contact_delay (lo, hi) s,
     one value per environment drawn at each reset; taxel_mask: fraction of raw taxels dropped
-    per step (0 = off)."""
+    per step (0 = off); round_trip: send the CoP through ``cop_to_taxels`` → ``taxels_to_cop``
+    with no taxel dropped (what ``taxel_mask > 0`` does, less the mask; implied by a mask)."""
 
     representation: str = "cop"
     modules: tuple[str, ...] = FINGERTIPS
@@ -53,6 +58,7 @@ class ObsConfig:
     joint_delay: float = 0.05
     contact_delay: tuple[float, float] = (0.05, 0.1)
     taxel_mask: float = 0.0
+    round_trip: bool = False
 
     def validate(self) -> None:
         if self.representation not in REPRESENTATIONS:
@@ -66,6 +72,8 @@ class ObsConfig:
                              f"contact_delay={self.contact_delay}, joint_delay={self.joint_delay}")
         if not 0 <= self.taxel_mask <= 1:
             raise ValueError(f"ObsConfig taxel_mask: expected a fraction in [0, 1], got {self.taxel_mask}")
+        if not isinstance(self.round_trip, bool):
+            raise ValueError(f"ObsConfig round_trip: expected a bool, got {self.round_trip!r}")
         self.noise.validate()
 
 
@@ -165,17 +173,18 @@ class ObservationPipeline:
         active = self.a_buf.get() > 0.5
         force, point = contact_noise(self.f_buf.get(), self.p_buf.get(), active, self.noise, self.gen)
         taxels = None
-        if rep == "taxel" or self.cfg.taxel_mask > 0:
+        through = self.cfg.round_trip or self.cfg.taxel_mask > 0  # CoP -> taxels -> CoP
+        if rep == "taxel" or through:
             taxels = self.cop_model.cop_to_taxels(force, point)
         if self.cfg.taxel_mask > 0:
             taxels = [mask_taxels(t, self.cfg.taxel_mask, self.gen)[0] for t in taxels]
-            if rep != "taxel":
-                cop = self.cop_model.taxels_to_cop(taxels)
-                force, point, active = cop.force, cop.point, cop.active
-                if self.cfg.normal_only:
-                    force = cop.normal_force()
-                force = torch.where(active.unsqueeze(-1), force, 0.0)
-                point = torch.where(active.unsqueeze(-1), point, 0.0)
+        if through and rep != "taxel":
+            cop = self.cop_model.taxels_to_cop(taxels)
+            force, point, active = cop.force, cop.point, cop.active
+            if self.cfg.normal_only:
+                force = cop.normal_force()
+            force = torch.where(active.unsqueeze(-1), force, 0.0)
+            point = torch.where(active.unsqueeze(-1), point, 0.0)
         if rep == "taxel":
             return encode("taxel", taxel_forces=taxels)
         cop = CoPResult(force=force, point=point, normal=torch.zeros_like(force), active=active)

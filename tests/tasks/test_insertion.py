@@ -172,6 +172,86 @@ def test_taxel_mask_variant():
     assert torch.isfinite(obs["actor"]).all()
 
 
+def test_eval_cap_is_its_own_field():
+    cfg = tasks.make_config("insertion", 2)
+    assert (cfg.episode_s, cfg.eval_cap_s) == (10.0, 30.0)  # training episode, evaluation cap
+    with pytest.raises(ValueError, match="InsertionConfig eval_cap_s: expected a positive duration"):
+        tasks.make_config("insertion", 2, eval_cap_s=0.0)
+    with pytest.raises(ValueError, match="eval_cap_s"):
+        tasks.make_config("insertion", 2, eval_cap_s=-5.0)
+
+
+def _round_trip_ref(pipe, force, point, active, fraction=None):
+    """The CoP after ``cop_to_taxels`` → (``mask_taxels(·, fraction)``) → ``taxels_to_cop``,
+    normal-only, zero where inactive: what the pipeline should feed every representation."""
+    from copskin.tactile.cop import CoPResult
+    from copskin.tactile.representations import mask_taxels
+
+    taxels = pipe.cop_model.cop_to_taxels(force, point)
+    if fraction is not None:
+        taxels = [mask_taxels(t, fraction, torch.Generator().manual_seed(0))[0] for t in taxels]
+    cop = pipe.cop_model.taxels_to_cop(taxels)
+    on = cop.active.unsqueeze(-1)
+    return CoPResult(force=torch.where(on, cop.normal_force(), 0.0), point=torch.where(on, cop.point, 0.0),
+                     normal=torch.zeros_like(cop.point), active=cop.active), taxels
+
+
+def test_round_trip_is_the_masked_path_without_the_mask():
+    """Same state, noise off: ``round_trip=True`` (no mask) moves the cop encoding by the
+    estimator's round-trip bias only — it equals cop_to_taxels → taxels_to_cop of the direct
+    CoP, and a mask that drops no taxel gives the same numbers, for every representation."""
+    import dataclasses
+
+    from copskin.tactile.representations import REPRESENTATIONS, encode
+    from copskin.tasks.observations import ObservationPipeline
+
+    kw = dict(shape="square", randomize=False)
+    direct = tasks.make("insertion", 1, "cop", 0, **kw)
+    rt = tasks.make("insertion", 1, "cop", 0, round_trip=True, **kw)
+    assert rt.cfg.observation.round_trip and rt.cfg.observation.taxel_mask == 0.0
+    a, b = direct.get_observations()["actor"][0], rt.get_observations()["actor"][0]
+    assert torch.equal(a[:32], b[:32])  # joints and previous actions untouched
+    p = direct.obs_pipe
+    force, point, active = p.f_buf.get(), p.p_buf.get(), p.a_buf.get() > 0.5
+    assert active.tolist() == [[True, True, False, True]]  # ring tip off the peg
+    ref, taxels = _round_trip_ref(p, force, point, active)
+    assert torch.allclose(b[32:], encode("cop", ref)[0].float(), atol=1e-6)
+    assert torch.equal(ref.active, active)
+    # the bias: the point moves < 1 mm, the normal force changes (edge contacts), no contact appears
+    dp = (ref.point - point).norm(dim=-1)[active]
+    assert float(dp.max()) < 1e-3 and float(dp.max()) > 1e-6
+    assert float((ref.force - force).norm(dim=-1)[active].max()) > 0.05
+    assert float(b[32:].reshape(4, 6)[2].abs().max()) == 0.0
+    # a mask with fraction 0 (mask_taxels keeps every taxel) is the same round trip
+    ref0, taxels0 = _round_trip_ref(p, force, point, active, fraction=0.0)
+    assert all(torch.equal(t, t0) for t, t0 in zip(taxels, taxels0))
+    assert torch.equal(ref0.force, ref.force) and torch.equal(ref0.point, ref.point)
+    # every representation, from the same signals: round_trip = encode(round-tripped CoP); a mask
+    # too small to drop a taxel (round(1e-6 · N) = 0) runs the mask path and gives the same numbers;
+    # `taxel` is cop_to_taxels of the CoP either way (its round trip stops at the taxels)
+    ids = torch.tensor([0])
+    for rep in REPRESENTATIONS:
+        enc = {}
+        for name, extra in (("direct", {}), ("rt", {"round_trip": True}), ("mask0", {"taxel_mask": 1e-6})):
+            ocfg = dataclasses.replace(direct.cfg.observation, representation=rep, contact_delay=(0.0, 0.0),
+                                       joint_delay=0.0, **extra)
+            pipe = ObservationPipeline(ocfg, 1, direct.control_dt, torch.Generator().manual_seed(0))
+            pipe.reset(ids, p.q_buf.get(), force, point, active)
+            enc[name] = pipe.contact_encoding()
+        assert torch.equal(enc["rt"], enc["mask0"]), rep
+        if rep == "taxel":
+            assert torch.equal(enc["rt"], enc["direct"])
+            assert torch.allclose(enc["rt"], torch.cat([t.flatten(-2) for t in taxels], -1))
+        elif rep == "base":
+            assert enc["rt"].shape == (1, 0)
+        else:
+            assert torch.allclose(enc["rt"], encode(rep, ref)), rep
+            assert torch.allclose(enc["direct"], encode(rep, dataclasses.replace(ref, force=force, point=point,
+                                                                                  active=active))), rep
+            if rep in ("cop", "vec", "pos"):
+                assert not torch.allclose(enc["rt"], enc["direct"]), rep
+
+
 def test_seed_reproducible():
     a = tasks.make("insertion", 2, "cop", 3, shape="ellipse")
     b = tasks.make("insertion", 2, "cop", 3, shape="ellipse")

@@ -141,6 +141,8 @@ def test_make_config_routes_overrides():
         make_config("juggling")
     with pytest.raises(ValueError, match="representation"):
         ObsConfig(representation="bogus").validate()
+    with pytest.raises(ValueError, match="ObsConfig round_trip: expected a bool"):
+        ObsConfig(round_trip="yes").validate()
 
 
 def test_config_yaml_round_trip(tmp_path):
