@@ -51,12 +51,24 @@ class RecipeConfig:
     student_std: float = 0.1
     mix_beta: float = 1.0
     mix_updates: int = 50
+    #: task overrides for the teacher stage only (e.g. a privileged shaping reward,
+    #: ``{"rewards.yaw_alignment.weight": 1.0}``); the students train on the plain task
+    teacher_overrides: dict = dataclasses.field(default_factory=dict)
+    #: a checkpoint whose actor starts the teacher (its critic is warmed up ``teacher_warmup``
+    #: iterations with the actor frozen); empty: from scratch
+    teacher_init: str = ""
+    teacher_warmup: int = 10
 
     def validate(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if isinstance(v, int) and v < 0:
                 raise ValueError(f"RecipeConfig {f.name}: expected >= 0, got {v}")
+        if not isinstance(self.teacher_overrides, dict):
+            raise ValueError(f"RecipeConfig teacher_overrides: expected a mapping of task overrides, got "
+                             f"{self.teacher_overrides!r}")
+        if self.teacher_init and not Path(self.teacher_init).is_file():
+            raise ValueError(f"RecipeConfig teacher_init: expected a checkpoint file, got {self.teacher_init!r}")
         if self.teacher_iterations < 1 or self.distill_iterations < 1:
             raise ValueError("RecipeConfig teacher_iterations/distill_iterations: expected >= 1")
 
@@ -77,6 +89,9 @@ def _teacher_cfg(task: str, seed: int, rc: RecipeConfig, task_overrides: dict, n
     cfg.critic.hidden_dims = (256, 128)
     cfg.curriculum.start, cfg.curriculum.end = 0.0, 1.0
     cfg.curriculum.ramp_start, cfg.curriculum.ramp_end = rc.teacher_ramp
+    cfg.task_overrides.update(rc.teacher_overrides)
+    if rc.teacher_init:
+        cfg.init_from, cfg.critic_warmup = str(rc.teacher_init), rc.teacher_warmup
     return cfg
 
 

@@ -27,6 +27,14 @@ hand_pose_deviation    ``1 − exp(−0.5 (‖q − q_default‖ / 0.2)²)``,   
                        ``q_default`` the stored grasp's joint angles
 =====================  ===================================================  ========
 
+One row is not the paper's and is off (weight 0) unless a run turns it on: ``yaw_alignment``
+``exp(−0.5 (e / 0.2)²)``, ``e`` the peg's yaw off the nearest orientation that fits its hole
+(:meth:`InsertionTask.yaw_error`). The teacher → student recipe gives it to the privileged
+teacher only (``RecipeConfig.teacher_overrides``): under Table 6 alone a teacher learned to
+let the peg slide down (0.5 s insertions) and never to turn it, failing every peg that did
+not start aligned (diamond, square, triangle ≤ 0.1 at full yaw range). The students are
+trained and fine-tuned under Table 6 as printed.
+
 The table is data: ``cfg.rewards`` (:class:`InsertionRewards`: signed weight and kernel scale
 per term — 0.015, 1.0 N, 0.6, 0.2 above), saved in ``task.yaml`` and overridable (``--set
 rewards.goal_reached.weight=100``); the terms are the small functions at the end of this
@@ -129,6 +137,8 @@ class InsertionRewards:
     good_contact: RewardTermCfg = reward_term(0.25, 1.0)           # Σ 1(‖f_i‖ ≥ scale), N
     rotation_deviation: RewardTermCfg = reward_term(-1.0, 0.6)     # 1 − exp(−0.5 (θ / scale)²), rad
     hand_pose_deviation: RewardTermCfg = reward_term(-1.0, 0.2)    # 1 − exp(−0.5 (‖Δq‖ / scale)²), rad
+    #: not in Table 6 (weight 0: off): a shaping term for a privileged teacher only
+    yaw_alignment: RewardTermCfg = reward_term(0.0, 0.2)           # exp(−0.5 (e_yaw / scale)²), rad
 
 
 @dataclass
@@ -515,7 +525,13 @@ def hand_pose_deviation(task: InsertionTask, scale: float) -> torch.Tensor:
     return 1.0 - torch.exp(-0.5 * ((task.joint_pos() - task.q_default).norm(dim=-1) / scale) ** 2)
 
 
+def yaw_alignment(task: InsertionTask, scale: float) -> torch.Tensor:
+    """``exp(−0.5 (e / scale)²)``, ``e`` the yaw off the hole's nearest fitting orientation (rad);
+    not in Table 6 (a privileged teacher's shaping term, weight 0 by default)."""
+    return torch.exp(-0.5 * (task.yaw_error() / scale) ** 2)
+
+
 #: term name -> function of the task and the row's scale (InsertionTask.reward_functions)
 REWARD_FUNCTIONS = {f.__name__: f for f in (goal_distance, goal_reached, good_contact, rotation_deviation,
-                                            hand_pose_deviation)}
+                                            hand_pose_deviation, yaw_alignment)}
 InsertionTask.reward_functions = REWARD_FUNCTIONS

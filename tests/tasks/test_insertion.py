@@ -97,7 +97,8 @@ def test_reset_settle_keeps_the_grasp(env):
 
 
 def test_reward_terms_by_hand():
-    e = tasks.make("insertion", 2, "cop", 0, shape="square", randomize=False)
+    # the printed goal term (the held gate is tested by test_goal_reached_without_the_hand_is_no_success)
+    e = tasks.make("insertion", 2, "cop", 0, shape="square", randomize=False, goal_needs_hold=False)
     b = e.backend
     qa = e.qa
     # env 0: 10 mm above the goal, tilted 0.3 rad about x, joint 5 off by 0.1 rad, fingers open;
@@ -135,7 +136,8 @@ def test_reward_terms_by_hand():
     np.testing.assert_allclose(terms["good_contact"].value, count)
     weights = {t.name: t.weight for t in terms.values()}
     assert weights == {"goal_distance": 1.0, "goal_reached": 400.0, "good_contact": 0.25,
-                       "rotation_deviation": -1.0, "hand_pose_deviation": -1.0}
+                       "rotation_deviation": -1.0, "hand_pose_deviation": -1.0,
+                       "yaw_alignment": 0.0}
     # reading the terms changes nothing; the goal-reached reward is given once per episode
     assert torch.equal({t.name: t for t in e.reward_terms()}["goal_reached"].value, terms["goal_reached"].value)
     e.update_episode_state()
@@ -377,3 +379,20 @@ def test_a_released_peg_ends_the_episode_without_the_goal_bonus():
     assert ended_at is not None and ended_at < 40, ended_at
     assert not bool(e.last_success[0])
     assert bonus == 0.0
+
+
+def test_yaw_alignment_is_off_by_default_and_peaks_when_aligned():
+    """The teacher's shaping row: weight 0 unless a run sets it; its term is 1 for an aligned
+    peg and exp(−0.5 (e / 0.2)²) for one turned by e."""
+    import math
+
+    for yaw, want in ((0.0, 1.0), (0.3, math.exp(-0.5 * (0.3 / 0.2) ** 2))):
+        e = tasks.make("insertion", 1, "cop", 0, shape="square", randomize=False, peg_yaw=(yaw, yaw),
+                       **{"rewards.yaw_alignment.weight": 1.0})
+        e.reset()
+        terms = {t.name: t for t in e.reward_terms()}
+        got = float(terms["yaw_alignment"].value[0])
+        assert abs(got - math.exp(-0.5 * (float(e.yaw_error()[0]) / 0.2) ** 2)) < 1e-9
+        assert abs(got - want) < 0.05, (yaw, got, want)
+        assert terms["yaw_alignment"].weight == 1.0
+    assert tasks.make_config("insertion", 1).rewards.yaw_alignment.weight == 0.0

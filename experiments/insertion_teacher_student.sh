@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# The insertion experiment of docs/results.md (issue 15): the teacher -> student recipe for each
+# representation, evaluated after the distillation and after the PPO fine-tuning (paper
+# protocol: 10 trials per shape, nominal / OOD init / 40 % masked / unmasked round trip, 30 s
+# evaluation cap, full Table 7 randomization, noise and delays), and the teacher itself.
+#
+#   experiments/insertion_teacher_student.sh OUT SEED FINETUNE_ITERATIONS OBS [OBS ...]
+#
+# Budgets (RECIPE_SET, default below): the teacher 300 iterations x 256 environments x 64
+# steps with its curriculum ramped over iterations 20-200; the distillation 150 x 256 x 32.
+# Every line resumes: rerun the same command after an interruption. The teacher stage is
+# shared by all representations of a seed (trained by the first one).
+set -euo pipefail
+OUT=${1:?OUT}; SEED=${2:?SEED}; FT=${3:?FINETUNE_ITERATIONS}; shift 3
+PY=${PY:-python}
+NTHREAD=${NTHREAD:-2}
+RECIPE_SET=(--recipe-set teacher_iterations=300 --recipe-set teacher_envs=256 --recipe-set "teacher_ramp=[20,200]")
+for OBS in "$@"; do
+  $PY -m copskin train --task insertion --obs "$OBS" --seed "$SEED" --recipe teacher-student --out "$OUT" \
+      --nthread "$NTHREAD" "${RECIPE_SET[@]}" --recipe-set finetune_iterations=0
+  RUN="$OUT/insertion/$OBS-gru-s$SEED-distill"
+  [ -e "$RUN/eval/results.json" ] || $PY -m copskin eval "$RUN" --trials 10
+  if [ "$FT" -gt 0 ]; then
+    $PY -m copskin train --task insertion --obs "$OBS" --seed "$SEED" --recipe teacher-student --out "$OUT" \
+        --nthread "$NTHREAD" "${RECIPE_SET[@]}" --recipe-set finetune_iterations="$FT"
+    RUN="$OUT/insertion/$OBS-gru-s$SEED-ts"
+    CK="$RUN/model_$((FT - 1)).pt"; [ -e "$CK" ] || CK=$(ls "$RUN"/model_*.pt | sort -t_ -k2 -n | tail -1)
+    [ -e "$RUN/eval/results.json" ] || $PY -m copskin eval "$RUN" --trials 10 --checkpoint "$CK"
+  fi
+done
+TEACHER="$OUT/insertion/teacher-mlp1-s$SEED"
+[ -e "$TEACHER/eval/results.json" ] || $PY -m copskin eval "$TEACHER" --trials 10
