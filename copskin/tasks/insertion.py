@@ -90,6 +90,11 @@ module frames only; ``True`` adds the 368 sites for rendering).
 
 ``hand_lift=True`` (scripted checks only) puts the palm on a vertical servoed slide.
 
+``collide="grasp"`` (default, :mod:`.insertion_scene`): the unused shapes' walls are parked at
+the body level and the fixed hand skips the table and hole it cannot reach; the physics is
+the same as ``collide="all"`` (the scene before) bit for bit, 3–6 % cheaper
+(``benchmarks/insertion_physics.py``).
+
 Variants: ``init="ood"``: the peg starts ``ood_shift`` (10 mm) higher along its own axis in
 the grasp (the fingers hold it lower on the handle), so the hand must move it further down
 (the paper's OOD trials: "more movements are required to shift the peg downwards");
@@ -184,6 +189,7 @@ class InsertionConfig(TaskConfig):
     grasp_file: str = ""
     hand_lift: bool = False
     taxel_sites: bool = False
+    collide: str = "grasp"
     randomization: InsertionRandomization = field(default_factory=InsertionRandomization)
     rewards: InsertionRewards = field(default_factory=InsertionRewards)
 
@@ -227,7 +233,9 @@ class InsertionTask(Task):
         spec = self.hand_spec(**hand_options(self.scene_cfg), taxel_sites=self.cfg.taxel_sites)
         if self.cfg.hand_lift:
             add_hand_lift(spec)
-        return add_objects(spec, self.scene_cfg)
+        r = self.cfg.randomization
+        return add_objects(spec, self.scene_cfg, collide=self.cfg.collide,
+                           palm_motion=None if self.cfg.hand_lift else (r.hand_pos, math.sqrt(2) * r.hand_tilt))
 
     def setup(self) -> None:
         from copskin.robot.dynamics import hand_geom_ids

@@ -19,6 +19,26 @@ One compiled model holds every shape, so that one ``mujoco.batch`` serves ``shap
 The hand's pads sense only the peg (``sense="peg"``), the hand collides with itself
 (``self_collision``, so fingers cannot pass through each other in a grasp) and with the peg,
 hole and table. Gains default to the paper's insertion PD (P 3.0, D 0.1).
+
+Collisions for speed (``collide``, :data:`COLLIDE`; ``InsertionConfig.collide``, measured in
+``docs/benchmarks.md``, insertion physics): ``"all"`` is the scene above; ``"grasp"`` keeps every
+contact the task can make and drops work that cannot make one:
+
+* the unused shapes' walls are parked at the body level: each shape's walls sit on their own
+  static child body ``hole/<shape>`` (the hole's frame) and :func:`select_shapes` zeroes the
+  collision bits of the other shapes' wall bodies per simulation as well as of their geoms, so
+  the broad phase drops them before the midphase walks their bounding volumes (one model for
+  six shapes parks 49 to 78 of its 81 walls in every simulation). The heads stay on the peg
+  body: five child bodies cost more in kinematics than parking them saved (measured), and
+  a massless child body would change its contacts' impedance (``body_invweight0``);
+* with the palm fixed (not with ``InsertionConfig.hand_lift``) and too high for any finger to
+  reach the hole (:func:`hand_clearance` ≥ :data:`HAND_MARGIN`), the hand does not collide
+  with the table or the hole (its conaffinity loses bit 1; the peg's geoms carry
+  :data:`PEG_BIT`, which the hand keeps). With the task's palm (0.30 m) and randomization
+  (down 5 mm, roll and pitch 0.02 rad each: 0.028 rad) no hand geom's bounding box gets below
+  0.125 m, 5.7 mm above the rim (0.119 m; the table's top is at 0.10 m).
+
+Nothing else changes: hand–peg, peg–hole, peg–table and hand–hand pairs are those of ``"all"``.
 """
 
 from __future__ import annotations
@@ -36,7 +56,24 @@ from copskin.robot.spatial import quat_from_matrix, rot_y
 from . import shapes as S
 
 __all__ = ["InsertionSceneConfig", "build_scene", "hand_options", "add_objects", "compile_scene", "shape_mass_properties", "select_shapes",
-           "palm_rotation", "SceneIds", "add_hand_lift", "LIFT_KP", "LIFT_KV"]
+           "palm_rotation", "SceneIds", "add_hand_lift", "LIFT_KP", "LIFT_KV", "COLLIDE", "PEG_BIT",
+           "HAND_DEPTH", "HAND_RADIUS", "HAND_MARGIN", "hand_clearance", "exclude_hand_from_static"]
+
+#: scene collision variants (module docstring): ``"all"`` as built before; ``"grasp"`` the
+#: unused shapes parked at the body level and, with a fixed palm, no hand–table/hole pairs
+COLLIDE = ("all", "grasp")
+#: collision bit the peg's geoms carry in a ``"grasp"`` scene (the hand's conaffinity keeps it)
+PEG_BIT = 4
+#: how far (m) any point of a hand geom's bounding box gets below the palm frame's origin in
+#: the top-down pose, over the joint ranges (measured: each finger on an 11⁴ grid of its joint
+#: ranges, then refined by L-BFGS-B: 0.1502 m for index/middle/ring, 0.1635 m for the thumb's
+#: tip shield); ``tests/tasks/test_insertion_collide.py`` samples it again
+HAND_DEPTH = 0.164
+#: the farthest (m) any point of a hand geom's bounding box gets from the palm frame's origin
+#: (measured: 0.2239 m over 20 000 joint configurations, each joint uniform or at a limit)
+HAND_RADIUS = 0.225
+#: clearance (m) of :func:`hand_clearance` above which a ``"grasp"`` scene drops hand–table/hole pairs
+HAND_MARGIN = 0.002
 
 
 def palm_rotation() -> np.ndarray:
@@ -96,18 +133,62 @@ def hand_options(cfg: InsertionSceneConfig) -> dict:
                 sense="peg", self_collision=bool(cfg.self_collision))
 
 
-def add_objects(spec, cfg: InsertionSceneConfig, shapes: Sequence[str] = S.SHAPES):
-    """Add the table, the hole (walls of every shape) and the peg (every head) to a hand spec."""
+def add_objects(spec, cfg: InsertionSceneConfig, shapes: Sequence[str] = S.SHAPES, collide: str = "all",
+                palm_motion: tuple[float, float] | None = (0.0, 0.0)):
+    """Add the table, the hole (walls of every shape) and the peg (every head) to a hand spec.
+
+    ``collide``: one of :data:`COLLIDE` (module docstring). ``palm_motion``: ``(dz, tilt)``, how
+    far a simulation may lower (m) and tilt (rad, the whole angle off the nominal orientation)
+    the palm frame from ``cfg.palm_pos`` (a task's randomization), or ``None`` when the palm has
+    a joint (``InsertionConfig.hand_lift``).
+    With ``"grasp"``, the hand skips the table and the hole when :func:`hand_clearance` of
+    that motion is at least :data:`HAND_MARGIN`; otherwise those pairs stay."""
     import mujoco
 
+    if collide not in COLLIDE:
+        raise ValueError(f"InsertionConfig collide: expected one of {COLLIDE}, got {collide!r}")
     spec.modelname = "allegro_insertion"
     hx, hy = map(float, cfg.hole_xy)
+    split = collide == "grasp"
     spec.worldbody.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.3, 0.3, 0.02],
                             pos=[hx, hy, float(cfg.table_top) - 0.02], rgba=(0.55, 0.45, 0.35, 1.0))
-    S.add_hole(spec, shapes, pos=(hx, hy, cfg.hole_floor))
+    S.add_hole(spec, shapes, pos=(hx, hy, cfg.hole_floor), shape_bodies=split)
     S.add_peg(spec, shapes, pos=(hx, hy, cfg.hole_floor + S.HOLE_DEPTH + 0.01), density=float(cfg.peg_density))
     spec.worldbody.add_camera(name="side", pos=[0.05, -0.45, 0.25], xyaxes=[1, 0, 0, 0, 0.3, 1])
+    if split and palm_motion is not None and hand_clearance(cfg, *palm_motion) >= HAND_MARGIN:
+        exclude_hand_from_static(spec)
     return spec
+
+
+def hand_clearance(cfg: InsertionSceneConfig, dz: float = 0.0, tilt: float = 0.0) -> float:
+    """Lower bound (m) of the height of every hand geom above the hole's rim (the highest
+    static geometry: the table is lower), with the palm frame lowered by ``dz`` and tilted by
+    ``tilt`` (rad) from ``cfg.palm_pos``: ``z_palm − dz − HAND_DEPTH − HAND_RADIUS·sin(tilt) −
+    z_rim`` (:data:`HAND_DEPTH`, :data:`HAND_RADIUS`)."""
+    if not (dz >= 0 and tilt >= 0):
+        raise ValueError(f"hand_clearance dz, tilt: expected offsets >= 0, got {dz}, {tilt}")
+    rim = cfg.hole_floor + S.HOLE_DEPTH
+    return float(cfg.palm_pos[2]) - dz - HAND_DEPTH - HAND_RADIUS * math.sin(tilt) - rim
+
+
+def exclude_hand_from_static(spec) -> int:
+    """In place: the hand's geoms stop colliding with the table and the hole (their
+    conaffinity loses bit 1, keeps the hand's own bit and gains :data:`PEG_BIT`), the peg's
+    geoms gain :data:`PEG_BIT` in their contype, so hand–peg, hand–hand, peg–hole and
+    peg–table pairs stay. Only for a fixed palm (module docstring). Returns how many hand
+    geoms changed."""
+    from copskin.robot.allegro import HAND_CONTYPE
+
+    n = 0
+    for g in spec.geoms:
+        if g.contype & HAND_CONTYPE:
+            g.conaffinity = (g.conaffinity & HAND_CONTYPE) | PEG_BIT
+            n += 1
+        elif g.name.startswith("peg/"):
+            g.contype = g.contype | PEG_BIT
+    if n == 0:
+        raise ValueError("exclude_hand_from_static spec: expected a hand built by copskin.robot.allegro.build")
+    return n
 
 
 def build_scene(cfg: InsertionSceneConfig | None = None, shapes: Sequence[str] = S.SHAPES):
@@ -145,20 +226,26 @@ class SceneIds:
     hole_body: int
     head_geoms: dict = field(default_factory=dict)
     wall_geoms: dict = field(default_factory=dict)
+    #: per shape, the walls' own body in a ``collide="grasp"`` scene (-1 otherwise)
+    wall_bodies: dict = field(default_factory=dict)
 
     @classmethod
     def of(cls, model, shapes=S.SHAPES) -> "SceneIds":
+        import mujoco
+
         from copskin.robot.hand_data import JOINT_NAMES
 
         jid = [model.joint(j).id for j in JOINT_NAMES]
         pj = model.joint("peg/free").id
+        body = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n)  # noqa: E731
         return cls(shapes=tuple(shapes), hand_qpos=model.jnt_qposadr[jid].copy(), hand_dof=model.jnt_dofadr[jid].copy(),
                    actuators=np.array([model.actuator(j).id for j in JOINT_NAMES]),
                    peg_body=model.body("peg").id, peg_qpos=int(model.jnt_qposadr[pj]),
                    peg_dof=int(model.jnt_dofadr[pj]), palm_body=model.body("palm").id,
                    hole_body=model.body("hole").id,
                    head_geoms={s: model.geom(S.peg_geom_names(s)[0]).id for s in shapes},
-                   wall_geoms={s: np.array([model.geom(g).id for g in S.hole_geom_names(s)]) for s in shapes})
+                   wall_geoms={s: np.array([model.geom(g).id for g in S.hole_geom_names(s)]) for s in shapes},
+                   wall_bodies={s: body(f"hole/{s}") for s in shapes})
 
 
 @functools.lru_cache(maxsize=None)
@@ -189,7 +276,8 @@ def select_shapes(batch, model, ids: SceneIds, shape_of_sim: Sequence[str], mass
                   density: float = 400.0) -> None:
     """Per simulation, make ``shape_of_sim[i]``'s head and walls the collidable, visible ones and
     give the peg that shape's mass properties, scaled to ``masses[i]`` (kg; default: the
-    shape's own mass at ``density``). Runs ``set_const`` (masses change the constants)."""
+    shape's own mass at ``density``). In a ``collide="grasp"`` scene the other shapes' wall
+    bodies lose their collision bits too. Runs ``set_const`` (masses change the constants)."""
     n = batch.nsim
     shape_of_sim = list(shape_of_sim)
     if len(shape_of_sim) != n:
@@ -201,6 +289,8 @@ def select_shapes(batch, model, ids: SceneIds, shape_of_sim: Sequence[str], mass
     rgba = batch.expand("geom_rgba")
     mass, ipos, inertia = batch.expand("body_mass"), batch.expand("body_ipos"), batch.expand("body_inertia")
     base_ct, base_ca = model.geom_contype, model.geom_conaffinity
+    if any(ids.wall_bodies.get(s, -1) >= 0 for s in ids.shapes):
+        bct, bca = batch.expand("body_contype"), batch.expand("body_conaffinity")
     if masses is None:
         masses = [shape_mass_properties(s, density)[0] for s in shape_of_sim]
     masses = np.broadcast_to(np.asarray(masses, dtype=float), (n,))
@@ -213,6 +303,10 @@ def select_shapes(batch, model, ids: SceneIds, shape_of_sim: Sequence[str], mass
             contype[:, g] = np.where(on, base_ct[g], 0)
             conaff[:, g] = np.where(on, base_ca[g], 0)
             rgba[:, g, 3] = np.where(on, model.geom_rgba[g, 3], 0.0)
+        wb = ids.wall_bodies.get(s, -1)
+        if wb >= 0:
+            bct[:, wb] = np.where(on, model.body_contype[wb], 0)
+            bca[:, wb] = np.where(on, model.body_conaffinity[wb], 0)
         if on.any():
             m0, c0, i0 = shape_mass_properties(s, density)
             scale = masses[on] / m0

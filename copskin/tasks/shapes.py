@@ -201,11 +201,13 @@ def add_peg(spec, shapes=SHAPES, name: str = "peg", pos=(0.0, 0.0, 0.0), quat=(1
 
 
 def add_hole(spec, shapes=SHAPES, name: str = "hole", pos=(0.0, 0.0, 0.0), yaw: float = 0.0,
-             friction=(0.2, 0.005, 0.0001)):
+             friction=(0.2, 0.005, 0.0001), shape_bodies: bool = False):
     """Add a static body ``name`` (no joint: fixed to the world / table) at ``pos`` with ``yaw``
     (rad) about ``z``: the floor plate ``<name>/floor`` and the walls of every shape in
     ``shapes`` (geoms ``<name>/<shape>/<k>``, boxes). ``pos`` is the floor's top centre (the
-    hole frame origin). Returns the body."""
+    hole frame origin). ``shape_bodies``: each shape's walls on their own static child body
+    ``<name>/<shape>`` (the same frame), so that a scene can switch a wall set off at the body
+    level (:func:`copskin.tasks.insertion_scene.select_shapes`). Returns the body."""
     import mujoco
 
     from copskin.robot.spatial import quat_from_matrix, rot_z
@@ -217,9 +219,10 @@ def add_hole(spec, shapes=SHAPES, name: str = "hole", pos=(0.0, 0.0, 0.0), yaw: 
                   size=[FLOOR_HALF, FLOOR_HALF, FLOOR_THICKNESS / 2], pos=[0.0, 0.0, -FLOOR_THICKNESS / 2],
                   friction=list(friction), rgba=_HOLE_RGBA)
     for s in shapes:
+        parent = body.add_body(name=f"{name}/{s}") if shape_bodies else body
         for k, w in enumerate(wall_boxes(s)):
-            body.add_geom(name=f"{name}/{s}/{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=w.half.tolist(),
-                          pos=w.centre.tolist(), quat=quat_from_matrix(rot_z(w.angle)).tolist(),
-                          friction=list(friction), rgba=_HOLE_RGBA)
+            parent.add_geom(name=f"{name}/{s}/{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=w.half.tolist(),
+                            pos=w.centre.tolist(), quat=quat_from_matrix(rot_z(w.angle)).tolist(),
+                            friction=list(friction), rgba=_HOLE_RGBA)
     body.add_site(name=f"{name}/origin", size=[0.002, 0.002, 0.002], group=4, rgba=(0, 1, 0, 1))
     return body
