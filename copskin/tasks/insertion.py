@@ -105,6 +105,9 @@ the body level and the fixed hand skips the table and hole it cannot reach; the 
 the same as ``collide="all"`` (the scene before) bit for bit, 3–6 % cheaper
 (``benchmarks/insertion_physics.py``).
 
+Pegs (:mod:`.shapes`): the heads have an 8 mm chamfered tip (``chamfer``; 0 restores the
+straight prisms), so that the rim turns a misaligned head into its hole.
+
 Variants: ``init="ood"``: the peg starts ``ood_shift`` (10 mm) higher along its own axis in
 the grasp (the fingers hold it lower on the handle), so the hand must move it further down
 (the paper's OOD trials: "more movements are required to shift the peg downwards");
@@ -202,6 +205,7 @@ class InsertionConfig(TaskConfig):
     grasp_file: str = ""
     hand_lift: bool = False
     taxel_sites: bool = False
+    chamfer: float = S.CHAMFER_HEIGHT
     collide: str = "grasp"
     randomization: InsertionRandomization = field(default_factory=InsertionRandomization)
     rewards: InsertionRewards = field(default_factory=InsertionRewards)
@@ -216,6 +220,9 @@ class InsertionConfig(TaskConfig):
             raise ValueError(f"InsertionConfig eval_cap_s: expected a positive duration (s), got {self.eval_cap_s}")
         if not self.goal_eps > 0:
             raise ValueError(f"InsertionConfig goal_eps: expected a positive distance (m), got {self.goal_eps}")
+        if not 0.0 <= self.chamfer < S.HEAD_HEIGHT:
+            raise ValueError(f"InsertionConfig chamfer: expected 0 <= chamfer < {S.HEAD_HEIGHT} m (the head's "
+                             f"height), got {self.chamfer}")
         if not self.release_s >= 0:
             raise ValueError(f"InsertionConfig release_s: expected a duration >= 0 (s), got {self.release_s}")
         if not self.ood_shift >= 0:
@@ -237,7 +244,10 @@ class InsertionTask(Task):
         from .grasp import GRASP_FILE, load_grasps
         from .insertion_scene import add_objects, hand_options
 
+        import dataclasses
+
         self.grasps, self.scene_cfg = load_grasps(self.cfg.grasp_file or GRASP_FILE)
+        self.scene_cfg = dataclasses.replace(self.scene_cfg, chamfer=float(self.cfg.chamfer))
         missing = [s for s in S.SHAPES if s not in self.grasps]
         if missing:
             raise ValueError(f"InsertionTask: the grasp file lacks shapes {missing}")
@@ -269,7 +279,8 @@ class InsertionTask(Task):
         if self.cfg.hand_lift:
             self.lift = (int(m.jnt_qposadr[m.joint("palm/lift").id]), m.actuator("palm/lift").id)
             self.backend.ctrl[:, self.lift[1]] = self.lift_offset()
-        select_shapes(self.backend.batch, m, ids, self.shape_names, masses=np.mean(self.cfg.randomization.peg_mass))
+        select_shapes(self.backend.batch, m, ids, self.shape_names, masses=np.mean(self.cfg.randomization.peg_mass),
+                      density=self.scene_cfg.peg_density, chamfer=self.scene_cfg.chamfer)
         # a renderer draws with the compiled model, not a simulation's: show environment 0's
         # shape there (visual only; the simulations' collision bits are per simulation)
         for s in S.SHAPES:
@@ -297,7 +308,7 @@ class InsertionTask(Task):
         self.backend.set_const()
         from .insertion_scene import shape_mass_properties
 
-        self.mass_props = [shape_mass_properties(s, self.scene_cfg.peg_density) for s in S.SHAPES]
+        self.mass_props = [shape_mass_properties(s, self.scene_cfg.peg_density, self.scene_cfg.chamfer) for s in S.SHAPES]
         self.hand_geoms = torch.from_numpy(hand_geom_ids(m))
         self.hole_geoms = torch.from_numpy(np.array([m.geom("hole/floor").id]
                                                     + [int(x) for s in S.SHAPES for x in ids.wall_geoms[s]]))

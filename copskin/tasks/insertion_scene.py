@@ -95,6 +95,7 @@ class InsertionSceneConfig:
         kp, kv: PD gains of every joint (the paper's insertion values).
         self_collision: hand–hand collisions.
         peg_density: density of the peg for its mass properties (kg/m³; a task sets the mass).
+        chamfer: height (m) of the heads' chamfered tips (:mod:`.shapes`; 0: straight prisms).
     """
 
     palm_pos: Sequence[float] = (0.0, 0.0, 0.30)
@@ -105,6 +106,7 @@ class InsertionSceneConfig:
     kv: float = 0.1
     self_collision: bool = True
     peg_density: float = 400.0
+    chamfer: float = S.CHAMFER_HEIGHT
 
     def to_dict(self) -> dict:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
@@ -153,7 +155,8 @@ def add_objects(spec, cfg: InsertionSceneConfig, shapes: Sequence[str] = S.SHAPE
     spec.worldbody.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.3, 0.3, 0.02],
                             pos=[hx, hy, float(cfg.table_top) - 0.02], rgba=(0.55, 0.45, 0.35, 1.0))
     S.add_hole(spec, shapes, pos=(hx, hy, cfg.hole_floor), shape_bodies=split)
-    S.add_peg(spec, shapes, pos=(hx, hy, cfg.hole_floor + S.HOLE_DEPTH + 0.01), density=float(cfg.peg_density))
+    S.add_peg(spec, shapes, pos=(hx, hy, cfg.hole_floor + S.HOLE_DEPTH + 0.01), density=float(cfg.peg_density),
+              chamfer=float(cfg.chamfer))
     spec.worldbody.add_camera(name="side", pos=[0.05, -0.45, 0.25], xyaxes=[1, 0, 0, 0, 0.3, 1])
     if split and palm_motion is not None and hand_clearance(cfg, *palm_motion) >= HAND_MARGIN:
         exclude_hand_from_static(spec)
@@ -249,7 +252,8 @@ class SceneIds:
 
 
 @functools.lru_cache(maxsize=None)
-def shape_mass_properties(shape: str, density: float = 400.0) -> tuple[float, np.ndarray, np.ndarray]:
+def shape_mass_properties(shape: str, density: float = 400.0,
+                          chamfer: float = S.CHAMFER_HEIGHT) -> tuple[float, np.ndarray, np.ndarray]:
     """``(mass kg, ipos (3,) m, inertia (3,) kg·m²)`` of the peg with ``shape``'s head at ``density``,
     as MuJoCo computes them (head mesh + handle), in the peg frame. The head profiles are
     symmetric about ``x`` and ``y`` (or 3-fold), so the principal axes are the peg frame's
@@ -258,7 +262,7 @@ def shape_mass_properties(shape: str, density: float = 400.0) -> tuple[float, np
 
     spec = mujoco.MjSpec()
     spec.compiler.degree = False
-    S.add_peg(spec, [shape], density=density)
+    S.add_peg(spec, [shape], density=density, chamfer=chamfer)
     m = spec.compile()
     b = m.body("peg").id
     q = m.body_iquat[b]
@@ -273,7 +277,7 @@ def shape_mass_properties(shape: str, density: float = 400.0) -> tuple[float, np
 
 
 def select_shapes(batch, model, ids: SceneIds, shape_of_sim: Sequence[str], masses=None,
-                  density: float = 400.0) -> None:
+                  density: float = 400.0, chamfer: float = S.CHAMFER_HEIGHT) -> None:
     """Per simulation, make ``shape_of_sim[i]``'s head and walls the collidable, visible ones and
     give the peg that shape's mass properties, scaled to ``masses[i]`` (kg; default: the
     shape's own mass at ``density``). In a ``collide="grasp"`` scene the other shapes' wall
@@ -292,7 +296,7 @@ def select_shapes(batch, model, ids: SceneIds, shape_of_sim: Sequence[str], mass
     if any(ids.wall_bodies.get(s, -1) >= 0 for s in ids.shapes):
         bct, bca = batch.expand("body_contype"), batch.expand("body_conaffinity")
     if masses is None:
-        masses = [shape_mass_properties(s, density)[0] for s in shape_of_sim]
+        masses = [shape_mass_properties(s, density, chamfer)[0] for s in shape_of_sim]
     masses = np.broadcast_to(np.asarray(masses, dtype=float), (n,))
     if not np.all(np.isfinite(masses)) or np.any(masses <= 0):
         raise ValueError("select_shapes masses: expected positive masses (kg)")
@@ -308,7 +312,7 @@ def select_shapes(batch, model, ids: SceneIds, shape_of_sim: Sequence[str], mass
             bct[:, wb] = np.where(on, model.body_contype[wb], 0)
             bca[:, wb] = np.where(on, model.body_conaffinity[wb], 0)
         if on.any():
-            m0, c0, i0 = shape_mass_properties(s, density)
+            m0, c0, i0 = shape_mass_properties(s, density, chamfer)
             scale = masses[on] / m0
             mass[on, ids.peg_body] = masses[on]
             ipos[on, ids.peg_body] = c0

@@ -22,6 +22,18 @@ triangle  equilateral, circumradius 22 (+x)    11           120°
 ========  ===================================  ===========  ==================
 
 Every inradius exceeds the handle's radius, so the handle never overhangs the head.
+
+Chamfered tip (``CHAMFER_HEIGHT`` = 8 mm, ``add_peg(chamfer=0)`` for the straight prism): the
+head is the convex hull of its profile scaled by ``k`` at ``z = 0``, the full profile at
+``z = 8`` mm and at the top; ``k = 0.9 · 1.1 · r_in / r_out`` (:func:`tip_scale`: circle 0.99,
+diamond 0.57, ellipse 0.66, hexagon 0.86, square 0.70, triangle 0.50), so the tip's
+circumradius is 90 % of the hole's inradius and the tip enters the hole at any yaw. The
+paper's reset turns the peg U(0, 2π) about its axis and the blind policy cannot see the yaw;
+with straight prisms a misaligned head lands on the rim. Measured (scripted firm-grasp
+descent at 1 cm/s, ``insertion_script``): straight heads go in up to 0.1–0.35 rad off;
+chamfered heads are turned into the hole by the rim from 30 % of their symmetry period off
+(all six) and from 45 % (square, hexagon). Peg dimensions are open in the paper (its figure
+is missing); chamfered pegs are the usual industrial design.
 Curved profiles (circle, ellipse) are polygons of ``CURVE_SEGMENTS`` = 32 vertices *on* the
 curve (the head is at most ``1 − cos(π/32)`` = 0.5 % smaller than the true curve).
 
@@ -46,7 +58,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["SHAPES", "SYMMETRY", "HEAD_HEIGHT", "HANDLE_RADIUS", "HANDLE_LENGTH", "PEG_LENGTH", "HOLE_DEPTH",
+__all__ = ["CHAMFER_HEIGHT", "CHAMFER_FIT", "tip_scale", "inradius", "SHAPES", "SYMMETRY", "HEAD_HEIGHT", "HANDLE_RADIUS", "HANDLE_LENGTH", "PEG_LENGTH", "HOLE_DEPTH",
            "WALL", "FLOOR_HALF", "FLOOR_THICKNESS", "CLEARANCE", "CURVE_SEGMENTS", "head_profile",
            "hole_profile", "wall_boxes", "WallBox", "add_peg", "add_hole", "peg_geom_names",
            "hole_geom_names", "check_shape"]
@@ -66,6 +78,8 @@ FLOOR_HALF = 40 * _MM
 FLOOR_THICKNESS = 4 * _MM
 CLEARANCE = 1.1
 CURVE_SEGMENTS = 32
+CHAMFER_HEIGHT = 8 * _MM
+CHAMFER_FIT = 0.9
 
 _HEAD_RGBA = (0.85, 0.3, 0.25, 1.0)
 _HANDLE_RGBA = (0.8, 0.75, 0.65, 1.0)
@@ -158,16 +172,40 @@ def hole_geom_names(shape: str) -> tuple[str, ...]:
     return tuple(f"hole/{check_shape(shape)}/{k}" for k in range(len(hole_profile(shape))))
 
 
-def _prism_vertices(profile: np.ndarray) -> list[float]:
+def inradius(profile: np.ndarray) -> float:
+    """Distance (m) from the origin to the nearest edge line of a convex, origin-centred profile."""
+    p, q = profile, np.roll(profile, -1, axis=0)
+    e = q - p
+    return float(np.min(np.abs(e[:, 0] * p[:, 1] - e[:, 1] * p[:, 0]) / np.linalg.norm(e, axis=1)))
+
+
+def tip_scale(shape: str) -> float:
+    """The chamfered tip's profile scale ``k`` (≤ 1): ``CHAMFER_FIT · CLEARANCE · r_in / r_out``
+    of the head (``r_in`` inradius, ``r_out`` circumradius), so the tip's circumradius is 90 %
+    of the hole's inradius: the tip enters the hole at any yaw."""
+    prof = head_profile(shape)
+    r_out = float(np.linalg.norm(prof, axis=1).max())
+    return min(1.0, CHAMFER_FIT * CLEARANCE * inradius(prof) / r_out)
+
+
+def _head_vertices(profile: np.ndarray, k: float = 1.0, chamfer: float = 0.0) -> list[float]:
+    """The head's convex hull: the profile scaled by ``k`` at ``z = 0`` (the tip), the full
+    profile at ``z = chamfer`` and at ``z = HEAD_HEIGHT`` (``chamfer = 0``: a straight prism)."""
     n = len(profile)
-    v = np.zeros((2 * n, 3))
-    v[:n, :2], v[n:, :2] = profile, profile
-    v[n:, 2] = HEAD_HEIGHT
+    if chamfer <= 0 or k >= 1.0:
+        v = np.zeros((2 * n, 3))
+        v[:n, :2], v[n:, :2] = profile, profile
+        v[n:, 2] = HEAD_HEIGHT
+        return v.ravel().tolist()
+    v = np.zeros((3 * n, 3))
+    v[:n, :2], v[n:2 * n, :2], v[2 * n:, :2] = k * profile, profile, profile
+    v[n:2 * n, 2], v[2 * n:, 2] = chamfer, HEAD_HEIGHT
     return v.ravel().tolist()
 
 
 def add_peg(spec, shapes=SHAPES, name: str = "peg", pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0),
-            density: float = 400.0, friction=(0.15, 0.005, 0.0001), joint: str = "free"):
+            density: float = 400.0, friction=(0.15, 0.005, 0.0001), joint: str = "free",
+            chamfer: float = CHAMFER_HEIGHT):
     """Add a free body ``name`` with the handle and one head geom per shape in ``shapes``.
 
     The heads overlap (they share the frame); a scene with several keeps one active per
@@ -175,7 +213,8 @@ def add_peg(spec, shapes=SHAPES, name: str = "peg", pos=(0.0, 0.0, 0.0), quat=(1
     is computed by MuJoCo from the geoms at ``density`` (kg/m³), so with several heads set it per
     simulation. Heads are convex meshes ``peg/<shape>`` (``maxhullvert`` unlimited); the handle
     a cylinder. ``joint``: ``"free"`` (a 6-DOF peg) or ``"slide"`` (translation along the
-    world ``z`` only, for geometry checks). Returns the body."""
+    world ``z`` only, for geometry checks). ``chamfer`` (m): the height of the head's chamfered
+    tip (:func:`tip_scale`; 0: a straight prism). Returns the body."""
     import mujoco
 
     shapes = tuple(check_shape(s) for s in shapes)
@@ -193,7 +232,9 @@ def add_peg(spec, shapes=SHAPES, name: str = "peg", pos=(0.0, 0.0, 0.0), quat=(1
                   size=[HANDLE_RADIUS, HANDLE_LENGTH / 2, 0.0], pos=[0.0, 0.0, z_handle], density=density,
                   friction=list(friction), rgba=_HANDLE_RGBA)
     for s in shapes:
-        mesh = spec.add_mesh(name=f"{name}/{s}", uservert=_prism_vertices(head_profile(s)))
+        if not 0.0 <= chamfer < HEAD_HEIGHT:
+            raise ValueError(f"add_peg chamfer: expected 0 <= chamfer < {HEAD_HEIGHT} m, got {chamfer}")
+        mesh = spec.add_mesh(name=f"{name}/{s}", uservert=_head_vertices(head_profile(s), tip_scale(s), chamfer))
         body.add_geom(name=f"{name}/head/{s}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name,
                       density=density, friction=list(friction), rgba=_HEAD_RGBA)
     body.add_site(name=f"{name}/origin", size=[0.002, 0.002, 0.002], group=4, rgba=(0, 1, 0, 1))

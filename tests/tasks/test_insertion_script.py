@@ -1,5 +1,6 @@
-"""Physics check: a held peg carried straight down over an aligned hole reaches success;
-the same motion with the head turned off its symmetry does not."""
+"""Physics check: a held peg carried straight down over an aligned hole reaches success; the
+same motion with a straight head turned off its symmetry does not, and a chamfered head turned
+30 % of its period off is turned into the hole by the rim."""
 
 import math
 
@@ -26,10 +27,14 @@ def test_scripted_descent_inserts_every_aligned_shape():
     assert torch.all((res["time"] - expected).abs() < 0.5), (res["time"], expected)
 
 
+def _descend(shape, yaw, chamfer):
+    env = tasks.make("insertion", 1, "cop", 0, shape=shape, randomize=False, peg_yaw=(yaw, yaw), hand_lift=True,
+                     chamfer=chamfer)
+    return run_scripted(env, seconds=5.0, speed=0.01)
+
+
 def _misaligned(shape):
-    yaw = S.SYMMETRY[shape] / 2
-    env = tasks.make("insertion", 1, "cop", 0, shape=shape, randomize=False, peg_yaw=(yaw, yaw), hand_lift=True)
-    res = run_scripted(env, seconds=5.0, speed=0.01)
+    res = _descend(shape, S.SYMMETRY[shape] / 2, 0.0)  # the straight prism
     assert not bool(res["success"].any())
     assert float(res["d_min"][0]) > S.HOLE_DEPTH * 0.6  # it stays on the rim
 
@@ -42,6 +47,17 @@ def test_scripted_descent_misaligned_square_stays_out():
 @pytest.mark.parametrize("shape", [s for s in S.SHAPES if s not in ("circle", "square")])
 def test_scripted_descent_misaligned_stays_out(shape):
     _misaligned(shape)
+
+
+@pytest.mark.parametrize("shape", [s for s in S.SHAPES if s != "circle"])
+def test_the_chamfer_turns_a_misaligned_head_into_its_hole(shape):
+    """30 % of the symmetry period off (measured: every shape; straight heads go in only up to
+    0.1–0.35 rad off): chamfered, the descent succeeds; straight, it stays on the rim."""
+    yaw = 0.3 * S.SYMMETRY[shape]
+    assert bool(_descend(shape, yaw, S.CHAMFER_HEIGHT)["success"][0]), shape
+    if shape in ("square", "triangle"):
+        res = _descend(shape, yaw, 0.0)
+        assert not bool(res["success"][0]) and float(res["d_min"][0]) > S.HOLE_DEPTH * 0.6
 
 
 def test_run_scripted_needs_the_lift():

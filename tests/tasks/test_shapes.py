@@ -89,7 +89,7 @@ def test_walls_are_boxes_outside_the_hole_and_close_it(shape):
             assert inside, (shape, k, s)
 
 
-def _drop(shape, angle, joint):
+def _drop(shape, angle, joint, chamfer=0.0):
     mujoco = pytest.importorskip("mujoco")
     from copskin.robot.spatial import quat_from_matrix, rot_z
 
@@ -98,11 +98,11 @@ def _drop(shape, angle, joint):
     spec.option.timestep = 0.002
     S.add_hole(spec, [shape])
     S.add_peg(spec, [shape], pos=(0, 0, S.HOLE_DEPTH + 0.003), quat=quat_from_matrix(rot_z(angle)).tolist(),
-              joint=joint)
+              joint=joint, chamfer=chamfer)
     model = spec.compile()
     # the heads are convex meshes: MuJoCo's hull keeps every vertex
     mid = model.geom_dataid[model.geom(S.peg_geom_names(shape)[0]).id]
-    assert model.mesh_vertnum[mid] == 2 * len(S.head_profile(shape))
+    assert model.mesh_vertnum[mid] == (3 if chamfer > 0 else 2) * len(S.head_profile(shape))
     for g in S.hole_geom_names(shape):
         assert model.geom_type[model.geom(g).id] == mujoco.mjtGeom.mjGEOM_BOX
     data = mujoco.MjData(model)
@@ -140,3 +140,18 @@ def test_circle_fits_at_any_angle():
 def test_bad_shape():
     with pytest.raises(ValueError, match="shape"):
         S.head_profile("star")
+
+
+@pytest.mark.parametrize("shape", S.SHAPES)
+def test_chamfered_tip_fits_the_hole_at_any_yaw(shape):
+    """The tip's circumradius is 90 % of the hole's inradius (and the tip no larger than the head)."""
+    prof = S.head_profile(shape)
+    k = S.tip_scale(shape)
+    assert 0.4 < k <= 1.0
+    hole_in = S.inradius(S.hole_profile(shape))
+    assert k * np.linalg.norm(prof, axis=1).max() <= 0.9 * hole_in * (1 + 0.01)  # curves: 32-gons
+
+
+def test_chamfered_aligned_peg_reaches_the_bottom():
+    for shape in S.SHAPES:
+        assert abs(_drop(shape, 0.0, "free", S.CHAMFER_HEIGHT)[2]) < 0.5e-3

@@ -175,5 +175,6 @@ INSERTION_O = [8.349676119556534, 7.339792310993289, 12.37238616051036, 6.492127
 def test_default_tables_are_bit_identical_to_before():
     rs, osum = _rollout("balance", 2, 30)
     assert rs == BALANCE_R and osum == BALANCE_O
-    rs, osum = _rollout("insertion", 2, 4, shape="all")
+    # recorded with straight heads: chamfer=0 is the scene they came from, bit for bit
+    rs, osum = _rollout("insertion", 2, 4, shape="all", chamfer=0.0)
     assert rs == INSERTION_R and osum == INSERTION_O
