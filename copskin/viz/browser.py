@@ -82,6 +82,7 @@ class HeadlessChromium:
         self.proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         self._ws = None
         self._id = 0
+        self.events: list[str] = []
         try:
             port = self._devtools_port()
             self._ws = self._connect_page(port)
@@ -129,25 +130,40 @@ class HeadlessChromium:
         return connect(pages[0]["webSocketDebuggerUrl"], max_size=64 * 1024 * 1024, open_timeout=self.timeout)
 
     def send(self, method: str, **params) -> dict:
-        """One DevTools command; its ``result`` (events in between are skipped)."""
+        """One DevTools command; its ``result`` (events that arrive meanwhile are kept in
+        :attr:`events`)."""
         self._id += 1
         mid = self._id
         self._ws.send(json.dumps({"id": mid, "method": method, "params": params}))
         deadline = time.monotonic() + self.timeout
         while True:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise BrowserError(f"no answer to {method} within {self.timeout:g} s")
-            msg = json.loads(self._ws.recv(timeout=left))
+            msg = self._recv(deadline, method)
             if msg.get("id") == mid:
                 if "error" in msg:
                     raise BrowserError(f"{method}: {msg['error']}")
                 return msg.get("result", {})
+            if "method" in msg:
+                self.events.append(msg["method"])
+
+    def _recv(self, deadline: float, what: str) -> dict:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise BrowserError(f"no answer to {what} within {self.timeout:g} s")
+        try:
+            return json.loads(self._ws.recv(timeout=left))
+        except TimeoutError:
+            raise BrowserError(f"no answer to {what} within {self.timeout:g} s") from None
 
     def open(self, url: str) -> None:
-        """Navigate to ``url``."""
+        """Navigate to ``url`` and wait for its load event."""
         self.send("Page.enable")
+        self.events.clear()
         self.send("Page.navigate", url=url)
+        deadline = time.monotonic() + self.timeout
+        while "Page.loadEventFired" not in self.events:
+            msg = self._recv(deadline, f"the load of {url}")
+            if "method" in msg:
+                self.events.append(msg["method"])
 
     def evaluate(self, expression: str):
         """The value of a JavaScript expression in the page."""

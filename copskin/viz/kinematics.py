@@ -12,8 +12,9 @@ by default; any scene built on it, e.g. the emulator's probe scene) and its own 
 
 :attr:`~HandKinematics.geoms` lists each drawn geom once (:class:`GeomShape`: its body row,
 type, MuJoCo ``size``, pose in its body frame, RGBA) so the page adds them once and then only
-moves the body frames. Geoms in groups ≥ 3 (sites, helpers) and fully transparent geoms are
-not drawn.
+moves the body frames. Only the hand is drawn (the bodies under ``palm``: a scene's probe or
+object has joints this pose does not know); geoms in groups ≥ 3 (helpers) and fully transparent
+geoms are not drawn.
 """
 
 from __future__ import annotations
@@ -154,13 +155,15 @@ class HandKinematics:
             raise ValueError(f"model: expected the hand's joints and module/<name> sites ({e})") from None
         self.q0 = self.data.qpos[self._qadr].copy()
         names = {int(mujoco.mjtGeom.__members__[f"mjGEOM_{k.upper()}"]): k for k in DRAWN_TYPES}
+        palm = model.body("palm").id if "palm" in [model.body(i).name for i in range(model.nbody)] else 0
+        hand = {b for b in range(1, model.nbody) if self._descends(model, b, palm)}
         geoms, bodies = [], []
         for g in range(model.ngeom):
             kind = names.get(int(model.geom_type[g]))
             if kind in (None, "plane", "hfield") or model.geom_group[g] >= 3 or model.geom_rgba[g, 3] <= 0:
                 continue
             b = int(model.geom_bodyid[g])
-            if b == 0:  # world geoms (floor, table): not the hand
+            if b not in hand:  # world geoms, probes, objects: not the hand
                 continue
             if b not in bodies:
                 bodies.append(b)
@@ -176,6 +179,14 @@ class HandKinematics:
         self.bodies = np.array(bodies, dtype=np.int64)
         self.body_names = tuple(model.body(b).name or f"body{b}" for b in bodies)
         self.geoms = tuple(geoms)
+
+    @staticmethod
+    def _descends(model, body: int, root: int) -> bool:
+        while body > 0:
+            if body == root:
+                return True
+            body = int(model.body_parentid[body])
+        return root == 0
 
     def pose(self, q=None) -> HandPose:
         """Forward kinematics at joint angles ``q (16,)`` rad (``None``: the model's ``qpos0``)."""

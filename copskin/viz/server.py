@@ -43,6 +43,8 @@ SPEEDS = ("0.1", "0.25", "0.5", "1", "2", "4")
 _TRACE_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
                  "#bcbd22", "#17becf")
 _COP_RGB = (255, 215, 0)
+#: the page's first view: the palmar side (+x) of the hand, from the ring side, slightly above
+DEFAULT_CAMERA = ((0.24, -0.12, 0.14), (0.0, 0.0, 0.06))
 
 
 def _is_contact(entry: str) -> bool:
@@ -70,11 +72,12 @@ class Viewer:
         style: marker scales.
         obs_names: the observation's entry names (deploy: the sidecar's layout) to label it.
         method: CoP method (``"paper"`` or ``"refined"``).
+        camera: the page's initial ``(position, look_at)`` in W (m); default a view of the palmar side.
     """
 
     def __init__(self, source: ViewSource, *, host: str = "127.0.0.1", port: int = 8080, fps: float = 20.0,
                  trace_seconds: float = 5.0, trace_modules=FINGERTIPS, model=None, style: MarkerStyle | None = None,
-                 obs_names=None, method: str = "paper"):
+                 obs_names=None, method: str = "paper", camera=None):
         import viser
 
         if not isinstance(source, ViewSource):
@@ -103,6 +106,9 @@ class Viewer:
         self._last_q = None
         self._last_slow = 0.0
         self._ghost = None
+        self._camera = DEFAULT_CAMERA if camera is None else tuple(tuple(map(float, c)) for c in camera)
+        if len(self._camera) != 2 or any(len(c) != 3 for c in self._camera):
+            raise ValueError(f"camera: expected ((x, y, z), (x, y, z)) position and look-at point, got {camera!r}")
         self._build_scene()
         self._build_gui()
 
@@ -132,7 +138,7 @@ class Viewer:
         sc = self.server.scene
         sc.set_up_direction("+z")
         cam = self.server.initial_camera
-        cam.position, cam.look_at = (0.32, -0.16, 0.16), (0.0, 0.0, 0.06)
+        cam.position, cam.look_at = self._camera
         self._bodies = self._add_hand("/hand", None)
         pose = self.kin.pose(None)
         self._set_bodies(self._bodies, pose)

@@ -3,7 +3,7 @@
 :class:`Timeline`: a recording's row times ``t_0 ≤ t_1 ≤ … ≤ t_{N−1}`` (s) played back at
 ``speed`` (× real time), paused or running, looping or stopping at the end. Times are
 relative to the first row, ``τ_i = t_i − t_0 ∈ [0, D]`` with ``D = τ_{N−1}``. The row shown at
-playback time ``τ`` is ``index_at(τ) = max{i : τ_i ≤ τ}`` (clamped to ``[0, N−1]``), and the
+playback time ``τ`` is ``index_at(τ) = max{i : τ_i ≤ τ + 1 µs}`` (clamped to ``[0, N−1]``), and the
 time slider, which moves over row indices, maps back by ``time_of(i) = τ_i``. The playback
 time at wall time ``w`` is ``τ_a + speed · (w − w_a)`` from the last anchor ``(w_a, τ_a)`` set
 by a seek, a speed change, a pause or a resume; when looping it wraps modulo ``D + dt`` (the
@@ -20,7 +20,10 @@ import math
 
 import numpy as np
 
-__all__ = ["Timeline", "Trace"]
+__all__ = ["Timeline", "Trace", "TIME_EPS"]
+
+#: s: a row is shown from ``τ_i − TIME_EPS`` on, so that sums of float periods land on their row
+TIME_EPS = 1e-6
 
 
 class Timeline:
@@ -65,7 +68,7 @@ class Timeline:
         """The row shown at playback time ``tau`` s: the last row with ``τ_i ≤ tau``."""
         if not math.isfinite(tau):
             raise ValueError(f"tau: expected a finite time in seconds, got {tau!r}")
-        return int(np.clip(np.searchsorted(self.tau, tau, side="right") - 1, 0, len(self.tau) - 1))
+        return int(np.clip(np.searchsorted(self.tau, tau + TIME_EPS, side="right") - 1, 0, len(self.tau) - 1))
 
     def time_of(self, index: int) -> float:
         """Playback time ``τ_i`` s of row ``index`` (the slider's value → time)."""
