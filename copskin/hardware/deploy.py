@@ -38,6 +38,12 @@ ticks (stalled or refused stream, stale joints), the hand is sent its last safe 
 more, the loop stops and the command exits with status 3 and the reason.
 
 Ctrl-C stops cleanly: the hand keeps its last safe target, the client and the recorder close.
+``--viz`` serves the web viewer (:mod:`copskin.viz`, the ``viz`` extra; imported only then) on
+``--viz-port``: the hand at ``q``, a translucent hand at the commanded target, the taxels and
+CoP of the frame used, the observed modules' force traces and the policy's contact inputs.
+The loop hands each tick to a :class:`DeployTap` (one assignment) and the viewer reads it in
+its own thread at its own rate (``benchmarks/viz_deploy_latency.py`` measures the cost).
+
 ``--hand emulator`` runs one MuJoCo simulation in this process that serves both the XELA
 stream (a WebSocket server on loopback, through the skin response model) and the hand, with a
 probe pressing a fingertip, so touch follows the policy's motion.
@@ -58,7 +64,7 @@ import torch
 
 from .policy import ObservationBuilder, Policy, _read_sidecar, load_sidecar
 
-__all__ = ["Policy", "ObservationBuilder", "DeployStats", "run_loop", "load_sidecar", "add_arguments", "run",
+__all__ = ["Policy", "ObservationBuilder", "DeployStats", "DeployTap", "run_loop", "load_sidecar", "add_arguments", "run",
            "EXIT_NOT_READY", "EXIT_ABORTED"]
 
 EXIT_NOT_READY = 2  # start-up failed (no valid frame, not at rest): a UsageError, as every user error
@@ -94,13 +100,34 @@ class DeployStats:
                 "compute_p99_ms": float(np.nanpercentile(comp, 99) * 1e3)}
 
 
+class DeployTap:
+    """The deploy loop's latest tick, for the viewer: :meth:`put` is one attribute assignment
+    of an immutable tuple (no lock, no copy, no wait), :meth:`get` reads it from any thread."""
+
+    def __init__(self):
+        self._last = None
+        self.ticks = 0
+
+    def put(self, frame, q, q_target, obs, held: bool) -> None:
+        """Called by the loop once per tick with the XELA frame used (or None), the joints, the
+        commanded target, the observation and whether the watchdog held."""
+        self._last = (frame, q, q_target, obs, bool(held), time.monotonic())
+        self.ticks += 1
+
+    def get(self):
+        return self._last
+
+
 def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | None,
              recorder=None, stop=lambda: False, max_holds: int | None = None,
-             contact_gate: bool = True, gate_noise: float | None = None) -> DeployStats:
+             contact_gate: bool = True, gate_noise: float | None = None, tap=None) -> DeployStats:
     """The control loop of the module docstring for ``steps`` ticks (``None``: until ``stop()``).
 
     With ``max_holds``, more than that many consecutive held ticks end the loop: the last
-    safe target is commanded once more and ``stats.aborted`` says why."""
+    safe target is commanded once more and ``stats.aborted`` says why. ``tap`` (a
+    :class:`DeployTap`) receives each tick after the command — the frame
+    used, ``q``, the safe target, the observation, whether it held — by one assignment, for
+    the viewer to read at its own rate."""
     if max_holds is not None and not (isinstance(max_holds, int) and max_holds >= 0):
         raise ValueError(f"max_holds: expected an integer >= 0 or None, got {max_holds!r}")
     from copskin.tasks.actions import apply_actions
@@ -148,6 +175,8 @@ def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | N
         prev_action = a
         stats.holds += int(held)
         stats.steps += 1
+        if tap is not None:
+            tap.put(frame, state.q, safe, obs, held)
         if recorder is not None:
             recorder.append(time=np.array(time.time()), monotonic=np.array(now), q=state.q, tau=state.tau,
                             q_target=safe, action=a, obs=obs, held=np.array(held), **_frame_row(frame, T))
@@ -173,7 +202,7 @@ def _frame_row(frame, T: int) -> dict:
 
 # --- command line ----------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from copskin.errors import nonnegative_int, positive_float, positive_int
+    from copskin.errors import nonnegative_int, port, positive_float, positive_int
 
     parser.add_argument("--policy", required=True, help="policy.onnx or policy.pt from `copskin export`")
     parser.add_argument("--sidecar", default=None, help="policy.yaml (default: next to the policy)")
@@ -198,6 +227,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="feed the CoP the raw taxel forces (default: connected active set + hysteresis, "
                              "no phantom contact from idle noise)")
     parser.add_argument("--record", default=None, help="HDF5 file recording every tick")
+    parser.add_argument("--viz", action="store_true",
+                        help="serve the web viewer of the running loop (hand, targets, taxels, CoP, policy input)")
+    parser.add_argument("--viz-port", type=port, default=8080, help="port of the --viz page (default 8080; 0: any)")
 
 
 def _record_fields(obs_dim: int, T: int = 368) -> dict:
@@ -238,6 +270,11 @@ def _check_args(args):
         raise UsageError(f"--xela: required with --hand {args.hand} (ws://HOST:PORT of the XELA server)")
     if args.xela is not None and not args.xela.startswith(("ws://", "wss://")):
         raise UsageError(f"--xela {args.xela!r}: expected ws://HOST:PORT")
+    if getattr(args, "viz", False):
+        try:
+            import viser  # noqa: F401
+        except ImportError:
+            raise UsageError("--viz: needs the 'viz' extra (pip install 'copskin[viz]': viser)") from None
     if args.record:
         if Path(args.record).is_file():
             raise UsageError(f"--record {args.record}: exists; recordings are not overwritten, choose a new name")
@@ -307,7 +344,7 @@ def run(args: argparse.Namespace) -> int:
 
     side, policy, calibration = _check_args(args)
     console = Console()
-    emulator, tare = None, not args.no_tare
+    emulator, tare, model = None, not args.no_tare, None
     if args.hand == "emulator":
         from .emulator import XelaEmulator
         from .sim import SimForces, SimHand, probe_scene
@@ -315,6 +352,7 @@ def run(args: argparse.Namespace) -> int:
 
         sim = probe_scene("index_tip", force=1.0)
         hand = SimHand(sim)
+        model = sim.model
         if args.xela is None:
             from .calibration import XelaCalibration
             truth = XelaCalibration.nominal_for()
@@ -328,6 +366,7 @@ def run(args: argparse.Namespace) -> int:
     previous = signal.signal(signal.SIGINT, lambda *_: stopping.update(flag=True))
     previous_usr1 = None
     recorder = None
+    viewer = None
     code = 0
     try:
         with XelaClient(args.xela, calibration=calibration, tare_on_connect=False,
@@ -352,11 +391,22 @@ def run(args: argparse.Namespace) -> int:
             if args.record:
                 from .recorder import Recorder
                 recorder = Recorder(args.record, _record_fields(ObservationBuilder(side).dim, client.layout.num_taxels))
+            tap = None
+            if getattr(args, "viz", False):
+                from copskin.viz.server import Viewer
+                from copskin.viz.sources import TapSource
+
+                tap = DeployTap()
+                viewer = Viewer(TapSource(tap, client, client.layout.num_taxels), port=args.viz_port, model=model,
+                                obs_names=side["observation"]["layout"],
+                                trace_modules=tuple(side["observation"]["modules"])).start()
+                console.print(f"viewer: open {viewer.url}")
             console.print(f"deploying {args.policy} ({side['representation']}, {side['control']['rate_hz']:g} Hz) "
                           f"on the {args.hand} hand; Ctrl-C stops")
             stats = run_loop(policy, side, client, hand, safety, args.steps, recorder,
                              stop=lambda: stopping["flag"], max_holds=args.max_hold,
-                             contact_gate=not args.no_contact_gate, gate_noise=_gate_noise(client, side, console))
+                             contact_gate=not args.no_contact_gate, gate_noise=_gate_noise(client, side, console),
+                             tap=tap)
             if stats.aborted:
                 console.print(f"[red]deploy: stopped the hand: {stats.aborted}. Stream: {client.explain()}[/red]")
                 code = EXIT_ABORTED
@@ -366,6 +416,8 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(signal.SIGUSR1, previous_usr1)
         if recorder is not None:
             recorder.close()
+        if viewer is not None:
+            viewer.stop()
         if emulator is not None:
             emulator.stop_background()
         hand.close()

@@ -6,7 +6,11 @@ by default; any scene built on it, e.g. the emulator's probe scene) and its own 
 ``index_0 .. thumb_3``, rad) and runs ``mj_kinematics``; it returns, in the world frame W:
 
 * ``body_pos (B, 3)`` m and ``body_wxyz (B, 4)`` of the bodies that carry drawn geoms
-  (MuJoCo's ``xpos``/``xquat``, quaternions w, x, y, z as viser takes them);
+  (MuJoCo's ``xpos``/``xquat``, quaternions w, x, y, z as viser takes them), and the same
+  relative to each body's nearest drawn ancestor (:attr:`HandKinematics.parents`, −1: the
+  world): ``local_pos = R_aᵀ (p_b − p_a)``, ``local_wxyz = q̄_a ⊗ q_b`` — the page nests the
+  bodies as the kinematic tree, so a joint motion changes one local rotation and pads, fixed
+  on their links, never move locally;
 * ``module_R (M, 3, 3)`` and ``module_p (M, 3)``: the sensor frames ``S`` of the modules
   (sites ``module/<name>``; ``R_WS`` columns are the sensor axes in W), module order.
 
@@ -23,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["GeomShape", "HandPose", "HandKinematics", "geom_mesh"]
+__all__ = ["GeomShape", "HandPose", "HandKinematics", "geom_mesh", "quat_mul"]
 
 DRAWN_TYPES = ("plane", "hfield", "sphere", "capsule", "ellipsoid", "cylinder", "box", "mesh")
 
@@ -54,6 +58,17 @@ class HandPose:
     body_wxyz: np.ndarray
     module_R: np.ndarray
     module_p: np.ndarray
+    local_pos: np.ndarray | None = None
+    local_wxyz: np.ndarray | None = None
+
+
+def quat_mul(a, b) -> np.ndarray:
+    """Hamilton product ``a ⊗ b`` of quaternions ``(..., 4)`` (w, x, y, z)."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    w1, x1, y1, z1 = np.moveaxis(a, -1, 0)
+    w2, x2, y2, z2 = np.moveaxis(b, -1, 0)
+    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], axis=-1)
 
 
 def _icosphere(subdivisions: int = 2) -> tuple[np.ndarray, np.ndarray]:
@@ -157,7 +172,7 @@ class HandKinematics:
         names = {int(mujoco.mjtGeom.__members__[f"mjGEOM_{k.upper()}"]): k for k in DRAWN_TYPES}
         palm = model.body("palm").id if "palm" in [model.body(i).name for i in range(model.nbody)] else 0
         hand = {b for b in range(1, model.nbody) if self._descends(model, b, palm)}
-        geoms, bodies = [], []
+        geoms, bodies, order = [], [], []
         for g in range(model.ngeom):
             kind = names.get(int(model.geom_type[g]))
             if kind in (None, "plane", "hfield") or model.geom_group[g] >= 3 or model.geom_rgba[g, 3] <= 0:
@@ -167,6 +182,7 @@ class HandKinematics:
                 continue
             if b not in bodies:
                 bodies.append(b)
+                order.append(b)
             mesh = None
             if kind == "mesh":
                 mid = int(model.geom_dataid[g])
@@ -176,7 +192,18 @@ class HandKinematics:
             geoms.append(GeomShape(model.geom(g).name or f"geom{g}", bodies.index(b), kind,
                                    model.geom_size[g].copy(), model.geom_pos[g].copy(), model.geom_quat[g].copy(),
                                    model.geom_rgba[g].copy(), mesh))
+        # keep the tree order (a parent before its children) and find each body's drawn ancestor
+        bodies.sort()
+        geoms = [GeomShape(g.name, bodies.index(order[g.body]), g.kind, g.size, g.pos, g.wxyz, g.rgba, g.mesh)
+                 for g in geoms]
         self.bodies = np.array(bodies, dtype=np.int64)
+        parents = []
+        for b in bodies:
+            a = int(model.body_parentid[b])
+            while a > 0 and a not in bodies:
+                a = int(model.body_parentid[a])
+            parents.append(bodies.index(a) if a in bodies else -1)
+        self.parents = np.array(parents, dtype=np.int64)
         self.body_names = tuple(model.body(b).name or f"body{b}" for b in bodies)
         self.geoms = tuple(geoms)
 
@@ -197,5 +224,11 @@ class HandKinematics:
         d.qpos[self._qadr] = qv
         self.mujoco.mj_kinematics(self.model, d)
         R = d.site_xmat[self._sites].reshape(-1, 3, 3).copy()
-        return HandPose(qv.copy(), d.xpos[self.bodies].copy(), d.xquat[self.bodies].copy(), R,
-                        d.site_xpos[self._sites].copy())
+        pos, wxyz = d.xpos[self.bodies].copy(), d.xquat[self.bodies].copy()
+        has = self.parents >= 0
+        a = np.where(has, self.parents, 0)
+        Ra = d.xmat[self.bodies[a]].reshape(-1, 3, 3)
+        local_pos = np.where(has[:, None], np.einsum("kji,kj->ki", Ra, pos - pos[a]), pos)
+        conj = wxyz[a] * np.array([1.0, -1.0, -1.0, -1.0])
+        local_wxyz = np.where(has[:, None], quat_mul(conj, wxyz), wxyz)
+        return HandPose(qv.copy(), pos, wxyz, R, d.site_xpos[self._sites].copy(), local_pos, local_wxyz)

@@ -4,7 +4,7 @@
 The page (open ``http://HOST:PORT`` in a browser):
 
 * the hand in 3D — every drawn geom of the MuJoCo model (:mod:`.kinematics`) under one scene
-  node per body, moved to the current joint angles; with commanded targets (deploy, deploy
+  node per body, nested as the kinematic tree and turned to the current joint angles; with commanded targets (deploy, deploy
   logs) a translucent second hand shows ``q_target``;
 * each taxel as a dot coloured and sized by its force and a segment along the force, each
   active module's CoP as a yellow arrow ending at its point (:mod:`.markers`, :mod:`.touch`);
@@ -57,6 +57,27 @@ def _is_contact(entry: str) -> bool:
 
 def _node(name: str) -> str:
     return name.replace("/", ":")
+
+
+class _BodyFrames:
+    """The scene frames of one drawn hand; :meth:`set` sends only the local positions and
+    rotations that changed (by more than ``tol``) since the last call, so a joint motion costs
+    one rotation per moved link and the fixed pads cost nothing."""
+
+    def __init__(self, frames: list, tol: float = 1e-7):
+        self.frames, self.tol = frames, tol
+        self._pos = self._wxyz = None
+
+    def set(self, pose) -> int:
+        pos, wxyz = pose.local_pos, pose.local_wxyz
+        moved_p = np.ones(len(pos), bool) if self._pos is None else np.abs(pos - self._pos).max(-1) > self.tol
+        moved_r = np.ones(len(pos), bool) if self._wxyz is None else np.abs(wxyz - self._wxyz).max(-1) > self.tol
+        for i in np.nonzero(moved_p)[0]:
+            self.frames[i].position = pos[i]
+        for i in np.nonzero(moved_r)[0]:
+            self.frames[i].wxyz = wxyz[i]
+        self._pos, self._wxyz = pos.copy(), wxyz.copy()
+        return int(moved_p.sum() + moved_r.sum())
 
 
 class Viewer:
@@ -118,11 +139,16 @@ class Viewer:
         return f"http://{host}:{self.port}"
 
     # scene --------------------------------------------------------------------------------
-    def _add_hand(self, root: str, opacity: float | None) -> list:
+    def _add_hand(self, root: str, opacity: float | None) -> "_BodyFrames":
+        """The hand's bodies as nested scene frames (the kinematic tree) holding their geoms."""
         sc = self.server.scene
-        frames = [sc.add_frame(f"{root}/{_node(b)}", show_axes=False) for b in self.kin.body_names]
+        paths: list[str] = []
+        for b, name in enumerate(self.kin.body_names):
+            a = self.kin.parents[b]
+            paths.append(f"{paths[a] if a >= 0 else root}/{_node(name)}")
+        frames = [sc.add_frame(path, show_axes=False) for path in paths]
         for g in self.kin.geoms:
-            name = f"{root}/{_node(self.kin.body_names[g.body])}/{_node(g.name)}"
+            name = f"{paths[g.body]}/{_node(g.name)}"
             rgb = tuple(int(round(255 * c)) for c in g.rgba[:3])
             op = opacity if opacity is not None else (None if g.rgba[3] >= 1 else float(g.rgba[3]))
             if g.kind == "box":
@@ -132,7 +158,7 @@ class Viewer:
                 v, f = geom_mesh(g)
                 sc.add_mesh_simple(name, v.astype(np.float32), f, color=rgb, position=tuple(g.pos),
                                    wxyz=tuple(g.wxyz), opacity=op)
-        return frames
+        return _BodyFrames(frames)
 
     def _build_scene(self) -> None:
         sc = self.server.scene
@@ -141,7 +167,7 @@ class Viewer:
         cam.position, cam.look_at = self._camera
         self._bodies = self._add_hand("/hand", None)
         pose = self.kin.pose(None)
-        self._set_bodies(self._bodies, pose)
+        self._bodies.set(pose)
         T = self.touch.num_taxels
         view = self.touch.compute(np.zeros((T, 3)), pose)
         v, f = _icosphere(1)
@@ -154,11 +180,6 @@ class Viewer:
         self._cop = sc.add_arrows("/touch/cop", np.zeros((1, 2, 3), np.float32) + [[[0, 0, 0], [0, 0, 1e-4]]],
                                   _COP_RGB, shaft_radius=0.0009, head_radius=0.0022, head_length=0.005, visible=False)
         self._last_q = pose.q
-
-    @staticmethod
-    def _set_bodies(frames, pose) -> None:
-        for h, p, w in zip(frames, pose.body_pos, pose.body_wxyz):
-            h.position, h.wxyz = p, w
 
     def _build_gui(self) -> None:
         gui = self.server.gui
@@ -204,12 +225,12 @@ class Viewer:
         view = self.touch.compute(snap.forces, pose)
         with self.server.atomic():
             if snap.q is not None and not np.array_equal(snap.q, self._last_q):
-                self._set_bodies(self._bodies, pose)
+                self._bodies.set(pose)
                 self._last_q = np.array(snap.q, copy=True)
             if snap.q_target is not None:
                 if self._ghost is None:
                     self._ghost = self._add_hand("/target", 0.25)
-                self._set_bodies(self._ghost, self.kin.pose(snap.q_target))
+                self._ghost.set(self.kin.pose(snap.q_target))
             t = view.taxels
             self._dots.batched_positions = t.positions.astype(np.float32)
             self._dots.batched_scales = t.radii.astype(np.float32)

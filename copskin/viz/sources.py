@@ -16,7 +16,8 @@ stream), ``rejected`` (frames refused), ``age_s`` (how old the newest frame is: 
 * :class:`SimSource` — the emulator's MuJoCo hand read directly (sim CoP → taxel forces,
   :class:`~copskin.hardware.sim.SimForces`), no protocol in between;
 * :class:`ReplaySource` — a recording (:func:`load_replay`) under a :class:`~.timeline.Timeline`;
-* :class:`TapSource` — a :class:`DeployTap` the deploy loop writes once per tick.
+* :class:`TapSource` — a :class:`~copskin.hardware.deploy.DeployTap` the deploy loop writes
+  once per tick.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import numpy as np
 from .timeline import Timeline
 
 __all__ = ["Snapshot", "ViewSource", "ClientSource", "SimSource", "ReplayData", "load_replay", "ReplaySource",
-           "DeployTap", "TapSource"]
+           "TapSource"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -257,26 +258,9 @@ class ReplaySource(ViewSource):
 
 
 # --- the deploy loop -----------------------------------------------------------------------
-class DeployTap:
-    """The deploy loop's latest tick, for the viewer: :meth:`put` is one attribute assignment
-    of an immutable tuple (no lock, no copy, no wait), :meth:`get` reads it from any thread."""
-
-    def __init__(self):
-        self._last = None
-        self.ticks = 0
-
-    def put(self, frame, q, q_target, obs, held: bool) -> None:
-        """Called by the loop once per tick with the XELA frame used (or None), the joints, the
-        commanded target, the observation and whether the watchdog held."""
-        self._last = (frame, q, q_target, obs, bool(held), time.monotonic())
-        self.ticks += 1
-
-    def get(self):
-        return self._last
-
-
 class TapSource(ViewSource):
-    """A :class:`DeployTap`, with the stream's counters from the deploy loop's client."""
+    """A :class:`~copskin.hardware.deploy.DeployTap`, with the stream's counters from the deploy
+    loop's client."""
 
     label = "deploy"
 
