@@ -230,6 +230,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--viz", action="store_true",
                         help="serve the web viewer of the running loop (hand, targets, taxels, CoP, policy input)")
     parser.add_argument("--viz-port", type=port, default=8080, help="port of the --viz page (default 8080; 0: any)")
+    parser.add_argument("--viz-fps", type=positive_float, default=10.0, help="--viz page updates per second (default 10)")
 
 
 def _record_fields(obs_dim: int, T: int = 368) -> dict:
@@ -398,7 +399,7 @@ def run(args: argparse.Namespace) -> int:
 
                 tap = DeployTap()
                 viewer = Viewer(TapSource(tap, client, client.layout.num_taxels), port=args.viz_port, model=model,
-                                obs_names=side["observation"]["layout"],
+                                fps=args.viz_fps, obs_names=side["observation"]["layout"],
                                 trace_modules=tuple(side["observation"]["modules"])).start()
                 console.print(f"viewer: open {viewer.url}")
             console.print(f"deploying {args.policy} ({side['representation']}, {side['control']['rate_hz']:g} Hz) "

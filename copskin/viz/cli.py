@@ -27,7 +27,7 @@ __all__ = ["add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from copskin.errors import nonnegative_int, port, positive_float
+    from copskin.errors import nonnegative_float, nonnegative_int, port, positive_float
 
     src = parser.add_mutually_exclusive_group(required=True)
     src.add_argument("--replay", metavar="H5", default=None, help="play back a recording (docs/recording.md)")
@@ -41,6 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="--replay of raw counts: tare over the first N rows (default 0: the calibration's offsets)")
     parser.add_argument("--speed", type=positive_float, default=1.0, help="--replay: playback speed (x real time)")
     parser.add_argument("--no-loop", action="store_true", help="--replay: stop on the last row instead of looping")
+    parser.add_argument("--start", type=nonnegative_float, default=0.0,
+                        help="--replay: start at this time (s from the first row)")
+    parser.add_argument("--pause", action="store_true", help="--replay: start paused")
     parser.add_argument("--press-module", default="index_tip", help="--source: the pad the probe presses")
     parser.add_argument("--host", default="127.0.0.1", help="interface to serve the page on (default loopback)")
     parser.add_argument("--port", type=port, default=8080, help="TCP port of the page (default 8080; 0: any free)")
@@ -51,6 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trace-seconds", type=positive_float, default=5.0, help="length of the force traces (s)")
     parser.add_argument("--force-max", type=positive_float, default=0.5,
                         help="taxel force (N) drawn at full colour and size (default 0.5)")
+    parser.add_argument("--look-at", default=None, metavar="MODULE",
+                        help="start the view facing this module's pad (e.g. index_tip) instead of the whole hand")
     parser.add_argument("--screenshot", default=None, metavar="PNG",
                         help="with --seconds: save a headless-Chromium screenshot of the page at the end")
 
@@ -69,10 +74,14 @@ def _check_args(args):
         input_file(args.replay, "--replay")
     if args.source is not None and args.press_module not in module_names():
         raise UsageError(f"--press-module {args.press_module!r}: expected a module name from {list(module_names())}")
+    if args.look_at is not None and args.look_at not in module_names():
+        raise UsageError(f"--look-at {args.look_at!r}: expected a module name from {list(module_names())}")
     if args.calibration is not None and args.source is not None:
         raise UsageError("--calibration: not with --source (the emulated skin brings its own)")
-    if args.tare_rows and args.replay is None:
-        raise UsageError("--tare-rows: only with --replay")
+    for flag, given in (("--tare-rows", args.tare_rows), ("--start", args.start), ("--pause", args.pause),
+                        ("--no-loop", args.no_loop), ("--speed", args.speed != 1.0)):
+        if given and args.replay is None:
+            raise UsageError(f"{flag}: only with --replay")
     if args.trace is not None:
         if args.trace == ["all"]:
             args.trace = list(module_names())
@@ -101,8 +110,9 @@ def _check_args(args):
 
 
 def _make_source(args, calibration, closers: list):
-    """``(ViewSource, model or None)`` for the arguments; what must be stopped goes in ``closers``."""
-    from copskin.errors import user_input
+    """``(ViewSource, model or None, first joint angles or None)`` for the arguments; what must
+    be stopped goes in ``closers``."""
+    from copskin.errors import UsageError, user_input
 
     from .sources import ClientSource, ReplaySource, SimSource, load_replay
 
@@ -110,18 +120,25 @@ def _make_source(args, calibration, closers: list):
         flag = f"--replay {args.replay}"
         with user_input(flag, (ValueError, OSError, KeyError), fields={"path": flag, "tare_rows": "--tare-rows"}):
             data = load_replay(args.replay, calibration, args.tare_rows)
-        return ReplaySource(data, speed=args.speed, loop=not args.no_loop), None
+        src = ReplaySource(data, speed=args.speed, loop=not args.no_loop)
+        if args.start > src.timeline.duration:
+            raise UsageError(f"--start {args.start:g}: the recording lasts {src.timeline.duration:.2f} s")
+        src.timeline.seek(args.start, src.clock())
+        if args.pause:
+            src.timeline.pause(src.clock())
+        i = src.timeline.index_at(args.start)
+        return src, None, None if data.q is None else data.q[i]
     from copskin.hardware.xela import XelaClient
 
     if args.xela is not None:
         client = XelaClient(args.xela, calibration=calibration, tare_on_connect=not args.no_tare).start()
         closers.append(client.stop)
-        return ClientSource(client), None
+        return ClientSource(client), None, None
     from copskin.hardware.sim import probe_scene
 
     sim = probe_scene(args.press_module, force=lambda t: 0.6 * (1.0 - math.cos(math.pi * t)))
     if args.source == "sim":
-        return SimSource(sim), sim.model
+        return SimSource(sim), sim.model, sim.joints()[0]
     from copskin.hardware.calibration import XelaCalibration
     from copskin.hardware.emulator import XelaEmulator
     from copskin.hardware.sim import SimForces
@@ -133,7 +150,7 @@ def _make_source(args, calibration, closers: list):
     closers.append(emu.stop_background)
     client = XelaClient(emu.url, calibration=truth, tare_on_connect=False).start()
     closers.insert(0, client.stop)
-    return ClientSource(client, joints=lambda: sim.joints()[0], label=f"emulator {emu.url}"), sim.model
+    return ClientSource(client, joints=lambda: sim.joints()[0], label=f"emulator {emu.url}"), sim.model, sim.joints()[0]
 
 
 def screenshot(url: str, path, wait: float = 20.0) -> None:
@@ -145,6 +162,9 @@ def screenshot(url: str, path, wait: float = 20.0) -> None:
     with HeadlessChromium() as b:
         b.open(url)
         time.sleep(wait)
+        # viser's "software WebGL" notice covers the view: close it (software rendering is the point here)
+        b.evaluate("document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())")
+        time.sleep(1.0)
         png = b.screenshot()
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
@@ -162,10 +182,16 @@ def run(args: argparse.Namespace) -> int:
     closers: list = []
     viewer = None
     try:
-        source, model = _make_source(args, calibration, closers)
+        source, model, q0 = _make_source(args, calibration, closers)
+        camera = None
+        if args.look_at is not None:
+            from .kinematics import HandKinematics, camera_facing
+
+            kin = HandKinematics(model)
+            camera = camera_facing(kin.pose(q0), kin.modules, args.look_at, distance=0.12)
         viewer = Viewer(source, host=args.host, port=args.port, fps=args.fps, trace_seconds=args.trace_seconds,
                         trace_modules=tuple(args.trace or FINGERTIPS), model=model,
-                        style=MarkerStyle(force_max=args.force_max))
+                        style=MarkerStyle(force_max=args.force_max), camera=camera)
         if viewer.port != args.port and args.port != 0:
             console.print(f"[yellow]port {args.port} is busy; serving on {viewer.port}[/yellow]")
         viewer.start()

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["GeomShape", "HandPose", "HandKinematics", "geom_mesh", "quat_mul"]
+__all__ = ["GeomShape", "HandPose", "HandKinematics", "geom_mesh", "quat_mul", "camera_facing"]
 
 DRAWN_TYPES = ("plane", "hfield", "sphere", "capsule", "ellipsoid", "cylinder", "box", "mesh")
 
@@ -232,3 +232,27 @@ class HandKinematics:
         conj = wxyz[a] * np.array([1.0, -1.0, -1.0, -1.0])
         local_wxyz = np.where(has[:, None], quat_mul(conj, wxyz), wxyz)
         return HandPose(qv.copy(), pos, wxyz, R, d.site_xpos[self._sites].copy(), local_pos, local_wxyz)
+
+
+def camera_facing(pose: HandPose, modules, module: str, distance: float = 0.1,
+                  lift: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """A camera ``(position, look_at)`` in W looking at ``module``'s pad from ``distance`` m
+    outside it: ``look_at = c_W`` the taxel centroid, ``position = c_W − distance · d`` with
+    ``d = normalize(n̄_W − lift · z_W)``, ``n̄_W`` the mean inward normal (the camera sits on the
+    outer side) tilted ``lift`` toward the hand's up axis ``z``; ``modules`` names the rows of
+    ``pose.module_R``."""
+    from copskin.tactile.xela import allegro_right
+
+    names = list(modules)
+    if module not in names:
+        raise ValueError(f"module: expected one of {names}, got {module!r}")
+    if not (np.isfinite(distance) and distance > 0):
+        raise ValueError(f"distance: expected a finite number of metres > 0, got {distance!r}")
+    arr = allegro_right()[module]
+    row = names.index(module)
+    R, p = pose.module_R[row], pose.module_p[row]
+    centre = p + R @ arr.positions.numpy().mean(0)
+    d = R @ arr.normals.numpy().mean(0)
+    d = d / np.linalg.norm(d) - lift * np.array([0.0, 0.0, 1.0])
+    d /= np.linalg.norm(d)
+    return centre - distance * d, centre

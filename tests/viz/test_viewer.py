@@ -82,19 +82,11 @@ def test_browser_draws_taxel_markers_that_change_with_the_replay(recording):
         pytest.skip("no Chromium on this machine: install Debian's 'chromium' (.ci/run does) or set COPSKIN_CHROMIUM")
     src = ReplaySource(load_replay(recording))
     src.timeline.pause(src.clock())
-    # look at the index fingertip's pad from 7 cm outside it
-    from copskin.viz.kinematics import HandKinematics
-    from copskin.tactile.xela import allegro_right
+    from copskin.viz.kinematics import HandKinematics, camera_facing
 
     kin = HandKinematics()
-    pose = kin.pose(src.data.q[0])
-    row = kin.modules.index("index_tip")
-    arr = allegro_right()["index_tip"]
-    R, p = pose.module_R[row], pose.module_p[row]
-    centre = p + R @ arr.positions.numpy().mean(0)
-    n_w = R @ arr.normals.numpy().mean(0)
-    n_w /= np.linalg.norm(n_w)
-    viewer = Viewer(src, port=0, camera=(centre - 0.07 * n_w, centre), style=MarkerStyle(force_max=0.25)).start()
+    camera = camera_facing(kin.pose(src.data.q[0]), kin.modules, "index_tip", distance=0.07)
+    viewer = Viewer(src, port=0, camera=camera, style=MarkerStyle(force_max=0.25)).start()
     try:
         try:
             browser = HeadlessChromium(size=(1000, 700))

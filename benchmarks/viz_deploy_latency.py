@@ -1,0 +1,124 @@
+"""Cost of ``copskin deploy --viz`` on the control loop: tick latency with and without the viewer.
+
+Runs ``copskin deploy``'s loop (:func:`copskin.hardware.deploy.run_loop`) with a shipped policy
+(``policies/balance/cop``, ONNX) on the emulated hand (one MuJoCo simulation serving the XELA
+stream over loopback at 100 Hz and the hand) for ``--steps`` ticks at the policy's 20 Hz, in
+one process, under four conditions in this order: the baseline (no viewer), the viewer running
+with no page open, the viewer with its page open in headless Chromium (skipped without one),
+and the baseline again (drift check). Per condition: tick compute (hand read → command) and
+frame arrival → command, median and p99, the achieved rate, holds and overruns; then the
+ratios of the viewer conditions to the mean of the two baselines.
+
+    PYTHONPATH=. python benchmarks/viz_deploy_latency.py --steps 400
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _setup(policy_path: Path):
+    from copskin.hardware.calibration import XelaCalibration
+    from copskin.hardware.deploy import Policy, load_sidecar
+    from copskin.hardware.emulator import XelaEmulator
+    from copskin.hardware.hand import SafetyConfig, SafetyLayer
+    from copskin.hardware.sim import SimForces, SimHand, probe_scene
+    from copskin.hardware.sources import ResponseSource, TaxelResponse
+    from copskin.hardware.xela import XelaClient
+
+    side = load_sidecar(policy_path.with_name("policy.yaml"))
+    sim = probe_scene("index_tip", force=1.0)
+    truth = XelaCalibration.nominal_for()
+    emu = XelaEmulator(ResponseSource(SimForces(sim), TaxelResponse(truth, noise=0.0)), port=0,
+                       rate=100.0).start_background()
+    client = XelaClient(emu.url, calibration=truth, tare_on_connect=False).start()
+    if not client.wait_for(lambda s: s.accepted >= 20, 20.0):
+        raise SystemExit(f"no frames from the emulator: {client.explain()}")
+    act = side["action"]
+    safety = SafetyLayer(SafetyConfig(lower=np.array(act["joint_lower_rad"]), upper=np.array(act["joint_upper_rad"]),
+                                      max_step=0.05, kp=float(act.get("kp", 3.0)), max_age=0.1))
+    return side, Policy(str(policy_path)), sim, SimHand(sim), client, safety, emu
+
+
+def _run(name, steps, side, policy, hand, client, safety, tap=None) -> dict:
+    from copskin.hardware.deploy import run_loop
+
+    stats = run_loop(policy, side, client, hand, safety, steps, tap=tap)
+    s = stats.summary()
+    s["name"] = name
+    print(f"{name:28s} compute median {s['compute_median_ms']:6.2f} ms  p99 {s['compute_p99_ms']:7.2f} ms | "
+          f"arrival->command median {s['latency_median_ms']:6.2f} ms  p99 {s['latency_p99_ms']:7.2f} ms | "
+          f"{s['rate_hz']:5.1f} Hz, {s['holds']} holds, {s['overruns']} overruns", flush=True)
+    return s
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=400, help="ticks per condition (20 Hz)")
+    ap.add_argument("--policy", default=str(ROOT / "policies/balance/cop/policy.onnx"))
+    ap.add_argument("--fps", type=float, default=20.0, help="viewer updates per second")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    from copskin.hardware.deploy import DeployTap
+    from copskin.viz.browser import BrowserError, HeadlessChromium, find_chromium
+    from copskin.viz.server import Viewer
+    from copskin.viz.sources import TapSource
+
+    side, policy, sim, hand, client, safety, emu = _setup(Path(args.policy))
+    rows = []
+    try:
+        rows.append(_run("baseline (no viewer)", args.steps, side, policy, hand, client, safety))
+
+        def with_viewer(name, browser: bool):
+            tap = DeployTap()
+            viewer = Viewer(TapSource(tap, client), port=0, fps=args.fps, model=sim.model,
+                            obs_names=side["observation"]["layout"], trace_modules=tuple(side["observation"]["modules"]))
+            viewer.start()
+            page = None
+            try:
+                if browser:
+                    page = HeadlessChromium()
+                    page.open(viewer.url)
+                    time.sleep(5.0)  # the page has loaded the scene
+                frames0 = viewer.frames
+                s = _run(name, args.steps, side, policy, hand, client, safety, tap=tap)
+                s["page_updates"] = viewer.frames - frames0
+            finally:
+                if page is not None:
+                    page.close()
+                viewer.stop()
+            return s
+
+        rows.append(with_viewer(f"viewer {args.fps:g} fps, no page", False))
+        if find_chromium() is not None:
+            try:
+                rows.append(with_viewer(f"viewer {args.fps:g} fps + Chromium", True))
+            except BrowserError as e:
+                print(f"(headless Chromium did not start: {e})")
+        else:
+            print("(no Chromium: the condition with an open page is skipped)")
+        rows.append(_run("baseline again", args.steps, side, policy, hand, client, safety))
+    finally:
+        client.stop()
+        emu.stop_background()
+        hand.close()
+    base = [r for r in rows if r["name"].startswith("baseline")]
+    med = np.mean([r["compute_median_ms"] for r in base])
+    p99 = np.mean([r["compute_p99_ms"] for r in base])
+    lat = np.mean([r["latency_median_ms"] for r in base])
+    for r in rows:
+        if r["name"].startswith("viewer"):
+            print(f"ratio {r['name']} / baseline: compute median x{r['compute_median_ms'] / med:.2f}, "
+                  f"p99 x{r['compute_p99_ms'] / p99:.2f}, arrival->command median x{r['latency_median_ms'] / lat:.2f} "
+                  f"({r.get('page_updates', 0)} page updates)")
+
+
+if __name__ == "__main__":
+    main()
