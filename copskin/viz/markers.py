@@ -20,8 +20,7 @@ Per taxel ``i`` of module ``m``:
 
 Per module ``m`` with CoP ``(F_S, P_S, active)`` (:func:`copskin.tactile.cop.taxels_to_cop`,
 sensor frame): point ``P_W = p_WS[m] + R_WS[m] P_S``, force ``F_W = R_WS[m] F_S``, arrow from
-``P_W − k_cop F_W`` to ``P_W`` for active modules only (``k_cop`` 3 cm per N, as
-``copskin hand --render``).
+``P_W − k_cop F_W`` to ``P_W`` for active modules only (``k_cop`` 2 cm per N by default).
 """
 
 from __future__ import annotations
@@ -46,7 +45,7 @@ class MarkerStyle:
     dot_min: float = 0.0007
     dot_max: float = 0.0022
     taxel_arrow: float = 0.02
-    cop_arrow: float = 0.03
+    cop_arrow: float = 0.02
 
     def __post_init__(self):
         for name in ("force_max", "dot_min", "dot_max", "taxel_arrow", "cop_arrow"):

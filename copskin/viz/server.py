@@ -187,7 +187,8 @@ class Viewer:
         series = [{"label": "t (s)"}] + [{"label": m, "stroke": _TRACE_COLORS[i % len(_TRACE_COLORS)], "width": 1.5}
                                         for i, m in enumerate(self.trace_modules)]
         self._plot = gui.add_uplot(tuple(np.zeros(2) for _ in series), tuple(series), title="CoP force |F| (N)",
-                                   scales={"x": {"time": False, "auto": True}, "y": {"auto": True}}, aspect=1.6)
+                                   scales={"x": {"time": False, "auto": False, "range": [-self.trace.seconds, 0.0]},
+                                           "y": {"auto": True}}, aspect=1.6)
         self._contacts = gui.add_markdown("")
         self._obs_md = gui.add_markdown("") if self.obs_names is not None else None
         self._slider = None

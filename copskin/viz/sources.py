@@ -253,7 +253,9 @@ class ReplaySource(ViewSource):
                "age_s": float(self.data.age[i]) if self.data.age is not None else 0.0,
                "row": i, "rows": len(tl), "time_s": float(tl.tau[i]), "duration_s": tl.duration,
                "speed": tl.speed, "paused": tl.paused}
-        out["stale"] = bool(self.data.held[i]) if self.data.held is not None else False
+        out["stale"] = False  # a recording is never late; the watchdog's holds are shown as they were
+        if self.data.held is not None:
+            out["held"] = "yes" if self.data.held[i] else "no"
         return out
 
 
