@@ -7,7 +7,8 @@ one process, under four conditions in this order: the baseline (no viewer), the 
 with no page open, the viewer with its page open in headless Chromium (skipped without one),
 and the baseline again (drift check). Per condition: tick compute (hand read → command) and
 frame arrival → command, median and p99, the achieved rate, holds and overruns; then the
-ratios of the viewer conditions to the mean of the two baselines.
+ratios of the viewer conditions to the mean of the two baselines, and the CPU used meanwhile by
+this process (loop, emulator, viewer) and by the browser (all its processes), in % of one core.
 
     PYTHONPATH=. python benchmarks/viz_deploy_latency.py --steps 400
 """
@@ -15,6 +16,7 @@ ratios of the viewer conditions to the mean of the two baselines.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -22,6 +24,31 @@ import numpy as np
 import torch
 
 ROOT = Path(__file__).resolve().parents[1]
+_TICK = os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_seconds(pid="self") -> float:
+    """utime + stime of a process (s), from /proc (0 where unreadable)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / _TICK
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
+def _browser_cpu_seconds(marker: str = "copskin-chromium-") -> float:
+    """CPU seconds of every process whose command line holds ``marker`` (the headless browser)."""
+    total = 0.0
+    for pid in os.listdir("/proc"):
+        if pid.isdigit():
+            try:
+                with open(f"/proc/{pid}/cmdline", "rb") as f:
+                    if marker.encode() in f.read():
+                        total += _cpu_seconds(pid)
+            except OSError:
+                pass
+    return total
 
 
 def _setup(policy_path: Path):
@@ -50,12 +77,17 @@ def _setup(policy_path: Path):
 def _run(name, steps, side, policy, hand, client, safety, tap=None) -> dict:
     from copskin.hardware.deploy import run_loop
 
+    wall, cpu, bcpu = time.monotonic(), _cpu_seconds(), _browser_cpu_seconds()
     stats = run_loop(policy, side, client, hand, safety, steps, tap=tap)
+    wall = time.monotonic() - wall
     s = stats.summary()
     s["name"] = name
+    s["cpu"] = (_cpu_seconds() - cpu) / wall
+    s["browser_cpu"] = (_browser_cpu_seconds() - bcpu) / wall
     print(f"{name:28s} compute median {s['compute_median_ms']:6.2f} ms  p99 {s['compute_p99_ms']:7.2f} ms | "
           f"arrival->command median {s['latency_median_ms']:6.2f} ms  p99 {s['latency_p99_ms']:7.2f} ms | "
-          f"{s['rate_hz']:5.1f} Hz, {s['holds']} holds, {s['overruns']} overruns", flush=True)
+          f"{s['rate_hz']:5.1f} Hz, {s['holds']} holds, {s['overruns']} overruns | CPU: this process "
+          f"{100 * s['cpu']:.0f} %, browser {100 * s['browser_cpu']:.0f} % of one core", flush=True)
     return s
 
 
@@ -63,7 +95,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=400, help="ticks per condition (20 Hz)")
     ap.add_argument("--policy", default=str(ROOT / "policies/balance/cop/policy.onnx"))
-    ap.add_argument("--fps", type=float, default=20.0, help="viewer updates per second")
+    ap.add_argument("--fps", type=float, default=10.0, help="viewer updates per second (deploy --viz-fps default: 10)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     from copskin.hardware.deploy import DeployTap

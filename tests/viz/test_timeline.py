@@ -111,3 +111,30 @@ def test_replay_decodes_counts_to_the_forces_that_made_them(tmp_path):
     assert src.status()["rate_hz"] == pytest.approx(50.0)
     with pytest.raises(ValueError, match="tare_rows"):
         load_replay(path, tare_rows=61)
+
+
+def test_replay_of_a_calibration_recording_turns_taxel_frames_into_the_sensor_frame(tmp_path):
+    """A single-finger calibration recording: the module's raw taxel-frame forces become
+    sensor-frame forces R_i f_T in its rows of module order, the finger's joints its columns."""
+    pytest.importorskip("h5py")
+    from copskin.calibration.dataset import CalibrationRecording, save_recording
+    from copskin.robot.hand_data import JOINT_NAMES
+    from copskin.tactile.xela import allegro_right, module_slices
+    from copskin.viz.sources import load_replay
+
+    rng = np.random.default_rng(0)
+    n = 6
+    f_t = rng.normal(0, 0.2, (n, 16, 3))
+    q = rng.uniform(0, 0.5, (n, 4))
+    rec = CalibrationRecording(q=q, tau=np.zeros((n, 4)), taxel_forces=f_t, time=np.arange(n) * 0.01,
+                               module="middle_middle", finger="middle")
+    save_recording(rec, tmp_path / "cal.h5")
+    data = load_replay(tmp_path / "cal.h5")
+    R = allegro_right()["middle_middle"].rotations_np
+    sl = module_slices()["middle_middle"]
+    np.testing.assert_allclose(data.forces[:, sl], np.einsum("nij,tnj->tni", R, f_t), atol=1e-6)
+    assert np.abs(np.delete(data.forces, np.arange(sl.start, sl.stop), axis=1)).max() == 0.0
+    cols = [JOINT_NAMES.index(f"middle_{k}") for k in range(4)]
+    np.testing.assert_allclose(data.q[:, cols], q)
+    assert np.abs(np.delete(data.q, cols, axis=1)).max() == 0.0
+    assert data.kind == "calibration (middle_middle)"
