@@ -3,9 +3,11 @@
 Runs ``copskin deploy``'s loop (:func:`copskin.hardware.deploy.run_loop`) with a shipped policy
 (``policies/balance/cop``, ONNX) on the emulated hand (one MuJoCo simulation serving the XELA
 stream over loopback at 100 Hz and the hand) for ``--steps`` ticks at the policy's 20 Hz, in
-one process, under four conditions in this order: the baseline (no viewer), the viewer running
-with no page open, the viewer with its page open in headless Chromium (skipped without one),
-and the baseline again (drift check). Per condition: tick compute (hand read → command) and
+one process, under five conditions in this order: the baseline (no viewer), the viewer running
+with no page open, the viewer sending to a *remote* page (a separate process that holds a viser
+WebSocket and discards what it receives: what a browser on another machine costs this
+process), the viewer with its page open in headless Chromium on this machine (skipped without
+one; software WebGL competes with the loop for the CPU), and the baseline again (drift check). Per condition: tick compute (hand read → command) and
 frame arrival → command, median and p99, the achieved rate, holds and overruns; then the
 ratios of the viewer conditions to the mean of the two baselines, and the CPU used meanwhile by
 this process (loop, emulator, viewer) and by the browser (all its processes), in % of one core.
@@ -91,6 +93,15 @@ def _run(name, steps, side, policy, hand, client, safety, tap=None) -> dict:
     return s
 
 
+_SINK = """
+import sys, viser
+from websockets.sync.client import connect
+with connect(sys.argv[1], subprotocols=["viser-v" + viser.__version__], max_size=None) as ws:
+    while True:
+        ws.recv()
+"""
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=400, help="ticks per condition (20 Hz)")
@@ -108,13 +119,21 @@ def main() -> None:
     try:
         rows.append(_run("baseline (no viewer)", args.steps, side, policy, hand, client, safety))
 
-        def with_viewer(name, browser: bool):
+        def with_viewer(name, browser: bool, sink: bool = False):
             tap = DeployTap()
             viewer = Viewer(TapSource(tap, client), port=0, fps=args.fps, model=sim.model,
                             obs_names=side["observation"]["layout"], trace_modules=tuple(side["observation"]["modules"]))
             viewer.start()
-            page = None
+            page = proc = None
             try:
+                if sink:
+                    import subprocess
+                    import sys
+
+                    proc = subprocess.Popen([sys.executable, "-c", _SINK, viewer.url.replace("http://", "ws://")])
+                    time.sleep(3.0)
+                    if proc.poll() is not None:
+                        raise SystemExit("the remote-page stand-in could not connect")
                 if browser:
                     page = HeadlessChromium()
                     page.open(viewer.url)
@@ -123,12 +142,16 @@ def main() -> None:
                 s = _run(name, args.steps, side, policy, hand, client, safety, tap=tap)
                 s["page_updates"] = viewer.frames - frames0
             finally:
+                if proc is not None:
+                    proc.terminate()
+                    proc.wait(10)
                 if page is not None:
                     page.close()
                 viewer.stop()
             return s
 
         rows.append(with_viewer(f"viewer {args.fps:g} fps, no page", False))
+        rows.append(with_viewer(f"viewer {args.fps:g} fps, remote page", False, sink=True))
         if find_chromium() is not None:
             try:
                 rows.append(with_viewer(f"viewer {args.fps:g} fps + Chromium", True))

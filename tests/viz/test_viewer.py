@@ -125,3 +125,29 @@ def test_browser_draws_taxel_markers_that_change_with_the_replay(recording):
     assert pressed is not None, f"no hot taxel markers after the seek (last frame {_red(img)} px)"
     diff = np.abs(pressed.astype(int) - rest.astype(int)).max(-1)
     assert (diff > 40).sum() > 30
+
+
+def test_client_source_reads_the_emulated_skin_through_the_protocol():
+    """--xela / --source emulator: frames of an emulated skin (a static press, nominal skin, no
+    noise) reach the snapshot as the forces that made them, with the client's counters."""
+    pytest.importorskip("websockets")
+    from copskin.hardware.calibration import XelaCalibration
+    from copskin.hardware.emulator import XelaEmulator
+    from copskin.hardware.protocol import Layout
+    from copskin.hardware.sources import ResponseSource, StaticForces, TaxelResponse
+    from copskin.hardware.xela import XelaClient
+    from copskin.viz.sources import ClientSource
+
+    layout = Layout.allegro_right()
+    forces = np.zeros((layout.num_taxels, 3))
+    forces[layout.slice("thumb_tip").start + 20] = (0.05, 0.0, -0.6)
+    truth = XelaCalibration.nominal_for()
+    with XelaEmulator(ResponseSource(StaticForces(forces), TaxelResponse(truth)), port=0, rate=50.0) as emu:
+        with XelaClient(emu.url, calibration=truth, tare_on_connect=False) as client:
+            assert client.wait_for(lambda s: s.accepted >= 5, 10.0), client.explain()
+            src = ClientSource(client)
+            snap = src.latest()
+            np.testing.assert_allclose(snap.forces, forces, atol=0.5 / 700 * 1.8)
+            assert snap.q is None and snap.seq >= 4
+            st = src.status()
+            assert st["rejected"] == 0 and not st["stale"] and st["age_s"] < 1.0 and st["accepted"] >= 5
