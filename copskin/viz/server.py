@@ -106,6 +106,13 @@ class Viewer:
         if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
             raise ValueError(f"fps: expected a finite number > 0, got {fps!r}")
         self.source, self.fps = source, float(fps)
+        try:
+            cam = DEFAULT_CAMERA if camera is None else np.asarray(camera, dtype=np.float64)
+        except (TypeError, ValueError):
+            cam = None
+        if cam is None or np.shape(cam) != (2, 3) or not np.all(np.isfinite(cam)):
+            raise ValueError(f"camera: expected ((x, y, z), (x, y, z)) position and look-at point, got {camera!r}")
+        self._camera = tuple(tuple(map(float, c)) for c in cam)
         self.kin = HandKinematics(model)
         self.touch = TouchModel(style, method=method)
         unknown = [m for m in trace_modules if m not in self.touch.modules]
@@ -127,9 +134,6 @@ class Viewer:
         self._last_q = None
         self._last_slow = 0.0
         self._ghost = None
-        self._camera = DEFAULT_CAMERA if camera is None else tuple(tuple(map(float, c)) for c in camera)
-        if len(self._camera) != 2 or any(len(c) != 3 for c in self._camera):
-            raise ValueError(f"camera: expected ((x, y, z), (x, y, z)) position and look-at point, got {camera!r}")
         self._build_scene()
         self._build_gui()
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import collections
 import math
+import threading
 
 import numpy as np
 
@@ -55,6 +56,7 @@ class Timeline:
         self.paused = False
         self._anchor_wall: float | None = None
         self._anchor_tau = 0.0
+        self._lock = threading.RLock()  # the page's controls and the viewer's thread both use it
 
     def __len__(self) -> int:
         return len(self.tau)
@@ -78,6 +80,10 @@ class Timeline:
 
     def position(self, wall: float) -> float:
         """Playback time at wall-clock ``wall`` s (starts at 0 on the first call)."""
+        with self._lock:
+            return self._position(wall)
+
+    def _position(self, wall: float) -> float:
         if self._anchor_wall is None:
             self._anchor_wall = wall
         if self.paused:
@@ -99,7 +105,8 @@ class Timeline:
         """Jump to playback time ``tau`` (clamped to ``[0, D]``) at wall time ``wall``."""
         if not math.isfinite(tau):
             raise ValueError(f"tau: expected a finite time in seconds, got {tau!r}")
-        self._anchor(wall, float(np.clip(tau, 0.0, self.duration)))
+        with self._lock:
+            self._anchor(wall, float(np.clip(tau, 0.0, self.duration)))
 
     def seek_index(self, index: int, wall: float) -> None:
         """Jump to row ``index`` (the slider)."""
@@ -107,18 +114,21 @@ class Timeline:
 
     def set_speed(self, speed: float, wall: float) -> None:
         self._check_speed(speed)
-        self._anchor(wall, self.position(wall))
-        self.speed = float(speed)
+        with self._lock:
+            self._anchor(wall, self._position(wall))
+            self.speed = float(speed)
 
     def pause(self, wall: float) -> None:
-        if not self.paused:
-            self._anchor(wall, self.position(wall))
-            self.paused = True
+        with self._lock:
+            if not self.paused:
+                self._anchor(wall, self._position(wall))
+                self.paused = True
 
     def resume(self, wall: float) -> None:
-        if self.paused:
-            self.paused = False
-            self._anchor(wall, self._anchor_tau)
+        with self._lock:
+            if self.paused:
+                self.paused = False
+                self._anchor(wall, self._anchor_tau)
 
 
 class Trace:

@@ -151,3 +151,13 @@ def test_client_source_reads_the_emulated_skin_through_the_protocol():
             assert snap.q is None and snap.seq >= 4
             st = src.status()
             assert st["rejected"] == 0 and not st["stale"] and st["age_s"] < 1.0 and st["accepted"] >= 5
+
+
+@pytest.mark.parametrize("kw, name", [(dict(fps=0.0), "fps"), (dict(camera=(1, 2, 3)), "camera"),
+                                      (dict(camera="front"), "camera"), (dict(trace_modules=("pinky_tip",)), "trace_modules")])
+def test_bad_viewer_arguments_name_themselves(recording, kw, name):
+    from copskin.viz.server import Viewer
+    from copskin.viz.sources import ReplaySource, load_replay
+
+    with pytest.raises(ValueError, match=name):
+        Viewer(ReplaySource(load_replay(recording)), port=0, **kw)
