@@ -122,7 +122,8 @@ def main() -> None:
         def with_viewer(name, browser: bool, sink: bool = False):
             tap = DeployTap()
             viewer = Viewer(TapSource(tap, client), port=0, fps=args.fps, model=sim.model,
-                            obs_names=side["observation"]["layout"], trace_modules=tuple(side["observation"]["modules"]))
+                            obs_names=side["observation"]["layout"],
+                            trace_modules=tuple(side["observation"]["modules"]))
             viewer.start()
             page = proc = None
             try:

@@ -38,7 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="XELA calibration (counts -> N, rotations) for --xela and for a replay of raw counts")
     parser.add_argument("--no-tare", action="store_true", help="--xela: keep the calibration's offsets (no tare)")
     parser.add_argument("--tare-rows", type=nonnegative_int, default=0,
-                        help="--replay of raw counts: tare over the first N rows (default 0: the calibration's offsets)")
+                        help="--replay of raw counts: tare over the first N rows (default 0: the calibration's "
+                             "offsets)")
     parser.add_argument("--speed", type=positive_float, default=1.0, help="--replay: playback speed (x real time)")
     parser.add_argument("--no-loop", action="store_true", help="--replay: stop on the last row instead of looping")
     parser.add_argument("--start", type=nonnegative_float, default=0.0,

@@ -124,7 +124,8 @@ def taxel_markers(R_ws, p_ws, module_of, positions_s, forces_s, style: MarkerSty
         raise ValueError(f"positions_s: expected shape (T, 3), got {x.shape}")
     if rows.shape != (T,) or not np.issubdtype(rows.dtype, np.integer) or (T and not (
             0 <= rows.min() and rows.max() < len(R))):
-        raise ValueError(f"module_of: expected ({T},) integer module rows in [0, {len(R)}), got {rows.dtype} {rows.shape}")
+        raise ValueError(f"module_of: expected ({T},) integer module rows in [0, {len(R)}), "
+                         f"got {rows.dtype} {rows.shape}")
     if f.shape != (T, 3):
         raise ValueError(f"forces_s: expected shape ({T}, 3) N, got {f.shape}")
     if not np.all(np.isfinite(f)):

@@ -4,8 +4,8 @@
 The page (open ``http://HOST:PORT`` in a browser):
 
 * the hand in 3D — every drawn geom of the MuJoCo model (:mod:`.kinematics`) under one scene
-  node per body, nested as the kinematic tree and turned to the current joint angles; with commanded targets (deploy, deploy
-  logs) a translucent second hand shows ``q_target``;
+  node per body, nested as the kinematic tree and turned to the current joint angles; with
+  commanded targets (deploy, deploy logs) a translucent second hand shows ``q_target``;
 * each taxel as a dot coloured and sized by its force and a segment along the force, each
   active module's CoP as a yellow arrow ending at its point (:mod:`.markers`, :mod:`.touch`);
 * a per-module CoP force trace ``|F|`` over the last ``trace_seconds``;

@@ -154,7 +154,8 @@ def test_client_source_reads_the_emulated_skin_through_the_protocol():
 
 
 @pytest.mark.parametrize("kw, name", [(dict(fps=0.0), "fps"), (dict(camera=(1, 2, 3)), "camera"),
-                                      (dict(camera="front"), "camera"), (dict(trace_modules=("pinky_tip",)), "trace_modules")])
+                                      (dict(camera="front"), "camera"),
+                                      (dict(trace_modules=("pinky_tip",)), "trace_modules")])
 def test_bad_viewer_arguments_name_themselves(recording, kw, name):
     from copskin.viz.server import Viewer
     from copskin.viz.sources import ReplaySource, load_replay
