@@ -6,15 +6,17 @@
 #
 #   experiments/insertion_teacher_student.sh OUT SEED FINETUNE_ITERATIONS OBS [OBS ...]
 #
-# Budgets (RECIPE_SET, default below): the teacher 300 iterations x 256 environments x 64
-# steps with its curriculum ramped over iterations 20-200; the distillation 150 x 256 x 32.
-# Every line resumes: rerun the same command after an interruption. The teacher stage is
-# shared by all representations of a seed (trained by the first one).
+# OUT holds the teacher (experiments/insertion_teacher.sh OUT0; then OUT = OUT0/4): its stage
+# is done at iteration 100. Budgets (RECIPE_SET): the distillation 60 iterations x 256
+# environments x 32 steps; the fine-tuning FINETUNE_ITERATIONS x 128 x 64 (recipe defaults:
+# critic warm-up 10, learning rate 1e-4, student std 0.1).
+# Every line resumes: rerun the same command after an interruption. Two invocations at a time
+# on a 2-core machine (NTHREAD=1 each).
 set -euo pipefail
 OUT=${1:?OUT}; SEED=${2:?SEED}; FT=${3:?FINETUNE_ITERATIONS}; shift 3
 PY=${PY:-python}
 NTHREAD=${NTHREAD:-2}
-RECIPE_SET=(--recipe-set teacher_iterations=300 --recipe-set teacher_envs=256 --recipe-set "teacher_ramp=[20,200]")
+RECIPE_SET=(--recipe-set teacher_iterations=101 --recipe-set distill_iterations=60 --recipe-set finetune_warmup=10)
 for OBS in "$@"; do
   $PY -m copskin train --task insertion --obs "$OBS" --seed "$SEED" --recipe teacher-student --out "$OUT" \
       --nthread "$NTHREAD" "${RECIPE_SET[@]}" --recipe-set finetune_iterations=0

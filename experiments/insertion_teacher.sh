@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# The insertion teacher of docs/results.md (issue 15), exactly as it was trained: a chain of
+# four teacher-stage runs, each started from the previous one's actor (RecipeConfig
+# teacher_init; its critic warmed up 10 iterations), found step by step in one session:
+#
+#   1. OUT/1: Table 6 rewards (goal bonus only while held), straight heads (chamfer=0),
+#      yaw range ramped over iterations 20-200; stopped at iteration 160 (it learned to let
+#      the peg slide in, ~0.5 s, and never to turn it)
+#   2. OUT/2: + the teacher-only yaw_alignment term (weight 1, scale 0.2 rad), 40 iterations
+#   3. OUT/3: yaw_alignment weight 2, scale 0.5 rad, 60 iterations
+#   4. OUT/4: chamfered heads (the default since), 100 iterations, ramp 10-110 -> the teacher
+#
+#   experiments/insertion_teacher.sh OUT [SEED]
+#
+# Every stage resumes (rerun after an interruption). Then the students:
+#   experiments/insertion_teacher_student.sh OUT/4 SEED FINETUNE_ITERATIONS OBS ...
+set -euo pipefail
+OUT=${1:?OUT}; SEED=${2:-0}
+PY=${PY:-python}
+NTHREAD=${NTHREAD:-2}
+T=insertion/teacher-mlp1-s$SEED
+stage() {  # stage DIR ITERATIONS RAMP INIT OVERRIDES [--set ...]
+  local dir=$1 it=$2 ramp=$3 init=$4 over=$5; shift 5
+  local initset=(); [ -n "$init" ] && initset=(--recipe-set "teacher_init=$init")
+  $PY -m copskin train --task insertion --obs cop --seed "$SEED" --recipe teacher-student --out "$dir" \
+      --nthread "$NTHREAD" --recipe-set teacher_iterations="$it" --recipe-set teacher_envs=256 \
+      --recipe-set "teacher_ramp=$ramp" --recipe-set "teacher_overrides=$over" "${initset[@]}" \
+      --recipe-set distill_iterations=1 "$@" 2>&1 | tail -3
+}
+# (distill_iterations=1: each call also makes a 1-iteration cop distillation; ignored)
+stage "$OUT/1" 161 "[20,200]" "" "{}" --set chamfer=0
+stage "$OUT/2" 41 "[10,110]" "$OUT/1/$T/model_160.pt" "{rewards.yaw_alignment.weight: 1.0}" --set chamfer=0
+stage "$OUT/3" 61 "[10,160]" "$OUT/2/$T/model_40.pt" \
+      "{rewards.yaw_alignment.weight: 2.0, rewards.yaw_alignment.scale: 0.5}" --set chamfer=0
+stage "$OUT/4" 101 "[10,110]" "$OUT/3/$T/model_60.pt" \
+      "{rewards.yaw_alignment.weight: 2.0, rewards.yaw_alignment.scale: 0.5}"
