@@ -96,40 +96,50 @@ class DeployStats:
 
 def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | None,
              recorder=None, stop=lambda: False, max_holds: int | None = None,
-             contact_gate: bool = True, gate_noise: float | None = None) -> DeployStats:
+             contact_gate: bool = True, gate_noise: float | None = None, clock=time.monotonic,
+             sleep=time.sleep, initial_targets=None, cop_method: str = "paper") -> DeployStats:
     """The control loop of the module docstring for ``steps`` ticks (``None``: until ``stop()``).
 
     With ``max_holds``, more than that many consecutive held ticks end the loop: the last
-    safe target is commanded once more and ``stats.aborted`` says why."""
+    safe target is commanded once more and ``stats.aborted`` says why. ``clock`` and ``sleep``
+    are the loop's time (default the wall clock; a stepped world such as
+    :class:`~copskin.hardware.world.EmulatedWorld` passes its simulated clock and its
+    ``sleep``, which advances the world: the loop then runs in lock-step, faster than real
+    time). ``initial_targets`` ``(16,)``: the targets the hand's servos hold when the loop
+    starts (the first previous target of the pipeline and the safety layer; default the
+    measured ``q``). The previous action in the observation is the clipped action
+    ``clip(a, −1, 1)``, as in training (the tasks observe ``a.clamp(−1, 1)``). ``cop_method``:
+    the taxels → CoP estimator of the observation (:class:`~.policy.ObservationBuilder`)."""
     if max_holds is not None and not (isinstance(max_holds, int) and max_holds >= 0):
         raise ValueError(f"max_holds: expected an integer >= 0 or None, got {max_holds!r}")
     from copskin.tasks.actions import apply_actions
 
-    builder = ObservationBuilder(sidecar, contact_gate=contact_gate, gate_noise=gate_noise)
+    builder = ObservationBuilder(sidecar, contact_gate=contact_gate, gate_noise=gate_noise, cop_method=cop_method)
     act = sidecar["action"]
     dt = float(sidecar["control"]["dt_s"])
     lower = torch.tensor(act["joint_lower_rad"], dtype=torch.float64)
     upper = torch.tensor(act["joint_upper_rad"], dtype=torch.float64)
     state = hand.read()
-    targets = torch.as_tensor(safety.reset(state.q), dtype=torch.float64)
+    start = state.q if initial_targets is None else np.asarray(initial_targets, dtype=np.float64)
+    targets = torch.as_tensor(safety.reset(start), dtype=torch.float64)
     inc = torch.zeros(16, dtype=torch.float64)
     prev_action = np.zeros(16)
-    stats = DeployStats(started=time.monotonic())
+    stats = DeployStats(started=clock())
     next_tick = stats.started
     run_of_holds = 0
     T = getattr(getattr(client, "layout", None), "num_taxels", 368)
     while (steps is None or stats.steps < steps) and not stop():
-        now = time.monotonic()
+        now = clock()
         if now < next_tick:
-            time.sleep(next_tick - now)
+            sleep(next_tick - now)
         elif now - next_tick > dt:
             stats.overruns += 1
             next_tick = now
         next_tick += dt
-        t_read = time.monotonic()
+        t_read = clock()
         state = hand.read()
         frame = client.latest()
-        now = time.monotonic()
+        now = clock()
         tactile_age = frame.age(now) if frame is not None else float("inf")
         forces = frame.modules() if frame is not None else {m: np.zeros((n.num_taxels, 3)) for m, n in
                                                             zip(builder.modules, builder.cop.arrays)}
@@ -139,13 +149,13 @@ def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | N
                                              float(act["scale_rad"]), float(act["ema_alpha"]))
         safe, held = safety.filter(new_targets.numpy(), state.q, now - state.time, tactile_age)
         hand.command(safe)
-        t_cmd = time.monotonic()
+        t_cmd = clock()
         stats.compute.append(t_cmd - t_read)
         if frame is not None:
             stats.latencies.append(t_cmd - frame.arrival)
         targets = torch.as_tensor(safe)
         inc = torch.zeros(16, dtype=torch.float64) if held else new_inc
-        prev_action = a
+        prev_action = np.clip(a, -1.0, 1.0)
         stats.holds += int(held)
         stats.steps += 1
         if recorder is not None:
@@ -158,7 +168,7 @@ def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | N
                              f"tactile data {tactile_age:.2f} s old, joints {now - state.time:.2f} s old "
                              f"(max age {safety.config.max_age:g} s)")
             break
-    stats.ended = time.monotonic()
+    stats.ended = clock()
     return stats
 
 

@@ -51,12 +51,15 @@ class XelaEmulator:
             does); the server ``time`` still advances.
         hold_until_client: while no client is connected, do not advance the source (a replay
             then starts at its first frame for the first client).
+        manual: no producer: frames go out only when :meth:`push` sends them (a stepped,
+            simulated-time world such as :class:`copskin.hardware.world.EmulatedWorld` decides
+            when; ``rate`` is then only what the server claims).
     """
 
     def __init__(self, source: FrameSource, *, host: str = "127.0.0.1", port: int = 5000,
                  format: str = "whole", rate: float | None = None, handedness: str = "right",
                  seq_start: int = 0, hold_until_client: bool = False, keys: str = "id",
-                 seq_increments: bool = True):
+                 seq_increments: bool = True, manual: bool = False):
         if not isinstance(source, FrameSource):
             raise ValueError(f"source: expected a FrameSource, got {type(source).__name__}")
         if format not in FORMATS:
@@ -74,6 +77,7 @@ class XelaEmulator:
         self.handedness, self.seq_start = handedness, int(seq_start)
         self.hold_until_client = bool(hold_until_client)
         self.keys, self.seq_increments = keys, bool(seq_increments)
+        self.manual = bool(manual)
         self.layout = source.layout
         self._port = port
         self.sent = self.skipped = self.index = 0
@@ -120,7 +124,9 @@ class XelaEmulator:
         self._server = await serve(self._handler, self.host, self._port, compression=None,
                                    ping_interval=None, max_size=None, close_timeout=1.0)
         self._port = self._server.sockets[0].getsockname()[1]
-        self._producer = asyncio.create_task(self._produce())
+        self._loop = asyncio.get_running_loop()
+        if not self.manual:
+            self._producer = asyncio.create_task(self._produce())
         log.info("xela emulator: %s, %s format, %.1f Hz", self.url, self.format, self.rate)
 
     async def stop(self) -> None:
@@ -154,10 +160,33 @@ class XelaEmulator:
         finally:
             self._clients.discard(ws)
 
-    def _encode(self, counts, calibrated, t: float) -> str:
+    def _encode(self, counts, calibrated, t: float, temp=None) -> str:
         if self.format == "whole":
-            return encode_whole(self.seq, t, counts, self.layout, calibrated, self.handedness)
+            if temp is None:
+                return encode_whole(self.seq, t, counts, self.layout, calibrated, self.handedness)
+            return encode_whole(self.seq, t, counts, self.layout, calibrated, self.handedness, temp_k=temp)
         return encode_modules(self.seq, t, counts, self.layout, calibrated, keys=self.keys)
+
+    def push(self, counts, calibrated=None, t: float | None = None, temp=None) -> None:
+        """Manual mode: encode one frame (server time ``t``, default now; per-taxel ``temp`` K in
+        module order, whole-hand format) and send it to every client, from any thread; frames
+        keep their order. Needs :meth:`start_background`."""
+        if not self.manual:
+            raise RuntimeError("XelaEmulator.push: only in manual mode (XelaEmulator(..., manual=True))")
+        if self._loop is None or self._loop.is_closed():
+            raise RuntimeError("XelaEmulator.push: the server is not running (start_background first)")
+        text = self._encode(counts, calibrated, time.time() if t is None else float(t), temp)
+        self.seq += int(self.seq_increments)
+        self.index += 1
+
+        def send():
+            from websockets.asyncio.server import broadcast
+
+            if self._clients:
+                broadcast(list(self._clients), text)
+                self.sent += 1
+
+        self._loop.call_soon_threadsafe(send)
 
     async def _produce(self) -> None:
         from websockets.asyncio.server import broadcast

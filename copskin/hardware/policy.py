@@ -101,9 +101,12 @@ class Policy:
 class ObservationBuilder:
     """The actor observation of the sidecar's task and representation, from hardware signals;
     ``contact_gate`` (default True) gates the taxel forces of CoP-based representations, with
-    thresholds scaled to ``gate_noise`` (per-axis noise, N) when given."""
+    thresholds scaled to ``gate_noise`` (per-axis noise, N) when given; ``cop_method`` the
+    taxels → CoP estimator (:class:`~copskin.tactile.multi.MultiCoPModel`: ``"paper"``, the
+    paper's weighted mean, or ``"refined"``)."""
 
-    def __init__(self, sidecar: dict, contact_gate: bool = True, gate_noise: float | None = None):
+    def __init__(self, sidecar: dict, contact_gate: bool = True, gate_noise: float | None = None,
+                 cop_method: str = "paper"):
         from copskin.robot.hand_data import JOINT_NAMES
         from copskin.tactile.multi import MultiCoPModel
         from copskin.tactile.representations import layout
@@ -119,7 +122,7 @@ class ObservationBuilder:
         if unknown:
             raise ValueError(f"sidecar observation.modules: unknown modules {unknown}")
         counts = [arrays[m].num_taxels for m in self.modules]
-        self.cop = MultiCoPModel([arrays[m] for m in self.modules], normal_only=False)
+        self.cop = MultiCoPModel([arrays[m] for m in self.modules], normal_only=False, method=cop_method)
         self.gate = None
         if contact_gate and self.rep not in ("base", "taxel"):
             from .contact_gate import ContactGate

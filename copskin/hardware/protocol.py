@@ -362,11 +362,22 @@ def _check_counts(counts, layout: Layout) -> np.ndarray:
     return c
 
 
+def _temps(temp_k, inv, T: int) -> list:
+    """``temp_k`` (a scalar or ``(T,)`` in module order) as the stream-ordered list of a frame."""
+    t = np.asarray(temp_k, dtype=np.float64)
+    if t.ndim == 0:
+        return [float(t)] * T
+    if t.shape != (T,) or not np.all(np.isfinite(t)):
+        raise ValueError(f"temp_k: expected a temperature or ({T},) finite kelvin, got shape {t.shape}")
+    return t[inv].tolist()
+
+
 def encode_whole(seq: int, t: float, counts, layout: Layout, calibrated=None,
                  handedness: str = "right", newline_every: int = 48, temp_k: float = 300.0) -> str:
     """A whole-hand frame like the real server's: ``integer``, ``data`` (hex with raw newlines
     every ``newline_every`` values, so not strict JSON), ``temp``, ``ups``, ``type``,
-    ``version``, ``sendtime``. ``counts`` and ``calibrated`` are ``(T, 3)`` in module order."""
+    ``version``, ``sendtime``. ``counts`` and ``calibrated`` are ``(T, 3)`` in module order;
+    ``temp_k`` one temperature (K) for every taxel or ``(T,)`` in module order."""
     c = _check_counts(counts, layout)
     inv = np.empty_like(layout.stream_perm)
     inv[layout.stream_perm] = np.arange(len(inv))
@@ -378,7 +389,7 @@ def encode_whole(seq: int, t: float, counts, layout: Layout, calibrated=None,
             "sendtime": float(t), "sensors": 1,
             "1": {"data": placeholder, "integer": stream.tolist(), "sensor": "1", "taxels": T,
                   "model": WHOLE_HAND_MODELS.get(handedness, "XR23AHRCPP"), "calibrated": cal,
-                  "temp": [temp_k] * T, "handedness": handedness, "ups": [0] * 18}}
+                  "temp": _temps(temp_k, inv, T), "handedness": handedness, "ups": [0] * 18}}
     text = json.dumps(body)
     return text.replace(placeholder, _hex(stream, newline_every), 1)
 

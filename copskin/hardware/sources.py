@@ -132,13 +132,20 @@ class TaxelResponse:
         masked = (rng.random(T) < masked_fraction) & ~dead
         return cls(truth, noise=noise, dead=dead, masked=masked, seed=seed + 1, **kw)
 
-    def counts(self, forces_s) -> tuple[np.ndarray, np.ndarray | None]:
-        """``(T, 3)`` sensor-frame forces → ``(counts uint16, calibrated or None)``."""
+    def counts(self, forces_s, temp=None) -> tuple[np.ndarray, np.ndarray | None]:
+        """``(T, 3)`` sensor-frame forces → ``(counts uint16, calibrated or None)``. With
+        ``temp (T,)`` K and a ``truth.temp_ref``, the counts drift by
+        ``truth.temp_coeff · (temp − temp_ref)`` (the inverse of the client's correction)."""
         f = np.asarray(forces_s, dtype=np.float64)
         if f.shape != (self.layout.num_taxels, 3) or not np.all(np.isfinite(f)):
             raise ValueError(f"forces_s: expected finite ({self.layout.num_taxels}, 3) N, got {f.shape}")
         f = np.where(self.masked[:, None], 0.0, f)
         c = self.truth.forces_to_counts(f)
+        if temp is not None and self.truth.temp_ref is not None:
+            tk = np.asarray(temp, dtype=np.float64)
+            if tk.shape != (self.layout.num_taxels,) or not np.all(np.isfinite(tk)):
+                raise ValueError(f"temp: expected finite ({self.layout.num_taxels},) K, got {tk.shape}")
+            c = c + self.truth.temp_coeff * (tk - self.truth.temp_ref)[:, None]
         if self.noise > 0:
             c = c + self.rng.normal(0.0, self.noise, c.shape)
         c = np.clip(np.rint(c), 0, 0xFFFF).astype(np.uint16)

@@ -79,6 +79,8 @@ class XelaClient:
             raises :class:`~.tare.NotAtRest`) when a taxel moves more than this many counts over
             the window (default 150 ≈ 0.2 N nominal); ``None`` accepts any window.
         reject_log_period: at most one log line per reject reason per this many seconds.
+        clock: the clock of frame arrivals (default ``time.monotonic``; a stepped world passes its
+            simulated clock, so every age is in its time).
         on_frame: optional ``callable(XelaFrame)`` run in the client's thread for every accepted
             frame (keep it short: it delays the next frame); its exceptions are logged and
             counted in ``callback_errors``, never fatal.
@@ -91,7 +93,10 @@ class XelaClient:
                  max_frame_bytes: int = DEFAULT_MAX_BYTES, open_timeout: float = 2.0, rate_window: float = 1.0,
                  on_frame=None, recv_timeout: float = 2.0, ping_interval: float | None = 5.0,
                  ping_timeout: float | None = 5.0, tare_max_spread: float | None = DEFAULT_MAX_SPREAD,
-                 reject_log_period: float = 5.0):
+                 reject_log_period: float = 5.0, clock=time.monotonic):
+        if not callable(clock):
+            raise ValueError(f"clock: expected a callable returning seconds, got {type(clock).__name__}")
+        self.clock = clock
         if not isinstance(url, str) or not url.startswith(("ws://", "wss://")):
             raise ValueError(f"url: expected ws://HOST:PORT, got {url!r}")
         for name, v in (("stale_after", stale_after), ("backoff_initial", backoff_initial),
@@ -160,7 +165,7 @@ class XelaClient:
     def age(self, now: float | None = None) -> float:
         """Seconds since the newest frame arrived (``inf`` before the first)."""
         f = self._latest
-        return float("inf") if f is None else f.age(now)
+        return float("inf") if f is None else f.age(self.clock() if now is None else now)
 
     def is_stale(self, now: float | None = None) -> bool:
         """True when there is no frame or the newest is older than ``stale_after``."""
@@ -168,7 +173,7 @@ class XelaClient:
 
     def stats(self) -> XelaStats:
         with self._lock:
-            now = time.monotonic()
+            now = self.clock()
             recent = [t for t in self._arrivals if now - t <= self.rate_window]
             rate = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 1 and recent[-1] > recent[0] else 0.0
             return XelaStats(rejected=dict(self._rejected), rate_hz=rate, connected=self._connected,
@@ -278,7 +283,7 @@ class XelaClient:
                                     self._n["timeouts"] += 1
                                 log.warning("xela: %s from %s", reason, self.url)
                                 break
-                            if self._handle_safely(message, time.monotonic()) and not got_frame:
+                            if self._handle_safely(message, self.clock()) and not got_frame:
                                 got_frame = True
                                 delays = backoff_delays(self.backoff_initial, self.backoff_max)
                 except (OSError, asyncio.TimeoutError, WebSocketException) as e:

@@ -1,0 +1,401 @@
+"""The emulated "real" world: one MuJoCo simulation behind a XELA server and a hand, stepped.
+
+:class:`EmulatedWorld` owns an ``MjModel``/``MjData`` (an evaluation trial's, from the task's
+batch: same scene, same Table 7 draws) and the gap of a :class:`~.world_config.WorldConfig`.
+It is reached only the way a real hand is: raw counts through a real WebSocket XELA server
+(:class:`~.emulator.XelaEmulator` in ``manual`` mode) that a :class:`~.xela.XelaClient` reads,
+and joint angles / targets through :class:`WorldHand` (a :class:`~.hand.Hand`).
+
+Time is simulated and stepped (``clock()``, seconds from the trial start), never waited on:
+:meth:`EmulatedWorld.advance_to` steps the physics ``timestep`` by ``timestep`` and, at each
+step boundary ``t_n``,
+
+1. applies the commands that are due (a command at ``t`` takes effect at
+   ``t + actuators.command_delay_s``, at the first step that starts at or after it);
+2. ``mj_step`` then ``mj_forward`` (the sensors describe the new state; the state and the
+   trajectory are those of ``mj_step`` alone), records ``q(t_n)`` and the contact
+   (:class:`copskin.sim.contact.SimCoP`) of the observed modules;
+3. sends every stream frame whose send time ``t_k = k / rate_hz + U(0, jitter_s)`` is
+   ``≤ t_n``: the skin as it was at ``t_k − stream.delay_s`` (the newest record at or before
+   it) → :class:`WorldSkin` counts → a WebSocket frame, and waits until the client has
+   handled it. The client's clock reads ``t_k`` while it does, so the frame's ``arrival`` (and
+   every age the deploy loop computes) is in simulated time.
+
+So a control loop that calls ``clock()`` and ``advance_to`` for its sleeps (the deploy loop,
+:func:`copskin.hardware.deploy.run_loop` with ``clock`` and ``sleep``) runs in lock-step, as
+fast as the machine computes, through the same client, calibration, CoP, policy and safety
+code as on hardware.
+
+:class:`WorldSkin`: sensor-frame taxel forces per observed module from the simulated CoP —
+``elastic`` (:func:`copskin.calibration.response.elastic_taxel_forces`, kernel, in
+press-calibrated units) or ``mapping`` (``cop_to_taxels``) — then counts through a
+:class:`~.sources.TaxelResponse` with the skin's true parameters (rotations, gains, offsets,
+noise, dead taxels) and the temperature drift ``coeff · (T(t) − T_start)``.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import threading
+
+import numpy as np
+import torch
+
+from .calibration import XelaCalibration
+from .hand import Hand, HandState
+from .protocol import Layout
+from .sources import FrameSource, TaxelResponse, perturbed_rotations
+from .world_config import WorldConfig
+
+__all__ = ["WorldSkin", "EmulatedWorld", "WorldHand", "actuator_values"]
+
+_EPS = 1e-9
+
+
+class _ManualSource(FrameSource):
+    """The emulator's source in manual mode: frames are pushed, never pulled."""
+
+    def __init__(self, layout: Layout):
+        self.layout, self.rate = layout, None
+
+    def frame(self, index, t):  # pragma: no cover - manual emulators never pull
+        raise RuntimeError("manual source: frames are pushed with XelaEmulator.push")
+
+
+class WorldSkin:
+    """The world's skin (module docstring): ``forces(contact) → (T, 3)`` N in module order,
+    ``counts(forces, t) → (T, 3)`` uint16.
+
+    Args:
+        cfg: the world (``cfg.skin`` and ``cfg.seed`` are used).
+        modules: the modules the simulation senses (the rest read idle counts).
+        trial: offsets the noise seed (the skin's parameters depend on ``cfg.seed`` only).
+        layout: the stream layout (default the right hand's 368 taxels).
+    """
+
+    def __init__(self, cfg: WorldConfig, modules, trial: int = 0, layout: Layout | None = None):
+        from copskin.tactile import xela
+
+        cfg.validate()
+        s = cfg.skin
+        self.cfg, self.layout = s, Layout.allegro_right() if layout is None else layout
+        self.modules = tuple(modules)
+        arrays = xela.allegro_right()
+        bad = [m for m in self.modules if m not in self.layout.names]
+        if bad:
+            raise ValueError(f"modules: {bad} are not in the layout")
+        self.arrays = [arrays[m] for m in self.modules]
+        self.truth = self.true_calibration(cfg, self.layout)
+        rng = np.random.default_rng([cfg.seed, 1])
+        T = self.layout.num_taxels
+        self.dead = rng.random(T) < s.dead_fraction
+        self.response = TaxelResponse(self.truth, noise=s.noise_counts, dead=self.dead, dead_value=0,
+                                      seed=int(np.random.default_rng([cfg.seed, 2, trial]).integers(2 ** 31)))
+        self._slices = [self.layout.slice(m) for m in self.modules]
+        if s.response == "elastic":
+            from copskin.calibration.response import ElasticLayer, press_scale
+
+            self.layer = ElasticLayer(depth_per_pitch=s.elastic_depth_per_pitch,
+                                      contact_radius=s.elastic_contact_radius, quad=s.elastic_quad,
+                                      kind="kernel", press_calibrated=False)
+            self.layer.validate()
+            self._scale = [press_scale(a, self.layer) for a in self.arrays]
+        else:
+            from copskin.tactile.multi import MultiCoPModel
+
+            self._mapping = MultiCoPModel(self.arrays)
+
+    @staticmethod
+    def true_calibration(cfg: WorldConfig, layout: Layout | None = None) -> XelaCalibration:
+        """The skin's true parameters as a calibration file would hold them (what a perfect
+        bring-up measures): offsets, gains, rotations, the drift coefficients with
+        ``temp_ref = temp_start_k``, dead taxels masked. A function of ``cfg.skin`` and ``cfg.seed``."""
+        s = cfg.skin
+        nominal = XelaCalibration.nominal_for(layout)
+        T = nominal.layout.num_taxels
+        rng = np.random.default_rng([cfg.seed, 0])
+        offset = nominal.offset + rng.uniform(-s.offset_spread, s.offset_spread, (T, 3))
+        offset[:, 2] += s.idle_z_counts
+        gain = nominal.gain * rng.uniform(1 - s.gain_spread, 1 + s.gain_spread, (T, 3))
+        rot = perturbed_rotations(nominal.rotations, s.rotation_deg, rng) if s.rotation_deg > 0 else nominal.rotations
+        coeff = rng.normal(0.0, s.temp_coeff_counts_per_k, (T, 3)) if s.temp_coeff_counts_per_k > 0 else np.zeros((T, 3))
+        dead = np.random.default_rng([cfg.seed, 1]).random(T) < s.dead_fraction
+        exact = (s.offset_spread == 0 and s.idle_z_counts == 0 and s.gain_spread == 0 and s.rotation_deg == 0)
+        return XelaCalibration(nominal.layout, offset, gain, nominal.sign.copy(), rot, nominal=exact,
+                               temp_coeff=coeff, temp_ref=np.full(T, s.temp_start_k), masked=dead)
+
+    def forces(self, contact) -> np.ndarray:
+        """``(T, 3)`` sensor-frame taxel forces (N) from a :class:`~copskin.sim.contact.SimContact`
+        of :attr:`modules` (unbatched: ``force (M, 3)``); zero on modules without contact."""
+        out = np.zeros((self.layout.num_taxels, 3))
+        active = np.asarray(contact.active, dtype=bool)
+        if not active.any():
+            return out
+        if self.cfg.response == "elastic":
+            from copskin.calibration.response import elastic_taxel_forces
+
+            for j in np.flatnonzero(active):
+                f = elastic_taxel_forces(torch.from_numpy(contact.force[j]), torch.from_numpy(contact.point[j]),
+                                         torch.from_numpy(contact.normal[j]), self.arrays[j], self.layer)
+                out[self._slices[j]] = self._scale[j] * f.numpy()
+        else:
+            with torch.no_grad():
+                per = self._mapping.cop_to_taxels(torch.from_numpy(np.ascontiguousarray(contact.force)),
+                                                  torch.from_numpy(np.ascontiguousarray(contact.point)))
+            for j in np.flatnonzero(active):
+                out[self._slices[j]] = per[j].numpy()
+        return out
+
+    def temperature(self, t: float) -> float:
+        return self.cfg.temperature(t)
+
+    def counts(self, forces_s, t: float) -> np.ndarray:
+        """Counts ``(T, 3)`` uint16 of sensor-frame forces at trial time ``t`` (drift included)."""
+        return self.response.counts(forces_s, temp=np.full(self.layout.num_taxels, self.temperature(t)))[0]
+
+
+def actuator_values(model) -> dict[str, np.ndarray]:
+    """The hand's servo parameters in ``model`` (``kp``, ``kv``, ``damping``, ``frictionloss``;
+    ``(16,)`` each, canonical joint order)."""
+    from copskin.robot.dynamics import joint_dof_ids
+
+    act, dof = joint_dof_ids(model)
+    return {"kp": model.actuator_gainprm[act, 0].copy(), "kv": -model.actuator_biasprm[act, 2].copy(),
+            "damping": model.dof_damping[dof].copy(), "frictionloss": model.dof_frictionloss[dof].copy()}
+
+
+def _set_actuators(model, values: dict) -> None:
+    from copskin.robot.dynamics import joint_dof_ids
+
+    act, dof = joint_dof_ids(model)
+    model.actuator_gainprm[act, 0] = values["kp"]
+    model.actuator_biasprm[act, 1] = -values["kp"]
+    model.actuator_biasprm[act, 2] = -values["kv"]
+    model.dof_damping[dof] = values["damping"]
+    model.dof_frictionloss[dof] = values["frictionloss"]
+
+
+class EmulatedWorld:
+    """One trial's world (module docstring).
+
+    Args:
+        model, data: the trial's ``MjModel`` / ``MjData`` (owned from now on; ``data`` holds
+            the initial state, after ``mj_forward``).
+        cfg: the gap (:class:`~.world_config.WorldConfig`).
+        modules: the sensed modules (the ``contact/<module>`` sensors of the scene).
+        initial_targets: ``(16,)`` joint targets the servos hold at ``t = 0`` (rad).
+        nominal: the actuator values of ``actuators.base = "nominal"`` (``actuator_values``
+            shape; default: the model's own).
+        trial: offsets the noise seeds.
+        referee: optional ``referee(data) → bool`` (e.g. "the ball fell"), evaluated at
+            :meth:`check`, never seen by the policy.
+    """
+
+    def __init__(self, model, data, cfg: WorldConfig, modules, initial_targets, nominal: dict | None = None,
+                 trial: int = 0, referee=None):
+        import mujoco
+
+        from copskin.robot.hand_data import JOINT_NAMES
+        from copskin.sim.contact import SimCoP
+
+        cfg.validate()
+        self.mujoco, self.model, self.data, self.cfg = mujoco, model, data, cfg
+        self.dt = float(model.opt.timestep)
+        self._qadr = np.array([model.jnt_qposadr[model.joint(j).id] for j in JOINT_NAMES])
+        self._act = np.array([model.actuator(j).id for j in JOINT_NAMES])
+        a = cfg.actuators
+        base = actuator_values(model) if a.base == "trial" or nominal is None else {k: np.asarray(v, float).copy()
+                                                                                    for k, v in nominal.items()}
+        self.actuators = {"kp": base["kp"] * a.kp_scale, "kv": base["kv"] * a.kv_scale,
+                          "damping": base["damping"] * a.damping_scale,
+                          "frictionloss": base["frictionloss"] * a.frictionloss_scale}
+        _set_actuators(model, self.actuators)
+        q0 = np.asarray(initial_targets, dtype=np.float64)
+        if q0.shape != (16,) or not np.all(np.isfinite(q0)):
+            raise ValueError(f"initial_targets: expected 16 finite joint targets (rad), got shape {q0.shape}")
+        self.initial_targets = q0.copy()
+        data.ctrl[self._act] = q0
+        mujoco.mj_forward(model, data)
+        self.reader = SimCoP(model, modules=modules, normal_only=cfg.skin.normal_only)
+        self.skin = WorldSkin(cfg, self.reader.modules, trial=trial)
+        self.layout = self.skin.layout
+        self.referee = referee
+        self.rng = np.random.default_rng([cfg.seed, 3, trial])
+        self.steps = 0
+        self._now = 0.0
+        self._commands: collections.deque = collections.deque()
+        keep = int(math.ceil(max(cfg.stream.delay_s, cfg.joints.delay_s, 0.0) / self.dt)) + 4
+        self._q_hist: collections.deque = collections.deque(maxlen=keep)
+        self._c_hist: collections.deque = collections.deque(maxlen=keep)
+        self._record()
+        self.emulator = self.client = None
+        self.frames = 0
+        self.fell_at: float | None = None
+        st = cfg.stream
+        # the stream runs before the trial: the first frame is sent one period (plus the latency) early
+        self._k = -int(math.ceil((st.delay_s + st.jitter_s) * st.rate_hz)) - 1
+        self._next_send = self._send_time(self._k)
+
+    # clock ---------------------------------------------------------------------------------
+    def clock(self) -> float:
+        """Simulated seconds since the trial start (the send time while a frame is delivered)."""
+        return self._now
+
+    @property
+    def sim_time(self) -> float:
+        return self.steps * self.dt
+
+    # stream --------------------------------------------------------------------------------
+    def connect(self, client_factory, timeout: float = 10.0):
+        """Start the XELA server (manual frames) and a client ``client_factory(url, clock)``
+        connected to it; returns the client (the caller owns it and stops it)."""
+        from .emulator import XelaEmulator
+
+        self.emulator = XelaEmulator(_ManualSource(self.layout), port=0, manual=True).start_background()
+        client = client_factory(self.emulator.url, self.clock)
+        self.client = client
+        client.start()
+        if not client.wait_for(lambda s: s.welcomes >= 1, timeout) or not _wait(lambda: self.emulator.clients >= 1,
+                                                                                 timeout):
+            raise RuntimeError(f"world: the client did not connect to the emulated XELA server at "
+                               f"{self.emulator.url} within {timeout:g} s ({client.explain()})")
+        return client
+
+    def close(self) -> None:
+        if self.emulator is not None:
+            self.emulator.stop_background()
+            self.emulator = None
+
+    def _send_time(self, k: int) -> float:
+        st = self.cfg.stream
+        jitter = self.rng.uniform(0.0, st.jitter_s) if st.jitter_s > 0 else 0.0
+        return k / st.rate_hz + jitter
+
+    def _deliver(self, counts: np.ndarray, t_send: float) -> None:
+        """Send one frame at ``t_send`` and wait until the client has handled it."""
+        if self.emulator is None or self.client is None:
+            raise RuntimeError("world: connect() a client before stepping the stream")
+        self._now = t_send
+        temp = np.full(self.layout.num_taxels, self.skin.temperature(t_send))
+        target = self.frames + 1
+        self.emulator.push(counts, t=_UNIX0 + t_send, temp=temp)
+        ok = self.client.wait_for(lambda s: s.accepted + s.regressions + sum(s.rejected.values()) >= target, 5.0)
+        self.frames = target
+        if not ok:
+            raise RuntimeError(f"world: the client did not handle frame {target} within 5 s ({self.client.explain()})")
+
+    def idle_frames(self, n: int, before: float = 0.0) -> None:
+        """``n`` frames of the untouched skin (zero force) ending ``before`` seconds before the
+        stream's first trial frame, at the stream rate, at the start temperature (a tare window)."""
+        if not (isinstance(n, int) and n >= 1):
+            raise ValueError(f"n: expected an integer >= 1 frames, got {n!r}")
+        rate = self.cfg.stream.rate_hz
+        t_end = self._k / rate - before
+        zero = np.zeros((self.layout.num_taxels, 3))
+        for i in range(n):
+            t = t_end - (n - i) / rate
+            counts = self.skin.response.counts(zero, temp=np.full(self.layout.num_taxels, self.skin.temperature(0.0)))[0]
+            self._deliver(counts, t)
+        self._now = self.sim_time
+
+    def _emit_due(self) -> None:
+        """Send every frame due by the current step boundary (module docstring, step 3)."""
+        st = self.cfg.stream
+        while self._next_send <= self.sim_time + _EPS:
+            contact = self._lookup(self._c_hist, self._next_send - st.delay_s)
+            self._deliver(self.skin.counts(self.skin.forces(contact), self._next_send), self._next_send)
+            self._k += 1
+            self._next_send = max(self._send_time(self._k), self._next_send)
+        self._now = self.sim_time
+
+    def start(self) -> None:
+        """Send the frames due at ``t = 0`` (the stream was running before the trial)."""
+        self._emit_due()
+
+    # physics -------------------------------------------------------------------------------
+    def _record(self) -> None:
+        t = self.sim_time
+        self._q_hist.append((t, self.data.qpos[self._qadr].copy(), self.data.actuator_force[self._act].copy()))
+        self._c_hist.append((t, self.reader.from_data(self.data)))
+
+    @staticmethod
+    def _lookup(hist, t: float):
+        """The newest record at or before ``t`` (the oldest kept if ``t`` is earlier)."""
+        for rec in reversed(hist):
+            if rec[0] <= t + _EPS:
+                return rec[1] if len(rec) == 2 else rec
+        rec = hist[0]
+        return rec[1] if len(rec) == 2 else rec
+
+    def advance_to(self, t: float) -> None:
+        """Step the world to trial time ``t`` (s; at least the current time), delivering the
+        stream on the way (module docstring)."""
+        n = int(round(t / self.dt))
+        while self.steps < n:
+            t0 = self.sim_time
+            while self._commands and self._commands[0][0] <= t0 + _EPS:
+                self.data.ctrl[self._act] = self._commands.popleft()[1]
+            self.mujoco.mj_step(self.model, self.data)
+            self.mujoco.mj_forward(self.model, self.data)
+            self.steps += 1
+            self._record()
+            self._emit_due()
+        self._now = self.sim_time
+
+    def sleep(self, seconds: float) -> None:
+        """The deploy loop's ``sleep``: advance the world by ``seconds`` of simulated time."""
+        self.advance_to(self._now + max(0.0, float(seconds)))
+
+    def check(self) -> bool:
+        """Run the referee at the current time; the first time it says yes is :attr:`fell_at`."""
+        if self.fell_at is None and self.referee is not None and self.referee(self.data):
+            self.fell_at = self.sim_time
+        return self.fell_at is not None
+
+    # hand ----------------------------------------------------------------------------------
+    def read_joints(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, tau)`` as read now: ``joints.delay_s`` old, ``q`` with ``joints.noise_rad`` noise."""
+        j = self.cfg.joints
+        _, q, tau = self._lookup(self._q_hist, self._now - j.delay_s)
+        if j.noise_rad > 0:
+            q = q + self.rng.normal(0.0, j.noise_rad, 16)
+        return q.copy(), tau.copy()
+
+    def command(self, q_target) -> None:
+        q = np.asarray(q_target, dtype=np.float64)
+        if q.shape != (16,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"q_target: expected 16 finite joint targets (rad), got shape {q.shape}")
+        self._commands.append((self._now + self.cfg.actuators.command_delay_s, q.copy()))
+
+
+class WorldHand(Hand):
+    """The world's hand: joint readings and commands through :class:`EmulatedWorld`
+    (delays, noise and the world's actuators); ``targets`` are the servos' held targets."""
+
+    def __init__(self, world: EmulatedWorld):
+        self.world = world
+
+    @property
+    def targets(self) -> np.ndarray:
+        return self.world.initial_targets.copy()
+
+    def read(self) -> HandState:
+        q, tau = self.world.read_joints()
+        return HandState(q, tau, self.world.clock())
+
+    def command(self, q_target) -> None:
+        self.world.command(q_target)
+
+
+#: Unix time of every trial's t = 0 in the frames' ``time`` field (any fixed epoch would do)
+_UNIX0 = 1.7e9
+
+
+def _wait(predicate, timeout: float) -> bool:
+    ev = threading.Event()
+    for _ in range(int(timeout / 0.005) + 1):
+        if predicate():
+            return True
+        ev.wait(0.005)
+    return bool(predicate())

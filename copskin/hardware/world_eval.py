@@ -1,0 +1,263 @@
+"""``copskin eval POLICY_DIR --world emulator``: the paper's protocol through the deployment stack.
+
+For every condition of the task's protocol (:func:`copskin.rl.protocol.protocol_for`:
+balancing, one condition per evaluation ball, the evaluation cap ``eval_cap_s``) the task is
+built exactly as the simulator's evaluation builds it — ``sim_trials`` environments (the
+shipped ``eval/results.json``'s ``trials_per_condition``, else 10), seeded
+``seed + 10_000 + condition index`` — so environment ``j`` holds the same ball, masses,
+frictions, tilt, offsets and Table 7 actuator draw as the simulator's trial ``j``. The first
+``trials`` of them then run, one by one, in an :class:`~.world.EmulatedWorld` made from that
+environment's model and state, under the gap of a ``real.yaml``
+(:class:`~.world_config.WorldConfig`), and reached only through the deployment stack:
+
+1. the world's XELA server (a real WebSocket server, raw counts, whole-hand format) and a
+   :class:`~.xela.XelaClient` with the skin calibration (``truth``: the emulated skin's true
+   calibration file, what a perfect bring-up writes; ``nominal``: none, nominal gains, signs
+   and rotations; or a calibration YAML, e.g. from ``copskin hw check`` / ``calibrate fit``);
+2. the deploy start-up: a tare at rest over ``tare_seconds`` of idle frames (the skin
+   untouched, before the plate is placed), the contact gate's thresholds from the tare noise,
+   the watchdog's ``max_age = max(0.1, 2.5 / rate)``;
+3. the deploy loop (:func:`~.deploy.run_loop`, lock-step in the world's simulated time): the
+   exported ONNX policy, its sidecar's observation, the training action pipeline, the
+   :class:`~.hand.SafetyLayer`, the :class:`~.world.WorldHand`.
+
+Metric (identical to the simulator's ``time_to_fall``): the world's referee checks, at every
+control boundary ``k · dt``, the balance task's own fall test (the ball's centre more than its
+radius below the plate's default top); the first ``k · dt`` at which it holds is the trial's
+time-to-fall; a trial that never falls scores the cap (``ceil(eval_cap_s / dt)`` ticks). The
+referee reads the simulation; the policy never sees it.
+
+Output (``<policy>/eval/world_<name>.{json,md}``, never the shipped ``results.json``): the
+world config, the calibration used, per-trial outcomes and deploy counters, the summary rows
+(:func:`~copskin.rl.protocol.summarize`), and the simulator's rows from the shipped
+``results.json`` — over all its trials and over the same (paired) trial indices — with the
+ratio emulator / simulator per condition.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .world_config import WorldConfig
+
+__all__ = ["evaluate_in_world", "run_world_trial", "world_tables", "CALIBRATIONS"]
+
+CALIBRATIONS = ("truth", "nominal")
+
+
+def _calibration(which, world: WorldConfig):
+    from .calibration import XelaCalibration
+    from .world import WorldSkin
+
+    if isinstance(which, XelaCalibration):
+        return which, "file"
+    if which == "truth":
+        return WorldSkin.true_calibration(world), "truth"
+    if which == "nominal":
+        return XelaCalibration.nominal_for(), "nominal"
+    return XelaCalibration.load(which), str(which)
+
+
+def run_world_trial(world, side: dict, policy, calibration, steps: int, tare_seconds: float = 1.0,
+                    contact_gate: bool = True, max_step: float = 0.05, cop_method: str = "paper") -> dict:
+    """One trial in ``world`` (an :class:`~.world.EmulatedWorld` with a referee) for at most
+    ``steps`` control ticks through the deploy path (module docstring, steps 1–3). Returns
+    ``{"time_s", "terminated", "time_out", "diverged", "steps", "holds", "frames",
+    "gate_noise_mN", "safety", "wall_s"}``."""
+    from rich.console import Console
+
+    from .bringup import derive_max_age
+    from .deploy import _gate_noise, run_loop
+    from .hand import SafetyConfig, SafetyLayer
+    from .world import WorldHand
+    from .xela import XelaClient
+
+    wall0 = time.perf_counter()
+    act = side["action"]
+    dt = float(side["control"]["dt_s"])
+    client = world.connect(lambda url, clock: XelaClient(url, calibration=calibration, tare_on_connect=False,
+                                                         clock=clock, recv_timeout=60.0, ping_interval=None))
+    try:
+        rate = world.cfg.stream.rate_hz
+        frames = max(5, int(round(rate * tare_seconds)))
+        fut = client.request_tare(frames)
+        world.idle_frames(frames)
+        fut.result(10.0)
+        gate_noise = _gate_noise(client, side, Console(quiet=True)) if contact_gate else None
+        max_age = derive_max_age(rate)
+        client.stale_after = max_age
+        safety = SafetyLayer(SafetyConfig(lower=np.array(act["joint_lower_rad"]), upper=np.array(act["joint_upper_rad"]),
+                                          max_step=max_step, kp=float(act.get("kp", 3.0)), max_age=max_age))
+        hand = WorldHand(world)
+        world.start()
+        policy.reset()
+        stats = run_loop(policy, side, client, hand, safety, steps, stop=world.check, max_holds=None,
+                         contact_gate=contact_gate, gate_noise=gate_noise, clock=world.clock, sleep=world.sleep,
+                         initial_targets=hand.targets, cop_method=cop_method)
+        if world.fell_at is None:
+            world.advance_to(stats.steps * dt)
+            world.check()
+    finally:
+        client.stop()
+        world.close()
+    fell = world.fell_at is not None
+    t = float(world.fell_at) if fell else steps * dt
+    return {"time_s": t, "terminated": fell, "time_out": not fell, "diverged": False,
+            "steps": int(round(t / dt)), "holds": int(stats.holds), "frames": int(world.frames),
+            "gate_noise_mN": None if gate_noise is None else 1e3 * gate_noise, "safety": dict(safety.counters),
+            "wall_s": time.perf_counter() - wall0}
+
+
+def _balance_world(task, j: int, world_cfg: WorldConfig, modules, trial: int):
+    """The :class:`~.world.EmulatedWorld` of the balance task's environment ``j``, with the
+    task's fall test as its referee."""
+    from .world import EmulatedWorld
+
+    model, data = task.render_data(j)
+    z_min = float(task.plate_top0 - task.ball_spec.radius)
+    bz = int(task.ball_q) + 2
+    nominal = {k: v for k, v in task.dynamics.per_joint().items() if k in ("kp", "kv", "damping", "frictionloss")}
+    return EmulatedWorld(model, data, world_cfg, modules, task.targets[j].numpy(), nominal=nominal, trial=trial,
+                         referee=lambda d: bool(d.qpos[bz] < z_min))
+
+
+def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int = 10, calibration="truth",
+                      sim_trials: int | None = None, overrides: dict | None = None, console=None,
+                      contact_gate: bool = True, tare_seconds: float = 1.0, write: bool = True, out=None,
+                      policy=None, conditions=None, cop_method: str = "paper") -> dict:
+    """Evaluate a shipped/exported policy directory through the world (module docstring).
+
+    Args:
+        policy_dir: holds ``run.yaml``, ``policy.onnx`` and its ``policy.yaml``.
+        world: the gap (default: the shipped ``real.yaml``).
+        trials: trials per condition run in the world (the first ``trials`` environments).
+        calibration: ``"truth"``, ``"nominal"``, a calibration YAML path or an
+            :class:`~.calibration.XelaCalibration`.
+        sim_trials: environments per condition batch (default: the shipped simulator
+            evaluation's ``trials_per_condition``, else 10), so trial ``j`` is the simulator's ``j``.
+        overrides: task config overrides for every condition (as ``copskin eval --set``).
+        policy: an object with ``act(obs)`` and ``reset()`` instead of the ONNX policy (tests).
+        conditions: condition names to run (default all).
+        cop_method: the deploy observation's taxels → CoP estimator (``"paper"``, deploy's
+            default, or ``"refined"``).
+    """
+    from copskin.rl.config import RunConfig
+    from copskin.rl.protocol import EVAL_SEED_OFFSET, protocol_for, summarize
+    from copskin.rl.runner import base_env, make_env
+
+    from .policy import Policy, load_sidecar
+
+    policy_dir = Path(policy_dir)
+    world = WorldConfig.load(_default_path()) if world is None else world
+    world.validate()
+    cfg = RunConfig.load(policy_dir / "run.yaml")
+    if cfg.task != "balance":
+        raise ValueError(f"policy_dir {policy_dir}: task {cfg.task!r}; the emulator world runs the balance "
+                         "protocol only (insertion is not emulated yet)")
+    onnx = policy_dir / "policy.onnx"
+    side = load_sidecar(onnx)
+    pol = Policy(onnx) if policy is None else policy
+    sim_path = policy_dir / "eval" / "results.json"
+    sim = json.loads(sim_path.read_text()) if sim_path.is_file() else None
+    if sim_trials is None:
+        sim_trials = int(sim["trials_per_condition"]) if sim else 10
+    if not (isinstance(trials, int) and 1 <= trials <= sim_trials):
+        raise ValueError(f"trials: expected an integer in [1, {sim_trials}] (the simulator's batch), got {trials!r}")
+    cal, cal_name = _calibration(calibration, world)
+    overrides = dict(overrides or {})
+    proto = protocol_for(cfg.task, trials=sim_trials, task_overrides={**cfg.task_overrides, **overrides})
+    proto.validate()
+    names = [c.name for c in proto.conditions]
+    if conditions is not None:
+        bad = [c for c in conditions if c not in names]
+        if bad:
+            raise ValueError(f"conditions: unknown {bad}; expected names from {names}")
+    dt = float(side["control"]["dt_s"])
+    per, groups, details = {}, {}, {}
+    for i, cond in enumerate(proto.conditions):
+        if conditions is not None and cond.name not in conditions:
+            continue
+        env = make_env(cfg, seed_offset=EVAL_SEED_OFFSET + i, num_envs=sim_trials, **{**overrides, **cond.overrides})
+        task = base_env(env)
+        steps = int(task.max_episode_length)
+        if abs(task.control_dt - dt) > 1e-9:
+            raise ValueError(f"policy_dir {policy_dir}: sidecar control period {dt} s != the task's {task.control_dt} s")
+        recs = []
+        for j in range(trials):
+            w = _balance_world(task, j, world, side["observation"]["modules"], trial=1000 * i + j)
+            recs.append(run_world_trial(w, side, pol, cal, steps, tare_seconds=tare_seconds, contact_gate=contact_gate,
+                                        cop_method=cop_method))
+            if console is not None:
+                r = recs[-1]
+                console.print(f"  world {world.name} {policy_dir.name} {cond.name} trial {j}: "
+                              f"{'fell at' if r['terminated'] else 'held'} {r['time_s']:.2f} s "
+                              f"({r['holds']} holds, {r['frames']} frames, {r['wall_s']:.1f} s wall)")
+        per[cond.name] = {k: [r[k] for r in recs] for k in ("time_s", "terminated", "time_out", "diverged", "steps")}
+        details[cond.name] = [{k: r[k] for k in ("holds", "frames", "gate_noise_mN", "safety", "wall_s")} for r in recs]
+        groups[cond.name] = cond.group
+    rows = summarize(proto.kind, per, groups)
+    res = {"policy": str(policy_dir), "label": sim["label"] if sim else cfg.obs, "kind": proto.kind,
+           "world": world.to_dict(), "world_name": world.name, "calibration": cal_name,
+           "trials_per_condition": trials, "sim_trials_per_condition": sim_trials, "eval_cap_s": proto.eval_cap_s,
+           "task_overrides": overrides, "contact_gate": contact_gate, "cop_method": cop_method, "trials": per, "groups": groups,
+           "details": details, "rows": rows, "sim": _sim_rows(sim, per, groups, summarize) if sim else None}
+    if write:
+        _write(Path(out) if out else policy_dir / "eval", res)
+    return res
+
+
+def _default_path():
+    from .world_config import default_world_path
+
+    return default_world_path()
+
+
+def _sim_rows(sim: dict, per: dict, groups: dict, summarize) -> dict:
+    """The simulator's rows (shipped results): over all its trials of the conditions run here,
+    and over the same trial indices (paired)."""
+    all_t = {c: sim["trials"][c] for c in per if c in sim["trials"]}
+    paired = {c: {k: v[:len(per[c]["time_s"])] for k, v in rec.items()} for c, rec in all_t.items()}
+    g = {c: groups[c] for c in all_t}
+    return {"source": "eval/results.json", "trials_per_condition": sim.get("trials_per_condition"),
+            "rows": summarize(sim["kind"], all_t, g), "paired_rows": summarize(sim["kind"], paired, g)}
+
+
+def world_tables(results: list[dict]) -> str:
+    """Markdown: per representation and condition, simulator (all trials, and the paired
+    trials), emulator world, and the ratio emulator / simulator (paired)."""
+    lines = ["| Representation | condition | simulator (all) | simulator (paired) | emulator world | ratio |",
+             "|---|---|---|---|---|---|"]
+    for r in results:
+        sim = {row["condition"]: row for row in (r["sim"] or {}).get("rows", [])}
+        paired = {row["condition"]: row for row in (r["sim"] or {}).get("paired_rows", [])}
+        for row in r["rows"]:
+            c = row["condition"]
+            m = row["time_to_fall_mean"]
+            s_all, s_p = sim.get(c), paired.get(c)
+            ratio = m / s_p["time_to_fall_mean"] if s_p and s_p["time_to_fall_mean"] > 0 else math.nan
+            fmt = lambda x: "–" if x is None else (f"{x['time_to_fall_mean']:.2f} ± {x['time_to_fall_std']:.2f} "  # noqa: E731
+                                                   f"(n={x['trials']})")
+            lines.append(f"| {r['label']} | {c} | {fmt(s_all)} | {fmt(s_p)} | {fmt(row)} | "
+                         f"{'–' if math.isnan(ratio) else f'{ratio:.2f}'} |")
+    r0 = results[0]
+    lines += ["", f"Time-to-fall (s), mean ± std over trials. World {r0['world_name']!r}, calibration "
+                  f"{r0['calibration']!r}, {r0['trials_per_condition']} emulator trials per condition (the first of "
+                  f"the simulator's {r0['sim_trials_per_condition']}, same seeds); cap {r0['eval_cap_s']:g} s."]
+    return "\n".join(lines) + "\n"
+
+
+def _write(out_dir: Path, res: dict) -> dict:
+    from copskin.io.files import atomic_write_text
+
+    stem = f"world_{res['world_name']}" + ("" if res["calibration"] == "truth" else f"_{Path(res['calibration']).stem}")
+    paths = {"json": out_dir / f"{stem}.json", "md": out_dir / f"{stem}.md"}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(paths["json"], json.dumps(res, indent=1))
+    atomic_write_text(paths["md"], world_tables([res]))
+    res["written"] = {k: str(v) for k, v in paths.items()}
+    return paths
