@@ -234,7 +234,7 @@ class EmulatedWorld:
         self.fell_at: float | None = None
         st = cfg.stream
         # the stream runs before the trial: the first frame is sent one period (plus the latency) early
-        self._k = -int(math.ceil((st.delay_s + st.jitter_s) * st.rate_hz)) - 1
+        self._k = -int(math.ceil((st.delay_s + st.jitter_s) * st.rate_hz - 1e-9)) - 1
         self._next_send = self._send_time(self._k)
 
     # clock ---------------------------------------------------------------------------------

@@ -58,8 +58,8 @@ def _finite(owner: str, name: str, v, lo: float | None = 0.0, hi: float | None =
     if ok and hi is not None:
         ok = v < hi
     if not ok:
-        rng = (f"{'>' if strict else '>='} {lo}" if lo is not None else "finite") + (f" and < {hi}" if hi is not None
-                                                                                       else "")
+        rng = (f"{'>' if strict else '>='} {lo:g}" if lo is not None else "finite") + (
+            f" and < {hi:g}" if hi is not None else "")
         raise ValueError(f"{owner}.{name}: expected a number {rng}, got {v!r}")
 
 

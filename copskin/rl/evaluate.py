@@ -15,6 +15,15 @@ of the evaluation (the task config's ``eval_cap_s``: balancing 20 s, insertion 3
 recorded as ``eval_cap_s`` in the JSON and under the tables. ``--set KEY=VALUE`` overrides
 the task config of every condition (on top of the run's ``task_overrides``), e.g. ``--set
 eval_cap_s=40``.
+
+``--world emulator`` runs the same protocol (conditions, seeds, cap, metric) through the
+deployment stack instead of the simulator (:mod:`copskin.hardware.world_eval`): an emulated
+"real" world described by ``--world-config`` (default ``copskin/hardware/data/real.yaml``,
+:mod:`copskin.hardware.world_config`), the emulator's XELA server, the client with
+``--world-calibration``, CoP, the exported ONNX policy and the safety layer. Each policy
+directory needs ``policy.onnx`` and ``policy.yaml``; results go to
+``<dir>/eval/world_<name>.{json,md}`` (or ``--out``), next to — never over — the simulator's
+``results.json``, and the table puts both side by side.
 """
 
 from __future__ import annotations
@@ -192,6 +201,18 @@ def add_arguments(p) -> None:
     p.add_argument("--out", default=None, help="where the pooled tables of several runs go")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="task config override for every condition (YAML value), e.g. --set eval_cap_s=40")
+    p.add_argument("--world", choices=("sim", "emulator"), default="sim",
+                   help="'sim': the training simulator (default); 'emulator': through the deployment stack in the "
+                        "emulated real world (docs/world.md)")
+    p.add_argument("--world-config", default=None, metavar="YAML",
+                   help="with --world emulator: the world's gap (default copskin/hardware/data/real.yaml)")
+    p.add_argument("--world-calibration", default="truth", metavar="truth|nominal|YAML",
+                   help="with --world emulator: the skin calibration the client uses: 'truth' (the emulated skin's "
+                        "true file), 'nominal' (none), or a calibration YAML (hw check / calibrate fit)")
+    p.add_argument("--cop-method", choices=("paper", "refined"), default="paper",
+                   help="with --world emulator: the deploy observation's taxels -> CoP estimator (default paper)")
+    p.add_argument("--ball", action="append", default=None, metavar="NAME",
+                   help="with --world emulator: only these conditions (repeatable; default all)")
 
 
 def run(args) -> int:
@@ -204,6 +225,8 @@ def run(args) -> int:
     from .runner import task_name
     from .train import _pairs
 
+    if getattr(args, "world", "sim") == "emulator":
+        return _run_world(args)
     check_run_dirs(args.runs, checkpoint=args.checkpoint)
     if args.out is not None:
         output_dir(args.out, "--out")
@@ -221,4 +244,65 @@ def run(args) -> int:
         return 0
     _, md = evaluate_runs(args.runs, trials=args.trials, out=args.out, console=console, overrides=over)
     console.print(md)
+    return 0
+
+
+def _run_world(args) -> int:
+    """``copskin eval ... --world emulator`` (module docstring); every argument checked first."""
+    import yaml
+    from rich.console import Console
+
+    from copskin.errors import UsageError, input_file, output_dir, user_input
+    from copskin.hardware.world_config import WorldConfig, default_world_path
+    from copskin.hardware.world_eval import CALIBRATIONS, evaluate_in_world, world_tables
+
+    from .config import RunConfig, check_run_dirs
+    from .train import _pairs
+
+    if args.checkpoint is not None:
+        raise UsageError("--checkpoint: not with --world emulator (the world runs the exported policy.onnx)")
+    dirs = check_run_dirs(args.runs, need_checkpoint=False, need=("policy.onnx", "policy.yaml"))
+    for d, r in zip(dirs, args.runs):
+        task = RunConfig.load(d / "run.yaml").task
+        if task != "balance":
+            raise UsageError(f"RUN {r}: task {task!r}; --world emulator runs the balance protocol only")
+    path = default_world_path() if args.world_config is None else input_file(args.world_config, "--world-config")
+    with user_input(f"--world-config {path}", (ValueError, TypeError, yaml.YAMLError)):
+        world = WorldConfig.load(path)
+    cal = args.world_calibration
+    if cal not in CALIBRATIONS:
+        from copskin.hardware.calibration import XelaCalibration
+
+        input_file(cal, "--world-calibration")
+        with user_input(f"--world-calibration {cal}", (ValueError, KeyError, TypeError, yaml.YAMLError)):
+            cal = XelaCalibration.load(cal)
+    if args.out is not None:
+        output_dir(args.out, "--out")
+    over = _pairs(getattr(args, "set", []), "--set")
+    from copskin.rl.protocol import protocol_for
+
+    for d in dirs:
+        with user_input("--set"):
+            proto = protocol_for("balance", task_overrides={**RunConfig.load(d / "run.yaml").task_overrides, **over})
+    if args.ball:
+        names = [c.name for c in proto.conditions]
+        bad = [b for b in args.ball if b not in names]
+        if bad:
+            raise UsageError(f"--ball {bad[0]}: expected one of {names}")
+    console = Console()
+    results = []
+    for d, r in zip(dirs, args.runs):
+        with user_input(f"RUN {r}", (ValueError,)):
+            sim_path = d / "eval" / "results.json"
+            import json as _json
+
+            sim_trials = _json.loads(sim_path.read_text())["trials_per_condition"] if sim_path.is_file() else 10
+            if args.trials > sim_trials:
+                raise ValueError(f"--trials {args.trials}: at most the simulator's {sim_trials} trials per condition "
+                                 f"(eval/results.json), so every trial is paired")
+        res = evaluate_in_world(d, world, trials=args.trials, calibration=cal, overrides=over, console=console,
+                                out=args.out, conditions=args.ball, cop_method=args.cop_method)
+        results.append(res)
+        console.print(f"wrote {res['written']['json']}")
+    console.print(world_tables(results))
     return 0
