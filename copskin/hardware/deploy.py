@@ -97,7 +97,7 @@ class DeployStats:
 def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | None,
              recorder=None, stop=lambda: False, max_holds: int | None = None,
              contact_gate: bool = True, gate_noise: float | None = None, clock=time.monotonic,
-             sleep=time.sleep, initial_targets=None, cop_method: str = "paper") -> DeployStats:
+             sleep=time.sleep, initial_targets=None, cop_method: str = "paper", builder=None) -> DeployStats:
     """The control loop of the module docstring for ``steps`` ticks (``None``: until ``stop()``).
 
     With ``max_holds``, more than that many consecutive held ticks end the loop: the last
@@ -109,12 +109,14 @@ def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | N
     starts (the first previous target of the pipeline and the safety layer; default the
     measured ``q``). The previous action in the observation is the clipped action
     ``clip(a, −1, 1)``, as in training (the tasks observe ``a.clamp(−1, 1)``). ``cop_method``:
-    the taxels → CoP estimator of the observation (:class:`~.policy.ObservationBuilder`)."""
+    the taxels → CoP estimator of the observation (:class:`~.policy.ObservationBuilder`);
+    ``builder``: an observation builder to use instead (e.g. the emulator world's oracle)."""
     if max_holds is not None and not (isinstance(max_holds, int) and max_holds >= 0):
         raise ValueError(f"max_holds: expected an integer >= 0 or None, got {max_holds!r}")
     from copskin.tasks.actions import apply_actions
 
-    builder = ObservationBuilder(sidecar, contact_gate=contact_gate, gate_noise=gate_noise, cop_method=cop_method)
+    if builder is None:
+        builder = ObservationBuilder(sidecar, contact_gate=contact_gate, gate_noise=gate_noise, cop_method=cop_method)
     act = sidecar["action"]
     dt = float(sidecar["control"]["dt_s"])
     lower = torch.tensor(act["joint_lower_rad"], dtype=torch.float64)

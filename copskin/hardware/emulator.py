@@ -278,7 +278,11 @@ def add_arguments(parser) -> None:
                         help="never increment 'message' (as the vendor's simulator); the server time still advances")
     parser.add_argument("--source", nargs="+", default=["scripted"], metavar="KIND",
                         help="'scripted' (CoP-model presses on the fingertips), 'sim' (MuJoCo hand, a probe "
-                             "pressing --press-module with 1 ± 0.5 N) or 'replay FILE' (a recording)")
+                             "pressing --press-module with 1 ± 0.5 N), 'idle' (nothing touches the skin) or "
+                             "'replay FILE' (a recording)")
+    parser.add_argument("--world", default=None, metavar="YAML",
+                        help="serve the skin of an emulated world (real.yaml, docs/world.md) instead of "
+                             "--seed/--noise/--nominal-skin")
     parser.add_argument("--press-module", default="index_tip", help="the pad the 'sim' probe presses")
     parser.add_argument("--rate", type=positive_float, default=None, help="frames per second (default 100, or the recording's)")
     parser.add_argument("--duration", type=positive_float, default=None, help="stop after this many seconds")
@@ -302,8 +306,10 @@ def _check_args(args) -> None:
         input_file(args.source[1], "--source replay")
         if args.calibration_out:
             raise UsageError("--calibration-out: only for the scripted and sim sources (a replay has no skin model)")
-    elif kind not in ("scripted", "sim") or len(args.source) != 1:
-        raise UsageError(f"--source {' '.join(args.source)!r}: expected 'scripted', 'sim' or 'replay FILE'")
+    elif kind not in ("scripted", "sim", "idle") or len(args.source) != 1:
+        raise UsageError(f"--source {' '.join(args.source)!r}: expected 'scripted', 'sim', 'idle' or 'replay FILE'")
+    if getattr(args, "world", None):
+        input_file(args.world, "--world")
     if kind == "sim" and args.press_module not in allegro_right():
         raise UsageError(f"--press-module {args.press_module!r}: expected a module name from "
                          f"{list(allegro_right())}")
@@ -323,11 +329,23 @@ def _source_from_args(args):
         flag = f"--source replay {args.source[1]}"
         with user_input(flag, (ValueError, OSError), fields={"path": flag}):
             return ReplaySource(args.source[1]), None
-    if args.nominal_skin:
+    if getattr(args, "world", None):
+        import yaml
+
+        from .world import world_response
+        from .world_config import WorldConfig
+
+        with user_input(f"--world {args.world}", (ValueError, TypeError, yaml.YAMLError)):
+            response = world_response(WorldConfig.load(args.world))
+    elif args.nominal_skin:
         response = TaxelResponse(XelaCalibration.nominal_for(), noise=args.noise, seed=args.seed)
     else:
         response = TaxelResponse.randomized(seed=args.seed, noise=args.noise)
     rate = args.rate or 100.0
+    if kind == "idle":
+        from .sources import StaticForces
+
+        return ResponseSource(StaticForces(), response, rate=rate), response.truth
     if kind == "sim":
         from .sim import SimForces, probe_scene
 

@@ -48,7 +48,7 @@ from .protocol import Layout
 from .sources import FrameSource, TaxelResponse, perturbed_rotations
 from .world_config import WorldConfig
 
-__all__ = ["WorldSkin", "EmulatedWorld", "WorldHand", "actuator_values"]
+__all__ = ["WorldSkin", "EmulatedWorld", "WorldHand", "actuator_values", "world_response"]
 
 _EPS = 1e-9
 
@@ -86,12 +86,8 @@ class WorldSkin:
         if bad:
             raise ValueError(f"modules: {bad} are not in the layout")
         self.arrays = [arrays[m] for m in self.modules]
-        self.truth = self.true_calibration(cfg, self.layout)
-        rng = np.random.default_rng([cfg.seed, 1])
-        T = self.layout.num_taxels
-        self.dead = rng.random(T) < s.dead_fraction
-        self.response = TaxelResponse(self.truth, noise=s.noise_counts, dead=self.dead, dead_value=0,
-                                      seed=int(np.random.default_rng([cfg.seed, 2, trial]).integers(2 ** 31)))
+        self.response = world_response(cfg, trial, self.layout)
+        self.truth, self.dead = self.response.truth, self.response.dead
         self._slices = [self.layout.slice(m) for m in self.modules]
         if s.response == "elastic":
             from copskin.calibration.response import ElasticLayer, press_scale
@@ -153,6 +149,17 @@ class WorldSkin:
     def counts(self, forces_s, t: float) -> np.ndarray:
         """Counts ``(T, 3)`` uint16 of sensor-frame forces at trial time ``t`` (drift included)."""
         return self.response.counts(forces_s, temp=np.full(self.layout.num_taxels, self.temperature(t)))[0]
+
+
+def world_response(cfg: WorldConfig, trial: int = 0, layout: Layout | None = None) -> TaxelResponse:
+    """The world's skin as a :class:`~.sources.TaxelResponse`: its true calibration
+    (:meth:`WorldSkin.true_calibration`), ``noise_counts``, dead taxels reading 0; the noise
+    seed takes ``trial``. (``copskin emulate --world`` serves it too.)"""
+    cfg.validate()
+    truth = WorldSkin.true_calibration(cfg, layout)
+    dead = truth.masked.copy()
+    return TaxelResponse(truth, noise=cfg.skin.noise_counts, dead=dead, dead_value=0,
+                         seed=int(np.random.default_rng([cfg.seed, 2, trial]).integers(2 ** 31)))
 
 
 def actuator_values(model) -> dict[str, np.ndarray]:

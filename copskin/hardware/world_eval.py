@@ -42,12 +42,56 @@ import time
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from .world_config import WorldConfig
 
-__all__ = ["evaluate_in_world", "run_world_trial", "world_tables", "CALIBRATIONS"]
+__all__ = ["evaluate_in_world", "run_world_trial", "world_tables", "OracleBuilder", "CALIBRATIONS", "OBSERVATIONS"]
 
 CALIBRATIONS = ("truth", "nominal")
+#: ``deploy``: the hardware observation (taxels → CoP); ``oracle``: the simulator's own contact
+#: observation of the world's true state (a diagnostic that bypasses the skin)
+OBSERVATIONS = ("deploy", "oracle")
+
+
+def _oracle_class():
+    from .policy import ObservationBuilder
+
+    class OracleBuilder(ObservationBuilder):
+        """The deploy observation with its contact part replaced by the training simulator's
+        contact observation of the world's current true state (:class:`~copskin.sim.contact.SimCoP`,
+        normal-only as in training; ``taxel``: its ``cop_to_taxels``), no noise, no delay.
+        Joint angles and the previous action still come through the deploy path. A diagnostic:
+        it separates the skin → CoP gap from the rest of the world's gap."""
+
+        def __init__(self, sidecar, world):
+            super().__init__(sidecar, contact_gate=False)
+            from copskin.sim.contact import SimCoP
+
+            self.world = world
+            self.reader = SimCoP(world.model, modules=self.modules, normal_only=self.normal_only)
+
+        def contact(self, module_forces):
+            from copskin.tactile.cop import CoPResult
+            from copskin.tactile.representations import encode
+
+            c = self.reader.from_data(self.world.data)
+            if self.rep == "base":
+                return np.zeros(0)
+            if self.rep == "taxel":
+                return encode("taxel", taxel_forces=list(self.reader.taxels(c).values())).numpy()
+            res = CoPResult(force=torch.from_numpy(c.force), point=torch.from_numpy(c.point),
+                            normal=torch.zeros(len(self.modules), 3, dtype=torch.float64),
+                            active=torch.from_numpy(c.active))
+            return encode(self.rep, res).numpy()
+
+    return OracleBuilder
+
+
+def __getattr__(name):
+    if name == "OracleBuilder":
+        return _oracle_class()
+    raise AttributeError(name)
 
 
 def _calibration(which, world: WorldConfig):
@@ -64,7 +108,8 @@ def _calibration(which, world: WorldConfig):
 
 
 def run_world_trial(world, side: dict, policy, calibration, steps: int, tare_seconds: float = 1.0,
-                    contact_gate: bool = True, max_step: float = 0.05, cop_method: str = "paper") -> dict:
+                    contact_gate: bool = True, max_step: float = 0.05, cop_method: str = "paper",
+                    observation: str = "deploy") -> dict:
     """One trial in ``world`` (an :class:`~.world.EmulatedWorld` with a referee) for at most
     ``steps`` control ticks through the deploy path (module docstring, steps 1–3). Returns
     ``{"time_s", "terminated", "time_out", "diverged", "steps", "holds", "frames",
@@ -98,7 +143,8 @@ def run_world_trial(world, side: dict, policy, calibration, steps: int, tare_sec
         policy.reset()
         stats = run_loop(policy, side, client, hand, safety, steps, stop=world.check, max_holds=None,
                          contact_gate=contact_gate, gate_noise=gate_noise, clock=world.clock, sleep=world.sleep,
-                         initial_targets=hand.targets, cop_method=cop_method)
+                         initial_targets=hand.targets, cop_method=cop_method,
+                         builder=_oracle_class()(side, world) if observation == "oracle" else None)
         if world.fell_at is None:
             world.advance_to(stats.steps * dt)
             world.check()
@@ -121,7 +167,12 @@ def _balance_world(task, j: int, world_cfg: WorldConfig, modules, trial: int):
     model, data = task.render_data(j)
     z_min = float(task.plate_top0 - task.ball_spec.radius)
     bz = int(task.ball_q) + 2
-    nominal = {k: v for k, v in task.dynamics.per_joint().items() if k in ("kp", "kv", "damping", "frictionloss")}
+    from copskin.robot.dynamics import HandDynamics
+
+    # the world's hand is the nominal hand for the task's gains, whatever actuators.yaml the
+    # simulator uses (an identified file aligns the simulator to the hand, not the hand to it)
+    nominal = {k: v for k, v in HandDynamics(kp=task.cfg.kp, kv=task.cfg.kv).per_joint().items()
+               if k in ("kp", "kv", "damping", "frictionloss")}
     return EmulatedWorld(model, data, world_cfg, modules, task.targets[j].numpy(), nominal=nominal, trial=trial,
                          referee=lambda d: bool(d.qpos[bz] < z_min))
 
@@ -129,7 +180,7 @@ def _balance_world(task, j: int, world_cfg: WorldConfig, modules, trial: int):
 def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int = 10, calibration="truth",
                       sim_trials: int | None = None, overrides: dict | None = None, console=None,
                       contact_gate: bool = True, tare_seconds: float = 1.0, write: bool = True, out=None,
-                      policy=None, conditions=None, cop_method: str = "paper") -> dict:
+                      policy=None, conditions=None, cop_method: str = "paper", observation: str = "deploy") -> dict:
     """Evaluate a shipped/exported policy directory through the world (module docstring).
 
     Args:
@@ -145,6 +196,7 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
         conditions: condition names to run (default all).
         cop_method: the deploy observation's taxels → CoP estimator (``"paper"``, deploy's
             default, or ``"refined"``).
+        observation: ``"deploy"`` (the hardware observation) or ``"oracle"`` (:class:`OracleBuilder`).
     """
     from copskin.rl.config import RunConfig
     from copskin.rl.protocol import EVAL_SEED_OFFSET, protocol_for, summarize
@@ -152,6 +204,10 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
 
     from .policy import Policy, load_sidecar
 
+    if observation not in OBSERVATIONS:
+        raise ValueError(f"observation: expected one of {OBSERVATIONS}, got {observation!r}")
+    if cop_method not in ("paper", "refined"):
+        raise ValueError(f"cop_method: expected 'paper' or 'refined', got {cop_method!r}")
     policy_dir = Path(policy_dir)
     world = WorldConfig.load(_default_path()) if world is None else world
     world.validate()
@@ -191,7 +247,7 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
         for j in range(trials):
             w = _balance_world(task, j, world, side["observation"]["modules"], trial=1000 * i + j)
             recs.append(run_world_trial(w, side, pol, cal, steps, tare_seconds=tare_seconds, contact_gate=contact_gate,
-                                        cop_method=cop_method))
+                                        cop_method=cop_method, observation=observation))
             if console is not None:
                 r = recs[-1]
                 console.print(f"  world {world.name} {policy_dir.name} {cond.name} trial {j}: "
@@ -204,7 +260,8 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
     res = {"policy": str(policy_dir), "label": sim["label"] if sim else cfg.obs, "kind": proto.kind,
            "world": world.to_dict(), "world_name": world.name, "calibration": cal_name,
            "trials_per_condition": trials, "sim_trials_per_condition": sim_trials, "eval_cap_s": proto.eval_cap_s,
-           "task_overrides": overrides, "contact_gate": contact_gate, "cop_method": cop_method, "trials": per, "groups": groups,
+           "task_overrides": overrides, "contact_gate": contact_gate, "cop_method": cop_method,
+           "observation": observation, "trials": per, "groups": groups,
            "details": details, "rows": rows, "sim": _sim_rows(sim, per, groups, summarize) if sim else None}
     if write:
         _write(Path(out) if out else policy_dir / "eval", res)
@@ -246,7 +303,8 @@ def world_tables(results: list[dict]) -> str:
                          f"{'–' if math.isnan(ratio) else f'{ratio:.2f}'} |")
     r0 = results[0]
     lines += ["", f"Time-to-fall (s), mean ± std over trials. World {r0['world_name']!r}, calibration "
-                  f"{r0['calibration']!r}, {r0['trials_per_condition']} emulator trials per condition (the first of "
+                  f"{r0['calibration']!r}, observation {r0.get('observation', 'deploy')!r} (CoP "
+                  f"{r0.get('cop_method', 'paper')!r}), {r0['trials_per_condition']} emulator trials per condition (the first of "
                   f"the simulator's {r0['sim_trials_per_condition']}, same seeds); cap {r0['eval_cap_s']:g} s."]
     return "\n".join(lines) + "\n"
 
@@ -255,6 +313,8 @@ def _write(out_dir: Path, res: dict) -> dict:
     from copskin.io.files import atomic_write_text
 
     stem = f"world_{res['world_name']}" + ("" if res["calibration"] == "truth" else f"_{Path(res['calibration']).stem}")
+    stem += "" if res.get("cop_method", "paper") == "paper" else f"_{res['cop_method']}"
+    stem += "" if res.get("observation", "deploy") == "deploy" else f"_{res['observation']}"
     paths = {"json": out_dir / f"{stem}.json", "md": out_dir / f"{stem}.md"}
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(paths["json"], json.dumps(res, indent=1))

@@ -211,6 +211,9 @@ def add_arguments(p) -> None:
                         "true file), 'nominal' (none), or a calibration YAML (hw check / calibrate fit)")
     p.add_argument("--cop-method", choices=("paper", "refined"), default="paper",
                    help="with --world emulator: the deploy observation's taxels -> CoP estimator (default paper)")
+    p.add_argument("--observation", choices=("deploy", "oracle"), default="deploy",
+                   help="with --world emulator: 'deploy' (taxels -> CoP, the hardware path) or 'oracle' (the "
+                        "simulator's contact observation of the world's true state: a diagnostic)")
     p.add_argument("--ball", action="append", default=None, metavar="NAME",
                    help="with --world emulator: only these conditions (repeatable; default all)")
 
@@ -301,7 +304,8 @@ def _run_world(args) -> int:
                 raise ValueError(f"--trials {args.trials}: at most the simulator's {sim_trials} trials per condition "
                                  f"(eval/results.json), so every trial is paired")
         res = evaluate_in_world(d, world, trials=args.trials, calibration=cal, overrides=over, console=console,
-                                out=args.out, conditions=args.ball, cop_method=args.cop_method)
+                                out=args.out, conditions=args.ball, cop_method=args.cop_method,
+                                observation=args.observation)
         results.append(res)
         console.print(f"wrote {res['written']['json']}")
     console.print(world_tables(results))

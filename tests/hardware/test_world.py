@@ -231,3 +231,27 @@ def test_emulator_eval_of_the_shipped_cop_policy_end_to_end(tmp_path):
     assert res["sim"]["rows"][0]["time_to_fall_mean"] == pytest.approx(np.mean(sim["trials"]["tennis"]["time_s"]))
     md = (tmp_path / "world_real.md").read_text()
     assert "| cop | tennis |" in md and "simulator (paired)" in md
+
+
+def test_hw_check_on_the_worlds_skin_finds_its_dead_taxels_and_offsets(servers, tmp_path, capsys):
+    """Bring-up on the emulated world: `copskin hw check` against the world's idle skin writes
+    a calibration whose offsets are the skin's true idle counts and whose masked taxels are
+    exactly the world's dead ones (the file `--world-calibration` then takes)."""
+    from copskin.cli import main
+    from copskin.hardware.calibration import XelaCalibration
+    from copskin.hardware.sources import ResponseSource, StaticForces
+    from copskin.hardware.world import world_response
+
+    response = world_response(WorldConfig())
+    srv = servers(ResponseSource(StaticForces(), response, rate=100.0))
+    out = tmp_path / "skin.yaml"
+    assert main(["hw", "check", "--xela", srv.url, "--out", str(out), "--seconds", "1", "--no-press"]) == 1
+    assert "dead" in capsys.readouterr().out  # the dead taxels are the problem it reports
+    cal = XelaCalibration.load(out)
+    truth = response.truth
+    assert response.dead.sum() >= 3 and cal.masked.tolist() == response.dead.tolist()
+    live = ~response.dead
+    # idle means over the window (>= 50 frames of 3.5-count noise even on a loaded machine):
+    # within 2.5 counts (~3.5 mN) of the true offsets, z included (~36 600, not 32 768)
+    assert np.abs(cal.offset[live] - truth.offset[live]).max() < 2.5
+    assert np.abs(truth.offset[live] - 32768).max() > 1000  # far from nominal: the check measured them
