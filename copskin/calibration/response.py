@@ -90,9 +90,30 @@ class ElasticLayer:
         return asdict(self)
 
 
+#: (id(array), tensor versions, layer geometry, dtype) -> (array, element points): the points
+#: depend only on the array's geometry and the layer, and building them (a frame per taxel)
+#: costs more than the kernel integral itself
+_ELEMENT_CACHE: dict = {}
+
+
 def _element_points(array: SensorArray, layer: ElasticLayer, dtype) -> tuple[torch.Tensor, torch.Tensor, float]:
     """Quadrature points ``(N, Q, 3)`` of the sensing elements, their plane normals ``(N, 3)``
-    and the area per point (m²)."""
+    and the area per point (m²); cached per array geometry and layer (a tensor changed in
+    place gets new points)."""
+    pos, nrm = array.positions, array.normals
+    key = (id(array), pos._version, nrm._version, pos.data_ptr(), nrm.data_ptr(), float(layer.area_scale),
+           float(layer.depth_per_pitch), int(layer.quad), dtype)
+    hit = _ELEMENT_CACHE.get(key)
+    if hit is not None and hit[0] is array:
+        return hit[1]
+    out = _element_points_uncached(array, layer, dtype)
+    if len(_ELEMENT_CACHE) > 256:
+        _ELEMENT_CACHE.clear()
+    _ELEMENT_CACHE[key] = (array, out)
+    return out
+
+
+def _element_points_uncached(array: SensorArray, layer: ElasticLayer, dtype):
     side = layer.area_scale * array.pitch
     k = int(layer.quad)
     u = (torch.arange(k, dtype=dtype) + 0.5) / k * side - 0.5 * side

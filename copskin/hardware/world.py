@@ -96,6 +96,14 @@ class WorldSkin:
                                       contact_radius=s.elastic_contact_radius, quad=s.elastic_quad,
                                       kind="kernel", press_calibrated=False)
             self.layer.validate()
+            # modules of one geometry (the four fingertips) share one batched kernel call
+            self._groups = []
+            for j, a in enumerate(self.arrays):
+                g = next((g for g in self._groups if _same_geometry(self.arrays[g[0]], a)), None)
+                if g is None:
+                    self._groups.append([j])
+                else:
+                    g.append(j)
             self._scale = [press_scale(a, self.layer) for a in self.arrays]
         else:
             from copskin.tactile.multi import MultiCoPModel
@@ -131,10 +139,15 @@ class WorldSkin:
         if self.cfg.response == "elastic":
             from copskin.calibration.response import elastic_taxel_forces
 
-            for j in np.flatnonzero(active):
-                f = elastic_taxel_forces(torch.from_numpy(contact.force[j]), torch.from_numpy(contact.point[j]),
-                                         torch.from_numpy(contact.normal[j]), self.arrays[j], self.layer)
-                out[self._slices[j]] = self._scale[j] * f.numpy()
+            on = np.flatnonzero(active)
+            for group in self._groups:  # one batched call per module geometry
+                js = [j for j in on if j in group]
+                if not js:
+                    continue
+                f = elastic_taxel_forces(torch.from_numpy(contact.force[js]), torch.from_numpy(contact.point[js]),
+                                         torch.from_numpy(contact.normal[js]), self.arrays[js[0]], self.layer)
+                for b, j in enumerate(js):
+                    out[self._slices[j]] = self._scale[j] * f[b].numpy()
         else:
             with torch.no_grad():
                 per = self._mapping.cop_to_taxels(torch.from_numpy(np.ascontiguousarray(contact.force)),
@@ -149,6 +162,11 @@ class WorldSkin:
     def counts(self, forces_s, t: float) -> np.ndarray:
         """Counts ``(T, 3)`` uint16 of sensor-frame forces at trial time ``t`` (drift included)."""
         return self.response.counts(forces_s, temp=np.full(self.layout.num_taxels, self.temperature(t)))[0]
+
+
+def _same_geometry(a, b) -> bool:
+    return (a.num_taxels == b.num_taxels and float(a.pitch) == float(b.pitch)
+            and torch.equal(a.positions, b.positions) and torch.equal(a.normals, b.normals))
 
 
 def world_response(cfg: WorldConfig, trial: int = 0, layout: Layout | None = None) -> TaxelResponse:
