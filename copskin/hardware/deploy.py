@@ -97,7 +97,8 @@ class DeployStats:
 def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | None,
              recorder=None, stop=lambda: False, max_holds: int | None = None,
              contact_gate: bool = True, gate_noise: float | None = None, clock=time.monotonic,
-             sleep=time.sleep, initial_targets=None, cop_method: str = "paper", builder=None) -> DeployStats:
+             sleep=time.sleep, initial_targets=None, cop_method: str = "paper", builder=None,
+             cop_normal: str = "estimate") -> DeployStats:
     """The control loop of the module docstring for ``steps`` ticks (``None``: until ``stop()``).
 
     With ``max_holds``, more than that many consecutive held ticks end the loop: the last
@@ -109,14 +110,16 @@ def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | N
     starts (the first previous target of the pipeline and the safety layer; default the
     measured ``q``). The previous action in the observation is the clipped action
     ``clip(a, −1, 1)``, as in training (the tasks observe ``a.clamp(−1, 1)``). ``cop_method``:
-    the taxels → CoP estimator of the observation (:class:`~.policy.ObservationBuilder`);
+    the taxels → CoP estimator of the observation and ``cop_normal`` the normal its normal-only
+    force is projected on (:class:`~.policy.ObservationBuilder`);
     ``builder``: an observation builder to use instead (e.g. the emulator world's oracle)."""
     if max_holds is not None and not (isinstance(max_holds, int) and max_holds >= 0):
         raise ValueError(f"max_holds: expected an integer >= 0 or None, got {max_holds!r}")
     from copskin.tasks.actions import apply_actions
 
     if builder is None:
-        builder = ObservationBuilder(sidecar, contact_gate=contact_gate, gate_noise=gate_noise, cop_method=cop_method)
+        builder = ObservationBuilder(sidecar, contact_gate=contact_gate, gate_noise=gate_noise, cop_method=cop_method,
+                                     cop_normal=cop_normal)
     act = sidecar["action"]
     dt = float(sidecar["control"]["dt_s"])
     lower = torch.tensor(act["joint_lower_rad"], dtype=torch.float64)
@@ -209,6 +212,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-contact-gate", action="store_true",
                         help="feed the CoP the raw taxel forces (default: connected active set + hysteresis, "
                              "no phantom contact from idle noise)")
+    parser.add_argument("--cop-method", choices=("paper", "refined"), default="paper",
+                        help="taxels -> CoP estimator of the observation (default the paper's)")
+    parser.add_argument("--cop-normal", choices=("estimate", "surface"), default="estimate",
+                        help="normal of the normal-only CoP force: the estimator's (default) or the sensing "
+                             "surface's, as the simulator projects (docs/world.md)")
     parser.add_argument("--record", default=None, help="HDF5 file recording every tick")
 
 
@@ -368,7 +376,9 @@ def run(args: argparse.Namespace) -> int:
                           f"on the {args.hand} hand; Ctrl-C stops")
             stats = run_loop(policy, side, client, hand, safety, args.steps, recorder,
                              stop=lambda: stopping["flag"], max_holds=args.max_hold,
-                             contact_gate=not args.no_contact_gate, gate_noise=_gate_noise(client, side, console))
+                             contact_gate=not args.no_contact_gate, gate_noise=_gate_noise(client, side, console),
+                             cop_method=getattr(args, "cop_method", "paper"),
+                             cop_normal=getattr(args, "cop_normal", "estimate"))
             if stats.aborted:
                 console.print(f"[red]deploy: stopped the hand: {stats.aborted}. Stream: {client.explain()}[/red]")
                 code = EXIT_ABORTED

@@ -21,7 +21,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-__all__ = ["Policy", "ObservationBuilder", "load_sidecar"]
+__all__ = ["Policy", "ObservationBuilder", "load_sidecar", "COP_NORMALS"]
+
+#: the normal the normal-only CoP observation projects on (:class:`ObservationBuilder`)
+COP_NORMALS = ("estimate", "surface")
 
 log = logging.getLogger(__name__)
 
@@ -103,10 +106,14 @@ class ObservationBuilder:
     ``contact_gate`` (default True) gates the taxel forces of CoP-based representations, with
     thresholds scaled to ``gate_noise`` (per-axis noise, N) when given; ``cop_method`` the
     taxels → CoP estimator (:class:`~copskin.tactile.multi.MultiCoPModel`: ``"paper"``, the
-    paper's weighted mean, or ``"refined"``)."""
+    paper's weighted mean, or ``"refined"``); ``cop_normal`` the normal that the normal-only
+    observation projects the force on: ``"estimate"`` (the estimator's ``n_cop``, the paper's)
+    or ``"surface"`` (the simulator's: the inward normal of the module's sensing surface at the
+    estimated point, :func:`copskin.robot.pads.pad_normals`, so hardware and training project
+    alike)."""
 
     def __init__(self, sidecar: dict, contact_gate: bool = True, gate_noise: float | None = None,
-                 cop_method: str = "paper"):
+                 cop_method: str = "paper", cop_normal: str = "estimate"):
         from copskin.robot.hand_data import JOINT_NAMES
         from copskin.tactile.multi import MultiCoPModel
         from copskin.tactile.representations import layout
@@ -122,7 +129,14 @@ class ObservationBuilder:
         if unknown:
             raise ValueError(f"sidecar observation.modules: unknown modules {unknown}")
         counts = [arrays[m].num_taxels for m in self.modules]
+        if cop_normal not in COP_NORMALS:
+            raise ValueError(f"cop_normal: expected one of {COP_NORMALS}, got {cop_normal!r}")
         self.cop = MultiCoPModel([arrays[m] for m in self.modules], normal_only=False, method=cop_method)
+        self.cop_normal = cop_normal
+        if cop_normal == "surface":
+            from copskin.robot.hand_data import MODULE_PLACEMENTS
+
+            self._kinds = [MODULE_PLACEMENTS[m].kind for m in self.modules]
         self.gate = None
         if contact_gate and self.rep not in ("base", "taxel"):
             from .contact_gate import ContactGate
@@ -169,7 +183,13 @@ class ObservationBuilder:
             taxels = [torch.as_tensor(g) for g in self.gate([t.numpy() for t in taxels])]
         with torch.no_grad():
             cop = self.cop.taxels_to_cop(taxels)
-        force = cop.normal_force() if self.normal_only else cop.force
+        if self.normal_only and self.cop_normal == "surface":
+            from copskin.robot.pads import pad_normals
+
+            n = torch.from_numpy(np.stack([pad_normals(k, cop.point[i].numpy()) for i, k in enumerate(self._kinds)]))
+            force = (cop.force * n).sum(-1, keepdim=True) * n
+        else:
+            force = cop.normal_force() if self.normal_only else cop.force
         on = cop.active.unsqueeze(-1)
         res = CoPResult(force=torch.where(on, force, 0.0), point=torch.where(on, cop.point, 0.0),
                         normal=torch.zeros_like(force), active=cop.active)

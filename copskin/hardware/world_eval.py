@@ -109,7 +109,7 @@ def _calibration(which, world: WorldConfig):
 
 def run_world_trial(world, side: dict, policy, calibration, steps: int, tare_seconds: float = 1.0,
                     contact_gate: bool = True, max_step: float = 0.05, cop_method: str = "paper",
-                    observation: str = "deploy") -> dict:
+                    observation: str = "deploy", cop_normal: str = "estimate") -> dict:
     """One trial in ``world`` (an :class:`~.world.EmulatedWorld` with a referee) for at most
     ``steps`` control ticks through the deploy path (module docstring, steps 1–3). Returns
     ``{"time_s", "terminated", "time_out", "diverged", "steps", "holds", "frames",
@@ -143,7 +143,7 @@ def run_world_trial(world, side: dict, policy, calibration, steps: int, tare_sec
         policy.reset()
         stats = run_loop(policy, side, client, hand, safety, steps, stop=world.check, max_holds=None,
                          contact_gate=contact_gate, gate_noise=gate_noise, clock=world.clock, sleep=world.sleep,
-                         initial_targets=hand.targets, cop_method=cop_method,
+                         initial_targets=hand.targets, cop_method=cop_method, cop_normal=cop_normal,
                          builder=_oracle_class()(side, world) if observation == "oracle" else None)
         if world.fell_at is None:
             world.advance_to(stats.steps * dt)
@@ -180,7 +180,8 @@ def _balance_world(task, j: int, world_cfg: WorldConfig, modules, trial: int):
 def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int = 10, calibration="truth",
                       sim_trials: int | None = None, overrides: dict | None = None, console=None,
                       contact_gate: bool = True, tare_seconds: float = 1.0, write: bool = True, out=None,
-                      policy=None, conditions=None, cop_method: str = "paper", observation: str = "deploy") -> dict:
+                      policy=None, conditions=None, cop_method: str = "paper", observation: str = "deploy",
+                      cop_normal: str = "estimate") -> dict:
     """Evaluate a shipped/exported policy directory through the world (module docstring).
 
     Args:
@@ -197,6 +198,7 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
         cop_method: the deploy observation's taxels → CoP estimator (``"paper"``, deploy's
             default, or ``"refined"``).
         observation: ``"deploy"`` (the hardware observation) or ``"oracle"`` (:class:`OracleBuilder`).
+        cop_normal: ``"estimate"`` or ``"surface"`` (:class:`~.policy.ObservationBuilder`).
     """
     from copskin.rl.config import RunConfig
     from copskin.rl.protocol import EVAL_SEED_OFFSET, protocol_for, summarize
@@ -247,7 +249,7 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
         for j in range(trials):
             w = _balance_world(task, j, world, side["observation"]["modules"], trial=1000 * i + j)
             recs.append(run_world_trial(w, side, pol, cal, steps, tare_seconds=tare_seconds, contact_gate=contact_gate,
-                                        cop_method=cop_method, observation=observation))
+                                        cop_method=cop_method, observation=observation, cop_normal=cop_normal))
             if console is not None:
                 r = recs[-1]
                 console.print(f"  world {world.name} {policy_dir.name} {cond.name} trial {j}: "
@@ -261,7 +263,7 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
            "world": world.to_dict(), "world_name": world.name, "calibration": cal_name,
            "trials_per_condition": trials, "sim_trials_per_condition": sim_trials, "eval_cap_s": proto.eval_cap_s,
            "task_overrides": overrides, "contact_gate": contact_gate, "cop_method": cop_method,
-           "observation": observation, "trials": per, "groups": groups,
+           "cop_normal": cop_normal, "observation": observation, "trials": per, "groups": groups,
            "details": details, "rows": rows, "sim": _sim_rows(sim, per, groups, summarize) if sim else None}
     if write:
         _write(Path(out) if out else policy_dir / "eval", res)
@@ -304,8 +306,9 @@ def world_tables(results: list[dict]) -> str:
     r0 = results[0]
     lines += ["", f"Time-to-fall (s), mean ± std over trials. World {r0['world_name']!r}, calibration "
                   f"{r0['calibration']!r}, observation {r0.get('observation', 'deploy')!r} (CoP "
-                  f"{r0.get('cop_method', 'paper')!r}), {r0['trials_per_condition']} emulator trials per condition (the first of "
-                  f"the simulator's {r0['sim_trials_per_condition']}, same seeds); cap {r0['eval_cap_s']:g} s."]
+                  f"{r0.get('cop_method', 'paper')!r}, normal {r0.get('cop_normal', 'estimate')!r}), "
+                  f"{r0['trials_per_condition']} emulator trials per condition (the first of the simulator's "
+                  f"{r0['sim_trials_per_condition']}, same seeds); cap {r0['eval_cap_s']:g} s."]
     return "\n".join(lines) + "\n"
 
 
@@ -314,6 +317,7 @@ def _write(out_dir: Path, res: dict) -> dict:
 
     stem = f"world_{res['world_name']}" + ("" if res["calibration"] == "truth" else f"_{Path(res['calibration']).stem}")
     stem += "" if res.get("cop_method", "paper") == "paper" else f"_{res['cop_method']}"
+    stem += "" if res.get("cop_normal", "estimate") == "estimate" else f"_{res['cop_normal']}"
     stem += "" if res.get("observation", "deploy") == "deploy" else f"_{res['observation']}"
     paths = {"json": out_dir / f"{stem}.json", "md": out_dir / f"{stem}.md"}
     out_dir.mkdir(parents=True, exist_ok=True)

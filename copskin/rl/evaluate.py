@@ -211,6 +211,9 @@ def add_arguments(p) -> None:
                         "true file), 'nominal' (none), or a calibration YAML (hw check / calibrate fit)")
     p.add_argument("--cop-method", choices=("paper", "refined"), default="paper",
                    help="with --world emulator: the deploy observation's taxels -> CoP estimator (default paper)")
+    p.add_argument("--cop-normal", choices=("estimate", "surface"), default="estimate",
+                   help="with --world emulator: the normal of the normal-only CoP force: the estimator's "
+                        "(default) or the sensing surface's, as the simulator projects")
     p.add_argument("--observation", choices=("deploy", "oracle"), default="deploy",
                    help="with --world emulator: 'deploy' (taxels -> CoP, the hardware path) or 'oracle' (the "
                         "simulator's contact observation of the world's true state: a diagnostic)")
@@ -305,7 +308,7 @@ def _run_world(args) -> int:
                                  f"(eval/results.json), so every trial is paired")
         res = evaluate_in_world(d, world, trials=args.trials, calibration=cal, overrides=over, console=console,
                                 out=args.out, conditions=args.ball, cop_method=args.cop_method,
-                                observation=args.observation)
+                                observation=args.observation, cop_normal=args.cop_normal)
         results.append(res)
         console.print(f"wrote {res['written']['json']}")
     console.print(world_tables(results))

@@ -255,3 +255,26 @@ def test_hw_check_on_the_worlds_skin_finds_its_dead_taxels_and_offsets(servers, 
     # within 2.5 counts (~3.5 mN) of the true offsets, z included (~36 600, not 32 768)
     assert np.abs(cal.offset[live] - truth.offset[live]).max() < 2.5
     assert np.abs(truth.offset[live] - 32768).max() > 1000  # far from nominal: the check measured them
+
+
+def test_surface_normal_observation_projects_on_the_sensing_surface():
+    """``cop_normal="surface"``: the normal-only CoP force lies along the simulator's surface
+    normal at the estimated point (pad_normals), not along the estimator's n_cop."""
+    from copskin.hardware.policy import ObservationBuilder, load_sidecar
+    from copskin.robot.pads import pad_normals
+    from copskin.tactile.xela import allegro_right
+
+    side = load_sidecar(COP / "policy.onnx")
+    tip = allegro_right()["index_tip"]
+    forces = {m: np.zeros((30, 3)) for m in side["observation"]["modules"]}
+    forces["index_tip"][[9, 15, 16]] = 0.5 * tip.normals_np[[9, 15, 16]]  # a press on the curved tip end
+    est = ObservationBuilder(side, contact_gate=False).contact(forces)[:6]
+    surf = ObservationBuilder(side, contact_gate=False, cop_normal="surface", cop_method="refined").contact(forces)[:6]
+    n = pad_normals("tip", surf[3:6])
+    f = surf[:3]
+    assert np.linalg.norm(f) > 0.3
+    np.testing.assert_allclose(f / np.linalg.norm(f), n, atol=1e-9)  # along the surface normal, inward
+    cos = est[:3] @ f / np.linalg.norm(est[:3]) / np.linalg.norm(f)
+    assert cos < 0.999  # the estimator's normal is another direction there
+    with pytest.raises(ValueError, match="cop_normal: expected one of"):
+        ObservationBuilder(side, cop_normal="sim")
