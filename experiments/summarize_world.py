@@ -20,6 +20,7 @@ VARIANTS = [  # file stem -> row label, in the order the table shows them
     ("world_real_oracle", "real.yaml, oracle contact"),
     ("world_ideal", "ideal.yaml"),
     ("world_ideal_oracle", "ideal.yaml, oracle contact"),
+    ("world_real_surface", "real.yaml, true calibration, surface normal only"),
     ("world_real_refined_surface", "real.yaml, true calibration, aligned CoP"),
     ("world_real_skin_refined_surface", "real.yaml, hw-check file, aligned CoP"),
     ("world_real_nominal_refined_surface", "real.yaml, no calibration, aligned CoP"),

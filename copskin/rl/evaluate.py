@@ -276,12 +276,12 @@ def _run_world(args) -> int:
     with user_input(f"--world-config {path}", (ValueError, TypeError, yaml.YAMLError)):
         world = WorldConfig.load(path)
     cal = args.world_calibration
-    if cal not in CALIBRATIONS:
+    if cal not in CALIBRATIONS:  # a file: checked here, loaded (again) by the evaluation, named in its output
         from copskin.hardware.calibration import XelaCalibration
 
         input_file(cal, "--world-calibration")
         with user_input(f"--world-calibration {cal}", (ValueError, KeyError, TypeError, yaml.YAMLError)):
-            cal = XelaCalibration.load(cal)
+            XelaCalibration.load(cal)
     if args.out is not None:
         output_dir(args.out, "--out")
     over = _pairs(getattr(args, "set", []), "--set")
