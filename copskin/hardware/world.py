@@ -123,7 +123,8 @@ class WorldSkin:
         offset[:, 2] += s.idle_z_counts
         gain = nominal.gain * rng.uniform(1 - s.gain_spread, 1 + s.gain_spread, (T, 3))
         rot = perturbed_rotations(nominal.rotations, s.rotation_deg, rng) if s.rotation_deg > 0 else nominal.rotations
-        coeff = rng.normal(0.0, s.temp_coeff_counts_per_k, (T, 3)) if s.temp_coeff_counts_per_k > 0 else np.zeros((T, 3))
+        coeff = (rng.normal(0.0, s.temp_coeff_counts_per_k, (T, 3)) if s.temp_coeff_counts_per_k > 0
+                 else np.zeros((T, 3)))
         dead = np.random.default_rng([cfg.seed, 1]).random(T) < s.dead_fraction
         exact = (s.offset_spread == 0 and s.idle_z_counts == 0 and s.gain_spread == 0 and s.rotation_deg == 0)
         return XelaCalibration(nominal.layout, offset, gain, nominal.sign.copy(), rot, nominal=exact,
@@ -320,7 +321,8 @@ class EmulatedWorld:
         zero = np.zeros((self.layout.num_taxels, 3))
         for i in range(n):
             t = t_end - (n - i) / rate
-            counts = self.skin.response.counts(zero, temp=np.full(self.layout.num_taxels, self.skin.temperature(0.0)))[0]
+            temp = np.full(self.layout.num_taxels, self.skin.temperature(0.0))
+            counts = self.skin.response.counts(zero, temp=temp)[0]
             self._deliver(counts, t)
         self._now = self.sim_time
 

@@ -136,7 +136,8 @@ def run_world_trial(world, side: dict, policy, calibration, steps: int, tare_sec
         gate_noise = _gate_noise(client, side, Console(quiet=True)) if contact_gate else None
         max_age = derive_max_age(rate)
         client.stale_after = max_age
-        safety = SafetyLayer(SafetyConfig(lower=np.array(act["joint_lower_rad"]), upper=np.array(act["joint_upper_rad"]),
+        safety = SafetyLayer(SafetyConfig(lower=np.array(act["joint_lower_rad"]),
+                                          upper=np.array(act["joint_upper_rad"]),
                                           max_step=max_step, kp=float(act.get("kp", 3.0)), max_age=max_age))
         hand = WorldHand(world)
         world.start()
@@ -244,7 +245,8 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
         task = base_env(env)
         steps = int(task.max_episode_length)
         if abs(task.control_dt - dt) > 1e-9:
-            raise ValueError(f"policy_dir {policy_dir}: sidecar control period {dt} s != the task's {task.control_dt} s")
+            raise ValueError(f"policy_dir {policy_dir}: sidecar control period {dt} s != the task's "
+                             f"{task.control_dt} s")
         recs = []
         for j in range(trials):
             w = _balance_world(task, j, world, side["observation"]["modules"], trial=1000 * i + j)
@@ -299,8 +301,8 @@ def world_tables(results: list[dict]) -> str:
             m = row["time_to_fall_mean"]
             s_all, s_p = sim.get(c), paired.get(c)
             ratio = m / s_p["time_to_fall_mean"] if s_p and s_p["time_to_fall_mean"] > 0 else math.nan
-            fmt = lambda x: "–" if x is None else (f"{x['time_to_fall_mean']:.2f} ± {x['time_to_fall_std']:.2f} "  # noqa: E731
-                                                   f"(n={x['trials']})")
+            fmt = lambda x: "–" if x is None else (  # noqa: E731
+                f"{x['time_to_fall_mean']:.2f} ± {x['time_to_fall_std']:.2f} (n={x['trials']})")
             lines.append(f"| {r['label']} | {c} | {fmt(s_all)} | {fmt(s_p)} | {fmt(row)} | "
                          f"{'–' if math.isnan(ratio) else f'{ratio:.2f}'} |")
     r0 = results[0]
