@@ -25,6 +25,7 @@ VARIANTS = [  # file stem -> row label, in the order the table shows them
     ("world_real_skin_refined_surface", "real.yaml, hw-check file, aligned CoP"),
     ("world_real_nominal_refined_surface", "real.yaml, no calibration, aligned CoP"),
     ("world_real_mapping_refined_surface", "real.yaml with the simulator's response (mapping, normal only), aligned CoP"),
+    ("world_real_quiet_refined_surface", "real.yaml without noise, dead taxels, sensor latency and jitter, aligned CoP"),
     ("world_ideal_refined_surface", "ideal.yaml, aligned CoP"),
 ]
 
