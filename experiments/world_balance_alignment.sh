@@ -22,3 +22,6 @@ $PY -m copskin eval policies/balance/cop --world emulator --trials $TRIALS $A
 $PY -m copskin eval policies/balance/cop --world emulator --trials $TRIALS $A --world-calibration nominal
 $PY -m copskin eval policies/balance/cop --world emulator --trials $TRIALS $A --world-calibration $OUT/skin.yaml
 $PY -m copskin eval policies/balance/cop --world emulator --trials $TRIALS $A --world-config $W/ideal.yaml
+# (c) which part of real.yaml the aligned cop loses to
+$PY -m copskin eval policies/balance/cop --world emulator --trials $TRIALS $A --world-config experiments/worlds/real_mapping.yaml
+$PY -m copskin eval policies/balance/cop --world emulator --trials $TRIALS $A --world-config experiments/worlds/real_quiet.yaml
