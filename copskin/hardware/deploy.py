@@ -120,43 +120,58 @@ class DeployTap:
 
 def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | None,
              recorder=None, stop=lambda: False, max_holds: int | None = None,
-             contact_gate: bool = True, gate_noise: float | None = None, tap=None) -> DeployStats:
+             contact_gate: bool = True, gate_noise: float | None = None, tap=None, clock=time.monotonic,
+             sleep=time.sleep, initial_targets=None, cop_method: str = "paper", builder=None,
+             cop_normal: str = "estimate") -> DeployStats:
     """The control loop of the module docstring for ``steps`` ticks (``None``: until ``stop()``).
 
     With ``max_holds``, more than that many consecutive held ticks end the loop: the last
     safe target is commanded once more and ``stats.aborted`` says why. ``tap`` (a
     :class:`DeployTap`) receives each tick after the command — the frame
     used, ``q``, the safe target, the observation, whether it held — by one assignment, for
-    the viewer to read at its own rate."""
+    the viewer to read at its own rate. ``clock`` and ``sleep``
+    are the loop's time (default the wall clock; a stepped world such as
+    :class:`~copskin.hardware.world.EmulatedWorld` passes its simulated clock and its
+    ``sleep``, which advances the world: the loop then runs in lock-step, faster than real
+    time). ``initial_targets`` ``(16,)``: the targets the hand's servos hold when the loop
+    starts (the first previous target of the pipeline and the safety layer; default the
+    measured ``q``). The previous action in the observation is the clipped action
+    ``clip(a, −1, 1)``, as in training (the tasks observe ``a.clamp(−1, 1)``). ``cop_method``:
+    the taxels → CoP estimator of the observation and ``cop_normal`` the normal its normal-only
+    force is projected on (:class:`~.policy.ObservationBuilder`);
+    ``builder``: an observation builder to use instead (e.g. the emulator world's oracle)."""
     if max_holds is not None and not (isinstance(max_holds, int) and max_holds >= 0):
         raise ValueError(f"max_holds: expected an integer >= 0 or None, got {max_holds!r}")
     from copskin.tasks.actions import apply_actions
 
-    builder = ObservationBuilder(sidecar, contact_gate=contact_gate, gate_noise=gate_noise)
+    if builder is None:
+        builder = ObservationBuilder(sidecar, contact_gate=contact_gate, gate_noise=gate_noise, cop_method=cop_method,
+                                     cop_normal=cop_normal)
     act = sidecar["action"]
     dt = float(sidecar["control"]["dt_s"])
     lower = torch.tensor(act["joint_lower_rad"], dtype=torch.float64)
     upper = torch.tensor(act["joint_upper_rad"], dtype=torch.float64)
     state = hand.read()
-    targets = torch.as_tensor(safety.reset(state.q), dtype=torch.float64)
+    start = state.q if initial_targets is None else np.asarray(initial_targets, dtype=np.float64)
+    targets = torch.as_tensor(safety.reset(start), dtype=torch.float64)
     inc = torch.zeros(16, dtype=torch.float64)
     prev_action = np.zeros(16)
-    stats = DeployStats(started=time.monotonic())
+    stats = DeployStats(started=clock())
     next_tick = stats.started
     run_of_holds = 0
     T = getattr(getattr(client, "layout", None), "num_taxels", 368)
     while (steps is None or stats.steps < steps) and not stop():
-        now = time.monotonic()
+        now = clock()
         if now < next_tick:
-            time.sleep(next_tick - now)
+            sleep(next_tick - now)
         elif now - next_tick > dt:
             stats.overruns += 1
             next_tick = now
         next_tick += dt
-        t_read = time.monotonic()
+        t_read = clock()
         state = hand.read()
         frame = client.latest()
-        now = time.monotonic()
+        now = clock()
         tactile_age = frame.age(now) if frame is not None else float("inf")
         forces = frame.modules() if frame is not None else {m: np.zeros((n.num_taxels, 3)) for m, n in
                                                             zip(builder.modules, builder.cop.arrays)}
@@ -166,13 +181,13 @@ def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | N
                                              float(act["scale_rad"]), float(act["ema_alpha"]))
         safe, held = safety.filter(new_targets.numpy(), state.q, now - state.time, tactile_age)
         hand.command(safe)
-        t_cmd = time.monotonic()
+        t_cmd = clock()
         stats.compute.append(t_cmd - t_read)
         if frame is not None:
             stats.latencies.append(t_cmd - frame.arrival)
         targets = torch.as_tensor(safe)
         inc = torch.zeros(16, dtype=torch.float64) if held else new_inc
-        prev_action = a
+        prev_action = np.clip(a, -1.0, 1.0)
         stats.holds += int(held)
         stats.steps += 1
         if tap is not None:
@@ -187,7 +202,7 @@ def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | N
                              f"tactile data {tactile_age:.2f} s old, joints {now - state.time:.2f} s old "
                              f"(max age {safety.config.max_age:g} s)")
             break
-    stats.ended = time.monotonic()
+    stats.ended = clock()
     return stats
 
 
@@ -226,6 +241,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-contact-gate", action="store_true",
                         help="feed the CoP the raw taxel forces (default: connected active set + hysteresis, "
                              "no phantom contact from idle noise)")
+    parser.add_argument("--cop-method", choices=("paper", "refined"), default="paper",
+                        help="taxels -> CoP estimator of the observation (default the paper's)")
+    parser.add_argument("--cop-normal", choices=("estimate", "surface"), default="estimate",
+                        help="normal of the normal-only CoP force: the estimator's (default) or the sensing "
+                             "surface's, as the simulator projects (docs/world.md)")
     parser.add_argument("--record", default=None, help="HDF5 file recording every tick")
     parser.add_argument("--viz", action="store_true",
                         help="serve the web viewer of the running loop (hand, targets, taxels, CoP, policy input)")
@@ -407,7 +427,8 @@ def run(args: argparse.Namespace) -> int:
             stats = run_loop(policy, side, client, hand, safety, args.steps, recorder,
                              stop=lambda: stopping["flag"], max_holds=args.max_hold,
                              contact_gate=not args.no_contact_gate, gate_noise=_gate_noise(client, side, console),
-                             tap=tap)
+                             tap=tap, cop_method=getattr(args, "cop_method", "paper"),
+                             cop_normal=getattr(args, "cop_normal", "estimate"))
             if stats.aborted:
                 console.print(f"[red]deploy: stopped the hand: {stats.aborted}. Stream: {client.explain()}[/red]")
                 code = EXIT_ABORTED

@@ -51,12 +51,15 @@ class XelaEmulator:
             does); the server ``time`` still advances.
         hold_until_client: while no client is connected, do not advance the source (a replay
             then starts at its first frame for the first client).
+        manual: no producer: frames go out only when :meth:`push` sends them (a stepped,
+            simulated-time world such as :class:`copskin.hardware.world.EmulatedWorld` decides
+            when; ``rate`` is then only what the server claims).
     """
 
     def __init__(self, source: FrameSource, *, host: str = "127.0.0.1", port: int = 5000,
                  format: str = "whole", rate: float | None = None, handedness: str = "right",
                  seq_start: int = 0, hold_until_client: bool = False, keys: str = "id",
-                 seq_increments: bool = True):
+                 seq_increments: bool = True, manual: bool = False):
         if not isinstance(source, FrameSource):
             raise ValueError(f"source: expected a FrameSource, got {type(source).__name__}")
         if format not in FORMATS:
@@ -74,6 +77,7 @@ class XelaEmulator:
         self.handedness, self.seq_start = handedness, int(seq_start)
         self.hold_until_client = bool(hold_until_client)
         self.keys, self.seq_increments = keys, bool(seq_increments)
+        self.manual = bool(manual)
         self.layout = source.layout
         self._port = port
         self.sent = self.skipped = self.index = 0
@@ -120,7 +124,9 @@ class XelaEmulator:
         self._server = await serve(self._handler, self.host, self._port, compression=None,
                                    ping_interval=None, max_size=None, close_timeout=1.0)
         self._port = self._server.sockets[0].getsockname()[1]
-        self._producer = asyncio.create_task(self._produce())
+        self._loop = asyncio.get_running_loop()
+        if not self.manual:
+            self._producer = asyncio.create_task(self._produce())
         log.info("xela emulator: %s, %s format, %.1f Hz", self.url, self.format, self.rate)
 
     async def stop(self) -> None:
@@ -154,10 +160,33 @@ class XelaEmulator:
         finally:
             self._clients.discard(ws)
 
-    def _encode(self, counts, calibrated, t: float) -> str:
+    def _encode(self, counts, calibrated, t: float, temp=None) -> str:
         if self.format == "whole":
-            return encode_whole(self.seq, t, counts, self.layout, calibrated, self.handedness)
+            if temp is None:
+                return encode_whole(self.seq, t, counts, self.layout, calibrated, self.handedness)
+            return encode_whole(self.seq, t, counts, self.layout, calibrated, self.handedness, temp_k=temp)
         return encode_modules(self.seq, t, counts, self.layout, calibrated, keys=self.keys)
+
+    def push(self, counts, calibrated=None, t: float | None = None, temp=None) -> None:
+        """Manual mode: encode one frame (server time ``t``, default now; per-taxel ``temp`` K in
+        module order, whole-hand format) and send it to every client, from any thread; frames
+        keep their order. Needs :meth:`start_background`."""
+        if not self.manual:
+            raise RuntimeError("XelaEmulator.push: only in manual mode (XelaEmulator(..., manual=True))")
+        if self._loop is None or self._loop.is_closed():
+            raise RuntimeError("XelaEmulator.push: the server is not running (start_background first)")
+        text = self._encode(counts, calibrated, time.time() if t is None else float(t), temp)
+        self.seq += int(self.seq_increments)
+        self.index += 1
+
+        def send():
+            from websockets.asyncio.server import broadcast
+
+            if self._clients:
+                broadcast(list(self._clients), text)
+                self.sent += 1
+
+        self._loop.call_soon_threadsafe(send)
 
     async def _produce(self) -> None:
         from websockets.asyncio.server import broadcast
@@ -249,7 +278,11 @@ def add_arguments(parser) -> None:
                         help="never increment 'message' (as the vendor's simulator); the server time still advances")
     parser.add_argument("--source", nargs="+", default=["scripted"], metavar="KIND",
                         help="'scripted' (CoP-model presses on the fingertips), 'sim' (MuJoCo hand, a probe "
-                             "pressing --press-module with 1 ± 0.5 N) or 'replay FILE' (a recording)")
+                             "pressing --press-module with 1 ± 0.5 N), 'idle' (nothing touches the skin) or "
+                             "'replay FILE' (a recording)")
+    parser.add_argument("--world", default=None, metavar="YAML",
+                        help="serve the skin of an emulated world (real.yaml, docs/world.md) instead of "
+                             "--seed/--noise/--nominal-skin")
     parser.add_argument("--press-module", default="index_tip", help="the pad the 'sim' probe presses")
     parser.add_argument("--rate", type=positive_float, default=None, help="frames per second (default 100, or the recording's)")
     parser.add_argument("--duration", type=positive_float, default=None, help="stop after this many seconds")
@@ -273,8 +306,10 @@ def _check_args(args) -> None:
         input_file(args.source[1], "--source replay")
         if args.calibration_out:
             raise UsageError("--calibration-out: only for the scripted and sim sources (a replay has no skin model)")
-    elif kind not in ("scripted", "sim") or len(args.source) != 1:
-        raise UsageError(f"--source {' '.join(args.source)!r}: expected 'scripted', 'sim' or 'replay FILE'")
+    elif kind not in ("scripted", "sim", "idle") or len(args.source) != 1:
+        raise UsageError(f"--source {' '.join(args.source)!r}: expected 'scripted', 'sim', 'idle' or 'replay FILE'")
+    if getattr(args, "world", None):
+        input_file(args.world, "--world")
     if kind == "sim" and args.press_module not in allegro_right():
         raise UsageError(f"--press-module {args.press_module!r}: expected a module name from "
                          f"{list(allegro_right())}")
@@ -294,11 +329,23 @@ def _source_from_args(args):
         flag = f"--source replay {args.source[1]}"
         with user_input(flag, (ValueError, OSError), fields={"path": flag}):
             return ReplaySource(args.source[1]), None
-    if args.nominal_skin:
+    if getattr(args, "world", None):
+        import yaml
+
+        from .world import world_response
+        from .world_config import WorldConfig
+
+        with user_input(f"--world {args.world}", (ValueError, TypeError, yaml.YAMLError)):
+            response = world_response(WorldConfig.load(args.world))
+    elif args.nominal_skin:
         response = TaxelResponse(XelaCalibration.nominal_for(), noise=args.noise, seed=args.seed)
     else:
         response = TaxelResponse.randomized(seed=args.seed, noise=args.noise)
     rate = args.rate or 100.0
+    if kind == "idle":
+        from .sources import StaticForces
+
+        return ResponseSource(StaticForces(), response, rate=rate), response.truth
     if kind == "sim":
         from .sim import SimForces, probe_scene
 
