@@ -105,3 +105,23 @@ def test_video_camera_follows_the_task():
     assert list(cam.lookat) == list(own.lookat) and cam.distance == own.distance
     bal = tasks.make("balance", num_envs=1, obs="cop", seed=0)
     assert list(_camera(bal).lookat) == bal.plate_default.tolist()
+
+
+@pytest.mark.parametrize("obs", ["cop", "vec", "base"])
+def test_shipped_insertion_policies_load_and_match_their_eval(obs):
+    """Each shipped insertion policy loads on its own task and representation, and its
+    evaluation JSON is the insertion protocol with the 30 s cap (24 conditions, 4 groups)."""
+    import json
+    from pathlib import Path
+
+    from copskin.rl.runner import load_policy
+
+    pdir = Path(__file__).resolve().parents[2] / "policies" / "insertion" / obs
+    cfg, env, _, policy = load_policy(pdir, num_envs=2)
+    assert cfg.task == "insertion" and cfg.obs == obs
+    with torch.inference_mode():
+        a = policy(env.get_observations())
+    assert a.shape == (2, 16) and bool(torch.isfinite(a).all())
+    r = json.loads((pdir / "eval" / "results.json").read_text())
+    assert r["eval_cap_s"] == 30.0 and len(r["conditions"]) == 24
+    assert {row["group"] for row in r["rows"]} == {"nominal", "ood", "masked", "roundtrip"}
