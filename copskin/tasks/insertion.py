@@ -437,8 +437,9 @@ class InsertionTask(Task):
         return self.goal_vector().norm(dim=-1) <= self.cfg.goal_eps
 
     def held(self) -> torch.Tensor:
-        tips = [i for i, m in enumerate(self.simcop.modules) if m.endswith("_tip")]
-        return self.contact.active[:, tips].sum(-1) >= self.cfg.hold_modules
+        if not hasattr(self, "_tip_modules"):  # the observed tip modules, found once
+            self._tip_modules = [i for i, m in enumerate(self.simcop.modules) if m.endswith("_tip")]
+        return self.contact.active[:, self._tip_modules].sum(-1) >= self.cfg.hold_modules
 
     def privileged(self) -> torch.Tensor:
         return torch.cat([self.peg_pos(), self.peg_quat(), self.goal_vector(),
