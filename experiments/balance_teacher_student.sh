@@ -9,10 +9,14 @@
 #
 # Every line resumes: rerun the same command after an interruption. The teacher stage is shared
 # by all representations of a seed: run the first representation alone (it trains the teacher),
-# then two invocations at a time on a 2-core machine.
+# then two invocations at a time on a 2-core machine. SET="key=value ..." passes task overrides
+# (`--set`) to the student stages, e.g. SET=observation.round_trip=true trains the students on the
+# deploy estimator's CoP (cop_to_taxels -> taxels_to_cop); use its own OUT (the teacher, which
+# does not see the touch, can be linked in from another OUT).
 set -euo pipefail
 OUT=${1:?OUT}; SEED=${2:?SEED}; FT=${3:?FINETUNE_ITERATIONS}; shift 3
 PY=${PY:-python}
+EXTRA=(); for kv in ${SET:-}; do EXTRA+=(--set "$kv"); done
 check() {  # the training-ball check of a run, into RUN/eval/train_check.json
   [ -e "$1/eval/train_check.json" ] || $PY -c "import json, sys; from copskin.rl.checks import compare; \
 r = compare(sys.argv[1], trials=32); print(json.dumps(r)); \
@@ -20,13 +24,13 @@ open(sys.argv[1] + '/eval/train_check.json', 'w').write(json.dumps(r, indent=1))
 }
 for OBS in "$@"; do
   $PY -m copskin train --task balance --obs "$OBS" --seed "$SEED" --recipe teacher-student --out "$OUT" \
-      --recipe-set finetune_iterations=0
+      --recipe-set finetune_iterations=0 ${EXTRA[@]+"${EXTRA[@]}"}
   RUN="$OUT/balance/$OBS-gru-s$SEED-distill"
   [ -e "$RUN/eval/results.json" ] || $PY -m copskin eval "$RUN" --trials 10
   check "$RUN"
   if [ "$FT" -gt 0 ]; then
     $PY -m copskin train --task balance --obs "$OBS" --seed "$SEED" --recipe teacher-student --out "$OUT" \
-        --recipe-set finetune_iterations="$FT"
+        --recipe-set finetune_iterations="$FT" ${EXTRA[@]+"${EXTRA[@]}"}
     RUN="$OUT/balance/$OBS-gru-s$SEED-ts"
     CK="$RUN/model_$((FT - 1)).pt"; [ -e "$CK" ] || CK=$(ls "$RUN"/model_*.pt | sort -t_ -k2 -n | tail -1)
     [ -e "$RUN/eval/results.json" ] || $PY -m copskin eval "$RUN" --trials 10 --checkpoint "$CK"

@@ -5,7 +5,9 @@ protocol (:mod:`.protocol`) runs ``--trials`` trials. Written atomically into
 ``<run>/eval/``: ``results.json`` (config, per-trial outcomes, summary rows), ``results.csv``
 (summary rows) and ``tables.md``; with several runs, the combined tables (runs of the same
 representation and architecture pooled over seeds, one row each, as the paper's tables)
-go to ``--out`` (default: the first run's parent directory, ``eval.{md,csv,json}``).
+go to ``--out`` (default: the first run's parent directory, ``eval.{md,csv,json}``). A
+shipped policy (``policies/<task>/<obs>/``, :func:`is_shipped`) keeps its committed ``eval/``:
+its results go to ``<--out or eval_out>/<task>/<obs>/`` instead.
 
 Tables (markdown): balancing — time-to-fall (s, mean ± std) per evaluation ball and overall;
 insertion — success rate and completion time (s, mean ± std of successful trials) per shape
@@ -38,7 +40,26 @@ import torch
 
 from .protocol import EVAL_SEED_OFFSET, Protocol, protocol_for, rollout, summarize
 
-__all__ = ["evaluate_run", "evaluate_runs", "markdown_tables", "add_arguments", "run"]
+__all__ = ["evaluate_run", "evaluate_runs", "markdown_tables", "add_arguments", "run", "results_dir", "is_shipped"]
+
+#: where evaluations of shipped policies go by default (their own ``eval/`` is the committed record)
+SHIPPED_EVAL_ROOT = Path("eval_out")
+
+
+def is_shipped(run_dir) -> bool:
+    """A shipped policy directory (:mod:`.ship`): the export's ``policy.onnx`` at its top level
+    (a training run keeps its export under ``export/``)."""
+    return (Path(run_dir) / "policy.onnx").is_file()
+
+
+def results_dir(run_dir, out=None) -> Path:
+    """Where the evaluation of one run is written: ``<run>/eval/`` of a training run; for a
+    shipped policy (whose ``eval/`` is the committed evaluation that docs and tests cite, never
+    overwritten) ``<out or eval_out>/<task dir>/<obs dir>/`` under the working directory."""
+    run_dir = Path(run_dir)
+    if not is_shipped(run_dir):
+        return run_dir / "eval"
+    return Path(out if out is not None else SHIPPED_EVAL_ROOT) / run_dir.resolve().parent.name / run_dir.name
 
 
 def _label(cfg) -> str:
@@ -48,16 +69,17 @@ def _label(cfg) -> str:
 
 
 def evaluate_run(run_dir, trials: int = 10, checkpoint=None, protocol: Protocol | None = None,
-                 console=None, write: bool = True, overrides: dict | None = None) -> dict:
+                 console=None, write: bool = True, overrides: dict | None = None, out=None) -> dict:
     """Evaluate one run; returns ``{"run", "label", "kind", "checkpoint", "eval_cap_s",
     "task_overrides", "conditions": {cond: its overrides}, "trials": {cond: per-trial lists},
-    "groups", "rows"}`` and (``write``) writes ``<run>/eval/results.{json,csv}``, ``tables.md``.
+    "groups", "rows", "written"}`` and (``write``) writes ``results.{json,csv}``, ``tables.md``
+    into :func:`results_dir` (``<run>/eval/``; a shipped policy's under ``out`` or ``eval_out/``).
     ``overrides``: task config overrides for every condition (a condition's own win), also
     where the protocol reads ``eval_cap_s``."""
     from .config import RunConfig
     from .runner import latest_checkpoint, load_policy, make_env
 
-    run_dir = Path(run_dir)
+    run_dir, out_dir = Path(run_dir), out
     cfg = RunConfig.load(run_dir / "run.yaml")
     overrides = dict(overrides or {})
     proto = protocol or protocol_for(cfg.task, trials=trials, task_overrides={**cfg.task_overrides, **overrides})
@@ -80,7 +102,12 @@ def evaluate_run(run_dir, trials: int = 10, checkpoint=None, protocol: Protocol 
            "conditions": {c.name: c.overrides for c in proto.conditions}, "trials": per, "groups": groups,
            "rows": rows}
     if write:
-        _write(run_dir / "eval", [out])
+        dest = results_dir(run_dir, out_dir)
+        _write(dest, [out])
+        out["written"] = str(dest)
+        if console is not None:
+            console.print(f"  wrote {dest}/results.json" + (" (a shipped policy: its committed eval/ is left as it is)"
+                                                           if is_shipped(run_dir) else ""))
     return out
 
 
@@ -184,11 +211,12 @@ def evaluate_runs(runs, trials: int = 10, out=None, console=None,
                   overrides: dict | None = None) -> tuple[list[dict], str]:
     """Evaluate several runs; write each run's files and (more than one run) the pooled tables
     to ``out``; returns ``(pooled results, markdown)``. ``overrides``: as :func:`evaluate_run`."""
-    results = [evaluate_run(r, trials=trials, console=console, overrides=overrides) for r in runs]
+    results = [evaluate_run(r, trials=trials, console=console, overrides=overrides, out=out) for r in runs]
     pooled = _pool(results)
     md = markdown_tables(pooled)
     if len(results) > 1:
-        _write(Path(out) if out else Path(runs[0]).parent, pooled, stem="eval")
+        default = SHIPPED_EVAL_ROOT if any(is_shipped(r) for r in runs) else Path(runs[0]).parent
+        _write(Path(out) if out else default, pooled, stem="eval")
     return pooled, md
 
 
@@ -198,7 +226,10 @@ def add_arguments(p) -> None:
     p.add_argument("runs", nargs="+", metavar="RUN", help="run directories (with run.yaml and model_<k>.pt)")
     p.add_argument("--trials", type=positive_int, default=10, help="trials per condition (default 10, as the paper)")
     p.add_argument("--checkpoint", default=None, help="a checkpoint file (single run; default: the newest)")
-    p.add_argument("--out", default=None, help="where the pooled tables of several runs go")
+    p.add_argument("--out", default=None,
+                   help="where the pooled tables of several runs go (default: the first run's parent), and "
+                        "the results of shipped policies (policies/<task>/<obs>, whose committed eval/ is never "
+                        "overwritten; default eval_out/<task>/<obs>)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="task config override for every condition (YAML value), e.g. --set eval_cap_s=40")
     p.add_argument("--world", choices=("sim", "emulator"), default="sim",
@@ -245,7 +276,7 @@ def run(args) -> int:
     console = Console()
     if args.checkpoint is not None:
         res = evaluate_run(args.runs[0], trials=args.trials, checkpoint=args.checkpoint, console=console,
-                           overrides=over)
+                           overrides=over, out=args.out)
         console.print(markdown_tables([res]))
         return 0
     _, md = evaluate_runs(args.runs, trials=args.trials, out=args.out, console=console, overrides=over)

@@ -104,3 +104,27 @@ def test_export_parity(arch, trained_run, tmp_path, small):
     assert side["observation"]["dim"] == D == len(side["observation"]["layout"])
     if arch == "mlp":
         assert side["observation"]["layout"][0] == "t-2/q/index_0"
+
+
+def test_eval_of_a_shipped_policy_leaves_its_committed_eval(tmp_path, monkeypatch):
+    """``copskin eval policies/<task>/<obs>`` writes under eval_out/ (or --out), never over the
+    shipped ``eval/`` that docs and tests cite; a training run still writes ``<run>/eval/``."""
+    import shutil
+    from pathlib import Path
+
+    from copskin.rl.evaluate import is_shipped, results_dir
+
+    src = Path(__file__).resolve().parents[2] / "policies" / "balance" / "base"
+    shipped = tmp_path / "policies" / "balance" / "base"
+    shutil.copytree(src, shipped)
+    before = {p.name: p.read_bytes() for p in (shipped / "eval").iterdir()}
+    monkeypatch.chdir(tmp_path)
+    assert is_shipped(shipped) and results_dir(shipped) == Path("eval_out") / "balance" / "base"
+    proto = Protocol("time_to_fall", [Condition("tennis", "balls", {"ball": "tennis", "eval_cap_s": 0.2})], trials=2)
+    res = evaluate_run(shipped, protocol=proto, overrides={"eval_cap_s": 0.2})
+    assert {p.name: p.read_bytes() for p in (shipped / "eval").iterdir()} == before
+    data = json.loads((tmp_path / "eval_out" / "balance" / "base" / "results.json").read_text())
+    assert data["rows"] == res["rows"] and len(data["trials"]["tennis"]["time_s"]) == 2
+    evaluate_run(shipped, protocol=proto, overrides={"eval_cap_s": 0.2}, out=tmp_path / "mine")
+    assert (tmp_path / "mine" / "balance" / "base" / "tables.md").is_file()
+    assert not is_shipped(tmp_path) and results_dir(tmp_path / "run") == tmp_path / "run" / "eval"
