@@ -1,6 +1,7 @@
 """The tables of docs/results.md (issue 14) from the evaluation JSONs of the balance experiment.
 
     python experiments/summarize_balance.py OUT [--seed 0] [--zero] [--json FILE]
+    python experiments/summarize_balance.py OUT [OUT ...] --seeds 0 1 2 [--suffix ts]
 
 Reads ``OUT/balance/<run>/eval/results.json`` (``copskin eval``) and ``eval/train_check.json``
 (the training-ball check of ``experiments/balance_teacher_student.sh``) of the teacher, every
@@ -9,6 +10,11 @@ fine-tuning continued to twice its budget (``-ts-long``, a copy resumed), and pr
 the paper's Table 2 layout (time-to-fall per evaluation ball and overall, mean ± std over the
 trials) with the training-ball check beside it. ``--zero`` adds zero action on the same
 protocol (the evaluation's seeds, deterministic), computed here.
+
+``--seeds``: the across-seed table instead — per representation and stage (``--suffix``, default
+the fine-tuned ``ts``) the overall time-to-fall and the training-ball check of each seed found
+in any ``OUT``, their mean and the standard deviation of the seed means (the spread a reader
+should compare representations by).
 """
 
 from __future__ import annotations
@@ -57,14 +63,44 @@ def zero_rows(trials: int = 10) -> dict:
     return {row["condition"]: (row["time_to_fall_mean"], row["time_to_fall_std"]) for row in rows}
 
 
+def seeds_table(outs: list[str], seeds: list[int], suffix: str) -> list[str]:
+    """Markdown lines of the across-seed table (module docstring)."""
+    import statistics
+
+    lines = ["| Representation | " + " | ".join(f"seed {s}" for s in seeds) + " | mean ± std over seeds | "
+             "training ball, per seed (of 10 s) |", "|---|" + "---|" * (len(seeds) + 2)]
+    names = [("teacher", "teacher-mlp1-s{s}")] + [(r, f"{r}-gru-s{{s}}-{suffix}") for r in REPS]
+    for name, pattern in names:
+        per = {}
+        for s in seeds:
+            for o in outs:
+                r = _row(Path(o) / "balance" / pattern.format(s=s))
+                if r:
+                    per[s] = r
+                    break
+        if not per:
+            continue
+        means = [per[s]["overall"][0] for s in seeds if s in per]
+        cells = [f"{per[s]['overall'][0]:.2f}" if s in per else "-" for s in seeds]
+        agg = f"{statistics.mean(means):.2f} ± {statistics.stdev(means):.2f}" if len(means) > 1 else f"{means[0]:.2f}"
+        tr = " / ".join(f"{per[s]['train']:.2f}" if s in per and "train" in per[s] else "-" for s in seeds)
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {agg} (n={len(means)}) | {tr} |")
+    return lines
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("out")
+    p.add_argument("out", nargs="+")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seeds", type=int, nargs="+", default=None)
+    p.add_argument("--suffix", default="ts")
     p.add_argument("--zero", action="store_true")
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
-    root = Path(a.out) / "balance"
+    if a.seeds:
+        print("\n".join(seeds_table(a.out, a.seeds, a.suffix)))
+        return 0
+    root = Path(a.out[0]) / "balance"
     table = []
     t = _row(root / f"teacher-mlp1-s{a.seed}")
     if t:
