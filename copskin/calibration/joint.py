@@ -57,7 +57,8 @@ import numpy as np
 import roma
 import torch
 
-from copskin.tactile.cop import DEFAULT_SIGMA_PER_PITCH, _apply_m, spread_model
+from copskin.tactile.cop import DEFAULT_SIGMA_PER_PITCH
+from copskin.tactile.spread import apply_m, spread_model
 from copskin.tactile.surface import DELTA_PER_PITCH
 
 from .problem import FitProblem
@@ -268,7 +269,7 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
             return rt, rf, C, u, None
         w, bdir, n = spread_model(p, pos, nrm, sigma, delta)
         w = w * torch.exp(-ls)  # the gain divides the model, not the readings: the noise stays σ_f
-        rf = (u - _apply_m(w, bdir, n, f)) / sf
+        rf = (u - apply_m(w, bdir, n, f)) / sf
         return rt, rf, C, u, (w, bdir, n)
 
     sp = float(cfg.point_prior_pitch) * arr.pitch
@@ -289,8 +290,8 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         for k in range(3):
             e = torch.zeros(3, dtype=torch.float64)
             e[k] = _FD
-            dm.append((_apply_m(*spread_model(p + e, pos, nrm, sigma, delta), f)
-                       - _apply_m(*spread_model(p - e, pos, nrm, sigma, delta), f)) / (2 * _FD))
+            dm.append((apply_m(*spread_model(p + e, pos, nrm, sigma, delta), f)
+                       - apply_m(*spread_model(p - e, pos, nrm, sigma, delta), f)) / (2 * _FD))
         g = torch.exp(-ls)[None, :, None, None]  # wbn's w already carries it; the differences not
         Jf = -torch.cat([M, g * torch.stack(dm, -1)], -1) / sf
         Jg = torch.cat([-_skew(u), (u - sf * rf).unsqueeze(-1)], -1) / sf  # ∂r/∂ℓ = +M f / s

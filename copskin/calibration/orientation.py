@@ -34,7 +34,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import torch
 
-from copskin.tactile.cop import DEFAULT_LAM, DEFAULT_SIGMA_PER_PITCH, _normal_equations, _solve3, spread_model
+from copskin.tactile.cop import DEFAULT_LAM, DEFAULT_SIGMA_PER_PITCH
+from copskin.tactile.spread import normal_equations, solve3, spread_model
 from copskin.tactile.rotations import geodesic_angle, svd_project
 from copskin.tactile.surface import DELTA_PER_PITCH
 
@@ -230,8 +231,8 @@ def predict_torques(problem: FitProblem, rotations: torch.Tensor, sigma: torch.T
         spread = spread_model(problem.points, pos, nrm, sigma.expand(problem.num_samples),
                               DELTA_PER_PITCH * a.pitch)
     w, b, n = spread
-    ata, atb = _normal_equations(w, b, n, problem.active.to(f_s.dtype), f_s, lam.expand(problem.num_samples))
-    f = _solve3(ata, atb) * gain
+    ata, atb = normal_equations(w, b, n, problem.active.to(f_s.dtype), f_s, lam.expand(problem.num_samples))
+    f = solve3(ata, atb) * gain
     return torch.einsum("tkj,tj->tk", problem.torque_maps, f)
 
 
@@ -244,7 +245,7 @@ def _design(problem: FitProblem, sigma: float, lam: float, gain: float, mapping:
     S = problem.num_samples
     w, b, n = spread_model(problem.points, pos, nrm, torch.full((S,), sigma, dtype=torch.float64),
                            DELTA_PER_PITCH * a.pitch)
-    ata, _ = _normal_equations(w, b, n, problem.active.double(), torch.zeros_like(problem.forces_t),
+    ata, _ = normal_equations(w, b, n, problem.active.double(), torch.zeros_like(problem.forces_t),
                                torch.full((S,), lam, dtype=torch.float64))
     eye = torch.eye(3, dtype=torch.float64)
     # M_iᵀ = w_i (n b_iᵀ + I − n nᵀ), masked to the active taxels

@@ -29,7 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from copskin.tactile.cop import DEFAULT_EPS, DEFAULT_SIGMA_PER_PITCH, _gaussian_point
+from copskin.tactile.cop import DEFAULT_EPS, DEFAULT_SIGMA_PER_PITCH
+from copskin.tactile.refined import gaussian_point
 from copskin.tactile.geometry import SensorArray
 
 from .dataset import CalibrationRecording
@@ -240,7 +241,7 @@ def cop_points(forces_t: torch.Tensor, array: SensorArray, eps: float, sigma: fl
     p0 = pos[peak]
     sig = torch.full(fn.shape[:-1], sigma, dtype=forces_t.dtype)
     surf = (pos, array.normals.to(forces_t), array.pitch, array.shape_operators.to(forces_t))
-    return _gaussian_point(p0, pos, fn, act, sig, surf), act > 0
+    return gaussian_point(p0, pos, fn, act, sig, surf), act > 0
 
 
 def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps: float = DEFAULT_EPS,

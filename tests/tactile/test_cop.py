@@ -244,7 +244,7 @@ def test_bad_inputs_raise(grid, curved):
 
 
 def test_fast_paper_system_matches_the_direct_formulas(curved, gen):
-    from copskin.tactile.cop import _normal_equations, _paper_system, spread_model
+    from copskin.tactile.spread import normal_equations, paper_system, spread_model
 
     pos, nrm = curved.geometry(torch.float64)
     p = curved.sample_surface(7, generator=gen) + 1e-4 * torch.randn(7, 3, generator=gen, dtype=torch.float64)
@@ -254,8 +254,8 @@ def test_fast_paper_system_matches_the_direct_formulas(curved, gen):
     sigma = torch.full((7,), 3.5e-3, dtype=torch.float64)
     lam = torch.full((7,), 0.01, dtype=torch.float64)
     w, b, n = spread_model(p, pos, nrm, sigma, 5e-7)
-    ata, atb = _normal_equations(w, b, n, mask, forces, lam)
-    n2, (ata2, atb2) = _paper_system(p, pos, nrm, forces, mask, sigma, 5e-7, lam)
+    ata, atb = normal_equations(w, b, n, mask, forces, lam)
+    n2, (ata2, atb2) = paper_system(p, pos, nrm, forces, mask, sigma, 5e-7, lam)
     torch.testing.assert_close(n2, n, atol=1e-12, rtol=0)
     torch.testing.assert_close(ata2, ata, atol=1e-10, rtol=0)
     torch.testing.assert_close(atb2, atb, atol=1e-10, rtol=0)
