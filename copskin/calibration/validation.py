@@ -13,6 +13,13 @@ For fold ``k`` the candidate is fitted on the other folds (rotations ``R^(k)``, 
 points) and predicts the held-out frames' torques ``τ̂_t`` with its own torque predictor
 (:func:`heldout_predict`); the nominal rotations are scored with the same predictor, with the
 mapping's global gain refitted by least squares at the nominal rotations on the training folds.
+The joint CoP model places each frame's contact point as a latent of its fit; its held-out
+predictor places it by the refined estimator on the held-out readings alone at the fold's
+rotations (never from the held-out torques). (It used the recording's rotation-invariant
+points before, which the joint model does not use: on the paper's own simulated presses —
+``cop_to_taxels`` readings of MuJoCo's contact — that put the held-out RMS at 1.95× the floor
+and rejected a fit of 0.15° median error, `copskin demo`'s calibration stage; with the readings'
+points 1.07×.)
 Held-out RMS over all frames ``e = sqrt(mean_t,k (τ̂_tk − τ_tk)²)``, for the fit and for nominal.
 Folds stop early once the squared errors so far already put ``e`` above the acceptance bound
 (the rest can only add; ``e`` is then over the folds run): a skin the mapping does not hold
@@ -116,9 +123,20 @@ def heldout_predict(res: FitResult, test: FitProblem, rotations) -> np.ndarray:
             return direction_predict(test, R)
         if kind == "cop":
             s = torch.as_tensor(np.asarray(res.taxel_gains), dtype=torch.float64)
-            return predict_torques(test, s[:, None, None] * R, f64(res.sigma), f64(res.lam), f64(1.0)).numpy()
+            Rs = s[:, None, None] * R
+            return predict_torques(_joint_points(test, Rs, res), Rs, f64(res.sigma), f64(res.lam), f64(1.0)).numpy()
         spread = "sum" if kind == "sum" else None
         return predict_torques(test, R, f64(res.sigma), f64(res.lam), f64(res.gain), spread).numpy()
+
+
+def _joint_points(test: FitProblem, rotations: torch.Tensor, res: FitResult) -> FitProblem:
+    """``test`` with the joint CoP model's points: the refined estimator on its readings rotated by
+    ``rotations`` (readings only, never the held-out torques), as the joint model places each
+    frame's contact in the fit (its per-frame point is a latent there). Without a hand model to
+    recompute the torque maps, the recording's own points."""
+    if test.kinematics is None or test.q is None:
+        return test
+    return test.with_points(test.refined_points(rotations, res.sigma, res.lam))
 
 
 def _nominal_predict(res: FitResult, train: FitProblem, test: FitProblem, nominal) -> np.ndarray:
@@ -127,6 +145,8 @@ def _nominal_predict(res: FitResult, train: FitProblem, test: FitProblem, nomina
     if kind == "parallel":
         return heldout_predict(res, test, nominal)
     R = torch.tensor(np.array(nominal, dtype=np.float64))
+    if kind == "cop":  # the joint model's predictor places the points from the readings, at these rotations
+        train, test = _joint_points(train, R, res), _joint_points(test, R, res)
     spread = "sum" if kind == "sum" else None
     one = torch.tensor(1.0, dtype=torch.float64)
     s, lam = torch.tensor(res.sigma, dtype=torch.float64), torch.tensor(res.lam, dtype=torch.float64)

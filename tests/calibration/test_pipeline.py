@@ -13,12 +13,35 @@ from copskin.calibration.synthetic import synthetic_recording
 
 
 def test_demo_stage_small(tmp_path):
+    """The demo judges both fits on held-out frames as `calibrate fit` does and never shows a
+    rotation the tool would refuse: at 108 contact frames the held-out folds are too small for
+    the CoP-mapping fit to reach the noise floor, so it reports the nominal rotations."""
     from rich.console import Console
 
     from copskin.calibration.demo_stage import demo_stage
 
-    out = demo_stage(tmp_path, Console(file=open(tmp_path / "log.txt", "w")), samples=80)
-    assert out["rms_after"] < out["rms_nominal"]
+    out = demo_stage(tmp_path, Console(file=open(tmp_path / "log.txt", "w")), samples=120)  # >= 10 idle frames
+    assert not out["accepted"] and out["chosen"] is None and out["rms_after"] is None
+    assert out["fitted_median_deg"] == out["nominal_median_deg"]
+    assert "rejected" in (tmp_path / "log.txt").read_text()
+    assert out["elastic_accepted"] == (out["elastic_chosen"] is not None)
+    if not out["elastic_accepted"]:
+        assert out["elastic_median_deg"] == out["elastic_nominal_median_deg"]
+
+
+@pytest.mark.slow
+def test_demo_stage_accepts_the_paper_simulation_fit(tmp_path):
+    """At the demo's 600 presses (540 contact frames) the joint model's fit on the paper's own
+    simulated readings (cop_to_taxels of MuJoCo's contact) is accepted on held-out frames
+    (measured 1.07x the floor; 1.95x, rejected, while the held-out predictor used the
+    recording's rotation-invariant points) with ~0.15 deg median error."""
+    from rich.console import Console
+
+    from copskin.calibration.demo_stage import demo_stage
+
+    out = demo_stage(tmp_path, Console(file=open(tmp_path / "log.txt", "w")))
+    assert out["accepted"] and out["chosen"] == "configured"
+    assert out["fitted_median_deg"] < 0.3 and out["rms_after"] < out["rms_nominal"]
     assert (tmp_path / "calibration_taxels.png").exists()
 
 
