@@ -15,7 +15,8 @@ sleep 5
 $PY -m copskin hw check --xela ws://127.0.0.1:5917 --no-press --seconds 3 --out $OUT/skin.yaml || true   # exit 1: dead taxels found
 wait $EMU
 for r in cop taxel bin; do
-  $PY -m copskin eval policies/balance/$r --world emulator --trials $TRIALS --world-calibration $OUT/skin.yaml
+  $PY -m copskin eval policies/balance/$r --world emulator --trials $TRIALS --world-calibration $OUT/skin.yaml \
+      --cop-method paper --cop-normal estimate
 done
 A="--cop-method refined --cop-normal surface"
 $PY -m copskin eval policies/balance/cop --world emulator --trials $TRIALS $A

@@ -121,8 +121,8 @@ class DeployTap:
 def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | None,
              recorder=None, stop=lambda: False, max_holds: int | None = None,
              contact_gate: bool = True, gate_noise: float | None = None, tap=None, clock=time.monotonic,
-             sleep=time.sleep, initial_targets=None, cop_method: str = "paper", builder=None,
-             cop_normal: str = "estimate") -> DeployStats:
+             sleep=time.sleep, initial_targets=None, cop_method: str = "refined", builder=None,
+             cop_normal: str = "surface") -> DeployStats:
     """The control loop of the module docstring for ``steps`` ticks (``None``: until ``stop()``).
 
     With ``max_holds``, more than that many consecutive held ticks end the loop: the last
@@ -241,11 +241,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-contact-gate", action="store_true",
                         help="feed the CoP the raw taxel forces (default: connected active set + hysteresis, "
                              "no phantom contact from idle noise)")
-    parser.add_argument("--cop-method", choices=("paper", "refined"), default="paper",
-                        help="taxels -> CoP estimator of the observation (default the paper's)")
-    parser.add_argument("--cop-normal", choices=("estimate", "surface"), default="estimate",
-                        help="normal of the normal-only CoP force: the estimator's (default) or the sensing "
-                             "surface's, as the simulator projects (docs/world.md)")
+    parser.add_argument("--cop-method", choices=("paper", "refined"), default="refined",
+                        help="taxels -> CoP estimator of the observation: refined (default: it recovers the "
+                             "contact the simulator reports, docs/world.md) or paper (the paper's weighted mean)")
+    parser.add_argument("--cop-normal", choices=("estimate", "surface"), default="surface",
+                        help="normal of the normal-only CoP force: the sensing surface's at the estimated point, as "
+                             "the simulator projects (default), or the estimator's n_cop (the paper's)")
     parser.add_argument("--record", default=None, help="HDF5 file recording every tick")
     parser.add_argument("--viz", action="store_true",
                         help="serve the web viewer of the running loop (hand, targets, taxels, CoP, policy input)")
@@ -427,7 +428,7 @@ def run(args: argparse.Namespace) -> int:
             stats = run_loop(policy, side, client, hand, safety, args.steps, recorder,
                              stop=lambda: stopping["flag"], max_holds=args.max_hold,
                              contact_gate=not args.no_contact_gate, gate_noise=_gate_noise(client, side, console),
-                             tap=tap, cop_method=getattr(args, "cop_method", "paper"),
+                             tap=tap, cop_method=getattr(args, "cop_method", "refined"),
                              cop_normal=getattr(args, "cop_normal", "estimate"))
             if stats.aborted:
                 console.print(f"[red]deploy: stopped the hand: {stats.aborted}. Stream: {client.explain()}[/red]")

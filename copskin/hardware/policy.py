@@ -105,15 +105,22 @@ class ObservationBuilder:
     """The actor observation of the sidecar's task and representation, from hardware signals;
     ``contact_gate`` (default True) gates the taxel forces of CoP-based representations, with
     thresholds scaled to ``gate_noise`` (per-axis noise, N) when given; ``cop_method`` the
-    taxels → CoP estimator (:class:`~copskin.tactile.multi.MultiCoPModel`: ``"paper"``, the
-    paper's weighted mean, or ``"refined"``); ``cop_normal`` the normal that the normal-only
-    observation projects the force on: ``"estimate"`` (the estimator's ``n_cop``, the paper's)
-    or ``"surface"`` (the simulator's: the inward normal of the module's sensing surface at the
-    estimated point, :func:`copskin.robot.pads.pad_normals`, so hardware and training project
-    alike)."""
+    taxels → CoP estimator (:class:`~copskin.tactile.multi.MultiCoPModel`: ``"refined"``, the
+    default, or ``"paper"``, the paper's weighted mean); ``cop_normal`` the normal that the
+    normal-only observation projects the force on: ``"surface"`` (the default, the simulator's:
+    the inward normal of the module's sensing surface at the estimated point,
+    :func:`copskin.robot.pads.pad_normals`, so hardware and training project alike) or
+    ``"estimate"`` (the estimator's ``n_cop``, the paper's).
+
+    Why the defaults: policies train on the simulator's contact CoP (the true point, the force
+    projected on the surface normal there). The paper's estimator of the same contact, through
+    the taxels, is far from it where contacts lie at the edge of the taxel area — at the balance
+    plate's contacts 0.59 of the force, 3.1 mm off and 26° turned (median;
+    ``experiments/roundtrip_contacts.py``), and the shipped cop policy falls at 0.7 s through it
+    in simulation and in the emulator (16 s with refined + surface; docs/results.md)."""
 
     def __init__(self, sidecar: dict, contact_gate: bool = True, gate_noise: float | None = None,
-                 cop_method: str = "paper", cop_normal: str = "estimate"):
+                 cop_method: str = "refined", cop_normal: str = "surface"):
         from copskin.robot.hand_data import JOINT_NAMES
         from copskin.tactile.multi import MultiCoPModel
         from copskin.tactile.representations import layout

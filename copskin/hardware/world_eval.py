@@ -108,8 +108,8 @@ def _calibration(which, world: WorldConfig):
 
 
 def run_world_trial(world, side: dict, policy, calibration, steps: int, tare_seconds: float = 1.0,
-                    contact_gate: bool = True, max_step: float = 0.05, cop_method: str = "paper",
-                    observation: str = "deploy", cop_normal: str = "estimate") -> dict:
+                    contact_gate: bool = True, max_step: float = 0.05, cop_method: str = "refined",
+                    observation: str = "deploy", cop_normal: str = "surface") -> dict:
     """One trial in ``world`` (an :class:`~.world.EmulatedWorld` with a referee) for at most
     ``steps`` control ticks through the deploy path (module docstring, steps 1–3). Returns
     ``{"time_s", "terminated", "time_out", "diverged", "steps", "holds", "frames",
@@ -181,8 +181,8 @@ def _balance_world(task, j: int, world_cfg: WorldConfig, modules, trial: int):
 def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int = 10, calibration="truth",
                       sim_trials: int | None = None, overrides: dict | None = None, console=None,
                       contact_gate: bool = True, tare_seconds: float = 1.0, write: bool = True, out=None,
-                      policy=None, conditions=None, cop_method: str = "paper", observation: str = "deploy",
-                      cop_normal: str = "estimate") -> dict:
+                      policy=None, conditions=None, cop_method: str = "refined", observation: str = "deploy",
+                      cop_normal: str = "surface") -> dict:
     """Evaluate a shipped/exported policy directory through the world (module docstring).
 
     Args:
@@ -196,10 +196,10 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
         overrides: task config overrides for every condition (as ``copskin eval --set``).
         policy: an object with ``act(obs)`` and ``reset()`` instead of the ONNX policy (tests).
         conditions: condition names to run (default all).
-        cop_method: the deploy observation's taxels → CoP estimator (``"paper"``, deploy's
-            default, or ``"refined"``).
+        cop_method: the deploy observation's taxels → CoP estimator (``"refined"``, deploy's
+            default, or ``"paper"``).
         observation: ``"deploy"`` (the hardware observation) or ``"oracle"`` (:class:`OracleBuilder`).
-        cop_normal: ``"estimate"`` or ``"surface"`` (:class:`~.policy.ObservationBuilder`).
+        cop_normal: ``"surface"`` (default) or ``"estimate"`` (:class:`~.policy.ObservationBuilder`).
     """
     from copskin.rl.config import RunConfig
     from copskin.rl.protocol import EVAL_SEED_OFFSET, protocol_for, summarize

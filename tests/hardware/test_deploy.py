@@ -16,9 +16,10 @@ def test_observation_layout_matches_training(exported):
     from copskin.hardware.deploy import ObservationBuilder, load_sidecar
 
     side = load_sidecar(exported / "policy.onnx")
-    b = ObservationBuilder(side)
+    b = ObservationBuilder(side, cop_method="paper", cop_normal="estimate")
     assert b.layout == side["observation"]["layout"] and b.dim == 16 + 16 + 24
-    # a 1 N press along the normal of index_tip taxel 12 shows up in its cop entries
+    # a 1 N press along the normal of index_tip taxel 12 shows up in its cop entries (the paper's
+    # estimator puts a one-taxel press exactly at that taxel)
     from copskin.tactile.xela import allegro_right
     tip = allegro_right()["index_tip"]
     forces = {m: np.zeros((30, 3)) for m in b.modules}
@@ -33,6 +34,35 @@ def test_observation_layout_matches_training(exported):
     bad = dict(side, observation=dict(side["observation"], layout=side["observation"]["layout"][:-1] + ["x"]))
     with pytest.raises(ValueError, match="layout"):
         ObservationBuilder(bad)
+
+
+def test_default_deploy_observation_is_the_simulators_contact(exported):
+    """The deploy default (refined estimator, force projected on the sensing surface's normal)
+    reproduces the simulator's contact observation of a press at the tip's end — where the
+    balance plate rests, 1.9 mm beyond the last taxel row — and the paper's estimator does not
+    (docs/world.md)."""
+    from copskin.hardware.deploy import ObservationBuilder, load_sidecar
+    from copskin.robot.pads import pad_normals
+    from copskin.tactile.cop import CoPModel
+    from copskin.tactile.xela import allegro_right
+
+    side = load_sidecar(exported / "policy.onnx")
+    tip = allegro_right()["index_tip"]
+    p = np.array([0.0, 0.0357, 0.0])
+    p[2] = 0.016  # on the tip's surface fit near its end (pad_normals defines the simulator's normal)
+    n = pad_normals("tip", p)
+    f_sim = 2.0 * n  # the simulator's normal-only force: 2 N along the surface normal
+    taxels = CoPModel(tip).cop_to_taxels(torch.tensor(f_sim), torch.tensor(p)).detach().numpy()
+    forces = {m: np.zeros((30, 3)) for m in side["observation"]["modules"]}
+    forces["index_tip"] = taxels
+    k = ObservationBuilder(side).layout.index("index_tip/fx")
+    default = ObservationBuilder(side, contact_gate=False).contact(forces)
+    paper = ObservationBuilder(side, contact_gate=False, cop_method="paper", cop_normal="estimate").contact(forces)
+    k -= 32
+    err = lambda o: (np.linalg.norm(o[k:k + 3] - f_sim), np.linalg.norm(o[k + 3:k + 6] - p))  # noqa: E731
+    (fd, pd), (fp, pp) = err(default), err(paper)
+    assert fd < 0.1 * 2.0 and pd < 0.5e-3, (fd, pd)  # within 10 % of the force, 0.5 mm
+    assert fp > 0.3 * 2.0 and pp > 2e-3, (fp, pp)  # the paper's: far off at the edge
 
 
 @pytest.mark.parametrize("fmt", ["onnx", "pt"])

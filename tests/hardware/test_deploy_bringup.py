@@ -27,8 +27,8 @@ def _force_entries(exported):
 
 
 def test_deploy_tares_an_idle_real_hand(exported, real_servers, tmp_path, capsys):
-    """Idle z counts near 36 600: without a tare the policy sees tens of newtons on every
-    fingertip with nothing touching; with the default tare on connect it sees ~0."""
+    """Idle z counts near 36 600: without a tare the policy sees a press of several newtons on
+    every fingertip with nothing touching; with the default tare on connect it sees ~0."""
     from copskin.hardware.recorder import read_recording
 
     srv = real_servers(fmt="whole", rate=100.0)
@@ -40,7 +40,9 @@ def test_deploy_tares_an_idle_real_hand(exported, real_servers, tmp_path, capsys
     tared = read_recording(tmp_path / "tared.h5")["obs"][:, fidx]
     raw = read_recording(tmp_path / "raw.h5")["obs"][:, fidx]
     per_tip = np.linalg.norm(raw.reshape(len(raw), -1, 3), axis=-1)
-    assert per_tip.min() > 10.0  # phantom touch: 30 taxels × ≈ 5.5 N, normal part
+    # phantom touch: 30 taxels × ≈ 5.5 N, the normal part of their estimated CoP (6.8-8.7 N with the
+    # default refined estimator on the surface normal; > 10 N with the paper's)
+    assert per_tip.min() > 5.0
     assert np.abs(tared).max() < 0.1
 
 

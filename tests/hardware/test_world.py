@@ -218,7 +218,7 @@ def test_emulator_eval_of_the_shipped_cop_policy_end_to_end(tmp_path):
     assert main(["eval", str(COP), "--world", "emulator", "--trials", "1", "--ball", "tennis",
                  "--set", "eval_cap_s=2.0", "--out", str(tmp_path)]) == 0
     assert hashlib.sha256((COP / "eval" / "results.json").read_bytes()).digest() == hashlib.sha256(shipped).digest()
-    res = json.loads((tmp_path / "world_real.json").read_text())
+    res = json.loads((tmp_path / "world_real_refined_surface.json").read_text())  # the deploy default estimator
     (t,), = [res["trials"]["tennis"]["time_s"]]
     assert 0.05 <= t <= 2.0 and abs(t / 0.05 - round(t / 0.05)) < 1e-9  # a control boundary, capped at 2 s
     assert res["trials"]["tennis"]["terminated"] == [t < 2.0]
@@ -229,7 +229,7 @@ def test_emulator_eval_of_the_shipped_cop_policy_end_to_end(tmp_path):
     sim = json.loads(shipped)
     assert res["sim"]["paired_rows"][0]["time_to_fall_mean"] == pytest.approx(sim["trials"]["tennis"]["time_s"][0])
     assert res["sim"]["rows"][0]["time_to_fall_mean"] == pytest.approx(np.mean(sim["trials"]["tennis"]["time_s"]))
-    md = (tmp_path / "world_real.md").read_text()
+    md = (tmp_path / "world_real_refined_surface.md").read_text()
     assert "| cop | tennis |" in md and "simulator (paired)" in md
 
 
@@ -268,7 +268,7 @@ def test_surface_normal_observation_projects_on_the_sensing_surface():
     tip = allegro_right()["index_tip"]
     forces = {m: np.zeros((30, 3)) for m in side["observation"]["modules"]}
     forces["index_tip"][[9, 15, 16]] = 0.5 * tip.normals_np[[9, 15, 16]]  # a press on the curved tip end
-    est = ObservationBuilder(side, contact_gate=False).contact(forces)[:6]
+    est = ObservationBuilder(side, contact_gate=False, cop_method="paper", cop_normal="estimate").contact(forces)[:6]
     surf = ObservationBuilder(side, contact_gate=False, cop_normal="surface", cop_method="refined").contact(forces)[:6]
     n = pad_normals("tip", surf[3:6])
     f = surf[:3]
