@@ -5,9 +5,11 @@ protocol (:mod:`.protocol`) runs ``--trials`` trials. Written atomically into
 ``<run>/eval/``: ``results.json`` (config, per-trial outcomes, summary rows), ``results.csv``
 (summary rows) and ``tables.md``; with several runs, the combined tables (runs of the same
 representation and architecture pooled over seeds, one row each, as the paper's tables)
-go to ``--out`` (default: the first run's parent directory, ``eval.{md,csv,json}``). A
-shipped policy (``policies/<task>/<obs>/``, :func:`is_shipped`) keeps its committed ``eval/``:
-its results go to ``<--out or eval_out>/<task>/<obs>/`` instead.
+go to ``--out`` (default: the first run's parent directory, ``eval.{md,csv,json}``). With
+``--out`` each run's files go to ``<out>/<task>/<run>/`` instead of ``<run>/eval/`` (an
+evaluation under ``--set`` then leaves the run's own one as it is). A shipped policy
+(``policies/<task>/<obs>/``, :func:`is_shipped`) keeps its committed ``eval/``: its results go
+to ``<--out or eval_out>/<task>/<obs>/``.
 
 Tables (markdown): balancing — time-to-fall (s, mean ± std) per evaluation ball and overall;
 insertion — success rate and completion time (s, mean ± std of successful trials) per shape
@@ -53,11 +55,12 @@ def is_shipped(run_dir) -> bool:
 
 
 def results_dir(run_dir, out=None) -> Path:
-    """Where the evaluation of one run is written: ``<run>/eval/`` of a training run; for a
-    shipped policy (whose ``eval/`` is the committed evaluation that docs and tests cite, never
-    overwritten) ``<out or eval_out>/<task dir>/<obs dir>/`` under the working directory."""
+    """Where the evaluation of one run is written: with ``out``, ``<out>/<task dir>/<run dir>/``;
+    else ``<run>/eval/`` of a training run, and for a shipped policy (whose ``eval/`` is the
+    committed evaluation that docs and tests cite, never overwritten)
+    ``eval_out/<task dir>/<obs dir>/`` under the working directory."""
     run_dir = Path(run_dir)
-    if not is_shipped(run_dir):
+    if out is None and not is_shipped(run_dir):
         return run_dir / "eval"
     return Path(out if out is not None else SHIPPED_EVAL_ROOT) / run_dir.resolve().parent.name / run_dir.name
 
@@ -227,9 +230,9 @@ def add_arguments(p) -> None:
     p.add_argument("--trials", type=positive_int, default=10, help="trials per condition (default 10, as the paper)")
     p.add_argument("--checkpoint", default=None, help="a checkpoint file (single run; default: the newest)")
     p.add_argument("--out", default=None,
-                   help="where the pooled tables of several runs go (default: the first run's parent), and "
-                        "the results of shipped policies (policies/<task>/<obs>, whose committed eval/ is never "
-                        "overwritten; default eval_out/<task>/<obs>)")
+                   help="where the results go: each run's under OUT/<task>/<run>/ (default: <run>/eval/; a "
+                        "shipped policy's, whose committed eval/ is never overwritten, eval_out/<task>/<obs>/) "
+                        "and the pooled tables of several runs (default: the first run's parent)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="task config override for every condition (YAML value), e.g. --set eval_cap_s=40")
     p.add_argument("--world", choices=("sim", "emulator"), default="sim",

@@ -14,7 +14,10 @@ representation is recomputed from the masked taxels (``taxels_to_cop``), as on h
 With ``round_trip=True`` (and no mask) the CoP goes through the same ``cop_to_taxels`` →
 ``taxels_to_cop`` round trip with every taxel kept: the estimator's round-trip bias alone,
 the unmasked reference for the masked condition (``taxel`` itself is unchanged: its taxels are
-``cop_to_taxels`` of the CoP either way).
+``cop_to_taxels`` of the CoP either way). On that taxel path ``cop_method`` picks the estimator
+(``"paper"``, default, or ``"refined"``) and ``cop_normal`` the normal the normal-only force is
+projected on (``"estimate"``: the estimator's ``n_cop``; ``"surface"``: the sensing surface's
+at the estimated point, as the simulator projects and ``copskin deploy`` does by default).
 
 Critic: the actor vector followed by the task's privileged terms (noise- and delay-free).
 Teacher (optional, :class:`~.base.Task`): what a privileged teacher sees, delayed like the
@@ -27,6 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
 import torch
 
 from copskin.tactile.cop import CoPResult
@@ -49,7 +53,9 @@ class ObsConfig:
     only the surface-normal CoP force (paper default); joint_delay (s); contact_delay (lo, hi) s,
     one value per environment drawn at each reset; taxel_mask: fraction of raw taxels dropped
     per step (0 = off); round_trip: send the CoP through ``cop_to_taxels`` → ``taxels_to_cop``
-    with no taxel dropped (what ``taxel_mask > 0`` does, less the mask; implied by a mask)."""
+    with no taxel dropped (what ``taxel_mask > 0`` does, less the mask; implied by a mask);
+    cop_method, cop_normal: the estimator and the projection normal of that taxel path (module
+    docstring)."""
 
     representation: str = "cop"
     modules: tuple[str, ...] = FINGERTIPS
@@ -59,6 +65,8 @@ class ObsConfig:
     contact_delay: tuple[float, float] = (0.05, 0.1)
     taxel_mask: float = 0.0
     round_trip: bool = False
+    cop_method: str = "paper"
+    cop_normal: str = "estimate"
 
     def validate(self) -> None:
         if self.representation not in REPRESENTATIONS:
@@ -74,6 +82,10 @@ class ObsConfig:
             raise ValueError(f"ObsConfig taxel_mask: expected a fraction in [0, 1], got {self.taxel_mask}")
         if not isinstance(self.round_trip, bool):
             raise ValueError(f"ObsConfig round_trip: expected a bool, got {self.round_trip!r}")
+        if self.cop_method not in ("paper", "refined"):
+            raise ValueError(f"ObsConfig cop_method: expected 'paper' or 'refined', got {self.cop_method!r}")
+        if self.cop_normal not in ("estimate", "surface"):
+            raise ValueError(f"ObsConfig cop_normal: expected 'estimate' or 'surface', got {self.cop_normal!r}")
         self.noise.validate()
 
 
@@ -100,7 +112,11 @@ class ObservationPipeline:
             raise ValueError(f"ObsConfig modules: unknown module(s) {missing}")
         self.modules = tuple(cfg.modules)
         self.taxel_counts = [arrays[m].num_taxels for m in self.modules]
-        self.cop_model = MultiCoPModel([arrays[m] for m in self.modules])
+        self.cop_model = MultiCoPModel([arrays[m] for m in self.modules], method=cfg.cop_method)
+        if cfg.cop_normal == "surface":
+            from copskin.robot.hand_data import MODULE_PLACEMENTS
+
+            self._kinds = [MODULE_PLACEMENTS[m].kind for m in self.modules]
         M = len(self.modules)
         jd = int(delay_steps(cfg.joint_delay, self.control_dt))
         self.contact_steps = (int(delay_steps(cfg.contact_delay[0], self.control_dt)),
@@ -182,13 +198,22 @@ class ObservationPipeline:
             cop = self.cop_model.taxels_to_cop(taxels)
             force, point, active = cop.force, cop.point, cop.active
             if self.cfg.normal_only:
-                force = cop.normal_force()
+                force = cop.normal_force() if self.cfg.cop_normal == "estimate" else self._surface_normal_force(cop)
             force = torch.where(active.unsqueeze(-1), force, 0.0)
             point = torch.where(active.unsqueeze(-1), point, 0.0)
         if rep == "taxel":
             return encode("taxel", taxel_forces=taxels)
         cop = CoPResult(force=force, point=point, normal=torch.zeros_like(force), active=active)
         return encode(rep, cop)
+
+    def _surface_normal_force(self, cop: CoPResult) -> torch.Tensor:
+        """``(f·n) n`` with ``n`` the sensing surface's inward normal at each estimated point."""
+        from copskin.robot.pads import pad_normals
+
+        pts = cop.point.detach().numpy()
+        n = torch.from_numpy(np.stack([pad_normals(k, pts[:, i]) for i, k in enumerate(self._kinds)], axis=1))
+        n = n.to(cop.force)
+        return (cop.force * n).sum(-1, keepdim=True) * n
 
     def actor(self, prev_action: torch.Tensor) -> torch.Tensor:
         """The actor observation ``(N, actor_dim)`` float32."""

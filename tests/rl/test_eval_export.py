@@ -128,3 +128,4 @@ def test_eval_of_a_shipped_policy_leaves_its_committed_eval(tmp_path, monkeypatc
     evaluate_run(shipped, protocol=proto, overrides={"eval_cap_s": 0.2}, out=tmp_path / "mine")
     assert (tmp_path / "mine" / "balance" / "base" / "tables.md").is_file()
     assert not is_shipped(tmp_path) and results_dir(tmp_path / "run") == tmp_path / "run" / "eval"
+    assert results_dir(tmp_path / "runs" / "balance" / "cop-gru-s0", "o") == Path("o") / "balance" / "cop-gru-s0"

@@ -255,3 +255,44 @@ def test_task_variables_read_the_simulated_draws():
     assert len(torch.unique(var["plate_mass"])) == 6
     # the drawn offset is where the ball starts, in the plate frame
     torch.testing.assert_close(env.goal_offset()[:, :2], torch.stack([var["ball_x0"], var["ball_y0"]], -1))
+
+
+def test_taxel_path_with_the_deploy_estimator_reproduces_the_plate_contact():
+    """At the balance plate's contacts (the fingertips' ends, beyond the last taxel row), the
+    observation's taxel round trip through the paper's estimator loses ~40 % of the force and
+    moves the point ~3 mm; with ``cop_method="refined"``, ``cop_normal="surface"`` (the deploy
+    defaults) it reproduces the simulator's contact (noise off, no delays)."""
+    import dataclasses
+
+    from copskin.tasks.observations import ObservationPipeline
+
+    env = tasks.make("balance", 4, "cop", 0, noise=False, randomize=False)
+    env.reset()
+    zero = torch.zeros(4, 16)
+    for _ in range(8):
+        env.step(zero)
+    c = env.contact
+    assert int(c.active.sum()) >= 8  # three sensed fingertips per environment under the plate
+    ids = torch.arange(4)
+    out = {}
+    for name, extra in (("paper", {}), ("deploy", {"cop_method": "refined", "cop_normal": "surface"})):
+        ocfg = dataclasses.replace(env.cfg.observation, contact_delay=(0.0, 0.0), joint_delay=0.0, round_trip=True,
+                                   **extra)
+        pipe = ObservationPipeline(ocfg, 4, env.control_dt, torch.Generator().manual_seed(0))
+        pipe.reset(ids, env.joint_pos(), c.force, c.point, c.active)
+        out[name] = pipe.contact_encoding().reshape(4, -1, 6)
+    a = c.active
+    for name, tol_f, tol_p in (("deploy", 0.15, 0.5e-3),):
+        f, p = out[name][..., :3][a], out[name][..., 3:][a]
+        ratio = f.norm(dim=-1) / c.force[a].norm(dim=-1)
+        assert float((ratio - 1).abs().max()) < tol_f, ratio
+        assert float((p - c.point[a]).norm(dim=-1).max()) < tol_p
+        cos = (f * c.force[a]).sum(-1) / (f.norm(dim=-1) * c.force[a].norm(dim=-1))
+        assert float(cos.min()) > 0.999  # along the simulator's normal
+    f, p = out["paper"][..., :3][a], out["paper"][..., 3:][a]
+    assert float((f.norm(dim=-1) / c.force[a].norm(dim=-1)).median()) < 0.8
+    assert float((p - c.point[a]).norm(dim=-1).median()) > 2e-3
+    with pytest.raises(ValueError, match="cop_method"):
+        tasks.make_config("balance", 2, cop_method="fast")
+    with pytest.raises(ValueError, match="cop_normal"):
+        tasks.make_config("balance", 2, cop_normal="sim")
