@@ -121,8 +121,8 @@ class DeployTap:
 def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | None,
              recorder=None, stop=lambda: False, max_holds: int | None = None,
              contact_gate: bool = True, gate_noise: float | None = None, tap=None, clock=time.monotonic,
-             sleep=time.sleep, initial_targets=None, cop_method: str = "refined", builder=None,
-             cop_normal: str = "surface") -> DeployStats:
+             sleep=time.sleep, initial_targets=None, cop_method: str | None = None, builder=None,
+             cop_normal: str | None = None) -> DeployStats:
     """The control loop of the module docstring for ``steps`` ticks (``None``: until ``stop()``).
 
     With ``max_holds``, more than that many consecutive held ticks end the loop: the last
@@ -138,7 +138,7 @@ def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | N
     measured ``q``). The previous action in the observation is the clipped action
     ``clip(a, −1, 1)``, as in training (the tasks observe ``a.clamp(−1, 1)``). ``cop_method``:
     the taxels → CoP estimator of the observation and ``cop_normal`` the normal its normal-only
-    force is projected on (:class:`~.policy.ObservationBuilder`);
+    force is projected on (:class:`~.policy.ObservationBuilder`; ``None``: :func:`~.policy.deploy_estimator`);
     ``builder``: an observation builder to use instead (e.g. the emulator world's oracle)."""
     if max_holds is not None and not (isinstance(max_holds, int) and max_holds >= 0):
         raise ValueError(f"max_holds: expected an integer >= 0 or None, got {max_holds!r}")
@@ -241,12 +241,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-contact-gate", action="store_true",
                         help="feed the CoP the raw taxel forces (default: connected active set + hysteresis, "
                              "no phantom contact from idle noise)")
-    parser.add_argument("--cop-method", choices=("paper", "refined"), default="refined",
-                        help="taxels -> CoP estimator of the observation: refined (default: it recovers the "
-                             "contact the simulator reports, docs/world.md) or paper (the paper's weighted mean)")
-    parser.add_argument("--cop-normal", choices=("estimate", "surface"), default="surface",
+    parser.add_argument("--cop-method", choices=("paper", "refined"), default=None,
+                        help="taxels -> CoP estimator of the observation: refined (it recovers the contact the "
+                             "simulator reports, docs/world.md) or paper (the paper's weighted mean); default: the "
+                             "policy's own when it trained through the taxels (round trip / mask), else refined")
+    parser.add_argument("--cop-normal", choices=("estimate", "surface"), default=None,
                         help="normal of the normal-only CoP force: the sensing surface's at the estimated point, as "
-                             "the simulator projects (default), or the estimator's n_cop (the paper's)")
+                             "the simulator projects, or the estimator's n_cop (the paper's); default as --cop-method "
+                             "(else surface)")
     parser.add_argument("--record", default=None, help="HDF5 file recording every tick")
     parser.add_argument("--viz", action="store_true",
                         help="serve the web viewer of the running loop (hand, targets, taxels, CoP, policy input)")
@@ -428,8 +430,8 @@ def run(args: argparse.Namespace) -> int:
             stats = run_loop(policy, side, client, hand, safety, args.steps, recorder,
                              stop=lambda: stopping["flag"], max_holds=args.max_hold,
                              contact_gate=not args.no_contact_gate, gate_noise=_gate_noise(client, side, console),
-                             tap=tap, cop_method=getattr(args, "cop_method", "refined"),
-                             cop_normal=getattr(args, "cop_normal", "estimate"))
+                             tap=tap, cop_method=getattr(args, "cop_method", None),
+                             cop_normal=getattr(args, "cop_normal", None))
             if stats.aborted:
                 console.print(f"[red]deploy: stopped the hand: {stats.aborted}. Stream: {client.explain()}[/red]")
                 code = EXIT_ABORTED

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-__all__ = ["Policy", "ObservationBuilder", "load_sidecar", "COP_NORMALS"]
+__all__ = ["Policy", "ObservationBuilder", "load_sidecar", "deploy_estimator", "COP_NORMALS"]
 
 #: the normal the normal-only CoP observation projects on (:class:`ObservationBuilder`)
 COP_NORMALS = ("estimate", "surface")
@@ -101,6 +101,17 @@ class Policy:
             return self.module(torch.from_numpy(x))[0].double().numpy()
 
 
+def deploy_estimator(sidecar: dict, cop_method: str | None = None, cop_normal: str | None = None) -> tuple[str, str]:
+    """The taxels → CoP estimator and projection normal of the deploy observation: the given
+    ones; else, for a policy whose training observation went through the taxels (sidecar
+    ``observation.round_trip`` or ``taxel_mask > 0``), the ones it trained on; else
+    ``("refined", "surface")``, which reproduce the simulator's contact CoP (ObservationBuilder)."""
+    obs = sidecar.get("observation", {})
+    through = bool(obs.get("round_trip")) or float(obs.get("taxel_mask") or 0.0) > 0
+    trained = (obs.get("cop_method", "paper"), obs.get("cop_normal", "estimate")) if through else ("refined", "surface")
+    return (cop_method or trained[0]), (cop_normal or trained[1])
+
+
 class ObservationBuilder:
     """The actor observation of the sidecar's task and representation, from hardware signals;
     ``contact_gate`` (default True) gates the taxel forces of CoP-based representations, with
@@ -112,15 +123,17 @@ class ObservationBuilder:
     :func:`copskin.robot.pads.pad_normals`, so hardware and training project alike) or
     ``"estimate"`` (the estimator's ``n_cop``, the paper's).
 
-    Why the defaults: policies train on the simulator's contact CoP (the true point, the force
-    projected on the surface normal there). The paper's estimator of the same contact, through
+    Defaults (``None``, :func:`deploy_estimator`): a policy that observed its touch through the
+    taxels in training (``round_trip`` or a taxel mask) gets the estimator it trained on; every
+    other policy gets ``"refined"`` + ``"surface"``. Why: such policies train on the simulator's
+    contact CoP (the true point, the force projected on the surface normal there). The paper's estimator of the same contact, through
     the taxels, is far from it where contacts lie at the edge of the taxel area — at the balance
     plate's contacts 0.59 of the force, 3.1 mm off and 26° turned (median;
     ``experiments/roundtrip_contacts.py``), and the shipped cop policy falls at 0.7 s through it
     in simulation and in the emulator (16 s with refined + surface; docs/results.md)."""
 
     def __init__(self, sidecar: dict, contact_gate: bool = True, gate_noise: float | None = None,
-                 cop_method: str = "refined", cop_normal: str = "surface"):
+                 cop_method: str | None = None, cop_normal: str | None = None):
         from copskin.robot.hand_data import JOINT_NAMES
         from copskin.tactile.multi import MultiCoPModel
         from copskin.tactile.representations import layout
@@ -136,6 +149,8 @@ class ObservationBuilder:
         if unknown:
             raise ValueError(f"sidecar observation.modules: unknown modules {unknown}")
         counts = [arrays[m].num_taxels for m in self.modules]
+        cop_method, cop_normal = deploy_estimator(sidecar, cop_method, cop_normal)
+        self.cop_method = cop_method
         if cop_normal not in COP_NORMALS:
             raise ValueError(f"cop_normal: expected one of {COP_NORMALS}, got {cop_normal!r}")
         self.cop = MultiCoPModel([arrays[m] for m in self.modules], normal_only=False, method=cop_method)

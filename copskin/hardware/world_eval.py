@@ -108,8 +108,8 @@ def _calibration(which, world: WorldConfig):
 
 
 def run_world_trial(world, side: dict, policy, calibration, steps: int, tare_seconds: float = 1.0,
-                    contact_gate: bool = True, max_step: float = 0.05, cop_method: str = "refined",
-                    observation: str = "deploy", cop_normal: str = "surface") -> dict:
+                    contact_gate: bool = True, max_step: float = 0.05, cop_method: str | None = None,
+                    observation: str = "deploy", cop_normal: str | None = None) -> dict:
     """One trial in ``world`` (an :class:`~.world.EmulatedWorld` with a referee) for at most
     ``steps`` control ticks through the deploy path (module docstring, steps 1–3). Returns
     ``{"time_s", "terminated", "time_out", "diverged", "steps", "holds", "frames",
@@ -181,8 +181,8 @@ def _balance_world(task, j: int, world_cfg: WorldConfig, modules, trial: int):
 def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int = 10, calibration="truth",
                       sim_trials: int | None = None, overrides: dict | None = None, console=None,
                       contact_gate: bool = True, tare_seconds: float = 1.0, write: bool = True, out=None,
-                      policy=None, conditions=None, cop_method: str = "refined", observation: str = "deploy",
-                      cop_normal: str = "surface") -> dict:
+                      policy=None, conditions=None, cop_method: str | None = None, observation: str = "deploy",
+                      cop_normal: str | None = None) -> dict:
     """Evaluate a shipped/exported policy directory through the world (module docstring).
 
     Args:
@@ -196,20 +196,20 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
         overrides: task config overrides for every condition (as ``copskin eval --set``).
         policy: an object with ``act(obs)`` and ``reset()`` instead of the ONNX policy (tests).
         conditions: condition names to run (default all).
-        cop_method: the deploy observation's taxels → CoP estimator (``"refined"``, deploy's
-            default, or ``"paper"``).
+        cop_method: the deploy observation's taxels → CoP estimator (``"refined"`` or
+            ``"paper"``; ``None``: deploy's default for the policy, :func:`~.policy.deploy_estimator`).
         observation: ``"deploy"`` (the hardware observation) or ``"oracle"`` (:class:`OracleBuilder`).
-        cop_normal: ``"surface"`` (default) or ``"estimate"`` (:class:`~.policy.ObservationBuilder`).
+        cop_normal: ``"surface"`` or ``"estimate"`` (``None``: as ``cop_method``).
     """
     from copskin.rl.config import RunConfig
     from copskin.rl.protocol import EVAL_SEED_OFFSET, protocol_for, summarize
     from copskin.rl.runner import base_env, make_env
 
-    from .policy import Policy, load_sidecar
+    from .policy import Policy, deploy_estimator, load_sidecar
 
     if observation not in OBSERVATIONS:
         raise ValueError(f"observation: expected one of {OBSERVATIONS}, got {observation!r}")
-    if cop_method not in ("paper", "refined"):
+    if cop_method not in ("paper", "refined", None):
         raise ValueError(f"cop_method: expected 'paper' or 'refined', got {cop_method!r}")
     policy_dir = Path(policy_dir)
     world = WorldConfig.load(_default_path()) if world is None else world
@@ -220,6 +220,7 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
                          "protocol only (insertion is not emulated yet)")
     onnx = policy_dir / "policy.onnx"
     side = load_sidecar(onnx)
+    cop_method, cop_normal = deploy_estimator(side, cop_method, cop_normal)
     pol = Policy(onnx) if policy is None else policy
     sim_path = policy_dir / "eval" / "results.json"
     sim = json.loads(sim_path.read_text()) if sim_path.is_file() else None

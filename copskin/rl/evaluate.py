@@ -243,13 +243,14 @@ def add_arguments(p) -> None:
     p.add_argument("--world-calibration", default="truth", metavar="truth|nominal|YAML",
                    help="with --world emulator: the skin calibration the client uses: 'truth' (the emulated skin's "
                         "true file), 'nominal' (none), or a calibration YAML (hw check / calibrate fit)")
-    p.add_argument("--cop-method", choices=("paper", "refined"), default="refined",
-                   help="with --world emulator: the deploy observation's taxels -> CoP estimator (default refined, "
-                        "as copskin deploy; paper: the paper's weighted mean)")
-    p.add_argument("--cop-normal", choices=("estimate", "surface"), default="surface",
+    p.add_argument("--cop-method", choices=("paper", "refined"), default=None,
+                   help="with --world emulator: the deploy observation's taxels -> CoP estimator (refined, or paper: "
+                        "the paper's weighted mean); default as copskin deploy: the policy's own when it trained "
+                        "through the taxels, else refined")
+    p.add_argument("--cop-normal", choices=("estimate", "surface"), default=None,
                    help="with --world emulator: the normal of the normal-only CoP force: the sensing surface's at "
-                        "the estimated point, as the simulator projects (default), or the estimator's n_cop "
-                        "(the paper's)")
+                        "the estimated point, as the simulator projects, or the estimator's n_cop (the paper's); "
+                        "default as --cop-method (else surface)")
     p.add_argument("--observation", choices=("deploy", "oracle"), default="deploy",
                    help="with --world emulator: 'deploy' (taxels -> CoP, the hardware path) or 'oracle' (the "
                         "simulator's contact observation of the world's true state: a diagnostic)")

@@ -108,7 +108,11 @@ def sidecar(cfg, env) -> dict:
         "observation": {"dim": len(names), "layout": names, "modules": list(tc.observation.modules),
                         "normal_only": bool(tc.observation.normal_only),
                         "joint_delay_s": float(tc.observation.joint_delay),
-                        "contact_delay_s": [float(x) for x in tc.observation.contact_delay]},
+                        "contact_delay_s": [float(x) for x in tc.observation.contact_delay],
+                        # the taxel path of training (mask / round trip) and its estimator: deploy
+                        # estimates the CoP the same way by default (copskin.hardware.policy)
+                        "round_trip": bool(tc.observation.round_trip), "taxel_mask": float(tc.observation.taxel_mask),
+                        "cop_method": tc.observation.cop_method, "cop_normal": tc.observation.cop_normal},
         "control": {"rate_hz": 1.0 / task.control_dt, "dt_s": task.control_dt, "timestep_s": tc.timestep,
                     "substeps": int(tc.substeps)},
         "action": {"dim": task.num_actions, "joint_order": list(JOINT_NAMES), "scale_rad": float(tc.action.scale),

@@ -110,3 +110,24 @@ def test_watchdog_holds_on_stale_tactile_data(exported):
     stats = run_loop(Policy(exported / "policy.onnx"), side, NoFrames(), hand, safety, steps=5)
     assert stats.holds == 5 and safety.counters["holds"] == 5
     np.testing.assert_allclose(hand.read().q, q0, atol=1e-6)
+
+
+def test_deploy_estimator_follows_the_training_observation(exported):
+    """A policy trained on the simulator's contact CoP deploys with refined + surface (its
+    sidecar says no taxel path); one trained through the taxels (round trip or mask) with the
+    estimator it trained on; explicit choices win."""
+    from copskin.hardware.policy import ObservationBuilder, deploy_estimator, load_sidecar
+
+    side = load_sidecar(exported / "policy.onnx")
+    obs = side["observation"]
+    assert obs["round_trip"] is False and obs["taxel_mask"] == 0.0 and obs["cop_method"] == "paper"
+    assert deploy_estimator(side) == ("refined", "surface")
+    assert ObservationBuilder(side).cop_method == "refined"
+    rt = dict(side, observation=dict(obs, round_trip=True))
+    assert deploy_estimator(rt) == ("paper", "estimate")
+    masked = dict(side, observation=dict(obs, taxel_mask=0.4, cop_method="refined", cop_normal="surface"))
+    assert deploy_estimator(masked) == ("refined", "surface")
+    assert deploy_estimator(rt, "refined") == ("refined", "estimate")
+    assert deploy_estimator(rt, None, "surface") == ("paper", "surface")
+    old = dict(side, observation={k: v for k, v in obs.items() if k not in ("round_trip", "taxel_mask")})
+    assert deploy_estimator(old) == ("refined", "surface")  # sidecars exported before these keys
