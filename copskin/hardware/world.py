@@ -209,7 +209,8 @@ class EmulatedWorld:
         model, data: the trial's ``MjModel`` / ``MjData`` (owned from now on; ``data`` holds
             the initial state, after ``mj_forward``).
         cfg: the gap (:class:`~.world_config.WorldConfig`).
-        modules: the sensed modules (the ``contact/<module>`` sensors of the scene).
+        modules: the sensed modules (the ``contact/<module>`` sensors of the scene); empty: a
+            hand-only world (no skin, no stream; :func:`hand_world`, for actuator identification).
         initial_targets: ``(16,)`` joint targets the servos hold at ``t = 0`` (rad).
         nominal: the actuator values of ``actuators.base = "nominal"`` (``actuator_values``
             shape; default: the model's own).
@@ -243,9 +244,12 @@ class EmulatedWorld:
         self.initial_targets = q0.copy()
         data.ctrl[self._act] = q0
         mujoco.mj_forward(model, data)
-        self.reader = SimCoP(model, modules=modules, normal_only=cfg.skin.normal_only)
-        self.skin = WorldSkin(cfg, self.reader.modules, trial=trial)
-        self.layout = self.skin.layout
+        if modules:
+            self.reader = SimCoP(model, modules=modules, normal_only=cfg.skin.normal_only)
+            self.skin = WorldSkin(cfg, self.reader.modules, trial=trial)
+            self.layout = self.skin.layout
+        else:  # a hand-only world (actuator identification): no skin, no stream
+            self.reader = self.skin = self.layout = None
         self.referee = referee
         self.rng = np.random.default_rng([cfg.seed, 3, trial])
         self.steps = 0
@@ -278,6 +282,8 @@ class EmulatedWorld:
         connected to it; returns the client (the caller owns it and stops it)."""
         from .emulator import XelaEmulator
 
+        if self.skin is None:
+            raise RuntimeError("world: a hand-only world (no sensed modules) has no XELA stream to connect to")
         self.emulator = XelaEmulator(_ManualSource(self.layout), port=0, manual=True).start_background()
         client = client_factory(self.emulator.url, self.clock)
         self.client = client
@@ -329,6 +335,9 @@ class EmulatedWorld:
     def _emit_due(self) -> None:
         """Send every frame due by the current step boundary (module docstring, step 3)."""
         st = self.cfg.stream
+        if self.skin is None:  # hand-only: no stream
+            self._now = self.sim_time
+            return
         while self._next_send <= self.sim_time + _EPS:
             contact = self._lookup(self._c_hist, self._next_send - st.delay_s)
             self._deliver(self.skin.counts(self.skin.forces(contact), self._next_send), self._next_send)
@@ -344,7 +353,8 @@ class EmulatedWorld:
     def _record(self) -> None:
         t = self.sim_time
         self._q_hist.append((t, self.data.qpos[self._qadr].copy(), self.data.actuator_force[self._act].copy()))
-        self._c_hist.append((t, self.reader.from_data(self.data)))
+        if self.reader is not None:
+            self._c_hist.append((t, self.reader.from_data(self.data)))
 
     @staticmethod
     def _lookup(hist, t: float):

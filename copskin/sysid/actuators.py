@@ -16,7 +16,7 @@ File layout (YAML, written atomically)::
     parameters: [kp, kv, frictionloss]
     dynamics: {kp: [16 values], kv: [...], torque_limit: [...], damping: [...],
                armature: [...], frictionloss: [...]}   # canonical joint order
-    fit: {...}                         # how: method, RMS before/after, rollouts, recording
+    fit: {...}                         # how: status (accepted / rejected), method, RMS before/after, noise, ...
 
 Search: :func:`find_actuator_file` looks through the given files and directories (every
 ``*.yaml`` / ``*.yml`` in a directory, sorted by name), or, when none are given, through the
@@ -139,7 +139,9 @@ def _candidates(paths) -> list[tuple[Path, bool]]:
 def find_actuator_file(kp: float, kv: float, paths=None) -> Path | None:
     """The first actuator file for gains ``kp``, ``kv`` among ``paths`` (module docstring), or
     None. YAML files of other kinds in a directory are skipped; a broken actuator file raises;
-    an explicitly named file for other gains is skipped with a warning."""
+    an explicitly named file for other gains, and any file of a rejected fit (``fit.status:
+    rejected``, written by ``copskin sysid fit`` with the nominal parameters), are skipped with
+    a warning."""
     for f, explicit in _candidates(paths):
         try:
             head = yaml.safe_load(f.read_text())
@@ -152,6 +154,10 @@ def find_actuator_file(kp: float, kv: float, paths=None) -> Path | None:
                 raise ValueError(f"paths: {f} is not an actuator file (schema {SCHEMA!r})")
             continue
         act = load_actuators(f)
+        if act.matches(kp, kv) and act.fit.get("status") == "rejected":
+            warnings.warn(f"actuator file {f} holds a rejected fit ({'; '.join(map(str, act.fit.get('rejected', [])))}"
+                          "): skipped", stacklevel=2)
+            continue
         if act.matches(kp, kv):
             return f
         if explicit:

@@ -2,23 +2,29 @@
 
     copskin sysid probe --out plan.h5 [--joints index] [--kp 3.0 --kv 0.1] [--sequential]
     copskin sysid simulate plan.h5 --out recording.h5 [--noise 0.001] [--hidden-seed 1]
+    copskin sysid record plan.h5 --world emulator --out recording.h5 [--world-config real.yaml]
     copskin sysid fit recording.h5 --method lsq|cmaes|bo --out actuators.yaml [--plot fig.png]
 
 ``probe`` writes the targets a real hand plays (its recorder adds ``q``; ``docs/sysid.md``);
 ``simulate`` plays a plan on a simulated hand with hidden per-joint parameters (and writes
-them next to the recording as ``<out>.truth.yaml``); ``fit`` identifies the parameters and
+them next to the recording as ``<out>.truth.yaml``); ``record --world emulator`` plays it on
+the emulated world's hand (``docs/world.md``; its true servos go to ``<out>.truth.yaml``); ``fit`` identifies the parameters and
 writes the actuator file the tasks load for those gains.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from copskin.errors import (UsageError, input_file, nonnegative_float, output_file, positive_float, positive_int,
                             user_input)
 
-__all__ = ["add_arguments", "run"]
+__all__ = ["add_arguments", "run", "REJECTED_EXIT"]
+
+#: exit code of a rejected fit (as ``copskin calibrate fit``)
+REJECTED_EXIT = 3
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,6 +45,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     s.add_argument("--noise", type=nonnegative_float, default=1e-3, help="measurement noise, rad (default 0.001)")
     s.add_argument("--seed", type=int, default=0, help="noise seed")
     s.add_argument("--hidden-seed", type=int, default=1, help="seed of the hidden per-joint parameters")
+
+    r = sub.add_parser("record", help="play a plan on a hand and record it (today: the emulated world's hand)")
+    r.add_argument("plan", help="plan file (.h5)")
+    r.add_argument("--out", required=True, help="recording file (.h5)")
+    r.add_argument("--world", choices=("emulator",), required=True,
+                   help="the hand: 'emulator' (the hand of copskin eval --world emulator: its servos, command "
+                        "delay, joint latency and noise from --world-config); no real-hand driver ships yet")
+    r.add_argument("--world-config", default=None,
+                   help="world file (default copskin/hardware/data/real.yaml, docs/world.md)")
+    r.add_argument("--hand-config", default=None, help="HandConfig YAML: the hand's mounting during the probes")
+    r.add_argument("--lead-in", type=nonnegative_float, default=1.0,
+                   help="s the plan's first targets are held before its clock starts (default 1)")
+    r.add_argument("--trial", type=int, default=0, help="the world's noise seed offset")
 
     f = sub.add_parser("fit", help="identify per-joint actuator parameters from a recording")
     f.add_argument("recording", help="recording file (.h5)")
@@ -62,6 +81,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     f.add_argument("--hand-config", default=None, help="HandConfig YAML: the hand's mounting during the probes")
     f.add_argument("--plot", default=None, help="write the before/after figure (PNG)")
     f.add_argument("--truth", default=None, help="actuator file of the true parameters (simulated recordings)")
+    f.add_argument("--accept-ratio", type=positive_float, default=None,
+                   help="accept a fit whose RMS residual is at most this times the recording's measurement noise "
+                        "(default 1.5); otherwise, or when the fit does not improve on the nominal model, it is "
+                        "rejected: the nominal parameters are written with status 'rejected' (the tasks skip the "
+                        "file) and the exit code is 3")
 
 
 def _yaml_file(path, flag: str) -> dict:
@@ -124,12 +148,56 @@ def _simulate(args, console) -> int:
     return 0
 
 
+def _record(args, console) -> int:
+    from copskin.hardware.playback import hand_world, play_plan, world_truth
+    from copskin.hardware.world import WorldHand
+    from copskin.hardware.world_config import WorldConfig, default_world_path
+
+    from .actuators import ActuatorFile, save_actuators
+    from .recording import read_recording, write_recording
+
+    input_file(args.plan, "PLAN")
+    output_file(args.out, "--out")
+    truth = Path(str(args.out).removesuffix(".h5") + ".truth.yaml")
+    output_file(truth, "--out (its .truth.yaml)")
+    world_path = args.world_config or default_world_path()
+    input_file(world_path, "--world-config")
+    with user_input(f"--world-config {world_path}"):
+        world_cfg = WorldConfig.load(world_path)
+    hand = _yaml_file(args.hand_config, "--hand-config") if args.hand_config else None
+    with user_input(f"PLAN {args.plan}", fields={"path": "PLAN"}):
+        plan = read_recording(args.plan, require_q=False)
+        if plan.q is not None:
+            raise ValueError("expected a probe plan (copskin sysid probe), got a recording with q")
+    hand = hand if hand is not None else plan.hand_config
+    with user_input(f"--world-config {world_path}"):
+        true = world_truth(world_cfg, plan.kp, plan.kv)
+        world = hand_world(world_cfg, plan.kp, plan.kv, plan.q_target[0], hand_config=hand, trial=args.trial)
+    import yaml
+
+    rec = play_plan(plan, WorldHand(world), world.clock, world.sleep, lead_in=args.lead_in, hand_config=hand,
+                    attrs={"world": "emulator", "world_config": yaml.safe_dump(world_cfg.to_dict(), sort_keys=False),
+                           "world_trial": int(args.trial)})
+    write_recording(args.out, rec)
+    a, j = world_cfg.actuators, world_cfg.joints
+    save_actuators(truth, ActuatorFile(plan.kp, plan.kv, true, plan.probed_joints(),
+                                       ("kp", "kv", "damping", "frictionloss"), world.dt,
+                                       {"world": str(world_path), "command_delay_s": a.command_delay_s,
+                                        "joint_delay_s": j.delay_s, "joint_noise_rad": j.noise_rad}))
+    console.print(f"wrote {args.out} ({len(rec.time)} samples through the emulated hand of {world_path}: servos kp "
+                  f"x{a.kp_scale:g}, kv x{a.kv_scale:g}, damping x{a.damping_scale:g}, friction loss "
+                  f"x{a.frictionloss_scale:g}, command delay {1e3 * a.command_delay_s:g} ms, joints "
+                  f"{1e3 * j.delay_s:g} ms late with {1e3 * j.noise_rad:g} mrad noise) and its true actuators {truth}")
+    return 0
+
+
 def _fit(args, console) -> int:
+    import numpy as np
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
     from .actuators import ActuatorFile, load_actuators, save_actuators
-    from .identify import DEFAULT_BUDGET, FitConfig, fit, fit_with_delay
+    from .identify import DEFAULT_BUDGET, NOISE_WARN_RATIO, FitConfig, fit, fit_with_delay
     from .probes import resolve_joints
     from .recording import read_recording
     from .space import IDENTIFIABLE
@@ -183,14 +251,31 @@ def _fit(args, console) -> int:
             table.add_column("err %", justify="right")
     vals = res.values()
     tv = res.space.values(truth) if truth is not None else None
+    # kv and the passive damping act alike (docs/sysid.md §4): with kv fitted and damping not,
+    # the identifiable quantity is kv + damping, so compare that too
+    eff = None
+    if tv is not None and "kv" in res.space.names and "damping" not in res.space.names:
+        from copskin.robot.hand_data import JOINT_NAMES
+
+        cols = [JOINT_NAMES.index(j) for j in res.space.joints]
+        d_fit, d_true = res.dynamics.per_joint()["damping"][cols], truth.per_joint()["damping"][cols]
+        if not np.allclose(d_fit, d_true):
+            kvi = res.space.names.index("kv")
+            eff = 100 * ((vals[:, kvi] + d_fit) / (tv[:, kvi] + d_true) - 1)
+            table.add_column("kv+damping err %", justify="right")
     for i, j in enumerate(res.space.joints):
         cells = []
         for k in range(len(res.space.names)):
             cells.append(f"{vals[i, k]:.4g}")
             if tv is not None:
                 cells.append(f"{100 * (vals[i, k] / tv[i, k] - 1):+.2f}")
+        if eff is not None:
+            cells.append(f"{eff[i]:+.2f}")
         table.add_row(j, *cells)
     console.print(table)
+    if eff is not None:
+        console.print("kv+damping: the fitted kv plus the damping it assumed, against the truth's kv + damping "
+                      "(the two act alike; only their sum is identifiable)")
     console.print(f"RMS error {res.rms_before_mrad:.3f} mrad (nominal) → {res.rms_after_mrad:.3f} mrad "
                   f"({res.rms_after_mrad / res.noise_mrad:.2f}x the measurement noise {res.noise_mrad:.3f} mrad)"
                   if res.noise_mrad else f"RMS error {res.rms_before_mrad:.3f} mrad (nominal) → {res.rms_after_mrad:.3f} mrad")
@@ -201,19 +286,27 @@ def _fit(args, console) -> int:
     for w in res.warnings():
         console.print(f"[yellow]warning: {w}[/yellow]")
     timestep = float((hand or rec.hand_config or {}).get("timestep", 0.005))
+    reasons = res.rejections(args.accept_ratio or NOISE_WARN_RATIO)
+    status = {"status": "rejected", "rejected": reasons,
+              "fitted": {p: vals[:, k].tolist() for k, p in enumerate(res.space.names)}} if reasons else \
+        {"status": "accepted"}
     save_actuators(args.out, ActuatorFile(
-        rec.kp, rec.kv, res.dynamics, res.space.joints, res.space.names, timestep,
-        {"method": args.method, "rms_before_mrad": res.rms_before_mrad, "rms_after_mrad": res.rms_after_mrad,
+        rec.kp, rec.kv, res.nominal if reasons else res.dynamics, res.space.joints, res.space.names, timestep,
+        {**status, "accept_ratio": args.accept_ratio or NOISE_WARN_RATIO, "method": args.method, "rms_before_mrad": res.rms_before_mrad, "rms_after_mrad": res.rms_after_mrad,
          "rollouts": res.rollouts, "seconds": res.seconds, "recording": str(args.recording),
          "noise_mrad": res.noise_mrad, "warnings": res.warnings(), "command_delay_s": res.config.command_delay,
          "delay_scan": res.delay_scan,
          "config": cfg.to_dict()}))
-    console.print(f"wrote {args.out} (gains kp={rec.kp:g}, kv={rec.kv:g})")
     if args.plot:
         from .plot import plot_fit
 
         plot_fit(rec, res.nominal, res.dynamics, args.plot, hand_config=hand)
         console.print(f"wrote {args.plot}")
+    if reasons:
+        print(f"{args._prog}: error: fit rejected, nominal parameters kept in {args.out} (status 'rejected'; the "
+              f"tasks skip it): {'; '.join(reasons)}", file=sys.stderr)
+        return REJECTED_EXIT
+    console.print(f"wrote {args.out} (gains kp={rec.kp:g}, kv={rec.kv:g})")
     return 0
 
 
@@ -221,4 +314,4 @@ def run(args) -> int:
     from rich.console import Console
 
     console = Console()
-    return {"probe": _probe, "simulate": _simulate, "fit": _fit}[args.action](args, console)
+    return {"probe": _probe, "simulate": _simulate, "record": _record, "fit": _fit}[args.action](args, console)

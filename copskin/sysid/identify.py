@@ -161,6 +161,27 @@ class FitResult:
     config: FitConfig = field(default_factory=FitConfig)
     noise: float | None = None
     delay_scan: list | None = None
+    reverted: bool = False
+
+    def rejections(self, accept_ratio: float = NOISE_WARN_RATIO) -> list[str]:
+        """Reasons not to use the parameters at all (``copskin sysid fit`` then keeps the
+        nominal model and exits 3): the RMS residual is above ``accept_ratio`` × the
+        recording's measurement noise, so the model does not explain the motion and the
+        parameters absorb model error — they can end further from the truth than the nominal
+        start (a 10 ms delay unmodelled gave parameters up to 88 % wrong, docs/sysid.md; on the
+        emulated world's hand up to 92 %, docs/world.md). A fit that did not improve on the
+        nominal model (:attr:`reverted`) is rejected only if the nominal model fails that test
+        too (if it passes, the nominal parameters are the answer)."""
+        if not self.noise or self.rms_after_mrad <= accept_ratio * self.noise_mrad:
+            return []
+        out = [f"the RMS residual ({self.rms_after_mrad:.3f} mrad) is {self.rms_after_mrad / self.noise_mrad:.1f}x "
+               f"the recording's measurement noise ({self.noise_mrad:.3f} mrad), above the accepted "
+               f"{accept_ratio:g}x: the model does not explain the motion (an unmodelled command delay? try "
+               f"--fit-delay), so the parameters would absorb model error"]
+        if self.reverted:
+            out.append(f"the fit did not lower the trajectory error below the nominal model's "
+                       f"({self.rms_before_mrad:.3f} mrad)")
+        return out
 
     @property
     def noise_mrad(self) -> float | None:
@@ -172,12 +193,14 @@ class FitResult:
         measurement noise means the model does not explain the motion (an unmodelled command
         delay, backlash, a wrong gain), and the parameters absorb the difference (issue 16: a
         10 ms delay not in the model left 3.5× the noise and parameters up to 88 % wrong)."""
+        out = [f"the fit did not improve on the nominal model: the result is the nominal model "
+               f"(RMS {self.rms_before_mrad:.3f} mrad)"] if self.reverted else []
         if not self.noise:
-            return []
+            return out
         ratio = self.rms_after_mrad / self.noise_mrad
         if ratio <= NOISE_WARN_RATIO:
-            return []
-        return [f"the RMS residual after the fit ({self.rms_after_mrad:.3f} mrad) is {ratio:.1f}x the recording's "
+            return out
+        return out + [f"the RMS residual after the fit ({self.rms_after_mrad:.3f} mrad) is {ratio:.1f}x the recording's "
                 f"measurement noise ({self.noise_mrad:.3f} mrad, from the third differences of q): the model does "
                 f"not explain the motion (an unmodelled command delay? try --command-delay), so the parameters "
                 f"absorb model error"]
@@ -243,12 +266,13 @@ def fit(rec: SysidRecording, config: FitConfig | None = None, *, progress: Calla
                 if progress is not None:
                     progress(rp.rollouts, c)
         after = float(full.cost(space.from_dynamics(current)[None])[0])
+        reverted = not after < before  # no improvement at all (the result is the nominal model)
         if after > before:  # never hand back something worse than the start
             current, after = nominal, before
         rollouts = rp.rollouts
     cols = [JOINT_NAMES.index(j) for j in joints]
     return FitResult(current, nominal, space, before, after, rollouts, time.perf_counter() - t0, history, cfg,
-                     noise=noise_floor(rec.q[:, cols]))
+                     noise=noise_floor(rec.q[:, cols]), reverted=bool(reverted))
 
 
 def fit_with_delay(rec: SysidRecording, config: FitConfig | None = None, *, delays: Sequence[float],

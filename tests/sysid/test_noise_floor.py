@@ -53,3 +53,23 @@ def test_command_delay_identified_by_scan(tiny_recording, hidden):
     assert not res.warnings()
     with pytest.raises(ValueError, match="delays"):
         fit_with_delay(late, method="lsq", budget=5, delays=[-0.01])
+
+
+def test_rejections_follow_the_residual_not_the_revert():
+    """A fit is rejected when its residual is above the accepted multiple of the noise; a fit
+    that could not improve on the nominal model is rejected only if the nominal fails too."""
+    from copskin.robot.dynamics import HandDynamics
+    from copskin.sysid.identify import FitResult
+    from copskin.sysid.space import ParameterSpace, default_bounds
+
+    nom = HandDynamics(kp=3.0, kv=0.1)
+    space = ParameterSpace(("index_1",), ("kp",), default_bounds(3.0, 0.1), nom)
+
+    def res(rms_mrad, reverted):
+        return FitResult(nom, nom, space, 9e-6, (1e-3 * rms_mrad) ** 2, 10, 1.0, noise=1e-3, reverted=reverted)
+
+    assert res(1.2, False).rejections() == [] and res(1.2, True).rejections() == []
+    assert "did not improve" in res(1.2, True).warnings()[0]
+    bad = res(3.0, True).rejections()
+    assert len(bad) == 2 and "3.0x" in bad[0] and "nominal" in bad[1]
+    assert res(3.0, False).rejections(accept_ratio=4.0) == []
