@@ -36,6 +36,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="use the three built-in calibration poses (collect.MULTI_POSES)")
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--nthread", type=positive_int, default=2)
+    c.add_argument("--world", choices=("emulator",), default=None,
+                   help="read the presses through the emulated world's skin and client instead of collect's "
+                        "reading model (docs/world.md): real.yaml's elastic response, rotations, gains, offsets, "
+                        "noise, drift; the truth file holds the world's true rotations of the module")
+    c.add_argument("--world-config", default=None, help="with --world: the world file (default real.yaml)")
+    c.add_argument("--world-calibration", default="nominal",
+                   help="with --world: the client's calibration: nominal (default: nominal gains, the tare sets "
+                        "the offsets), truth (the world's true gains and drift), or a calibration YAML "
+                        "(copskin hw check --out)")
+    c.add_argument("--hold", choices=("world", "stiff"), default="world",
+                   help="with --world: the finger's servos: the world's at --kp/--kv (its factors and friction "
+                        "loss) or collect's frictionless stiff hold (default world)")
+    c.add_argument("--kp", type=positive_float, default=200.0, help="the hold's P gain (default 200)")
+    c.add_argument("--kv", type=nonnegative_float, default=2.0, help="the hold's D gain (default 2)")
     f = sub.add_parser("fit", help="fit taxel orientations from a recording")
     f.add_argument("data", help="calibration recording (HDF5, docs/calibration.md)")
     f.add_argument("--out", default="rotations.yaml")
@@ -152,9 +166,12 @@ def _collect(args) -> int:
         cfg = CollectConfig(module=args.module, samples=args.samples, max_offset_deg=args.max_offset_deg,
                             poses=poses, tau_noise=args.tau_noise, taxel_noise=args.taxel_noise, seed=args.seed,
                             nthread=args.nthread, response="cop" if args.response == "cop" else "elastic",
+                            kp=args.kp, kv=args.kv,
                             layer=ElasticLayer(kind="kernel" if args.response == "cop" else args.response))
         cfg.validate()
     console = Console()
+    if args.world:
+        return _collect_world(args, cfg, out, console)
     with Progress(console=console, transient=True) as prog:
         task = prog.add_task("simulated presses", total=cfg.samples)
         res = collect(cfg, progress=lambda done, total: prog.update(task, completed=done, total=total))
@@ -164,6 +181,47 @@ def _collect(args) -> int:
                                                                      "collect": cfg.to_dict()})
     console.print(f"wrote {out} ({res.recording.num_frames} frames, {res.rejected} presses rejected and "
                   f"replaced) and the hidden truth {truth}")
+    return 0
+
+
+def _collect_world(args, cfg, out, console) -> int:
+    """``collect --world emulator`` (:func:`copskin.hardware.world_calibration.collect_through_world`)."""
+    from rich.progress import Progress
+
+    from copskin.hardware.calibration import XelaCalibration
+    from copskin.hardware.world import WorldSkin
+    from copskin.hardware.world_calibration import collect_through_world
+    from copskin.hardware.world_config import WorldConfig, default_world_path
+
+    from .calibfile import save_calibration
+    from .dataset import save_recording
+
+    path = args.world_config or default_world_path()
+    input_file(path, "--world-config")
+    with user_input(f"--world-config {path}"):
+        world = WorldConfig.load(path)
+    if args.world_calibration == "nominal":
+        cal = XelaCalibration.nominal_for()
+    elif args.world_calibration == "truth":
+        cal = WorldSkin.true_calibration(world)
+    else:
+        input_file(args.world_calibration, "--world-calibration")
+        with user_input(f"--world-calibration {args.world_calibration}"):
+            cal = XelaCalibration.load(args.world_calibration)
+    with Progress(console=console, transient=True) as prog:
+        task = prog.add_task("presses through the world's skin", total=cfg.samples)
+        rec, rot, info = collect_through_world(cfg, world, cal, hold=args.hold,
+                                               progress=lambda d, t: prog.update(task, completed=d, total=t))
+    save_recording(rec, out)
+    truth = out.with_suffix(".truth.yaml")
+    save_calibration(truth, cfg.module, rot, extra={"kind": "the emulated world's true rotations",
+                                                    "world": str(path), "collect": cfg.to_dict(),
+                                                    "world_collect": info,
+                                                    "client_calibration": args.world_calibration})
+    console.print(f"wrote {out} ({rec.num_frames} frames through the world's skin of {path}, hold {args.hold}: "
+                  f"kp {info['kp']:g}, friction loss {info['frictionloss']:g} N·m; client calibration "
+                  f"{args.world_calibration}; {info['rejected']} presses rejected and replaced) and the world's "
+                  f"true rotations {truth}")
     return 0
 
 
@@ -295,6 +353,17 @@ def _rejected(args, rec, prob, sel, out, truth, console) -> int:
                                            "max": float(e0.max())}}
         console.print(f"error vs truth of the nominal rotations written: median / p95 / max "
                       f"{np.median(e0):.2f} / {np.percentile(e0, 95):.2f} / {e0.max():.2f}°")
+        # what the rejected candidates would have written: their cross-validation folds' fits
+        folds = {}
+        for name, sc in sel.scores.items():
+            fr = getattr(sc, "fold_rotations", None)
+            if fr is not None and len(fr):
+                med = [float(np.median(orientation_errors_deg(r, truth))) for r in fr]
+                folds[name] = {"median_per_fold": med, "mean_of_medians": float(np.mean(med))}
+        if folds:
+            extra["errors_deg"]["rejected_candidates_folds"] = folds
+            console.print("error vs truth of the rejected candidates' fold fits (median over taxels, mean over "
+                          "folds): " + ", ".join(f"{k} {v['mean_of_medians']:.2f}°" for k, v in folds.items()))
     save_calibration(out, rec.module, prob.array.rotations_np, extra=extra)
     print(f"{args._prog}: error: calibration rejected, nominal rotations kept in {out} (status 'rejected'; "
           f"apply_calibration refuses it without allow_rejected): {sel.reasons()}", file=sys.stderr)
