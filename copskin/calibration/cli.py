@@ -210,8 +210,14 @@ def _collect_world(args, cfg, out, console) -> int:
             cal = XelaCalibration.load(args.world_calibration)
     with Progress(console=console, transient=True) as prog:
         task = prog.add_task("presses through the world's skin", total=cfg.samples)
-        rec, rot, info = collect_through_world(cfg, world, cal, hold=args.hold,
-                                               progress=lambda d, t: prog.update(task, completed=d, total=t))
+        try:
+            rec, rot, info = collect_through_world(cfg, world, cal, hold=args.hold,
+                                                   progress=lambda d, t: prog.update(task, completed=d, total=t))
+        except RuntimeError as e:  # collect gave up: the presses do not come to rest on this hold
+            if "presses rejected" not in str(e):
+                raise
+            raise UsageError(f"--hold {args.hold} --kp {args.kp:g} --kv {args.kv:g}: {e} (a soft hold lets the "
+                             f"finger move under the probe; hold it stiffer, e.g. the default --kp 200)") from e
     save_recording(rec, out)
     truth = out.with_suffix(".truth.yaml")
     save_calibration(truth, cfg.module, rot, extra={"kind": "the emulated world's true rotations",

@@ -169,9 +169,10 @@ class FitResult:
         recording's measurement noise, so the model does not explain the motion and the
         parameters absorb model error — they can end further from the truth than the nominal
         start (a 10 ms delay unmodelled gave parameters up to 88 % wrong, docs/sysid.md; on the
-        emulated world's hand up to 92 %, docs/world.md). A fit that did not improve on the
-        nominal model (:attr:`reverted`) is rejected only if the nominal model fails that test
-        too (if it passes, the nominal parameters are the answer)."""
+        emulated world's hand, its 20 ms latency unmodelled left 2.9x the noise and kp up to
+        69 % wrong, median 26 % against the nominal model's 17.6 %, docs/world.md). A fit that
+        did not improve on the nominal model (:attr:`reverted`) is rejected only if the nominal
+        model fails that test too (if it passes, the nominal parameters are the answer)."""
         if not self.noise or self.rms_after_mrad <= accept_ratio * self.noise_mrad:
             return []
         out = [f"the RMS residual ({self.rms_after_mrad:.3f} mrad) is {self.rms_after_mrad / self.noise_mrad:.1f}x "
