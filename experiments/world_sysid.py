@@ -11,7 +11,9 @@ Runs, through ``copskin.cli.main`` exactly as typed (each command is printed):
 5. a held-out check: another plan (``heldout.yaml``: larger step, smaller ramp, other chirp)
    recorded with another noise draw (``--trial`` + 1), replayed with the nominal and the
    identified parameters (each at 0 delay, as a task's simulator without a command delay, and
-   at the identified delay); RMS against the recording and its noise floor.
+   at the identified delay); RMS against the recording and its noise floor;
+6. what a task with the plan's gains loads from each file (``dynamics_for_gains``, the call in
+   ``copskin/tasks/base.py``): the rejected file is skipped, the accepted one used.
 
 Reports per joint and parameter the error against the world's truth (``rec.truth.yaml``:
 real.yaml's factors on the nominal model) for the nominal model, the fit without the delay (its
@@ -129,7 +131,19 @@ def main() -> None:
                       ("truth", load_actuators(f["truth"]).dynamics)):
         for dl in sorted({0.0, delay}):
             held[f"{name}, delay {1e3 * dl:.0f} ms"] = _replay_rms(hrec, dyn, joints, dl)
-    result = {"joints": joints, "commands": {k: {"exit": rc, "seconds": s} for k, (rc, s) in runs.items()},
+    # what a task with these gains loads (copskin/tasks/base.py: dynamics_for_gains(cfg.kp, cfg.kv, cfg.actuators))
+    import warnings
+
+    from copskin.sysid.actuators import dynamics_for_gains
+
+    lookup = {}
+    for name in ("nodelay", "act"):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            dyn_t, src = dynamics_for_gains(rec.kp, rec.kv, paths=[f[name]])
+        lookup[name] = {"source": None if src is None else str(src), "kp": dyn_t.per_joint()["kp"][cols].tolist(),
+                        "warnings": [str(w.message) for w in caught]}
+    result = {"task_lookup": lookup, "joints": joints, "commands": {k: {"exit": rc, "seconds": s} for k, (rc, s) in runs.items()},
               "files": f, "fit_nodelay": {k: nod.fit.get(k) for k in ("status", "rejected", "rms_before_mrad",
                                                                        "rms_after_mrad", "noise_mrad", "rollouts")},
               "fit_delay": {k: act.fit.get(k) for k in ("status", "rms_before_mrad", "rms_after_mrad", "noise_mrad",
