@@ -84,11 +84,12 @@ def test_idle_noise_false_contacts_vanish_and_presses_are_kept():
     models = [CoPModel(ARRAYS[m], method="paper", learnable=False) for m in TIPS]
     gate = ContactGate([ARRAYS[m] for m in TIPS])
     sigma, frames = 0.005, 3000
-    raw_on = gated_on = 0
-    for _ in range(frames):
-        noise = [rng.normal(0, sigma, (30, 3)) for _ in TIPS]
-        raw_on += sum(bool(m.taxels_to_cop(torch.as_tensor(f)).active) for m, f in zip(models, noise))
-        gated_on += int(gate(noise) and gate.state.sum())
+    # the same draws as frame by frame, tip by tip; the stateless estimator runs on all frames at once
+    noise = rng.normal(0, sigma, (frames, len(TIPS), 30, 3))
+    raw_on = sum(int(m.taxels_to_cop(torch.as_tensor(noise[:, i])).active.sum()) for i, m in enumerate(models))
+    gated_on = 0
+    for frame in noise:
+        gated_on += int(gate(list(frame)) and gate.state.sum())
     assert raw_on >= 3 and gated_on == 0, (raw_on, gated_on)
     src = ScriptedPresses(modules=TIPS, peak=1.5, rate=100.0)
     gate.reset()
