@@ -38,3 +38,12 @@ def tiny_recording(hidden):
 
     plan = make_plan(joints="index_1", kinds=("step", "ramp"), kp=3.0, kv=0.1, **SHORT)
     return simulate_recording(plan, hidden, noise=1e-3, seed=3)
+
+
+@pytest.fixture(scope="session")
+def lsq_fit(noisy_recording):
+    """Least squares on :func:`noisy_recording` (index finger, 12 parameters): 106 rollouts, under
+    every budget that asks for it (the identify test's 200, the demo stage's 120)."""
+    from copskin.sysid.identify import fit
+
+    return fit(noisy_recording, method="lsq", budget=200, threads=2)

@@ -4,12 +4,13 @@ import pytest
 from copskin.sysid.identify import FitConfig, fit
 
 
-def test_least_squares_recovers_hidden_parameters(noisy_recording, hidden):
+def test_least_squares_recovers_hidden_parameters(lsq_fit, hidden):
     """Index finger, hidden parameters different per joint, 1 mrad noise: stiffness and
     damping within 2 %, friction within 10 % (the issue's check). Measured on the default
     plan over noise draws 2–5, the worst damping error is 1.5–2.8 %: this bound is at the
-    edge of what 1 mrad noise allows (docs/benchmarks.md)."""
-    res = fit(noisy_recording, method="lsq", budget=200, threads=2)
+    edge of what 1 mrad noise allows (docs/benchmarks.md). ``lsq_fit``: fit(noisy_recording,
+    method="lsq", budget=200, threads=2), shared with the demo stage's test."""
+    res = lsq_fit
     err = 100 * np.abs(res.values() / res.space.values(hidden) - 1)
     assert res.space.joints == ("index_0", "index_1", "index_2", "index_3")
     assert err[:, 0].max() < 2 and err[:, 1].max() < 2, err
