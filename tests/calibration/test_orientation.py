@@ -56,7 +56,9 @@ def test_finite_gradients_from_nominal_and_reproducible(consistent):
 
 def test_lstsq_init_beats_nominal(consistent):
     _, Rt, prob = consistent
-    res = fit_orientations(prob, FitConfig(init="lstsq", steps=0, rounds=1))
+    # joint=0: the initial and nominal residuals and rotations are computed before the joint
+    # refinement, which (rejected on these readings) leaves them as they are
+    res = fit_orientations(prob, FitConfig(init="lstsq", steps=0, rounds=1, joint=0))
     assert res.rms_init < 0.7 * res.rms_nominal
     assert np.median(orientation_errors_deg(res.init_rotations, Rt)) < np.median(orientation_errors_deg(res.nominal_rotations, Rt))
 
@@ -96,7 +98,7 @@ def test_degenerate_recordings():
 
 def test_yaml_round_trip_loads_into_tactile_core(tmp_path, consistent):
     _, Rt, prob = consistent
-    res = fit_orientations(prob, FitConfig(steps=5, rounds=1))
+    res = fit_orientations(prob, FitConfig(steps=5, rounds=1, joint=0))  # any fit's output round-trips
     p = save_calibration(tmp_path / "r.yaml", "index_tip", res.rotations, angle_std_deg=res.angle_std_deg,
                          active_samples=res.active_samples, flagged=res.flagged, extra={"residual": res.rms_after})
     d = load_calibration(p)
