@@ -13,19 +13,8 @@ pytest.importorskip("mujoco")
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _gl_backend() -> str | None:
-    """The first MUJOCO_GL backend that can make an offscreen context here (in a subprocess,
-    since MuJoCo reads MUJOCO_GL once at import), or None."""
-    for backend in ("egl", "osmesa"):
-        env = dict(os.environ, MUJOCO_GL=backend, PYTHONPATH=str(ROOT))
-        code = "from copskin.sim.render import gl_backend_error as e; import sys; sys.exit(1 if e() else 0)"
-        if subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, timeout=60).returncode == 0:
-            return backend
-    return None
-
-
-def test_hand_render_writes_an_image(tmp_path):
-    backend = _gl_backend()
+def test_hand_render_writes_an_image(tmp_path, gl_backend):
+    backend = gl_backend
     if backend is None:
         pytest.skip("no offscreen GL backend (MUJOCO_GL=egl needs libegl1, osmesa needs libosmesa6): "
                     "rendering not tested here")

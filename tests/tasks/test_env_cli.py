@@ -51,7 +51,7 @@ def test_env_verb_runs_a_shipped_policy(capsys):
     assert "trained on task 'balance'" in capsys.readouterr().err
 
 
-def test_env_verb_video(tmp_path):
+def test_env_verb_video(tmp_path, gl_backend):
     # in a subprocess: MuJoCo reads MUJOCO_GL once, at its first import
     import os
     import subprocess
@@ -60,13 +60,9 @@ def test_env_verb_video(tmp_path):
 
     root = Path(__file__).resolve().parents[2]
     out = tmp_path / "bal.mp4"
-    for backend in ("egl", "osmesa"):
-        env = dict(os.environ, MUJOCO_GL=backend, PYTHONPATH=str(root))
-        code = "from copskin.sim.render import gl_backend_error as e; import sys; sys.exit(1 if e() else 0)"
-        if subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, timeout=60).returncode == 0:
-            break
-    else:
+    if gl_backend is None:
         pytest.skip("no offscreen GL backend")
+    env = dict(os.environ, MUJOCO_GL=gl_backend, PYTHONPATH=str(root))
     proc = subprocess.run([sys.executable, "-m", "copskin.cli", "env", "balance", "--num-envs", "1", "--seconds",
                            "0.5", "--video", str(out), "--size", "160", "120"],
                           env=env, capture_output=True, text=True, timeout=300)
