@@ -106,7 +106,7 @@ def test_browser_draws_taxel_markers_that_change_with_the_replay(recording):
                 if (img.min(-1) < 200).mean() > 0.05:
                     drawn = img
                     break
-                time.sleep(1.0)
+                time.sleep(0.25)
             assert drawn is not None, "the page never drew the hand"
             time.sleep(2.0)
             rest = shot()
@@ -117,7 +117,7 @@ def test_browser_draws_taxel_markers_that_change_with_the_replay(recording):
                 if _red(img) > 30:
                     pressed = img
                     break
-                time.sleep(1.0)
+                time.sleep(0.25)
     finally:
         viewer.stop()
     assert viewer.last_snapshot.seq == 50
