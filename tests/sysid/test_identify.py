@@ -56,7 +56,7 @@ def test_fit_rejects_bad_settings(tiny_recording, short_plan):
         FitConfig.from_dict({"methd": "lsq"})
 
 
-def _armature_case(plan, hidden):
+def _armature_case(plan, hidden, budget=300):
     from dataclasses import replace
 
     from copskin.sysid.simulate import simulate_recording
@@ -64,14 +64,16 @@ def _armature_case(plan, hidden):
     rng = np.random.default_rng(7)
     true = replace(hidden, armature=0.001 * np.exp(rng.uniform(np.log(0.5), np.log(2.0), 16)))
     rec = simulate_recording(plan, true, noise=1e-3, seed=4)
-    res = fit(rec, method="lsq", budget=300, parameters=("kp", "kv", "frictionloss", "armature"), threads=2)
+    res = fit(rec, method="lsq", budget=budget, parameters=("kp", "kv", "frictionloss", "armature"), threads=2)
     return 100 * np.abs(res.values() / res.space.values(true) - 1)
 
 
 def test_least_squares_with_armature_short(short_plan, hidden):
     """Optional armature (hidden ×0.5–2 per joint) is identified with the other three; the
-    short plan excites the distal joint less (measured worst 5.3 %)."""
-    err = _armature_case(short_plan, hidden)
+    short plan excites the distal joint less (measured worst 5.3 %). Budget 130: the fit has
+    converged by then (105 rollouts, worst 5.35 %, as with budget 300 and 243 rollouts; 60
+    rollouts leave 20 %)."""
+    err = _armature_case(short_plan, hidden, budget=130)
     assert err.max() < 10, err
 
 
