@@ -51,7 +51,9 @@ def test_easy_variant_learns_over_untrained_and_zero_action(tmp_path, small):
     from copskin.rl.checks import compare, improved
     from copskin.rl.runner import train
 
-    res = train(_easy_cfg(small, 61), out=tmp_path, console=False)
+    # two MuJoCo threads: each simulation steps on its own, so the numbers are those of one thread
+    # (checked: identical metrics), in about half the physics wall time on a two-core machine
+    res = train(_easy_cfg(small, 61, nthread=2), out=tmp_path, console=False)
     cmp = compare(res["run_dir"], trials=16, checkpoint=res["run_dir"] / "model_60.pt")
     print(cmp)
     assert improved(cmp, margin=0.2), cmp
