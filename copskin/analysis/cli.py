@@ -14,7 +14,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from copskin.errors import nonnegative_float, nonnegative_int, positive_float, positive_int
+from copskin.errors import (nonnegative_float, nonnegative_int, output_dir, output_file, positive_float, positive_int,
+                            user_input)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -62,7 +63,6 @@ _FLAGS = {"ProbeAnalysis train/test": "--train/--test", "ProbeAnalysis rollout":
 def run(args) -> int:
     from rich.console import Console
 
-    from copskin.errors import output_dir, output_file, user_input
     from copskin.rl.config import check_run_dirs
     from copskin.tactile.geometry import atomic_write_text
 

@@ -40,6 +40,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from copskin.rl.config import RunConfig
+from copskin.rl.runner import base_env, latest_checkpoint, load_policy, make_env
+
 from .latents import LatentSet
 
 __all__ = ["CollectConfig", "collect_latents", "LatentReader", "COLLECT_SEED_OFFSET"]
@@ -126,9 +129,6 @@ def _task_hooks(task):
 def collect_latents(run_dir, cfg: CollectConfig | None = None, console=None, description: str = "collect") -> LatentSet:
     """Collect ``cfg.trajectories`` trajectories of run ``run_dir`` (module docstring)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    from copskin.rl.config import RunConfig
-    from copskin.rl.runner import base_env, latest_checkpoint, load_policy, make_env
 
     cfg = cfg or CollectConfig()
     cfg.validate()

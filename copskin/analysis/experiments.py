@@ -38,9 +38,12 @@ from pathlib import Path
 
 import numpy as np
 
+from copskin.io.files import atomic_write_text
+
+from .clusters import pca, plot_clusters, silhouette_over_time
 from .collect import COLLECT_SEED_OFFSET, CollectConfig, collect_latents
 from .latents import LatentSet
-from .probe import DEFAULT_ALPHAS
+from .probe import DEFAULT_ALPHAS, fit_probe, plot_probe, probe_scores
 
 __all__ = ["ProbeAnalysis", "MassAnalysis", "run_probe", "run_mass", "probe_markdown", "PAPER_PROBE"]
 
@@ -52,8 +55,6 @@ _HEAD = {"ball_x": "x pos", "ball_y": "y pos", "ball_vx": "x vel", "ball_vy": "y
 
 def _save_yaml(obj, path: Path) -> None:
     import yaml
-
-    from copskin.io.files import atomic_write_text
 
     d = asdict(obj)
     atomic_write_text(path, yaml.safe_dump(json.loads(json.dumps(d)), sort_keys=False))
@@ -84,8 +85,6 @@ def _finite(x):
 
 
 def _write_json(path: Path, obj) -> None:
-    from copskin.io.files import atomic_write_text
-
     atomic_write_text(path, json.dumps(_finite(obj), indent=1, allow_nan=False))
 
 
@@ -132,8 +131,6 @@ def _check_alive(ds: LatentSet, what: str, need: int) -> None:
 
 
 def _probe_block(train: LatentSet, test: LatentSet, cfg: ProbeAnalysis, critic: bool = False):
-    from .probe import fit_probe, probe_scores
-
     if critic:
         train = LatentSet(train.critic_latents, train.states, train.state_names, train.dt, train.alive)
         test = LatentSet(test.critic_latents, test.states, test.state_names, test.dt, test.alive)
@@ -143,10 +140,6 @@ def _probe_block(train: LatentSet, test: LatentSet, cfg: ProbeAnalysis, critic: 
 
 def run_probe(run_dir, cfg: ProbeAnalysis | None = None, out=None, console=None) -> dict:
     """The linear-probe analysis of run ``run_dir`` (module docstring); returns the JSON dict."""
-    from copskin.io.files import atomic_write_text
-
-    from .probe import plot_probe
-
     cfg = cfg or ProbeAnalysis()
     run_dir, out = _prepare(run_dir, cfg, out, "probe")
     common = dict(seconds=cfg.seconds, batch=cfg.batch, critic=cfg.critic, checkpoint=cfg.checkpoint)
@@ -230,8 +223,6 @@ class MassAnalysis:
 
 def run_mass(run_dir, cfg: MassAnalysis | None = None, out=None, console=None) -> dict:
     """The mass-cluster analysis of run ``run_dir`` (module docstring); returns the JSON dict."""
-    from .clusters import pca, plot_clusters, silhouette_over_time
-
     cfg = cfg or MassAnalysis()
     run_dir, out = _prepare(run_dir, cfg, out, "mass")
     path = out / "latents_mass.npz"

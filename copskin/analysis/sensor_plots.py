@@ -20,7 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from copskin.tactile import xela
+from copskin.errors import output_dir
+from copskin.tactile import xela, xela_tip
+from copskin.tactile.cop import CoPModel
 from copskin.tactile.geometry import SensorArray
 
 __all__ = ["add_arguments", "run", "module_table", "plot_module", "plot_cop", "plot_modules",
@@ -63,8 +65,6 @@ def tip_surface_mesh(params=None, num: int = 25) -> tuple[np.ndarray, np.ndarray
     """``(X, Y, Z)`` ``(num, num)`` grids (mm) on the fitted fingertip surface ``Q = 1``
     (:mod:`copskin.tactile.xela_tip`): ``x = a s cos t``, ``z = z0 + c s sin t`` with
     ``s = sqrt(1 − (max(y − y0, 0)/b)²)``, for y from 0 to ``y0 + 0.97 b``."""
-    from copskin.tactile import xela_tip
-
     a, c, z0, y0, b = xela_tip.TIP_SURFACE if params is None else params
     t = np.linspace(0.05, np.pi - 0.05, num)
     y = np.linspace(0.0, y0 + 0.97 * b, num)
@@ -201,7 +201,6 @@ def plot_hand_modules(path: str | Path) -> Path:
 def plot_cop_demo(path: str | Path) -> Path:
     """Write a fingertip press figure: taxel forces from ``cop_to_taxels`` and the CoP
     recovered by the ``paper`` and ``refined`` methods."""
-    from copskin.tactile.cop import CoPModel
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -253,8 +252,6 @@ def _save(fig, path: str | Path) -> Path:
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
-
-    from copskin.errors import output_dir
 
     if args.plot:
         output_dir(args.plot, "--plot")

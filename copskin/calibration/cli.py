@@ -9,6 +9,11 @@ from pathlib import Path
 from copskin.errors import (UsageError, input_file, nonnegative_float, nonnegative_int, output_dir, output_file,
                             positive_float, positive_int, user_input)
 
+from .dataset import finger_of_module, load_recording, save_recording
+from .delay import estimate_delay, resample_uniform
+from .export import export_whole_hand
+from .plots import plot_loss, plot_taxel_errors
+
 __all__ = ["add_arguments", "run", "REJECTED_EXIT"]
 
 #: exit code of ``copskin calibrate fit`` when no candidate explains held-out torques (docs/calibration.md)
@@ -108,16 +113,12 @@ def _pose_arg(text: str) -> tuple:
 
 
 def _finger(module: str, flag: str = "--module") -> str:
-    from .dataset import finger_of_module
-
     with user_input(flag, fields={"module": flag}):
         return finger_of_module(module)
 
 
 def _recording(path, flag: str):
     """The calibration recording the user named by ``flag`` (its problems are theirs)."""
-    from .dataset import load_recording
-
     input_file(path, flag)
     with user_input(flag):
         return load_recording(path)
@@ -137,7 +138,6 @@ def _collect(args) -> int:
 
     from .calibfile import save_calibration
     from .collect import MULTI_POSES, CollectConfig, collect
-    from .dataset import save_recording
     from .response import ElasticLayer
 
     finger = _finger(args.module)
@@ -175,7 +175,6 @@ def _fit(args) -> int:
 
     from .calibfile import load_calibration, save_calibration
     from .orientation import FitConfig, fit_orientations, orientation_errors_deg
-    from .plots import plot_loss, plot_taxel_errors
     from .problem import prepare
 
     rec = _recording(args.data, "DATA")
@@ -302,9 +301,6 @@ def _rejected(args, rec, prob, sel, out, truth, console) -> int:
 
 
 def _export(args) -> int:
-    from .dataset import save_recording
-    from .export import export_whole_hand
-
     input_file(args.recording, "RECORDING")
     finger = _finger(args.module)
     if args.finger != finger:
@@ -401,8 +397,6 @@ def _finite_or_none(x):
 
 def _delay(args) -> int:
     import numpy as np
-
-    from .delay import estimate_delay, resample_uniform
 
     rec = _recording(args.data, "DATA")
     ref = np.linalg.norm(rec.tau - np.median(rec.tau, axis=0), axis=1)

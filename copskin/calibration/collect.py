@@ -39,7 +39,13 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import torch
 
-from copskin.tactile.cop import DEFAULT_SIGMA_PER_PITCH
+from copskin.robot.allegro import HandConfig, build, compile_model
+from copskin.robot.dynamics import HandDynamics
+from copskin.robot.hand_data import JOINT_NAMES, MODULE_PLACEMENTS
+from copskin.robot.pads import pad_normals
+from copskin.tactile.cop import DEFAULT_SIGMA_PER_PITCH, cop_to_taxels, sensor_to_taxel
+from copskin.tactile.rotations import random_rotation
+from copskin.tactile.xela import allegro_right
 
 from .dataset import CalibrationRecording, finger_joints, finger_of_module
 from .response import ElasticLayer, elastic_taxel_forces
@@ -159,9 +165,6 @@ def collect_spec(cfg: CollectConfig):
     """The hand (gravity on, stiff hold) plus the three-axis force probe, as an ``MjSpec``."""
     import mujoco
 
-    from copskin.robot.allegro import HandConfig, build
-    from copskin.robot.dynamics import HandDynamics
-
     dyn = HandDynamics(kp=cfg.kp, kv=cfg.kv, torque_limit=5.0, frictionloss=cfg.frictionloss)
     spec = build(HandConfig(dynamics=dyn, timestep=cfg.timestep, modules=[cfg.module]), taxel_sites=False)
     body = spec.worldbody.add_body(name="probe", pos=[0.3, 0.0, 0.0])
@@ -184,9 +187,6 @@ def collect_spec(cfg: CollectConfig):
 
 def _plan(cfg: CollectConfig, array, n: int, g: torch.Generator):
     """Target points ``(n, 3)``, inward normals ``(n, 3)`` and forces ``(n, 3)`` in ``S``."""
-    from copskin.robot.hand_data import MODULE_PLACEMENTS
-    from copskin.robot.pads import pad_normals
-
     p = array.sample_surface(n, g).numpy()
     nrm = pad_normals(MODULE_PLACEMENTS[cfg.module].kind, p)
     t = torch.randn(n, 3, generator=g, dtype=torch.float64).numpy()
@@ -202,8 +202,6 @@ def _simulate(cfg, model, pose, p_w, n_w, f_w, active):
     """Run one simulation per row; returns (q (n, 4), tau (n, 4), sensordata, probe speed)."""
     import mujoco
     import mujoco.batch
-
-    from copskin.robot.hand_data import JOINT_NAMES
 
     n = len(p_w)
     batch = mujoco.batch.Batch(model, n, int(cfg.nthread))
@@ -235,8 +233,6 @@ def _collect_pose(cfg: CollectConfig, model, array, pose, samples: int, g: torch
     """``samples`` presses (with the idle fraction) at one ``pose``: lists of ``q``, ``tau``,
     force ``f`` and point ``p`` (in ``S``) arrays, and the number rejected."""
     import mujoco
-
-    from copskin.robot.hand_data import JOINT_NAMES
 
     data = mujoco.MjData(model)
     fj = finger_joints(finger_of_module(cfg.module))
@@ -290,13 +286,6 @@ def _collect_pose(cfg: CollectConfig, model, array, pose, samples: int, g: torch
 
 def collect(cfg: CollectConfig | None = None, progress=None) -> CollectResult:
     """Collect a calibration recording in simulation (see the module docstring)."""
-    from copskin.robot.allegro import compile_model
-    from copskin.robot.hand_data import MODULE_PLACEMENTS
-    from copskin.robot.pads import pad_normals
-    from copskin.tactile.cop import sensor_to_taxel
-    from copskin.tactile.rotations import random_rotation
-    from copskin.tactile.xela import allegro_right
-
     cfg = cfg or CollectConfig()
     cfg.validate()
     g = torch.Generator().manual_seed(int(cfg.seed))
@@ -332,7 +321,6 @@ def collect(cfg: CollectConfig | None = None, progress=None) -> CollectResult:
     f_sensor = np.zeros((len(q), array.num_taxels, 3))
     normal = pad_normals(kind, point_s)
     if contact.any() and cfg.response == "cop":  # the paper's pipeline: cop_to_taxels of the simulated CoP
-        from copskin.tactile.cop import cop_to_taxels
 
         f_sensor[contact] = cop_to_taxels(torch.from_numpy(force_s[contact]), torch.from_numpy(point_s[contact]),
                                           array.positions, array.normals, cfg.sigma_per_pitch * array.pitch,

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from copskin.io.recording import attr_value, open_read, write_atomic, write_dataset
+from copskin.robot.hand_data import FINGERS, MODULE_PLACEMENTS
 
 __all__ = ["SCHEMA", "CalibrationRecording", "save_recording", "load_recording", "finger_of_module",
            "finger_joints", "UNITS"]
@@ -52,8 +53,6 @@ _MAX_ABS = {"q": 2 * math.pi, "tau": 10.0, "taxel_forces": 50.0, "tau_tare": 10.
 def finger_of_module(module: str) -> str:
     """The finger whose chain carries ``module`` (``"index_tip"`` → ``"index"``); palm modules
     sit on no finger and cannot be calibrated from finger torques."""
-    from copskin.robot.hand_data import FINGERS, MODULE_PLACEMENTS
-
     if module not in MODULE_PLACEMENTS:
         raise ValueError(f"module: unknown module {module!r}; expected one of {sorted(MODULE_PLACEMENTS)}")
     link = MODULE_PLACEMENTS[module].link
@@ -65,8 +64,6 @@ def finger_of_module(module: str) -> str:
 
 
 def finger_joints(finger: str) -> tuple[str, ...]:
-    from copskin.robot.hand_data import FINGERS
-
     if finger not in FINGERS:
         raise ValueError(f"finger: expected one of {FINGERS}, got {finger!r}")
     return tuple(f"{finger}_{k}" for k in range(4))

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .plots import plot_loss, plot_taxel_errors
+
 __all__ = ["demo_stage"]
 
 
@@ -23,7 +25,6 @@ def demo_stage(out_dir: Path, console, module: str = "index_tip", samples: int =
 
     from .collect import CollectConfig, collect
     from .orientation import FitConfig, fit_orientations, orientation_errors_deg
-    from .plots import plot_loss, plot_taxel_errors
     from .problem import prepare
 
     out_dir = Path(out_dir)

@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from copskin.io.recording import read_recording
+
 from .dataset import CalibrationRecording, finger_joints, finger_of_module
 
 __all__ = ["export_whole_hand", "rotations_from"]
@@ -77,7 +79,6 @@ def rotations_from(source, module: str) -> np.ndarray:
 
 def export_whole_hand(path, finger: str, module: str, rotations=None) -> CalibrationRecording:
     """One module's calibration recording from a whole-hand recording (see the module docstring)."""
-    from copskin.io.recording import read_recording
     from copskin.tactile.cop import sensor_to_taxel
     from copskin.tactile.xela import NUM_TAXELS, module_slices
 

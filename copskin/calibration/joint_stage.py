@@ -8,8 +8,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .orientation import FitConfig, predict_torques
-from .problem import FitProblem
+from .fit_config import FitConfig
+from .joint import JointConfig, refine_joint
+from .problem import FitProblem, predict_torques
 
 __all__ = ["joint_stage", "direction_predict"]
 
@@ -38,8 +39,6 @@ def joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float, 
     the nominal residual's) with the refined gains and points (see the comment below for far-off
     points), for ``parallel`` :func:`direction_predict`. Skipped, and said so, when the noise
     levels are neither given nor measurable (no idle frames)."""
-    from .joint import JointConfig, refine_joint
-
     sf = cfg.taxel_noise or problem.counts.get("idle_taxel_std")
     st = cfg.tau_noise or problem.counts.get("idle_tau_rms") or rms_adam
     sig_t, lam_t = torch.tensor(sigma, dtype=torch.float64), torch.tensor(lam, dtype=torch.float64)

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from copskin.robot.allegro import HandConfig, build_model
+
 from .dataset import finger_joints, finger_of_module
 
 __all__ = ["ModuleKinematics"]
@@ -26,8 +28,6 @@ class ModuleKinematics:
 
     def __init__(self, module: str, model=None):
         import mujoco
-
-        from copskin.robot.allegro import HandConfig, build_model
 
         self.module = module
         self.finger = finger_of_module(module)

@@ -29,16 +29,20 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from copskin.tactile.cop import DEFAULT_EPS, DEFAULT_SIGMA_PER_PITCH, _gaussian_point
+from copskin.tactile.cop import (DEFAULT_EPS, DEFAULT_SIGMA_PER_PITCH, CoPModel, _gaussian_point, _normal_equations,
+                                 _solve3, spread_model)
 from copskin.tactile.geometry import SensorArray
+from copskin.tactile.surface import DELTA_PER_PITCH
+from copskin.tactile.xela import allegro_right
 
 from .dataset import CalibrationRecording
+from .kinematics import ModuleKinematics
 
 #: a reading channel's idle median this many standard errors from zero is an offset to tare away
 READING_OFFSET_Z = 5.0
 
 __all__ = ["READING_OFFSET_Z", "FitProblem", "prepare", "tare_torques", "frame_classes", "cop_points", "POINT_METHODS", "check_channels",
-           "torque_consistent_idle"]
+           "torque_consistent_idle", "predict_torques"]
 
 POINT_METHODS = ("gaussian", "paper")
 
@@ -77,8 +81,6 @@ class FitProblem:
     def refined_points(self, rotations: torch.Tensor, sigma: float, lam: float) -> torch.Tensor:
         """CoP points ``(S, 3)`` by the tactile core's refined estimator on the readings rotated
         into ``S`` with ``rotations (N, 3, 3)`` (sensor-frame Gauss–Newton fit of point and force)."""
-        from copskin.tactile.cop import CoPModel
-
         model = CoPModel(self.array, sigma=sigma, lam=lam, method="refined", learnable=False)
         f_s = torch.einsum("nij,tnj->tni", rotations.detach(), self.forces_t)
         with torch.no_grad():
@@ -88,6 +90,28 @@ class FitProblem:
     @property
     def num_samples(self) -> int:
         return int(self.tau.shape[0])
+
+
+def predict_torques(problem: FitProblem, rotations: torch.Tensor, sigma: torch.Tensor, lam: torch.Tensor,
+                    gain: torch.Tensor, spread=None) -> torch.Tensor:
+    """``τ̂ (S, 4)`` for rotations ``(N, 3, 3)``; ``spread``: ``None`` (compute the spread model),
+    ``spread_model``'s output to reuse, ``"sum"`` (force-sum mapping) or a precomputed linear
+    design matrix ``X (4S, 9N)`` of :func:`_design_matrix` (``τ̂ = g X vec(R)``)."""
+    a = problem.array
+    if isinstance(spread, torch.Tensor):  # the design matrix X (4S, 9N): τ̂ = g X vec(R)
+        return gain * (spread @ rotations.reshape(-1)).reshape(problem.num_samples, 4)
+    f_s = torch.einsum("nij,tnj->tni", rotations, problem.forces_t)
+    if isinstance(spread, str) and spread == "sum":
+        f = (f_s * problem.active.unsqueeze(-1)).sum(-2) * gain
+        return torch.einsum("tkj,tj->tk", problem.torque_maps, f)
+    if spread is None:
+        pos, nrm = a.geometry(torch.float64)
+        spread = spread_model(problem.points, pos, nrm, sigma.expand(problem.num_samples),
+                              DELTA_PER_PITCH * a.pitch)
+    w, b, n = spread
+    ata, atb = _normal_equations(w, b, n, problem.active.to(f_s.dtype), f_s, lam.expand(problem.num_samples))
+    f = _solve3(ata, atb) * gain
+    return torch.einsum("tkj,tj->tk", problem.torque_maps, f)
 
 
 def frame_classes(forces_t: np.ndarray, idle_threshold: float, contact_threshold: float):
@@ -257,10 +281,6 @@ def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps:
     (``1.2533 · 1.4826 · MAD / √n``) from zero, since for readings already tared at the sensor it
     would only add that error, common to every frame. A 5 mN offset per axis at 5 mN noise took
     the default fit on the project's elastic layer from 0.3° to 25° median error (issue 16)."""
-    from copskin.tactile.xela import allegro_right
-
-    from .kinematics import ModuleKinematics
-
     rec.validate()
     array = array if array is not None else allegro_right()[rec.module]
     if array.num_taxels != rec.num_taxels:

@@ -16,6 +16,14 @@ import math
 import numpy as np
 import torch
 
+from copskin.calibration.dataset import CalibrationRecording, finger_of_module
+from copskin.calibration.kinematics import ModuleKinematics
+from copskin.calibration.response import ElasticLayer, elastic_taxel_forces
+from copskin.tactile import xela
+from copskin.tactile.cop import cop_to_taxels, sensor_to_taxel
+from copskin.tactile.rotations import random_rotation
+from copskin.tactile.surface import idw_normal
+
 __all__ = ["synthetic_recording"]
 
 
@@ -24,14 +32,6 @@ def synthetic_recording(module="index_tip", T=600, idle=60, response="mapping", 
     """Contacts sampled on the module (no MuJoCo stepping), torques from the hand model's exact
     Jacobians at the true points, readings from ``response`` in hidden true frames (drawn, or
     ``rotations (N, 3, 3)`` given: the same sensor in another recording), at the finger ``pose``."""
-    from copskin.calibration.dataset import CalibrationRecording, finger_of_module
-    from copskin.calibration.kinematics import ModuleKinematics
-    from copskin.calibration.response import ElasticLayer, elastic_taxel_forces
-    from copskin.tactile import xela
-    from copskin.tactile.cop import cop_to_taxels, sensor_to_taxel
-    from copskin.tactile.rotations import random_rotation
-    from copskin.tactile.surface import idw_normal
-
     arr = xela.allegro_right()[module]
     g = torch.Generator().manual_seed(seed)
     p = arr.sample_surface(T, g)

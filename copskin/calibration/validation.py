@@ -54,6 +54,7 @@ import torch
 
 from copskin.tactile.rotations import geodesic_angle
 
+from .joint_stage import direction_predict
 from .orientation import FitConfig, FitResult, fit_orientations, predict_torques
 from .problem import FitProblem
 
@@ -111,8 +112,6 @@ def heldout_predict(res: FitResult, test: FitProblem, rotations) -> np.ndarray:
     f64 = lambda x: torch.tensor(float(x), dtype=torch.float64)  # noqa: E731
     with torch.no_grad():
         if kind == "parallel":
-            from .joint_stage import direction_predict
-
             return direction_predict(test, R)
         if kind == "cop":
             s = torch.as_tensor(np.asarray(res.taxel_gains), dtype=torch.float64)

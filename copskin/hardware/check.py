@@ -43,6 +43,11 @@ from pathlib import Path
 
 import numpy as np
 
+from copskin.errors import UsageError, input_file, output_file, positive_float, user_input
+
+from .check_report import print_press, print_report
+from .recorder import Field, Recorder
+
 __all__ = ["IdleReport", "analyze_idle", "detect_press", "PressResult", "calibration_from_check",
            "add_arguments", "run"]
 
@@ -149,8 +154,6 @@ def calibration_from_check(idle: IdleReport, press: PressResult | None, keys: st
 
 # --- command line ----------------------------------------------------------------------------
 def add_arguments(parser) -> None:
-    from copskin.errors import positive_float
-
     sub = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
     p = sub.add_parser("check", help="bring-up report of a XELA server; writes the calibration file")
     p.add_argument("--xela", required=True, help="ws://HOST:PORT of the XELA server")
@@ -170,8 +173,6 @@ def add_arguments(parser) -> None:
 def _check_args(args):
     """The starting calibration; every argument checked before connecting (UsageError)."""
     import yaml
-
-    from copskin.errors import UsageError, input_file, output_file, user_input
 
     from .calibration import XelaCalibration
 
@@ -219,8 +220,6 @@ def _collect(col: _Collector, seconds: float) -> list:
 
 def _record(path, frames, T: int) -> None:
     """The idle window as a recording of the one schema (:mod:`.recorder`), one row per frame."""
-    from .recorder import Field, Recorder
-
     unix_minus_mono = time.time() - time.monotonic()
     fields = {"time": Field((), "f8", "s", "", "Unix time of the frame's arrival"),
               "monotonic": Field((), "f8", "s", "", "time.monotonic() of the frame's arrival"),
@@ -237,10 +236,7 @@ def _record(path, frames, T: int) -> None:
 def run(args) -> int:
     from rich.console import Console
 
-    from copskin.errors import UsageError
-
     from .bringup import BringupError, first_frame
-    from .check_report import print_press, print_report
     from .xela import XelaClient
 
     base = _check_args(args)

@@ -62,7 +62,19 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from copskin.errors import (UsageError, input_file, nonnegative_int, output_file, port, positive_float, positive_int,
+                            user_input)
+from copskin.tasks.actions import apply_actions
+
+from .bringup import BringupError, derive_max_age, first_frame, measure_rate, tare_at_rest
+from .calibration import XelaCalibration
+from .emulator import XelaEmulator
+from .hand import IdealHand, SafetyConfig, SafetyLayer
 from .policy import ObservationBuilder, Policy, _read_sidecar, load_sidecar
+from .recorder import Field
+from .sim import SimForces, SimHand, probe_scene
+from .sources import ResponseSource, TaxelResponse
+from .xela import XelaClient
 
 __all__ = ["Policy", "ObservationBuilder", "DeployStats", "DeployTap", "run_loop", "load_sidecar", "add_arguments", "run",
            "EXIT_NOT_READY", "EXIT_ABORTED"]
@@ -142,7 +154,6 @@ def run_loop(policy: Policy, sidecar: dict, client, hand, safety, steps: int | N
     ``builder``: an observation builder to use instead (e.g. the emulator world's oracle)."""
     if max_holds is not None and not (isinstance(max_holds, int) and max_holds >= 0):
         raise ValueError(f"max_holds: expected an integer >= 0 or None, got {max_holds!r}")
-    from copskin.tasks.actions import apply_actions
 
     if builder is None:
         builder = ObservationBuilder(sidecar, contact_gate=contact_gate, gate_noise=gate_noise, cop_method=cop_method,
@@ -217,8 +228,6 @@ def _frame_row(frame, T: int) -> dict:
 
 # --- command line ----------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from copskin.errors import nonnegative_int, port, positive_float, positive_int
-
     parser.add_argument("--policy", required=True, help="policy.onnx or policy.pt from `copskin export`")
     parser.add_argument("--sidecar", default=None, help="policy.yaml (default: next to the policy)")
     parser.add_argument("--xela", default=None, help="ws://HOST:PORT of the XELA server "
@@ -254,8 +263,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _record_fields(obs_dim: int, T: int = 368) -> dict:
-    from .recorder import Field
-
     return {"time": Field((), "f8", "s", "", "wall-clock Unix time of the tick"),
             "monotonic": Field((), "f8", "s", "", "time.monotonic() of the tick (the loop's clock)"),
             "xela_seq": Field((), "i8", "", "", "server sequence number of the frame used (-1: none)"),
@@ -272,8 +279,6 @@ def _check_args(args):
     hand, the stream or the recorder start; a :class:`~copskin.errors.UsageError` names the path
     as the user typed it."""
     import yaml
-
-    from copskin.errors import UsageError, input_file, output_file, user_input
 
     input_file(args.policy, "--policy")
     if Path(args.policy).suffix not in (".onnx", ".pt"):
@@ -309,8 +314,6 @@ def _check_args(args):
         policy = Policy(args.policy)
     calibration = None
     if args.calibration:
-        from .calibration import XelaCalibration
-
         input_file(args.calibration, "--calibration")
         with user_input(f"--calibration {args.calibration}", (ValueError, yaml.YAMLError)):
             calibration = XelaCalibration.load(args.calibration)
@@ -320,8 +323,6 @@ def _check_args(args):
 def _start_stream(client, args, console, tare: bool, exact: bool = False) -> tuple[float, float]:
     """First frame, rate, tare: the start-up of the module docstring; ``(max age s, rate Hz)``.
     ``exact``: the calibration is the emulated skin's truth (no tare needed, no warning)."""
-    from .bringup import derive_max_age, first_frame, measure_rate, tare_at_rest
-
     first = first_frame(client, 10.0)
     rate = measure_rate(client, 1.0)
     if args.max_age is None:
@@ -357,25 +358,14 @@ def _gate_noise(client, side: dict, console) -> float | None:
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
-    from copskin.errors import UsageError
-
-    from .bringup import BringupError
-    from .hand import IdealHand, SafetyConfig, SafetyLayer
-    from .xela import XelaClient
-
     side, policy, calibration = _check_args(args)
     console = Console()
     emulator, tare, model = None, not args.no_tare, None
     if args.hand == "emulator":
-        from .emulator import XelaEmulator
-        from .sim import SimForces, SimHand, probe_scene
-        from .sources import ResponseSource, TaxelResponse
-
         sim = probe_scene("index_tip", force=1.0)
         hand = SimHand(sim)
         model = sim.model
         if args.xela is None:
-            from .calibration import XelaCalibration
             truth = XelaCalibration.nominal_for()
             emulator = XelaEmulator(ResponseSource(SimForces(sim), TaxelResponse(truth, noise=0.0)),
                                     port=0, rate=100.0).start_background()

@@ -24,8 +24,13 @@ import math
 import threading
 import time
 
+from copskin.errors import UsageError, input_file, nonnegative_float, output_file, port, positive_float, user_input
+from copskin.tactile.xela import allegro_right
+
+from .calibration import XelaCalibration
 from .protocol import encode_modules, encode_whole, welcome_frame
-from .sources import FrameSource
+from .sim import SimForces, probe_scene
+from .sources import FrameSource, ReplaySource, ResponseSource, ScriptedPresses, StaticForces, TaxelResponse
 
 __all__ = ["XelaEmulator", "add_arguments", "run"]
 
@@ -265,8 +270,6 @@ class XelaEmulator:
 
 # --- CLI ---------------------------------------------------------------------------------
 def add_arguments(parser) -> None:
-    from copskin.errors import nonnegative_float, port, positive_float
-
     parser.add_argument("--host", default="127.0.0.1", help="interface to bind (default: loopback only)")
     parser.add_argument("--port", type=port, default=5000, help="TCP port (default 5000; 0: any free port)")
     parser.add_argument("--format", choices=FORMATS, default="whole", help="whole-hand or per-module frames")
@@ -296,9 +299,6 @@ def add_arguments(parser) -> None:
 
 def _check_args(args) -> None:
     """Every argument, before a source is built or a file written (a :class:`~copskin.errors.UsageError`)."""
-    from copskin.errors import UsageError, input_file, output_file
-    from copskin.tactile.xela import allegro_right
-
     kind = args.source[0]
     if kind == "replay":
         if len(args.source) != 2:
@@ -318,11 +318,6 @@ def _check_args(args) -> None:
 
 
 def _source_from_args(args):
-    from copskin.errors import user_input
-
-    from .calibration import XelaCalibration
-    from .sources import ReplaySource, ResponseSource, ScriptedPresses, TaxelResponse
-
     _check_args(args)
     kind = args.source[0]
     if kind == "replay":
@@ -343,12 +338,8 @@ def _source_from_args(args):
         response = TaxelResponse.randomized(seed=args.seed, noise=args.noise)
     rate = args.rate or 100.0
     if kind == "idle":
-        from .sources import StaticForces
-
         return ResponseSource(StaticForces(), response, rate=rate), response.truth
     if kind == "sim":
-        from .sim import SimForces, probe_scene
-
         sim = probe_scene(args.press_module, force=lambda t: 1.0 + 0.5 * math.sin(math.pi * t))
         return ResponseSource(SimForces(sim), response, rate=rate), response.truth
     return ResponseSource(ScriptedPresses(rate=rate), response, rate=rate), response.truth

@@ -21,6 +21,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from copskin.robot.hand_data import JOINT_NAMES, MODULE_PLACEMENTS
+from copskin.robot.pads import pad_normals
+from copskin.tactile.cop import CoPResult
+from copskin.tactile.multi import MultiCoPModel
+from copskin.tactile.representations import encode, layout
+from copskin.tactile.xela import allegro_right
+
+from .contact_gate import ContactGate
+
 __all__ = ["Policy", "ObservationBuilder", "load_sidecar", "COP_NORMALS"]
 
 #: the normal the normal-only CoP observation projects on (:class:`ObservationBuilder`)
@@ -114,11 +123,6 @@ class ObservationBuilder:
 
     def __init__(self, sidecar: dict, contact_gate: bool = True, gate_noise: float | None = None,
                  cop_method: str = "paper", cop_normal: str = "estimate"):
-        from copskin.robot.hand_data import JOINT_NAMES
-        from copskin.tactile.multi import MultiCoPModel
-        from copskin.tactile.representations import layout
-        from copskin.tactile.xela import allegro_right
-
         obs = sidecar["observation"]
         self.rep = sidecar["representation"]
         self.modules = tuple(obs["modules"])
@@ -134,12 +138,9 @@ class ObservationBuilder:
         self.cop = MultiCoPModel([arrays[m] for m in self.modules], normal_only=False, method=cop_method)
         self.cop_normal = cop_normal
         if cop_normal == "surface":
-            from copskin.robot.hand_data import MODULE_PLACEMENTS
-
             self._kinds = [MODULE_PLACEMENTS[m].kind for m in self.modules]
         self.gate = None
         if contact_gate and self.rep not in ("base", "taxel"):
-            from .contact_gate import ContactGate
             arr = [arrays[m] for m in self.modules]
             self.gate = ContactGate(arr) if gate_noise is None else ContactGate.for_noise(arr, gate_noise)
         single = ([f"q/{j}" for j in JOINT_NAMES] + [f"prev_action/{j}" for j in JOINT_NAMES]
@@ -171,9 +172,6 @@ class ObservationBuilder:
 
     def contact(self, module_forces: dict[str, np.ndarray]) -> np.ndarray:
         """The contact encoding from sensor-frame taxel forces ``{module: (N, 3)}``."""
-        from copskin.tactile.cop import CoPResult
-        from copskin.tactile.representations import encode
-
         taxels = [torch.as_tensor(np.asarray(module_forces[m], np.float64)) for m in self.modules]
         if self.rep == "base":
             return np.zeros(0)
@@ -184,8 +182,6 @@ class ObservationBuilder:
         with torch.no_grad():
             cop = self.cop.taxels_to_cop(taxels)
         if self.normal_only and self.cop_normal == "surface":
-            from copskin.robot.pads import pad_normals
-
             n = torch.from_numpy(np.stack([pad_normals(k, cop.point[i].numpy()) for i, k in enumerate(self._kinds)]))
             force = (cop.force * n).sum(-1, keepdim=True) * n
         else:

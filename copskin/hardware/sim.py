@@ -32,6 +32,11 @@ from typing import Callable
 
 import numpy as np
 
+from copskin.robot.allegro import compile_model
+from copskin.robot.hand_data import JOINT_NAMES
+from copskin.sim.contact import SimCoP
+from copskin.sim.probe import HOLD_POSE, plan_presses, probe_spec
+
 from .hand import Hand, HandState
 from .protocol import Layout
 from .sources import ForceSource
@@ -53,8 +58,6 @@ class HandSimulation:
     def __init__(self, model, qpos0=None, hook: Callable | None = None,
                  clock: Callable[[], float] = time.monotonic, max_lag: float = 0.1):
         import mujoco
-
-        from copskin.robot.hand_data import JOINT_NAMES
 
         self.mujoco, self.model = mujoco, model
         self.data = mujoco.MjData(model)
@@ -118,8 +121,6 @@ class SimForces(ForceSource):
     """Sensor-frame taxel forces ``(T, 3)`` from the simulation's contact sensors."""
 
     def __init__(self, sim: HandSimulation, normal_only: bool = False, layout: Layout | None = None):
-        from copskin.sim.contact import SimCoP
-
         self.sim = sim
         self.layout = Layout.allegro_right() if layout is None else layout
         self.reader = SimCoP(sim.model, normal_only=normal_only)
@@ -161,9 +162,6 @@ def probe_scene(module: str = "index_tip", u: float = 0.0, v: float = 0.0,
     """The hand (gravity off, stiff PD hold at ``qpos``, default ``HOLD_POSE``) with the probe
     of :mod:`copskin.sim.probe` aimed at ``(u, v)`` of ``module``, pushing with ``force`` N
     (a constant or a function of simulation time)."""
-    from copskin.robot.allegro import compile_model
-    from copskin.sim.probe import HOLD_POSE, plan_presses, probe_spec
-
     model = compile_model(probe_spec())
     q = HOLD_POSE if qpos is None else np.asarray(qpos, dtype=np.float64)
     (p,) = plan_presses(model, [(module, u, v, 1.0)], q)

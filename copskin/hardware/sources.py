@@ -27,11 +27,12 @@ import math
 import numpy as np
 import torch
 
+from .calibration import XelaCalibration
+from .protocol import Layout
+from .recorder import read_recording
 from ..tactile import xela
 from ..tactile.cop import CoPModel
 from ..tactile.surface import DELTA_PER_PITCH, idw_normal
-from .calibration import XelaCalibration
-from .protocol import Layout
 
 __all__ = ["ForceSource", "FrameSource", "TaxelResponse", "ResponseSource", "ScriptedPresses",
            "StaticForces", "ReplaySource", "perturbed_rotations"]
@@ -241,8 +242,6 @@ class ReplaySource(FrameSource):
     ``rate`` is the recording's median frame rate (from its ``time`` dataset)."""
 
     def __init__(self, path, loop: bool = True, layout: Layout | None = None):
-        from .recorder import read_recording
-
         rec = read_recording(path)
         self.layout = Layout.allegro_right() if layout is None else layout
         if "counts" not in rec.data:

@@ -42,7 +42,15 @@ import threading
 import numpy as np
 import torch
 
+from copskin.calibration.response import ElasticLayer, elastic_taxel_forces, press_scale
+from copskin.robot.dynamics import joint_dof_ids
+from copskin.robot.hand_data import JOINT_NAMES
+from copskin.sim.contact import SimCoP
+from copskin.tactile import xela
+from copskin.tactile.multi import MultiCoPModel
+
 from .calibration import XelaCalibration
+from .emulator import XelaEmulator
 from .hand import Hand, HandState
 from .protocol import Layout
 from .sources import FrameSource, TaxelResponse, perturbed_rotations
@@ -75,8 +83,6 @@ class WorldSkin:
     """
 
     def __init__(self, cfg: WorldConfig, modules, trial: int = 0, layout: Layout | None = None):
-        from copskin.tactile import xela
-
         cfg.validate()
         s = cfg.skin
         self.cfg, self.layout = s, Layout.allegro_right() if layout is None else layout
@@ -90,8 +96,6 @@ class WorldSkin:
         self.truth, self.dead = self.response.truth, self.response.dead
         self._slices = [self.layout.slice(m) for m in self.modules]
         if s.response == "elastic":
-            from copskin.calibration.response import ElasticLayer, press_scale
-
             self.layer = ElasticLayer(depth_per_pitch=s.elastic_depth_per_pitch,
                                       contact_radius=s.elastic_contact_radius, quad=s.elastic_quad,
                                       kind="kernel", press_calibrated=False)
@@ -106,8 +110,6 @@ class WorldSkin:
                     g.append(j)
             self._scale = [press_scale(a, self.layer) for a in self.arrays]
         else:
-            from copskin.tactile.multi import MultiCoPModel
-
             self._mapping = MultiCoPModel(self.arrays)
 
     @staticmethod
@@ -138,8 +140,6 @@ class WorldSkin:
         if not active.any():
             return out
         if self.cfg.response == "elastic":
-            from copskin.calibration.response import elastic_taxel_forces
-
             on = np.flatnonzero(active)
             for group in self._groups:  # one batched call per module geometry
                 js = [j for j in on if j in group]
@@ -184,16 +184,12 @@ def world_response(cfg: WorldConfig, trial: int = 0, layout: Layout | None = Non
 def actuator_values(model) -> dict[str, np.ndarray]:
     """The hand's servo parameters in ``model`` (``kp``, ``kv``, ``damping``, ``frictionloss``;
     ``(16,)`` each, canonical joint order)."""
-    from copskin.robot.dynamics import joint_dof_ids
-
     act, dof = joint_dof_ids(model)
     return {"kp": model.actuator_gainprm[act, 0].copy(), "kv": -model.actuator_biasprm[act, 2].copy(),
             "damping": model.dof_damping[dof].copy(), "frictionloss": model.dof_frictionloss[dof].copy()}
 
 
 def _set_actuators(model, values: dict) -> None:
-    from copskin.robot.dynamics import joint_dof_ids
-
     act, dof = joint_dof_ids(model)
     model.actuator_gainprm[act, 0] = values["kp"]
     model.actuator_biasprm[act, 1] = -values["kp"]
@@ -221,9 +217,6 @@ class EmulatedWorld:
     def __init__(self, model, data, cfg: WorldConfig, modules, initial_targets, nominal: dict | None = None,
                  trial: int = 0, referee=None):
         import mujoco
-
-        from copskin.robot.hand_data import JOINT_NAMES
-        from copskin.sim.contact import SimCoP
 
         cfg.validate()
         self.mujoco, self.model, self.data, self.cfg = mujoco, model, data, cfg
@@ -276,8 +269,6 @@ class EmulatedWorld:
     def connect(self, client_factory, timeout: float = 10.0):
         """Start the XELA server (manual frames) and a client ``client_factory(url, clock)``
         connected to it; returns the client (the caller owns it and stops it)."""
-        from .emulator import XelaEmulator
-
         self.emulator = XelaEmulator(_ManualSource(self.layout), port=0, manual=True).start_background()
         client = client_factory(self.emulator.url, self.clock)
         self.client = client

@@ -44,6 +44,9 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from copskin.io.configs import config_from_dict, config_to_dict
+from copskin.io.files import atomic_write_text
+
 __all__ = ["SkinWorld", "StreamWorld", "ActuatorWorld", "JointWorld", "WorldConfig", "default_world_path",
            "FORMAT", "RESPONSES"]
 
@@ -190,16 +193,12 @@ class WorldConfig:
 
     # files --------------------------------------------------------------------------------
     def to_dict(self) -> dict:
-        from copskin.io.configs import config_to_dict
-
         return {"format": FORMAT, **config_to_dict(self)}
 
     @classmethod
     def from_dict(cls, d) -> "WorldConfig":
         """Inverse of :meth:`to_dict`; missing keys take the defaults of :class:`WorldConfig`
         (the default ``real`` world), unknown ones raise naming the key."""
-        from copskin.io.configs import config_from_dict
-
         if not isinstance(d, dict):
             raise ValueError(f"expected a YAML mapping with format {FORMAT!r}, got {type(d).__name__}")
         d = dict(d)
@@ -224,8 +223,6 @@ class WorldConfig:
 
     def save(self, path) -> Path:
         import yaml
-
-        from copskin.io.files import atomic_write_text
 
         self.validate()
         atomic_write_text(path, yaml.safe_dump(self.to_dict(), sort_keys=False))

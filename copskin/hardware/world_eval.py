@@ -44,7 +44,23 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .world_config import WorldConfig
+from copskin.io.files import atomic_write_text
+from copskin.rl.config import RunConfig
+from copskin.rl.protocol import EVAL_SEED_OFFSET, protocol_for, summarize
+from copskin.rl.runner import base_env, make_env
+from copskin.robot.dynamics import HandDynamics
+from copskin.sim.contact import SimCoP
+from copskin.tactile.cop import CoPResult
+from copskin.tactile.representations import encode
+
+from .bringup import derive_max_age
+from .calibration import XelaCalibration
+from .deploy import _gate_noise, run_loop
+from .hand import SafetyConfig, SafetyLayer
+from .policy import ObservationBuilder, Policy, load_sidecar
+from .world import EmulatedWorld, WorldHand, WorldSkin
+from .world_config import WorldConfig, default_world_path
+from .xela import XelaClient
 
 __all__ = ["evaluate_in_world", "run_world_trial", "world_tables", "OracleBuilder", "CALIBRATIONS", "OBSERVATIONS"]
 
@@ -55,8 +71,6 @@ OBSERVATIONS = ("deploy", "oracle")
 
 
 def _oracle_class():
-    from .policy import ObservationBuilder
-
     class OracleBuilder(ObservationBuilder):
         """The deploy observation with its contact part replaced by the training simulator's
         contact observation of the world's current true state (:class:`~copskin.sim.contact.SimCoP`,
@@ -66,15 +80,11 @@ def _oracle_class():
 
         def __init__(self, sidecar, world):
             super().__init__(sidecar, contact_gate=False)
-            from copskin.sim.contact import SimCoP
 
             self.world = world
             self.reader = SimCoP(world.model, modules=self.modules, normal_only=self.normal_only)
 
         def contact(self, module_forces):
-            from copskin.tactile.cop import CoPResult
-            from copskin.tactile.representations import encode
-
             c = self.reader.from_data(self.world.data)
             if self.rep == "base":
                 return np.zeros(0)
@@ -95,9 +105,6 @@ def __getattr__(name):
 
 
 def _calibration(which, world: WorldConfig):
-    from .calibration import XelaCalibration
-    from .world import WorldSkin
-
     if isinstance(which, XelaCalibration):
         return which, "file"
     if which == "truth":
@@ -115,12 +122,6 @@ def run_world_trial(world, side: dict, policy, calibration, steps: int, tare_sec
     ``{"time_s", "terminated", "time_out", "diverged", "steps", "holds", "frames",
     "gate_noise_mN", "safety", "wall_s"}``."""
     from rich.console import Console
-
-    from .bringup import derive_max_age
-    from .deploy import _gate_noise, run_loop
-    from .hand import SafetyConfig, SafetyLayer
-    from .world import WorldHand
-    from .xela import XelaClient
 
     wall0 = time.perf_counter()
     act = side["action"]
@@ -163,12 +164,9 @@ def run_world_trial(world, side: dict, policy, calibration, steps: int, tare_sec
 def _balance_world(task, j: int, world_cfg: WorldConfig, modules, trial: int):
     """The :class:`~.world.EmulatedWorld` of the balance task's environment ``j``, with the
     task's fall test as its referee."""
-    from .world import EmulatedWorld
-
     model, data = task.render_data(j)
     z_min = float(task.plate_top0 - task.ball_spec.radius)
     bz = int(task.ball_q) + 2
-    from copskin.robot.dynamics import HandDynamics
 
     # the world's hand is the nominal hand for the task's gains, whatever actuators.yaml the
     # simulator uses (an identified file aligns the simulator to the hand, not the hand to it)
@@ -201,12 +199,6 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
         observation: ``"deploy"`` (the hardware observation) or ``"oracle"`` (:class:`OracleBuilder`).
         cop_normal: ``"estimate"`` or ``"surface"`` (:class:`~.policy.ObservationBuilder`).
     """
-    from copskin.rl.config import RunConfig
-    from copskin.rl.protocol import EVAL_SEED_OFFSET, protocol_for, summarize
-    from copskin.rl.runner import base_env, make_env
-
-    from .policy import Policy, load_sidecar
-
     if observation not in OBSERVATIONS:
         raise ValueError(f"observation: expected one of {OBSERVATIONS}, got {observation!r}")
     if cop_method not in ("paper", "refined"):
@@ -273,8 +265,6 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
 
 
 def _default_path():
-    from .world_config import default_world_path
-
     return default_world_path()
 
 
@@ -315,8 +305,6 @@ def world_tables(results: list[dict]) -> str:
 
 
 def _write(out_dir: Path, res: dict) -> dict:
-    from copskin.io.files import atomic_write_text
-
     stem = f"world_{res['world_name']}" + ("" if res["calibration"] == "truth" else f"_{Path(res['calibration']).stem}")
     stem += "" if res.get("cop_method", "paper") == "paper" else f"_{res['cop_method']}"
     stem += "" if res.get("cop_normal", "estimate") == "estimate" else f"_{res['cop_normal']}"

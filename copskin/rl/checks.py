@@ -20,7 +20,9 @@ from pathlib import Path
 
 import torch
 
+from .config import RunConfig
 from .protocol import EVAL_SEED_OFFSET, rollout
+from .runner import build_runner, load_policy, make_env
 
 __all__ = ["ZeroPolicy", "untrained_policy", "compare", "improved"]
 
@@ -42,8 +44,6 @@ class ZeroPolicy:
 
 def untrained_policy(cfg, env):
     """rsl-rl's actor as initialised for ``cfg`` (seeded like :func:`~copskin.rl.runner.train`)."""
-    from .runner import build_runner
-
     torch.manual_seed(cfg.seed * 1000003)
     return build_runner(cfg, env, None, "cpu").get_inference_policy("cpu")
 
@@ -51,9 +51,6 @@ def untrained_policy(cfg, env):
 def compare(run_dir, trials: int = 16, checkpoint=None, seed_offset: int = EVAL_SEED_OFFSET + 500,
             **env_overrides) -> dict[str, dict]:
     """``{"trained"|"untrained"|"zero": {"duration_s", "terminated", "return"}}`` (module docstring)."""
-    from .config import RunConfig
-    from .runner import load_policy, make_env
-
     run_dir = Path(run_dir)
     cfg = RunConfig.load(run_dir / "run.yaml")
     out = {}

@@ -27,8 +27,11 @@ import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from copskin.errors import UsageError, input_file, run_dir
 from copskin.io.configs import config_from_dict, config_to_dict, set_dotted
 from copskin.io.files import atomic_write_text
+from copskin.sim.backend import BACKENDS
+from copskin.sim.warp_backend import warp_cuda_available
 from copskin.tactile.representations import REPRESENTATIONS
 
 __all__ = ["PPOConfig", "ModelConfig", "CurriculumConfig", "DistillConfig", "RunConfig", "ACTOR_OBS", "ALGORITHMS",
@@ -288,7 +291,6 @@ class RunConfig:
             raise ValueError(f"RunConfig device: expected 'cpu', 'cuda' or 'cuda:K', got {self.device!r}")
         if self.preset not in PRESETS:
             raise ValueError(f"RunConfig preset: expected one of {PRESETS}, got {self.preset!r}")
-        from copskin.sim.backend import BACKENDS
 
         if self.backend not in BACKENDS:
             raise ValueError(f"RunConfig backend: expected one of {BACKENDS}, got {self.backend!r}")
@@ -374,8 +376,6 @@ def preset(name: str, task: str = "balance", obs: str = "cop", arch: str = "gru"
     base = dict(num_envs=128, iterations=1500, device="cpu", save_interval=50) if name == "cpu" else \
         dict(num_envs=4096, iterations=3000, device="cuda", save_interval=100, nthread=16)
     if name == "gpu" and "backend" not in overrides:
-        from copskin.sim.warp_backend import warp_cuda_available
-
         base["backend"] = "warp" if warp_cuda_available() else "batch"
     base.update(overrides)
     actor = model()
@@ -394,8 +394,6 @@ def check_run_dirs(runs, flag: str = "RUN", checkpoint=None, need_checkpoint: bo
     run and the file must exist. Raises :class:`~copskin.errors.UsageError` naming the path as
     the user typed it."""
     import yaml
-
-    from copskin.errors import UsageError, input_file, run_dir
 
     if checkpoint is not None:
         if len(runs) != 1:

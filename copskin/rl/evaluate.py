@@ -36,7 +36,14 @@ from pathlib import Path
 
 import torch
 
+from copskin import tasks
+from copskin.errors import UsageError, input_file, output_dir, positive_int, user_input
+from copskin.io.files import atomic_write_text
+
+from .config import RunConfig, check_run_dirs
 from .protocol import EVAL_SEED_OFFSET, Protocol, protocol_for, rollout, summarize
+from .runner import latest_checkpoint, load_policy, make_env, task_name
+from .train import _pairs
 
 __all__ = ["evaluate_run", "evaluate_runs", "markdown_tables", "add_arguments", "run"]
 
@@ -54,9 +61,6 @@ def evaluate_run(run_dir, trials: int = 10, checkpoint=None, protocol: Protocol 
     "groups", "rows"}`` and (``write``) writes ``<run>/eval/results.{json,csv}``, ``tables.md``.
     ``overrides``: task config overrides for every condition (a condition's own win), also
     where the protocol reads ``eval_cap_s``."""
-    from .config import RunConfig
-    from .runner import latest_checkpoint, load_policy, make_env
-
     run_dir = Path(run_dir)
     cfg = RunConfig.load(run_dir / "run.yaml")
     overrides = dict(overrides or {})
@@ -169,8 +173,6 @@ def _csv(results: list[dict]) -> str:
 
 
 def _write(out_dir: Path, results: list[dict], stem: str = "results") -> dict[str, Path]:
-    from copskin.io.files import atomic_write_text
-
     out_dir = Path(out_dir)
     paths = {"json": out_dir / f"{stem}.json", "csv": out_dir / f"{stem}.csv", "md": out_dir / "tables.md"
              if stem == "results" else out_dir / f"{stem}.md"}
@@ -193,8 +195,6 @@ def evaluate_runs(runs, trials: int = 10, out=None, console=None,
 
 
 def add_arguments(p) -> None:
-    from copskin.errors import positive_int
-
     p.add_argument("runs", nargs="+", metavar="RUN", help="run directories (with run.yaml and model_<k>.pt)")
     p.add_argument("--trials", type=positive_int, default=10, help="trials per condition (default 10, as the paper)")
     p.add_argument("--checkpoint", default=None, help="a checkpoint file (single run; default: the newest)")
@@ -224,13 +224,6 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from rich.console import Console
 
-    from copskin import tasks
-    from copskin.errors import output_dir, user_input
-
-    from .config import RunConfig, check_run_dirs
-    from .runner import task_name
-    from .train import _pairs
-
     if getattr(args, "world", "sim") == "emulator":
         return _run_world(args)
     check_run_dirs(args.runs, checkpoint=args.checkpoint)
@@ -258,12 +251,8 @@ def _run_world(args) -> int:
     import yaml
     from rich.console import Console
 
-    from copskin.errors import UsageError, input_file, output_dir, user_input
     from copskin.hardware.world_config import WorldConfig, default_world_path
     from copskin.hardware.world_eval import CALIBRATIONS, evaluate_in_world, world_tables
-
-    from .config import RunConfig, check_run_dirs
-    from .train import _pairs
 
     if args.checkpoint is not None:
         raise UsageError("--checkpoint: not with --world emulator (the world runs the exported policy.onnx)")
@@ -285,7 +274,6 @@ def _run_world(args) -> int:
     if args.out is not None:
         output_dir(args.out, "--out")
     over = _pairs(getattr(args, "set", []), "--set")
-    from copskin.rl.protocol import protocol_for
 
     for d in dirs:
         with user_input("--set"):

@@ -30,6 +30,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from copskin.errors import output_dir, positive_int
+from copskin.robot.hand_data import JOINT_NAMES
+
+from .config import check_run_dirs
+from .history import HistoryWrapper
+from .runner import base_env, load_policy
+
 __all__ = ["export_run", "record_observations", "check_parity", "sidecar", "replace_dir", "add_arguments", "run"]
 
 
@@ -93,11 +100,6 @@ def check_parity(policy, jit_path: Path, onnx_path: Path, obs: torch.Tensor, sta
 
 def sidecar(cfg, env) -> dict:
     """The deployment sidecar of a run (module docstring)."""
-    from copskin.robot.hand_data import JOINT_NAMES
-
-    from .history import HistoryWrapper
-    from .runner import base_env
-
     task = base_env(env)
     tc = task.cfg
     names = task.obs_pipe.actor_layout()
@@ -126,8 +128,6 @@ def export_run(run_dir, out=None, checkpoint=None, steps: int = 60, tol: float =
     """Export a run (module docstring); returns ``{"dir", "files", "parity"}``. Raises
     ``RuntimeError`` when parity exceeds ``tol`` (nothing is written then)."""
     import yaml
-
-    from .runner import load_policy
 
     run_dir = Path(run_dir)
     out = Path(out) if out is not None else run_dir / "export"
@@ -168,8 +168,6 @@ def replace_dir(tmp: Path, out: Path) -> None:
 
 
 def add_arguments(p) -> None:
-    from copskin.errors import positive_int
-
     p.add_argument("run", metavar="RUN", help="a run directory")
     p.add_argument("--checkpoint", default=None, help="checkpoint file (default: the newest)")
     p.add_argument("--out", default=None, help="output directory (default RUN/export)")
@@ -178,10 +176,6 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from rich.console import Console
-
-    from copskin.errors import output_dir
-
-    from .config import check_run_dirs
 
     check_run_dirs([args.run], checkpoint=args.checkpoint)
     output_dir(args.out if args.out is not None else Path(args.run) / "export", "--out")

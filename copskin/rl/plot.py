@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from copskin.errors import UsageError, output_file
+
 __all__ = ["load_curve", "group_curves", "plot_runs", "add_arguments", "run"]
 
 
@@ -108,8 +110,6 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from copskin.errors import UsageError, output_file
-
     from .config import check_run_dirs
 
     check_run_dirs(args.runs, need_checkpoint=False, need=("metrics.jsonl",))

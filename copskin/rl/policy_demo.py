@@ -14,13 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
+import copskin
+
 __all__ = ["demo_stage", "shipped_policy_dir", "compare_rollouts"]
 
 
 def shipped_policy_dir(task: str = "balance", obs: str = "cop") -> Path | None:
     """``policies/<task>/<obs>`` of this source checkout, or None (an installed wheel has none)."""
-    import copskin
-
     p = Path(copskin.__file__).resolve().parents[1] / "policies" / task / obs
     return p if (p / "run.yaml").is_file() else None
 

@@ -36,6 +36,10 @@ from dataclasses import dataclass, field
 
 import torch
 
+from copskin import tasks
+
+from .runner import base_env, task_name
+
 __all__ = ["Condition", "Protocol", "protocol_for", "rollout", "summarize", "EVAL_SEED_OFFSET"]
 
 EVAL_SEED_OFFSET = 10_000
@@ -70,10 +74,6 @@ class Protocol:
 def _task_module(task: str):
     import importlib
 
-    from copskin import tasks
-
-    from .runner import task_name
-
     return importlib.import_module(tasks.TASKS[task_name(task)].split(":")[0])
 
 
@@ -85,10 +85,6 @@ def _names(obj) -> list[str]:
 
 def _eval_cap(task: str, task_overrides: dict | None) -> float | None:
     """``eval_cap_s`` of ``task``'s config under ``task_overrides`` (validated), None if it has none."""
-    from copskin import tasks
-
-    from .runner import task_name
-
     cfg = tasks.make_config(task_name(task), num_envs=1, **dict(task_overrides or {}))
     cap = getattr(cfg, "eval_cap_s", None)
     return None if cap is None else float(cap)
@@ -141,8 +137,6 @@ def rollout(policy, env, max_steps: int | None = None) -> dict[str, torch.Tensor
     its ``success()`` at the end step, else ``terminated & ~diverged``), ``completion_s`` (the
     task's ``last_time`` or the end time, for successes; NaN otherwise), ``reward`` (the
     episode's summed reward)."""
-    from .runner import base_env
-
     task = base_env(env)
     E = task.num_envs
     cap = int(max_steps if max_steps is not None else task.max_episode_length)

@@ -36,7 +36,12 @@ from pathlib import Path
 
 import torch
 
+import copskin
+from copskin import tasks
+from copskin.io.files import atomic_write_text
+
 from .config import RunConfig
+from .history import HistoryWrapper
 
 __all__ = ["make_env", "resolve_device", "checkpoints", "latest_checkpoint", "train", "load_policy", "RunExistsError"]
 
@@ -61,8 +66,6 @@ def resolve_device(device: str, env: dict | None = None) -> str:
 
 def task_name(task: str) -> str:
     """Register ``"package.module:Class"`` task targets on the fly; return the registry name."""
-    from copskin import tasks
-
     if ":" in task and task not in tasks.TASKS:
         tasks.register(task, task)
     return task
@@ -77,10 +80,6 @@ def make_env(cfg: RunConfig, seed_offset: int = 0, **overrides):
     on the CPU reference physics on any machine; :func:`train` passes ``backend=cfg.backend``.
     With ``"warp"`` the physics runs on the learner's GPU (``cuda:LOCAL_RANK`` under torchrun)
     unless ``warp_device`` is given."""
-    from copskin import tasks
-
-    from .history import HistoryWrapper
-
     kw = dict(cfg.task_overrides)
     kw.update(overrides)
     kw.setdefault("nthread", cfg.nthread)
@@ -96,8 +95,6 @@ def make_env(cfg: RunConfig, seed_offset: int = 0, **overrides):
 
 def base_env(env):
     """The task under an optional :class:`~copskin.rl.history.HistoryWrapper`."""
-    from .history import HistoryWrapper
-
     return env.env if isinstance(env, HistoryWrapper) else env
 
 
@@ -287,8 +284,6 @@ def _instrument(runner, run_dir: Path, progress, bar: dict, wall0: float, env_st
 def _drop_unsaved_metrics(run_dir: Path, start_it: int) -> None:
     """Before a resume at ``start_it``: metrics lines of iterations ≥ ``start_it`` (logged by a
     run that died after its last checkpoint) move to ``metrics.discarded.jsonl``."""
-    from copskin.io.files import atomic_write_text
-
     path = run_dir / "metrics.jsonl"
     if not path.exists():
         return
@@ -316,8 +311,6 @@ def train(cfg: RunConfig, out: str | os.PathLike = "runs", run_dir=None, resume=
     (``iterations`` or ``cfg.iterations`` more are run), ``device`` and ``backend``. Otherwise the run goes to
     ``run_dir`` or ``<out>/<task>/<cfg.name>``, which must not already hold checkpoints."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    from copskin.io.files import atomic_write_text
 
     if resume is not None:
         run_dir = Path(resume)
@@ -357,7 +350,6 @@ def train(cfg: RunConfig, out: str | os.PathLike = "runs", run_dir=None, resume=
             cfg.save(run_dir / "run.yaml")
         base_env(env).cfg.save(run_dir / "task.yaml")
     runner = build_runner(cfg, env, str(run_dir), device)
-    import copskin
 
     runner.add_git_repo_to_log(copskin.__file__)  # git/<repo>.diff: the code state of the run
     if ckpt is not None:

@@ -20,6 +20,9 @@ from pathlib import Path
 
 import torch
 
+from .export import export_run, replace_dir
+from .runner import latest_checkpoint
+
 __all__ = ["ship", "main"]
 
 #: checkpoint entries kept in a shipped policy (the optimizer and RND states are dropped)
@@ -30,9 +33,6 @@ KEEP = ("actor_state_dict", "critic_state_dict", "student_state_dict", "teacher_
 def ship(run_dir, out, checkpoint=None) -> dict:
     """Ship ``run_dir`` (its newest checkpoint, or ``checkpoint``) to ``out`` (module docstring);
     returns ``{"dir", "checkpoint", "files", "bytes"}``."""
-    from .export import export_run, replace_dir
-    from .runner import latest_checkpoint
-
     run_dir, out = Path(run_dir), Path(out)
     if not (run_dir / "run.yaml").is_file():
         raise ValueError(f"ship RUN {run_dir}: expected a run directory with run.yaml")

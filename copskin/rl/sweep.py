@@ -14,15 +14,18 @@ import subprocess
 import sys
 from pathlib import Path
 
+from copskin.errors import Parser, UsageError, output_dir, positive_int
 from copskin.tactile.representations import REPRESENTATIONS
+
+from . import train as train_cli
+from .config import RunConfig
+from .runner import checkpoints
 
 __all__ = ["sweep_commands", "add_arguments", "run"]
 
 
 def sweep_commands(task: str, obs: list[str], seeds: list[int], out: str, extra: list[str]) -> list[tuple[Path, list[str]]]:
     """``[(run_dir, argv), ...]`` of the sweep (argv after ``copskin``)."""
-    from .config import RunConfig
-
     cmds = []
     arch = extra[extra.index("--arch") + 1] if "--arch" in extra else "gru"
     hist = int(extra[extra.index("--history") + 1]) if "--history" in extra else (5 if arch == "mlp" else 1)
@@ -37,15 +40,11 @@ def sweep_commands(task: str, obs: list[str], seeds: list[int], out: str, extra:
 
 
 def _done_iterations(run_dir: Path) -> int:
-    from .runner import checkpoints
-
     cps = checkpoints(run_dir)
     return cps[-1][0] + 1 if cps else 0
 
 
 def _train_args_parser():
-    from copskin.errors import Parser, UsageError
-
     class TrainArgs(Parser):
         def error(self, message):  # a bad TRAIN_ARGS is the sweep's error, reported once by copskin.cli
             raise UsageError(f"TRAIN_ARGS: {message}")
@@ -54,8 +53,6 @@ def _train_args_parser():
 
 
 def add_arguments(p) -> None:
-    from copskin.errors import positive_int
-
     p.add_argument("--task", default="balance")
     p.add_argument("--obs", nargs="+", default=["cop", "vec", "taxel", "bin", "base"], choices=REPRESENTATIONS,
                    metavar="OBS", help=f"representations, from {' '.join(REPRESENTATIONS)}")
@@ -69,10 +66,6 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from rich.console import Console
-
-    from copskin.errors import UsageError, output_dir
-
-    from . import train as train_cli
 
     extra = list(args.train_args)
     # the runs' own `copskin train` command lines, checked here so that a typo fails now, not at run 1

@@ -18,11 +18,15 @@ from __future__ import annotations
 
 import os
 
-from copskin.errors import UsageError, output_dir, positive_int, user_input
+from copskin import tasks
+from copskin.errors import UsageError, output_dir, positive_int, run_dir, user_input
 from copskin.sim.backend import BACKENDS
+from copskin.sim.warp_backend import require_warp, warp_cuda_available
 from copskin.tactile.representations import REPRESENTATIONS
 
-from .config import ARCHS, PRESETS, preset
+from .config import ARCHS, PRESETS, RunConfig, preset, set_dotted
+from .recipe import RecipeConfig, teacher_student
+from .runner import RunExistsError, resolve_device, task_name, train
 
 __all__ = ["add_arguments", "run", "config_from_args"]
 
@@ -75,10 +79,6 @@ def _pairs(items, flag: str) -> dict:
 
 
 def _check_task(task: str) -> None:
-    from copskin import tasks
-
-    from .runner import task_name
-
     if ":" not in task and task not in tasks.TASKS:
         raise UsageError(f"--task {task!r}: expected one of {sorted(tasks.TASKS)} or package.module:Class "
                          f"(a Task subclass)")
@@ -90,11 +90,6 @@ def config_from_args(args):
     """The :class:`~copskin.rl.config.RunConfig` of ``copskin train`` arguments (no resume), its
     task's config checked too; a bad value raises :class:`~copskin.errors.UsageError` naming
     the argument."""
-    from copskin import tasks
-
-    from .config import set_dotted
-    from .runner import resolve_device
-
     _check_task(args.task)
     if args.arch == "gru" and args.history not in (None, 1):
         raise UsageError(f"--history {args.history}: --arch gru keeps its own memory (history 1); stacked "
@@ -131,7 +126,6 @@ def check_backend(cfg) -> None:
     seen by Warp and by torch: a one-line :class:`UsageError` otherwise, before any work."""
     if cfg.backend != "warp":
         return
-    from copskin.sim.warp_backend import require_warp, warp_cuda_available
 
     with user_input("--backend warp", (ImportError,)):
         require_warp()
@@ -148,10 +142,6 @@ def check_backend(cfg) -> None:
 
 
 def _resume_config(args):
-    from copskin.errors import run_dir
-
-    from .config import RunConfig
-
     d = run_dir(args.resume, "--resume", need=("run.yaml", "model_*.pt"))
     with user_input(f"--resume {args.resume}"):
         cfg = RunConfig.load(d / "run.yaml")
@@ -166,8 +156,6 @@ def _resume_config(args):
 
 def run(args) -> int:
     from rich.console import Console
-
-    from .runner import RunExistsError, train
 
     if getattr(args, "recipe", "paper") == "teacher-student":
         return _run_recipe(args, Console())
@@ -197,9 +185,6 @@ def run(args) -> int:
 
 
 def _run_recipe(args, console) -> int:
-    from .config import set_dotted
-    from .recipe import RecipeConfig, teacher_student
-
     rc = RecipeConfig()
     with user_input("--recipe-set"):
         for k, v in _pairs(args.recipe_set, "--recipe-set").items():

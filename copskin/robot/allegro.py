@@ -34,7 +34,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .dynamics import HandDynamics
-from .hand_data import (FINGER_BASES, FINGERS, JOINT_AXES, JOINT_LIMITS, LINK_BOX, LINK_MASSES,
+from .hand_data import (FINGER_BASES, FINGERS, HAND_CONTYPE, JOINT_AXES, JOINT_LIMITS, LINK_BOX, LINK_MASSES,
                         LINK_OFFSETS, MODULE_ORDER, MODULE_PLACEMENTS, PALM_BOX, PALM_MASS,
                         TIP_OFFSET, joint_name, link_name)
 from .pads import PAD_GEOMS, TIP_SHIELD
@@ -43,7 +43,6 @@ from .spatial import quat_from_matrix
 __all__ = ["HandConfig", "build", "compile_model", "build_model", "module_names", "pad_geom_names",
            "set_sensed_body", "HAND_CONTYPE", "CONTACT_DATA", "CONTACT_DIM"]
 
-HAND_CONTYPE = 2
 #: the contact sensors' data fields and their sizes, in sensordata order
 CONTACT_DATA = ("found", "force", "pos")
 CONTACT_DIM = 7

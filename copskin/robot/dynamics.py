@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .hand_data import JOINT_NAMES, TORQUE_LIMITS
+from .hand_data import HAND_CONTYPE, JOINT_NAMES, TORQUE_LIMITS
 
 __all__ = ["HandDynamics", "PARAMETERS", "apply_to_model", "apply_to_batch", "joint_dof_ids", "hand_geom_ids",
            "set_hand_friction"]
@@ -137,9 +137,7 @@ def apply_to_batch(batch, model, **values) -> None:
 
 def hand_geom_ids(model) -> np.ndarray:
     """Ids of the hand's collision geoms (links, pads, tip shields): those with the hand's
-    ``contype`` bit (see :data:`copskin.robot.allegro.HAND_CONTYPE`)."""
-    from .allegro import HAND_CONTYPE
-
+    ``contype`` bit (see :data:`copskin.robot.hand_data.HAND_CONTYPE`)."""
     ids = np.nonzero(model.geom_contype & HAND_CONTYPE)[0]
     if len(ids) == 0:
         raise ValueError("model: expected a hand built by copskin.robot.allegro.build (no hand geoms found)")

@@ -18,12 +18,15 @@ import numpy as np
 
 from .spatial import rot_x, rpy
 
-__all__ = ["FINGERS", "JOINT_NAMES", "FINGER_BASES", "LINK_OFFSETS", "JOINT_AXES", "JOINT_LIMITS",
+__all__ = ["HAND_CONTYPE", "FINGERS", "JOINT_NAMES", "FINGER_BASES", "LINK_OFFSETS", "JOINT_AXES", "JOINT_LIMITS",
            "LINK_MASSES", "PALM_MASS", "TORQUE_LIMITS", "TIP_OFFSET", "SKIN_RAISE", "LINK_BOX",
            "PALM_BOX", "link_name", "joint_name", "ModulePlacement", "MODULE_PLACEMENTS",
            "MODULE_ORDER", "DEG"]
 
 DEG = math.pi / 180.0
+
+#: the hand's collision bit (``contype``) on every hand geom: links, pads, tip shields
+HAND_CONTYPE = 2
 
 #: fingers in hardware order; joint names ``<finger>_<k>``
 FINGERS: tuple[str, ...] = ("index", "middle", "ring", "thumb")

@@ -37,14 +37,14 @@ from typing import Iterable, Protocol, Sequence
 import numpy as np
 import torch
 
+from ._shared import _SETCONST_FIELDS, STAGES, _ids_np
+from .mirror import HostMirror
+from .warp_backend import WarpBackend
+
 __all__ = ["Backend", "BatchBackend", "STAGES", "BACKENDS", "make_backend"]
 
-STAGES = ("none", "pos", "vel", "acc")
 #: backend names for :func:`make_backend` (``tasks.make(..., backend=...)``)
 BACKENDS = ("batch", "warp")
-# fields whose values mj_setConst reads (derived constants must follow them)
-_SETCONST_FIELDS = {"body_mass", "body_inertia", "body_ipos", "body_iquat", "dof_armature", "body_pos",
-                    "body_quat", "jnt_pos", "geom_size", "qpos0", "qpos_spring"}
 
 
 class Backend(Protocol):
@@ -69,19 +69,6 @@ class Backend(Protocol):
                   set_const: bool = True) -> None: ...
 
     def set_const(self, ids: torch.Tensor | None = None) -> None: ...
-
-
-def _ids_np(ids, n: int) -> np.ndarray | None:
-    if ids is None:
-        return None
-    if isinstance(ids, torch.Tensor):
-        if ids.dtype == torch.bool:
-            ids = ids.nonzero().flatten()
-        ids = ids.cpu().numpy()
-    a = np.asarray(ids, dtype=np.int64).reshape(-1)
-    if a.size and (a.min() < 0 or a.max() >= n):
-        raise ValueError(f"ids: expected simulation indices in [0, {n}), got {a.min()}..{a.max()}")
-    return a
 
 
 class BatchBackend:
@@ -270,9 +257,6 @@ def make_backend(kind: str, model, num_envs: int, *, nthread: int = 1, outputs: 
     if kind == "batch":
         return BatchBackend(model, num_envs, nthread, outputs=outputs, max_qvel=max_qvel)
     if kind == "warp":
-        from .mirror import HostMirror
-        from .warp_backend import WarpBackend
-
         dev = WarpBackend(model, num_envs, device=device, outputs=outputs, max_qvel=max_qvel, nconmax=nconmax,
                           njmax=njmax)
         return HostMirror(dev, outputs)

@@ -17,13 +17,15 @@ from pathlib import Path
 
 import numpy as np
 
+from copskin.robot.hand_data import MODULE_ORDER, MODULE_PLACEMENTS
+from copskin.sim import probe
+from copskin.sim.contact import SimCoP
+
 __all__ = ["demo_stage", "demo_targets"]
 
 
 def demo_targets() -> list[tuple[str, float, float, float]]:
     """One press per module ``(module, u, v, force N)``: off-centre points, forces 0.5–2 N."""
-    from copskin.robot.hand_data import MODULE_ORDER, MODULE_PLACEMENTS
-
     out = []
     for i, m in enumerate(MODULE_ORDER):
         force = 0.5 + 1.5 * (i % 4) / 3.0
@@ -40,8 +42,6 @@ def demo_stage(out_dir: Path, console) -> list[dict]:
     ``{module, applied_N, sim_N, sim_normal_N, force_err_pct, point_err_mm}``."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     from rich.table import Table
-
-    from copskin.sim import probe
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -82,8 +82,6 @@ def demo_stage(out_dir: Path, console) -> list[dict]:
 
 
 def _normal_force(res) -> np.ndarray:
-    from copskin.sim.contact import SimCoP
-
     return SimCoP(res.model, normal_only=True).from_batch(res.batch).force
 
 

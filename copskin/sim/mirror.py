@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .backend import _SETCONST_FIELDS, _ids_np
+from ._shared import _SETCONST_FIELDS, _ids_np
 
 __all__ = ["HostMirror"]
 

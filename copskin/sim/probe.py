@@ -22,6 +22,7 @@ from copskin.robot.dynamics import HandDynamics
 from copskin.robot.hand_data import JOINT_LIMITS, JOINT_NAMES, MODULE_PLACEMENTS
 from copskin.robot.pads import PAD_GEOMS
 from copskin.robot.spatial import quat_from_matrix
+from copskin.sim.contact import SimCoP
 
 __all__ = ["ProbeConfig", "probe_spec", "pad_point", "Press", "plan_presses", "PressResult", "press", "HOLD_POSE"]
 
@@ -172,8 +173,6 @@ def press(targets, qpos_hand=HOLD_POSE, cfg: ProbeConfig | None = None, duration
     A target with force 0 keeps the probe ``gap`` away from the pad (a no-contact check)."""
     import mujoco
     import mujoco.batch
-
-    from copskin.sim.contact import SimCoP
 
     cfg = cfg or ProbeConfig()
     model = compile_model(spec if spec is not None else probe_spec(cfg))

@@ -16,7 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from copskin.errors import output_file, positive_int
+from copskin.errors import UsageError, output_file, positive_int
+from copskin.robot.allegro import build_model, pad_geom_names
+from copskin.robot.hand_data import MODULE_ORDER, MODULE_PLACEMENTS
+from copskin.sim import probe
 
 __all__ = ["add_arguments", "run", "render_presses", "gl_backend_error", "PRESS_TARGETS"]
 
@@ -82,9 +85,6 @@ def render_presses(path: Path, targets=PRESS_TARGETS, size=(960, 720), azimuth=2
     import matplotlib.image
     import mujoco
 
-    from copskin.robot.allegro import pad_geom_names
-    from copskin.sim import probe
-
     targets = list(targets)
     if targets:
         res = probe.press(targets)
@@ -137,9 +137,6 @@ def render_presses(path: Path, targets=PRESS_TARGETS, size=(960, 720), azimuth=2
 def _summary(console) -> None:
     from rich.table import Table
 
-    from copskin.robot.allegro import build_model, pad_geom_names
-    from copskin.robot.hand_data import MODULE_ORDER, MODULE_PLACEMENTS
-
     m = build_model(taxel_sites=False)
     t = Table(title=f"Allegro right hand + XELA: {m.nbody - 1} bodies, {m.njnt} joints, {m.nsensor} contact sensors")
     for col in ("module", "id", "link", "pad", "placement"):
@@ -153,8 +150,6 @@ def _summary(console) -> None:
 def run(args) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from rich.console import Console
-
-    from copskin.errors import UsageError
 
     if args.render is not None:
         output_file(args.render, "--render")

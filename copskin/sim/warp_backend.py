@@ -49,7 +49,7 @@ from typing import Iterable
 import numpy as np
 import torch
 
-from .backend import STAGES, _SETCONST_FIELDS
+from ._shared import _SETCONST_FIELDS, STAGES
 
 __all__ = ["WarpBackend", "require_warp", "warp_cuda_available"]
 

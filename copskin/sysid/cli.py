@@ -18,6 +18,14 @@ from pathlib import Path
 from copskin.errors import (UsageError, input_file, nonnegative_float, output_file, positive_float, positive_int,
                             user_input)
 
+from .actuators import ActuatorFile, load_actuators, save_actuators
+from .identify import DEFAULT_BUDGET, FitConfig, fit, fit_with_delay
+from .plot import plot_fit
+from .probes import ProbeConfig, make_plan, resolve_joints
+from .recording import read_recording, write_plan, write_recording
+from .simulate import hidden_dynamics, simulate_recording
+from .space import IDENTIFIABLE
+
 __all__ = ["add_arguments", "run"]
 
 
@@ -82,9 +90,6 @@ _FIT_FLAGS = {"joints": "--joints", "parameters": "--parameters", "method": "--m
 
 
 def _probe(args, console) -> int:
-    from .probes import ProbeConfig, make_plan
-    from .recording import write_plan
-
     output_file(args.out, "--out")
     with user_input(f"--config {args.config}" if args.config else "probe settings", fields=_PROBE_FLAGS):
         base = ProbeConfig.from_dict(_yaml_file(args.config, "--config")) if args.config else ProbeConfig()
@@ -105,10 +110,6 @@ def _probe(args, console) -> int:
 
 
 def _simulate(args, console) -> int:
-    from .actuators import ActuatorFile, save_actuators
-    from .recording import read_recording, write_recording
-    from .simulate import hidden_dynamics, simulate_recording
-
     input_file(args.plan, "PLAN")
     output_file(args.out, "--out")
     truth = Path(str(args.out).removesuffix(".h5") + ".truth.yaml")
@@ -127,12 +128,6 @@ def _simulate(args, console) -> int:
 def _fit(args, console) -> int:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
-
-    from .actuators import ActuatorFile, load_actuators, save_actuators
-    from .identify import DEFAULT_BUDGET, FitConfig, fit, fit_with_delay
-    from .probes import resolve_joints
-    from .recording import read_recording
-    from .space import IDENTIFIABLE
 
     input_file(args.recording, "RECORDING")
     output_file(args.out, "--out")
@@ -210,8 +205,6 @@ def _fit(args, console) -> int:
          "config": cfg.to_dict()}))
     console.print(f"wrote {args.out} (gains kp={rec.kp:g}, kv={rec.kv:g})")
     if args.plot:
-        from .plot import plot_fit
-
         plot_fit(rec, res.nominal, res.dynamics, args.plot, hand_config=hand)
         console.print(f"wrote {args.plot}")
     return 0

@@ -14,6 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .identify import fit
+from .plot import plot_fit
+from .probes import make_plan
+from .simulate import hidden_dynamics, simulate_recording
+
 __all__ = ["demo_stage"]
 
 
@@ -22,11 +27,6 @@ def demo_stage(out_dir: Path, console, joints: str = "index", budget: int = 300,
     """Run the stage; return ``{rms_before_mrad, rms_after_mrad, rollouts, seconds, max_err_pct}``
     (``max_err_pct``: the worst absolute error per parameter name, in %)."""
     from rich.table import Table
-
-    from .identify import fit
-    from .plot import plot_fit
-    from .probes import make_plan
-    from .simulate import hidden_dynamics, simulate_recording
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -29,6 +29,7 @@ import numpy as np
 from copskin.robot.dynamics import HandDynamics
 from copskin.robot.hand_data import JOINT_NAMES
 
+from .methods import METHODS
 from .probes import DictConfig, resolve_joints
 from .recording import SysidRecording
 from .replay import Replay
@@ -81,8 +82,6 @@ class FitConfig(DictConfig):
     hand_config: dict | None = None
 
     def validate(self) -> None:
-        from .methods import METHODS
-
         if self.method not in METHODS:
             raise ValueError(f"method: expected one of {sorted(METHODS)}, got {self.method!r}")
         if self.mode not in ("all", "joint"):
@@ -203,8 +202,6 @@ def fit(rec: SysidRecording, config: FitConfig | None = None, *, progress: Calla
     every simulation batch. Returns a :class:`FitResult` whose ``dynamics`` is the nominal
     model with the identified values in place.
     """
-    from .methods import METHODS
-
     cfg = FitConfig(**{**(config or FitConfig()).to_dict(), **overrides})
     cfg.validate()
     if rec.q is None:

@@ -31,6 +31,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from copskin.robot.allegro import HandConfig, build_model
 from copskin.robot.dynamics import HandDynamics, apply_to_model
 from copskin.robot.hand_data import JOINT_NAMES
 
@@ -41,8 +42,6 @@ __all__ = ["Replay", "zoh_controls", "hand_model"]
 
 def hand_model(hand_config: dict | None, dynamics: HandDynamics | None = None):
     """The bare hand (``MjModel``) of a ``HandConfig`` dict, with ``dynamics`` applied."""
-    from copskin.robot.allegro import HandConfig, build_model
-
     cfg = HandConfig.from_dict(hand_config) if hand_config else HandConfig()
     cfg = replace(cfg, modules=[], taxel_sites=False, self_collision=False, sense=None)
     model = build_model(cfg)

@@ -31,6 +31,8 @@ import yaml
 
 from copskin.io.files import atomic_write_text  # re-exported: its home is copskin.io.files
 
+from .surface import project_to_surface
+
 __all__ = ["SensorArray", "atomic_write_text"]
 
 _NEIGHBOR_RADIUS = 1.5  # in pitches
@@ -217,8 +219,6 @@ class SensorArray:
     def project_to_surface(self, points: torch.Tensor, iterations: int = 3) -> torch.Tensor:
         """Project points ``(..., 3)`` onto the taxel surface (a blend of per-taxel quadric
         patches, see :func:`copskin.tactile.surface.project_to_surface`). Differentiable."""
-        from .surface import project_to_surface
-
         pos, nrm, shape = self.surface(points.dtype, points.device)
         return project_to_surface(points, pos, nrm, self.pitch, shape, iterations=iterations)
 

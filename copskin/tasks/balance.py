@@ -75,10 +75,12 @@ from dataclasses import dataclass, field
 
 import torch
 
+from copskin.robot.dynamics import hand_geom_ids
+
 from .actions import ActionConfig
+from .balance_scene import (BALLS, BASE_Z, SUPPORT_PITCH, SUPPORT_Q, TIP_FINGERS, build_balance_spec, hand_quat,
+                            limit_collisions_to_tips, support_check)
 from .base import Task
-from .balance_scene import (BALLS, BASE_Z, SUPPORT_PITCH, SUPPORT_Q, TIP_FINGERS, build_balance_spec,
-                            hand_quat, limit_collisions_to_tips, support_check)
 from .config import Randomization, RewardTermCfg, TaskConfig, reward_term
 from .quat import quat_mul_t, quat_rotate_t
 
@@ -208,8 +210,6 @@ class BalanceTask(Task):
     def setup(self) -> None:
         import mujoco
         import numpy as np
-
-        from copskin.robot.dynamics import hand_geom_ids
 
         m = self.model
         self.palm_id = m.body("palm").id

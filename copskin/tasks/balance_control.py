@@ -26,6 +26,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from copskin import tasks
+
+from .balance_scene import SUPPORT_Q, TIP_FINGERS
+
 __all__ = ["BallController"]
 
 
@@ -38,8 +42,6 @@ class BallController:
 
     def __init__(self, task, kp: float = 3.0, kd: float = 0.8, noise: float = 0.0, seed: int = 0):
         import mujoco
-
-        from .balance_scene import SUPPORT_Q, TIP_FINGERS
 
         if not (kp >= 0 and kd >= 0 and noise >= 0):
             raise ValueError(f"BallController kp/kd/noise: expected non-negative values, got {kp}, {kd}, {noise}")
@@ -88,7 +90,6 @@ def evaluate(trials: int = 10, kp: float = 3.0, kd: float = 0.8, seed: int = 0, 
     ``overall``, :func:`copskin.rl.protocol.summarize`; ``balls=False`` skips them) plus a ``train``
     row on the randomized training ball; seeded like ``copskin eval``. ``overrides`` go to
     ``tasks.make``."""
-    from copskin import tasks
     from copskin.rl.protocol import EVAL_SEED_OFFSET, protocol_for, rollout, summarize
 
     proto = protocol_for("balance", trials=trials)

@@ -41,6 +41,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from copskin.robot import allegro
+from copskin.robot.allegro import HAND_CONTYPE
+from copskin.robot.hand_data import JOINT_LIMITS, JOINT_NAMES
+
 __all__ = ["Ball", "BALLS", "SUPPORT_Q", "SUPPORT_PITCH", "BASE_Z", "PALM_UP", "hand_quat", "solve_support_pose",
            "support_check", "fingertip_tops", "build_balance_spec", "TIP_FINGERS",
            "limit_collisions_to_tips", "tip_collision_geoms"]
@@ -127,8 +131,6 @@ def fingertip_tops(model, data, u=(0.0, 0.0, 1.0)) -> dict[str, tuple[np.ndarray
 
 
 def _hand_model(pitch: float):
-    from copskin.robot import allegro
-
     return allegro.build_model(base_pos=(0.0, 0.0, BASE_Z), base_quat=tuple(hand_quat(pitch)), taxel_sites=False)
 
 
@@ -166,8 +168,6 @@ def solve_support_pose(plate_half: float = 0.06, x0=None, verbose: bool = False,
     """Solve the support pose (module docstring). Returns ``(q (16,), pitch)``. ~30 s."""
     import mujoco
     from scipy.optimize import least_squares
-
-    from copskin.robot.hand_data import JOINT_LIMITS, JOINT_NAMES
 
     m = _hand_model(0.0)
     d = mujoco.MjData(m)
@@ -216,8 +216,6 @@ def solve_support_pose(plate_half: float = 0.06, x0=None, verbose: bool = False,
 def tip_collision_geoms(spec) -> list[str]:
     """Names of the hand geoms on the distal links of the four supporting fingers: the link
     boxes ``<f>_link_3/box``, the tip pads ``pad/<f>_tip[/k]`` and the shields ``shield/<f>_tip``."""
-    from copskin.robot.allegro import HAND_CONTYPE
-
     keep = []
     for g in spec.geoms:
         if not g.contype & HAND_CONTYPE:
@@ -233,8 +231,6 @@ def limit_collisions_to_tips(spec) -> int:
     conaffinity 0), in place; returns how many geoms were switched off. The palm-up hand only
     touches the plate with its fingertips; the other 30-odd link and pad geoms only add
     broad-phase pairs (``docs/benchmarks.md``, balance physics)."""
-    from copskin.robot.allegro import HAND_CONTYPE
-
     keep = set(tip_collision_geoms(spec))
     if len(keep) < 2 * len(TIP_FINGERS):
         raise ValueError(f"limit_collisions_to_tips spec: expected the tip geoms of {TIP_FINGERS}, found {sorted(keep)}")

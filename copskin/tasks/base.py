@@ -69,6 +69,13 @@ from typing import ClassVar
 import numpy as np
 import torch
 
+from copskin.robot import allegro
+from copskin.robot.dynamics import apply_to_batch, joint_dof_ids
+from copskin.robot.hand_data import JOINT_NAMES
+from copskin.sim.backend import make_backend
+from copskin.sim.contact import SimCoP
+from copskin.sysid.actuators import dynamics_for_gains
+
 from .actions import apply_actions
 from .config import TaskConfig, reward_rows
 from .delay import DelayBuffer
@@ -109,12 +116,6 @@ class Task:
     reward_functions: ClassVar[dict] = {}
 
     def __init__(self, cfg: TaskConfig):
-        from copskin.robot import allegro
-        from copskin.robot.dynamics import joint_dof_ids
-        from copskin.robot.hand_data import JOINT_NAMES
-        from copskin.sim.backend import make_backend
-        from copskin.sim.contact import SimCoP
-
         cfg.validate()
         if cfg.rewards is not None:
             rows = {name for name, _ in reward_rows(cfg.rewards)}
@@ -129,8 +130,6 @@ class Task:
         self.max_episode_length = int(math.ceil(cfg.episode_s / self.control_dt - 1e-9))
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long)
         self.gen = torch.Generator().manual_seed(int(cfg.seed))
-
-        from copskin.sysid.actuators import dynamics_for_gains
 
         # the identified actuator model for these gains when an actuators.yaml exists
         self.dynamics, self.actuator_source = dynamics_for_gains(cfg.kp, cfg.kv, paths=cfg.actuators)
@@ -217,8 +216,6 @@ class Task:
     def hand_spec(self, **hand_overrides):
         """The hand as an ``MjSpec`` with the task's timestep, actuator model (identified for its
         gains when an ``actuators.yaml`` exists, else nominal) and sensors on the observed modules; ``hand_overrides`` go to :class:`~copskin.robot.allegro.HandConfig`."""
-        from copskin.robot import allegro
-
         kw = dict(timestep=self.cfg.timestep, dynamics=self.dynamics, modules=tuple(self.cfg.observation.modules))
         kw.update(hand_overrides)
         return allegro.build(allegro.HandConfig(**kw))
@@ -321,8 +318,6 @@ class Task:
                                     active=torch.from_numpy(c.active), force_w=torch.from_numpy(c.force_w))
 
     def _reset_idx(self, ids: torch.Tensor) -> None:
-        from copskin.robot.dynamics import apply_to_batch
-
         ids = ids.to(torch.long)
         if len(ids) == 0:
             return

@@ -28,8 +28,10 @@ from pathlib import Path
 
 from copskin.io.configs import config_from_dict, config_to_dict, set_dotted
 from copskin.io.files import atomic_write_text
+from copskin.sim.backend import BACKENDS
 
 from .actions import ActionConfig
+from .noise import NoiseConfig
 from .observations import ObsConfig
 
 __all__ = ["TaskConfig", "RewardTermCfg", "Randomization", "reward_term", "reward_rows", "apply_overrides",
@@ -149,7 +151,6 @@ class TaskConfig:
             raise ValueError(f"{type(self).__name__} num_envs: expected >= 1, got {self.num_envs}")
         if int(self.nthread) < 1:
             raise ValueError(f"{type(self).__name__} nthread: expected >= 1, got {self.nthread}")
-        from copskin.sim.backend import BACKENDS
 
         if self.backend not in BACKENDS:
             raise ValueError(f"{type(self).__name__} backend: expected one of {BACKENDS}, got {self.backend!r}")
@@ -221,8 +222,6 @@ def apply_overrides(cfg: TaskConfig, overrides: dict) -> TaskConfig:
     """Set each ``key: value`` of ``overrides`` on ``cfg`` (keys resolved by :func:`resolve_key`,
     values cast by :func:`~copskin.io.configs.set_dotted`); ``noise=True/False`` switches the
     observation noise on or off. Returns ``cfg`` (not validated)."""
-    from .noise import NoiseConfig
-
     for key, value in overrides.items():
         path = resolve_key(cfg, key)
         if path == "observation.noise" and isinstance(value, bool):

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from copskin import tasks
+
 __all__ = ["demo_stage"]
 
 
@@ -24,7 +26,6 @@ def demo_stage(out_dir: Path, console, seconds: float = 3.0, num_envs: int = 8, 
     import torch
     from rich.table import Table
 
-    from copskin import tasks
     from copskin.tactile.representations import REPRESENTATIONS, obs_dim
     from copskin.tasks.observations import FINGERTIPS
 

@@ -25,7 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
+from copskin import tasks
 from copskin.errors import UsageError, output_file, positive_float, positive_int, user_input
+from copskin.sim.render import gl_backend_error
 
 __all__ = ["add_arguments", "run", "write_video", "render_frames"]
 
@@ -103,13 +105,9 @@ def run(args) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from copskin import tasks
-
     if args.task not in tasks.TASKS:
         raise UsageError(f"TASK {args.task!r}: expected one of {sorted(tasks.TASKS)}")
     if args.video is not None:
-        from copskin.sim.render import gl_backend_error
-
         output_file(args.video, "--video")
         err = gl_backend_error()
         if err is not None:

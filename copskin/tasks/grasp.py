@@ -40,6 +40,9 @@ from typing import Sequence
 
 import numpy as np
 
+from copskin.io.configs import plain
+from copskin.io.files import atomic_write_text
+from copskin.robot.dynamics import apply_to_batch, hand_geom_ids
 from copskin.robot.hand_data import JOINT_LIMITS, JOINT_NAMES
 from copskin.sim.probe import pad_point
 
@@ -96,9 +99,6 @@ def save_grasps(grasps: dict, scene: InsertionSceneConfig, worst: WorstCase, pat
     import dataclasses
 
     import yaml
-
-    from copskin.io.configs import plain
-    from copskin.io.files import atomic_write_text
 
     d = {"version": 1, "scene": scene.to_dict(), "worst_case": dataclasses.asdict(worst), "meta": meta or {},
          "grasps": {s: plain(g) for s, g in grasps.items()}}
@@ -162,8 +162,6 @@ def restore_state(qpos_row: np.ndarray, model, ids: SceneIds, grasp: Grasp) -> N
 
 def _worst_batch(model, ids: SceneIds, shape: str, n: int, worst: WorstCase, nthread: int, away: bool = True):
     import mujoco.batch as mb
-
-    from copskin.robot.dynamics import apply_to_batch, hand_geom_ids
 
     b = mb.Batch(model, n, nthread)
     select_shapes(b, model, ids, [shape] * n, masses=worst.mass)

@@ -123,11 +123,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from copskin.robot.dynamics import hand_geom_ids
+
 from . import shapes as S
 from .actions import ActionConfig
 from .base import Task
 from .config import Randomization, RewardTermCfg, TaskConfig, reward_term
-from .insertion_scene import LIFT_KP, add_hand_lift
+from .grasp import GRASP_FILE, load_grasps, peg_pose_from_palm
+from .insertion_scene import (LIFT_KP, SceneIds, add_hand_lift, add_objects, hand_options, select_shapes,
+                              shape_mass_properties)
 from .quat import peg_tilt, quat_mul_t, quat_rotate_t, rpy_quat_t
 
 __all__ = ["InsertionConfig", "InsertionRewards", "InsertionRandomization", "InsertionTask", "REWARD_FUNCTIONS", "SHAPES"]
@@ -241,9 +245,6 @@ class InsertionTask(Task):
 
     # ---- scene -----------------------------------------------------------------------------
     def build_scene(self):
-        from .grasp import GRASP_FILE, load_grasps
-        from .insertion_scene import add_objects, hand_options
-
         import dataclasses
 
         self.grasps, self.scene_cfg = load_grasps(self.cfg.grasp_file or GRASP_FILE)
@@ -263,11 +264,6 @@ class InsertionTask(Task):
                            palm_motion=None if self.cfg.hand_lift else (r.hand_pos, math.sqrt(2) * r.hand_tilt))
 
     def setup(self) -> None:
-        from copskin.robot.dynamics import hand_geom_ids
-
-        from .grasp import peg_pose_from_palm
-        from .insertion_scene import SceneIds, select_shapes
-
         m = self.model
         self.ids = ids = SceneIds.of(m)
         N = self.num_envs
@@ -306,7 +302,6 @@ class InsertionTask(Task):
         self.hole_pos = torch.from_numpy(hole)[self.shape_index]  # (N, 3) = p_goal
         self.backend.field("body_pos")[:, ids.hole_body] = self.hole_pos.numpy()
         self.backend.set_const()
-        from .insertion_scene import shape_mass_properties
 
         self.mass_props = [shape_mass_properties(s, self.scene_cfg.peg_density, self.scene_cfg.chamfer) for s in S.SHAPES]
         self.hand_geoms = torch.from_numpy(hand_geom_ids(m))

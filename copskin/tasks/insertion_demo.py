@@ -15,6 +15,11 @@ import math
 import os
 from pathlib import Path
 
+from copskin import tasks
+from copskin.sim.render import gl_backend_error
+
+from . import shapes as S
+
 __all__ = ["demo_stage"]
 
 
@@ -23,9 +28,6 @@ def demo_stage(out_dir, console=None, render: bool = True) -> list[dict]:
     os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo loads, for the render
     import torch
 
-    from copskin import tasks
-
-    from . import shapes as S
     from .insertion_script import run_scripted
 
     torch.set_num_threads(1)
@@ -68,16 +70,12 @@ def demo_stage(out_dir, console=None, render: bool = True) -> list[dict]:
 
 
 def _render(env, out: Path) -> None:
-    from copskin.sim.render import gl_backend_error
-
     if gl_backend_error() is not None:
         return
     import matplotlib.image
     import mujoco
     import numpy as np
     import torch
-
-    from . import shapes as S
 
     imgs = []
     env._reset_idx(torch.arange(env.num_envs))

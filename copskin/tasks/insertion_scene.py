@@ -50,7 +50,10 @@ from typing import Sequence
 
 import numpy as np
 
+from copskin.robot import allegro
+from copskin.robot.allegro import HAND_CONTYPE, compile_model
 from copskin.robot.dynamics import HandDynamics
+from copskin.robot.hand_data import JOINT_NAMES
 from copskin.robot.spatial import quat_from_matrix, rot_y
 
 from . import shapes as S
@@ -180,8 +183,6 @@ def exclude_hand_from_static(spec) -> int:
     geoms gain :data:`PEG_BIT` in their contype, so hand–peg, hand–hand, peg–hole and
     peg–table pairs stay. Only for a fixed palm (module docstring). Returns how many hand
     geoms changed."""
-    from copskin.robot.allegro import HAND_CONTYPE
-
     n = 0
     for g in spec.geoms:
         if g.contype & HAND_CONTYPE:
@@ -197,8 +198,6 @@ def exclude_hand_from_static(spec) -> int:
 def build_scene(cfg: InsertionSceneConfig | None = None, shapes: Sequence[str] = S.SHAPES):
     """The scene as an ``MjSpec`` (see the module docstring) with all 18 modules sensed; the
     task builds the same scene on its own hand spec (:func:`hand_options`, :func:`add_objects`)."""
-    from copskin.robot import allegro
-
     cfg = cfg or InsertionSceneConfig()
     spec = allegro.build(timestep=float(cfg.timestep), dynamics=HandDynamics(kp=float(cfg.kp), kv=float(cfg.kv)),
                          **hand_options(cfg))
@@ -207,8 +206,6 @@ def build_scene(cfg: InsertionSceneConfig | None = None, shapes: Sequence[str] =
 
 def compile_scene(cfg: InsertionSceneConfig | None = None, shapes: Sequence[str] = S.SHAPES):
     """``(model, SceneIds)`` of :func:`build_scene`."""
-    from copskin.robot.allegro import compile_model
-
     model = compile_model(build_scene(cfg, shapes))
     return model, SceneIds.of(model, shapes)
 
@@ -235,8 +232,6 @@ class SceneIds:
     @classmethod
     def of(cls, model, shapes=S.SHAPES) -> "SceneIds":
         import mujoco
-
-        from copskin.robot.hand_data import JOINT_NAMES
 
         jid = [model.joint(j).id for j in JOINT_NAMES]
         pj = model.joint("peg/free").id

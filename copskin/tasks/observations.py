@@ -29,8 +29,11 @@ from dataclasses import dataclass, field
 
 import torch
 
+from copskin.robot.hand_data import JOINT_NAMES
 from copskin.tactile.cop import CoPResult
+from copskin.tactile.multi import MultiCoPModel
 from copskin.tactile.representations import REPRESENTATIONS, encode, layout, mask_taxels, obs_dim
+from copskin.tactile.xela import allegro_right
 
 from .delay import DelayBuffer, delay_steps
 from .noise import NoiseConfig, contact_noise, joint_noise, scaled_noise
@@ -87,8 +90,6 @@ class ObservationPipeline:
 
     def __init__(self, cfg: ObsConfig, num_envs: int, control_dt: float, generator: torch.Generator):
         cfg.validate()
-        from copskin.tactile.multi import MultiCoPModel
-        from copskin.tactile.xela import allegro_right
 
         self.cfg = cfg
         self.num_envs = int(num_envs)
@@ -137,8 +138,6 @@ class ObservationPipeline:
         return 2 * NUM_JOINTS + self.contact_dim
 
     def actor_layout(self) -> list[str]:
-        from copskin.robot.hand_data import JOINT_NAMES
-
         return ([f"q/{j}" for j in JOINT_NAMES] + [f"prev_action/{j}" for j in JOINT_NAMES]
                 + layout(self.cfg.representation, self.modules, self.taxel_counts))
 

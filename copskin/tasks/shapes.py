@@ -58,6 +58,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from copskin.robot.spatial import quat_from_matrix, rot_z
+
 __all__ = ["CHAMFER_HEIGHT", "CHAMFER_FIT", "tip_scale", "inradius", "SHAPES", "SYMMETRY", "HEAD_HEIGHT", "HANDLE_RADIUS", "HANDLE_LENGTH", "PEG_LENGTH", "HOLE_DEPTH",
            "WALL", "FLOOR_HALF", "FLOOR_THICKNESS", "CLEARANCE", "CURVE_SEGMENTS", "head_profile",
            "hole_profile", "wall_boxes", "WallBox", "add_peg", "add_hole", "peg_geom_names",
@@ -250,8 +252,6 @@ def add_hole(spec, shapes=SHAPES, name: str = "hole", pos=(0.0, 0.0, 0.0), yaw: 
     ``<name>/<shape>`` (the same frame), so that a scene can switch a wall set off at the body
     level (:func:`copskin.tasks.insertion_scene.select_shapes`). Returns the body."""
     import mujoco
-
-    from copskin.robot.spatial import quat_from_matrix, rot_z
 
     shapes = tuple(check_shape(s) for s in shapes)
     body = spec.worldbody.add_body(name=name, pos=list(map(float, pos)),

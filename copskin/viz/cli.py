@@ -23,12 +23,18 @@ import argparse
 import math
 import time
 
+from copskin.errors import (UsageError, input_file, nonnegative_float, nonnegative_int, output_file, port,
+                            positive_float, user_input)
+from copskin.io.files import atomic_path
+
+from .browser import HeadlessChromium, find_chromium
+from .markers import MarkerStyle
+from .sources import ClientSource, ReplaySource, SimSource, load_replay
+
 __all__ = ["add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from copskin.errors import nonnegative_float, nonnegative_int, port, positive_float
-
     src = parser.add_mutually_exclusive_group(required=True)
     src.add_argument("--replay", metavar="H5", default=None, help="play back a recording (docs/recording.md)")
     src.add_argument("--source", choices=("sim", "emulator"), default=None,
@@ -66,7 +72,6 @@ def _check_args(args):
     calibration (or None)."""
     import yaml
 
-    from copskin.errors import UsageError, input_file, output_file, user_input
     from copskin.tactile.xela import module_names
 
     if args.xela is not None and not args.xela.startswith(("ws://", "wss://")):
@@ -93,7 +98,6 @@ def _check_args(args):
         if args.seconds is None:
             raise UsageError("--screenshot: needs --seconds (the screenshot is taken at the end)")
         output_file(args.screenshot, "--screenshot")
-        from .browser import find_chromium
         if find_chromium() is None:
             raise UsageError("--screenshot: no Chromium found (install Debian's 'chromium' or set COPSKIN_CHROMIUM)")
     try:
@@ -113,10 +117,6 @@ def _check_args(args):
 def _make_source(args, calibration, closers: list):
     """``(ViewSource, model or None, first joint angles or None)`` for the arguments; what must
     be stopped goes in ``closers``."""
-    from copskin.errors import UsageError, user_input
-
-    from .sources import ClientSource, ReplaySource, SimSource, load_replay
-
     if args.replay is not None:
         flag = f"--replay {args.replay}"
         with user_input(flag, (ValueError, OSError, KeyError), fields={"path": flag, "tare_rows": "--tare-rows"}):
@@ -156,10 +156,6 @@ def _make_source(args, calibration, closers: list):
 
 def screenshot(url: str, path, wait: float = 20.0) -> None:
     """Open ``url`` in headless Chromium, wait ``wait`` s for the scene, save a PNG at ``path``."""
-    from copskin.io.files import atomic_path
-
-    from .browser import HeadlessChromium
-
     with HeadlessChromium() as b:
         b.open(url)
         time.sleep(wait)
@@ -176,7 +172,6 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from .server import FINGERTIPS, Viewer
-    from .markers import MarkerStyle
 
     calibration = _check_args(args)
     console = Console()

@@ -27,6 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from copskin.robot.allegro import build_model
+from copskin.robot.hand_data import JOINT_NAMES
+
 __all__ = ["GeomShape", "HandPose", "HandKinematics", "geom_mesh", "quat_mul", "camera_facing"]
 
 DRAWN_TYPES = ("plane", "hfield", "sphere", "capsule", "ellipsoid", "cylinder", "box", "mesh")
@@ -154,11 +157,9 @@ class HandKinematics:
     def __init__(self, model=None, modules=None):
         import mujoco
 
-        from copskin.robot.hand_data import JOINT_NAMES
         from copskin.tactile.xela import module_names
 
         if model is None:
-            from copskin.robot.allegro import build_model
             model = build_model()
         self.mujoco, self.model = mujoco, model
         self.data = mujoco.MjData(model)

@@ -29,6 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from copskin.calibration.dataset import finger_joints, load_recording
+from copskin.io.recording import attr_value, open_read, read_recording
+from copskin.robot.hand_data import JOINT_NAMES
+
 from .timeline import Timeline
 
 __all__ = ["Snapshot", "ViewSource", "ClientSource", "SimSource", "ReplayData", "load_replay", "ReplaySource",
@@ -153,8 +157,6 @@ def _calibration_replay(path) -> ReplayData:
     """A single-finger calibration recording: its module's taxel-frame forces turned into the
     sensor frame with the nominal rotations, the finger's 4 joints placed among the 16 (the
     others at the model's default 0)."""
-    from copskin.calibration.dataset import finger_joints, load_recording
-    from copskin.robot.hand_data import JOINT_NAMES
     from copskin.tactile.xela import allegro_right, module_slices
 
     rec = load_recording(path)
@@ -181,8 +183,6 @@ def load_replay(path, calibration=None, tare_rows: int = 0) -> ReplayData:
     calibration's; else zeros (a sysid recording: joints only). A single-finger calibration
     recording (``copskin.calibration/1``) is read too. ``time`` orders the rows (``monotonic``
     when there is no ``time``)."""
-    from copskin.io.recording import attr_value, open_read, read_recording
-
     with open_read(path) as f:
         schema = attr_value(f.attrs.get("schema", ""))
     if schema == "copskin.calibration/1":

@@ -21,6 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from copskin.tactile.multi import MultiCoPModel
+from copskin.tactile.xela import allegro_right
+
 from .markers import CoPMarkers, MarkerStyle, TaxelMarkers, cop_markers, taxel_markers
 
 __all__ = ["TouchModel", "TouchView"]
@@ -47,9 +50,6 @@ class TouchModel:
     """
 
     def __init__(self, style: MarkerStyle | None = None, method: str = "paper"):
-        from copskin.tactile.multi import MultiCoPModel
-        from copskin.tactile.xela import allegro_right
-
         self.style = MarkerStyle() if style is None else style
         self.arrays = allegro_right()
         self.modules = tuple(self.arrays)

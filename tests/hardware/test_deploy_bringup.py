@@ -55,11 +55,11 @@ def test_deploy_refuses_to_start_when_not_at_rest(exported, real_servers, capsys
 
 
 def test_deploy_says_what_arrived_when_nothing_valid_did(exported, real_servers, capsys, monkeypatch):
-    from copskin.hardware import bringup
+    from copskin.hardware import deploy
     from copskin.hardware.deploy import EXIT_NOT_READY
 
-    first_frame = bringup.first_frame  # deploy waits 10 s for a valid frame; 2 s see ~200 rejected ones
-    monkeypatch.setattr(bringup, "first_frame", lambda client, timeout=10.0: first_frame(client, min(timeout, 2.0)))
+    first_frame = deploy.first_frame  # deploy waits 10 s for a valid frame; 2 s see ~200 rejected ones
+    monkeypatch.setattr(deploy, "first_frame", lambda client, timeout=10.0: first_frame(client, min(timeout, 2.0)))
     srv = real_servers(fmt="whole", rate=100.0, hand="left")
     assert _deploy(exported, srv.url, "--steps", "5") == EXIT_NOT_READY
     err = capsys.readouterr().err

@@ -12,7 +12,7 @@ def test_demo_stage_short(tmp_path, monkeypatch, noisy_recording, lsq_fit):
     fixture (plan, hidden seed 1, noise seed 2) and fits it by least squares, which converges
     in fewer rollouts than either budget: the stage's fit call is checked to receive exactly that
     recording and an lsq budget that the shared fit stayed under, and gets the shared result."""
-    import copskin.sysid.identify as identify
+    import copskin.sysid.demo_stage as stage
 
     calls = []
 
@@ -23,7 +23,7 @@ def test_demo_stage_short(tmp_path, monkeypatch, noisy_recording, lsq_fit):
         assert method == "lsq" and lsq_fit.rollouts < budget and not kw
         return lsq_fit
 
-    monkeypatch.setattr(identify, "fit", shared_fit)
+    monkeypatch.setattr(stage, "fit", shared_fit)
     console = Console(record=True, width=160)
     s = demo_stage(tmp_path, console, budget=120, probe_overrides=SHORT)
     assert len(calls) == 1
