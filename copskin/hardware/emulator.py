@@ -31,6 +31,8 @@ from .calibration import XelaCalibration
 from .protocol import encode_modules, encode_whole, welcome_frame
 from .sim import SimForces, probe_scene
 from .sources import FrameSource, ReplaySource, ResponseSource, ScriptedPresses, StaticForces, TaxelResponse
+from .world_config import WorldConfig
+from .world_skin import world_response
 
 __all__ = ["XelaEmulator", "add_arguments", "run"]
 
@@ -326,9 +328,6 @@ def _source_from_args(args):
             return ReplaySource(args.source[1]), None
     if getattr(args, "world", None):
         import yaml
-
-        from .world import world_response
-        from .world_config import WorldConfig
 
         with user_input(f"--world {args.world}", (ValueError, TypeError, yaml.YAMLError)):
             response = world_response(WorldConfig.load(args.world))
