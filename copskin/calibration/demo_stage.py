@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .plots import plot_loss, plot_taxel_errors
+
 __all__ = ["demo_stage"]
 
 
@@ -27,7 +29,6 @@ def demo_stage(out_dir: Path, console, module: str = "index_tip", samples: int =
     from rich.table import Table
 
     from .collect import CollectConfig, collect
-    from .plots import plot_loss, plot_taxel_errors
     from .problem import prepare
 
     out_dir = Path(out_dir)
