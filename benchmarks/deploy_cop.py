@@ -6,8 +6,10 @@ contact gate, ``taxels_to_cop``, normal projection, encoding). This times that s
 balance-like readings — ``cop_to_taxels`` of a 1–3 N press at the tip's end (the balance plate's
 contacts, 35.7 mm along the tip) on three fingertips plus 5 mN per-axis noise — for
 ``--cop-method paper|refined`` × ``--cop-normal estimate|surface``, alternating the four in
-``--repeats`` rounds of ``--ticks`` ticks in one process. Prints the median and p90 per tick and
-each one's median over the paper/estimate baseline's.
+``--repeats`` rounds of ``--ticks`` ticks in one process, with one torch thread (as ``copskin
+deploy`` sets) and, for contrast, ``--threads`` (default 2, torch's default on 2 cores). Prints
+the median and p90 per tick and each one's median over the paper/estimate baseline's at one
+thread.
 
     PYTHONPATH=. python benchmarks/deploy_cop.py [--ticks 200] [--repeats 3]
 """
@@ -65,14 +67,16 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ticks", type=int, default=200)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=2, help="the contrast's torch threads")
     a = ap.parse_args(argv)
-    torch.set_num_threads(1)
     data = readings(a.ticks)
-    conds = [("paper", "estimate"), ("paper", "surface"), ("refined", "estimate"), ("refined", "surface")]
+    conds = [("paper", "estimate", 1), ("paper", "surface", 1), ("refined", "estimate", 1), ("refined", "surface", 1),
+             ("paper", "estimate", a.threads), ("refined", "surface", a.threads)]
     builders = {c: ObservationBuilder(sidecar(), cop_method=c[0], cop_normal=c[1]) for c in conds}
     times: dict = {c: [] for c in conds}
     for _ in range(a.repeats):
         for c in conds:
+            torch.set_num_threads(c[2])
             b = builders[c]
             b.reset()
             for tick in data[:5]:
@@ -82,12 +86,13 @@ def main(argv=None) -> int:
                 b.contact(tick)
                 times[c].append(time.perf_counter() - t0)
     base = statistics.median(times[conds[0]])
-    print(f"{a.ticks} ticks x {a.repeats} rounds, 4 fingertips (3 loaded), one torch thread")
-    print("| --cop-method | --cop-normal | median (ms) | p90 (ms) | median / paper-estimate |")
-    print("|---|---|---:|---:|---:|")
+    print(f"{a.ticks} ticks x {a.repeats} rounds, 4 fingertips (3 loaded)")
+    print("| --cop-method | --cop-normal | torch threads | median (ms) | p90 (ms) | median / paper-estimate, 1 thread |")
+    print("|---|---|---:|---:|---:|---:|")
     for c in conds:
         t = np.array(times[c]) * 1e3
-        print(f"| {c[0]} | {c[1]} | {np.median(t):.2f} | {np.percentile(t, 90):.2f} | {np.median(t) / (base * 1e3):.1f} |")
+        print(f"| {c[0]} | {c[1]} | {c[2]} | {np.median(t):.2f} | {np.percentile(t, 90):.2f} | "
+              f"{np.median(t) / (base * 1e3):.1f} |")
     return 0
 
 

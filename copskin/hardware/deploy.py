@@ -70,7 +70,7 @@ from .bringup import BringupError, derive_max_age, first_frame, measure_rate, ta
 from .calibration import XelaCalibration
 from .emulator import XelaEmulator
 from .hand import IdealHand, SafetyConfig, SafetyLayer
-from .policy import ObservationBuilder, Policy, _read_sidecar, load_sidecar
+from .policy import ObservationBuilder, Policy, _read_sidecar, deploy_estimator, load_sidecar
 from .recorder import Field
 from .sim import SimForces, SimHand, probe_scene
 from .sources import ResponseSource, TaxelResponse
@@ -363,6 +363,10 @@ def run(args: argparse.Namespace) -> int:
 
     side, policy, calibration = _check_args(args)
     console = Console()
+    # one torch thread: the tick's tensors are tiny, and on a loaded machine a second intra-op
+    # thread made every small op wait for it (refined estimator: 200 ms per tick with 2 threads
+    # against 20 ms with 1 at load 2 on 2 cores, benchmarks/deploy_cop.py)
+    torch.set_num_threads(1)
     emulator, tare, model = None, not args.no_tare, None
     if args.hand == "emulator":
         sim = probe_scene("index_tip", force=1.0)
@@ -417,6 +421,12 @@ def run(args: argparse.Namespace) -> int:
                 console.print(f"viewer: open {viewer.url}")
             console.print(f"deploying {args.policy} ({side['representation']}, {side['control']['rate_hz']:g} Hz) "
                           f"on the {args.hand} hand; Ctrl-C stops")
+            if side["representation"] not in ("base", "taxel", "bin"):
+                method, normal = deploy_estimator(side, getattr(args, "cop_method", None),
+                                                  getattr(args, "cop_normal", None))
+                console.print(f"touch: CoP by the {method} estimator, normal-only force on the "
+                              f"{'sensing surface' if normal == 'surface' else 'estimate'}'s normal "
+                              f"(--cop-method {method} --cop-normal {normal})")
             stats = run_loop(policy, side, client, hand, safety, args.steps, recorder,
                              stop=lambda: stopping["flag"], max_holds=args.max_hold,
                              contact_gate=not args.no_contact_gate, gate_noise=_gate_noise(client, side, console),

@@ -294,6 +294,7 @@ def _run_world(args) -> int:
     if args.checkpoint is not None:
         raise UsageError("--checkpoint: not with --world emulator (the world runs the exported policy.onnx)")
     dirs = check_run_dirs(args.runs, need_checkpoint=False, need=("policy.onnx", "policy.yaml"))
+    torch.set_num_threads(1)  # the deploy loop's tensors are tiny: as copskin deploy
     for d, r in zip(dirs, args.runs):
         task = RunConfig.load(d / "run.yaml").task
         if task != "balance":
