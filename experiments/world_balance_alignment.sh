@@ -26,3 +26,7 @@ $PY -m copskin eval policies/balance/cop --world emulator --trials $TRIALS $A --
 # (c) which part of real.yaml the aligned cop loses to
 $PY -m copskin eval policies/balance/cop --world emulator --trials $TRIALS $A --world-config experiments/worlds/real_mapping.yaml
 $PY -m copskin eval policies/balance/cop --world emulator --trials $TRIALS $A --world-config experiments/worlds/real_quiet.yaml
+# the other representations through the deploy default (refined + surface since 17 Dec)
+for r in vec mag pos base; do
+  $PY -m copskin eval policies/balance/$r --world emulator --trials $TRIALS
+done
