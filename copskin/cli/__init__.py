@@ -1,7 +1,9 @@
 """The ``copskin`` command: ``copskin <verb> ...``.
 
-Each verb lives in its own module exposing ``add_arguments(parser)`` and ``run(args) -> int``;
-the module is imported only when its verb runs, so ``copskin --help`` stays fast and a verb's
+Each verb lives in its own module exposing ``add_arguments(parser)`` and ``run(args) -> int``
+(the verbs moved so far in this package, ``copskin/cli/<verb>.py``, named after what they show;
+the others still in their library package, as :data:`VERBS` says); the module is imported
+only when its verb runs, so ``copskin --help`` stays fast and a verb's
 heavy dependencies (MuJoCo, rsl-rl) load only when needed.
 
 Errors: a verb raises :class:`copskin.errors.UsageError` for a user's mistake (checked before
@@ -71,7 +73,3 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"{args._prog}: error: {exc}", file=sys.stderr)
         return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())
