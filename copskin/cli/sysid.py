@@ -21,13 +21,13 @@ from pathlib import Path
 from copskin.errors import (UsageError, input_file, nonnegative_float, output_file, positive_float, positive_int,
                             user_input)
 
-from .actuators import ActuatorFile, load_actuators, save_actuators
-from .identify import DEFAULT_BUDGET, NOISE_WARN_RATIO, FitConfig, fit, fit_with_delay
-from .plot import plot_fit
-from .probes import ProbeConfig, make_plan, resolve_joints
-from .recording import read_recording, write_plan, write_recording
-from .simulate import hidden_dynamics, simulate_recording
-from .space import IDENTIFIABLE
+from copskin.sysid.actuators import ActuatorFile, load_actuators, save_actuators
+from copskin.sysid.identify import DEFAULT_BUDGET, NOISE_WARN_RATIO, FitConfig, fit, fit_with_delay
+from copskin.sysid.plot import plot_fit
+from copskin.sysid.probes import ProbeConfig, make_plan, resolve_joints
+from copskin.sysid.recording import read_recording, write_plan, write_recording
+from copskin.sysid.simulate import hidden_dynamics, simulate_recording
+from copskin.sysid.space import IDENTIFIABLE
 
 __all__ = ["add_arguments", "run", "REJECTED_EXIT"]
 
@@ -153,9 +153,6 @@ def _record(args, console) -> int:
     from copskin.hardware.playback import hand_world, play_plan, world_truth
     from copskin.hardware.world import WorldHand
     from copskin.hardware.world_config import WorldConfig, default_world_path
-
-    from .actuators import ActuatorFile, save_actuators
-    from .recording import read_recording, write_recording
 
     input_file(args.plan, "PLAN")
     output_file(args.out, "--out")
