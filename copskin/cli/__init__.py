@@ -31,7 +31,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "export": ("copskin.rl.export", "export a policy to TorchScript and ONNX (+ sidecar), parity-checked"),
     "sweep": ("copskin.rl.sweep", "train representations x seeds, one independent command per run"),
     "plot": ("copskin.rl.plot", "training curves (mean reward vs env steps, mean +- std over seeds)"),
-    "env": ("copskin.tasks.env_cli", "run a task (balance, insertion) for a few seconds; --video FILE films it"),
+    "env": ("copskin.cli.env", "run a task (balance, insertion) for a few seconds; --video FILE films it"),
     "sysid": ("copskin.cli.sysid", "actuator identification: probe plans, simulated recordings, fit actuators.yaml"),
     "emulate": ("copskin.hardware.emulator", "serve emulated XELA frames over WebSocket (loopback by default)"),
     "hw": ("copskin.hardware.check", "bring-up of a real hand: hw check --xela ws://HOST:5000 [--out skin.yaml]"),

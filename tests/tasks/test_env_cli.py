@@ -11,7 +11,7 @@ torch.set_num_threads(1)
 
 def test_write_video_round_trip(tmp_path):
     iio = pytest.importorskip("imageio.v2")
-    from copskin.tasks.env_cli import write_video
+    from copskin.tasks.film import write_video
 
     frames = [np.full((48, 64, 3), 10 * k, dtype=np.uint8) for k in range(12)]
     out = write_video(frames, tmp_path / "clip.mp4", fps=20)
@@ -93,14 +93,14 @@ def test_demo_stage(tmp_path):
 
 def test_video_camera_follows_the_task():
     from copskin import tasks
-    from copskin.tasks.env_cli import _camera
+    from copskin.tasks.film import camera
 
     ins = tasks.make("insertion", num_envs=1, obs="cop", seed=0)
     ins.reset()
-    cam, own = _camera(ins), ins.camera(0)
+    cam, own = camera(ins), ins.camera(0)
     assert list(cam.lookat) == list(own.lookat) and cam.distance == own.distance
     bal = tasks.make("balance", num_envs=1, obs="cop", seed=0)
-    assert list(_camera(bal).lookat) == bal.plate_default.tolist()
+    assert list(camera(bal).lookat) == bal.plate_default.tolist()
 
 
 @pytest.mark.parametrize("obs", ["cop", "vec", "base"])
