@@ -27,7 +27,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "sensors": ("copskin.analysis.sensor_plots", "describe the XELA sensor modules; --plot DIR writes figures"),
     "hand": ("copskin.sim.render", "the simulated Allegro hand with XELA pads; --render PNG draws it"),
     "train": ("copskin.rl.train", "train a touch-conditioned PPO policy (rsl-rl) on a task"),
-    "eval": ("copskin.rl.evaluate", "the paper's evaluation protocol on trained runs: tables, CSV, JSON"),
+    "eval": ("copskin.cli.eval", "the paper's evaluation protocol on trained runs: tables, CSV, JSON"),
     "export": ("copskin.rl.export", "export a policy to TorchScript and ONNX (+ sidecar), parity-checked"),
     "sweep": ("copskin.rl.sweep", "train representations x seeds, one independent command per run"),
     "plot": ("copskin.rl.plot", "training curves (mean reward vs env steps, mean +- std over seeds)"),

@@ -1,33 +1,27 @@
-"""``copskin eval RUN [RUN ...]``: the paper's evaluation protocol on trained runs.
+"""The paper's evaluation protocol on trained runs (``copskin eval``, :mod:`copskin.cli.eval`).
 
-For each run (its newest checkpoint unless ``--checkpoint``), every condition of the task's
-protocol (:mod:`.protocol`) runs ``--trials`` trials. Written atomically into
+For each run (its newest checkpoint unless ``checkpoint``), every condition of the task's
+protocol (:mod:`.protocol`) runs ``trials`` trials. Written atomically into
 ``<run>/eval/``: ``results.json`` (config, per-trial outcomes, summary rows), ``results.csv``
 (summary rows) and ``tables.md``; with several runs, the combined tables (runs of the same
 representation and architecture pooled over seeds, one row each, as the paper's tables)
-go to ``--out`` (default: the first run's parent directory, ``eval.{md,csv,json}``). With
-``--out`` each run's files go to ``<out>/<task>/<run>/`` instead of ``<run>/eval/`` (an
-evaluation under ``--set`` then leaves the run's own one as it is). A shipped policy
+go to ``out`` (default: the first run's parent directory, ``eval.{md,csv,json}``). With
+``out`` each run's files go to ``<out>/<task>/<run>/`` instead of ``<run>/eval/`` (an
+evaluation under task overrides then leaves the run's own one as it is). A shipped policy
 (``policies/<task>/<obs>/``, :func:`is_shipped`) keeps its committed ``eval/``: its results go
-to ``<--out or eval_out>/<task>/<obs>/``.
+to ``<out or eval_out>/<task>/<obs>/``.
 
 Tables (markdown): balancing — time-to-fall (s, mean ± std) per evaluation ball and overall;
 insertion — success rate and completion time (s, mean ± std of successful trials) per shape
 and overall, and the overall success under OOD initialisation, 40 % masked taxels and the
 unmasked taxel round trip (``roundtrip``, the masked condition's reference). The episode cap
 of the evaluation (the task config's ``eval_cap_s``: balancing 20 s, insertion 30 s) is
-recorded as ``eval_cap_s`` in the JSON and under the tables. ``--set KEY=VALUE`` overrides
-the task config of every condition (on top of the run's ``task_overrides``), e.g. ``--set
-eval_cap_s=40``.
+recorded as ``eval_cap_s`` in the JSON and under the tables. ``overrides`` set fields of the
+task config of every condition (on top of the run's ``task_overrides``), e.g.
+``{"eval_cap_s": 40}``.
 
-``--world emulator`` runs the same protocol (conditions, seeds, cap, metric) through the
-deployment stack instead of the simulator (:mod:`copskin.hardware.world_eval`): an emulated
-"real" world described by ``--world-config`` (default ``copskin/hardware/data/real.yaml``,
-:mod:`copskin.hardware.world_config`), the emulator's XELA server, the client with
-``--world-calibration``, CoP, the exported ONNX policy and the safety layer. Each policy
-directory needs ``policy.onnx`` and ``policy.yaml``; results go to
-``<dir>/eval/world_<name>.{json,md}`` (or ``--out``), next to — never over — the simulator's
-``results.json``, and the table puts both side by side.
+The same protocol through the deployment stack in the emulated real world is
+:mod:`copskin.hardware.world_eval` (``copskin eval --world emulator``).
 """
 
 from __future__ import annotations
@@ -40,16 +34,13 @@ from pathlib import Path
 
 import torch
 
-from copskin import tasks
-from copskin.errors import UsageError, input_file, output_dir, positive_int, user_input
 from copskin.io.files import atomic_write_text
 
-from .config import RunConfig, check_run_dirs
+from .config import RunConfig
 from .protocol import EVAL_SEED_OFFSET, Protocol, protocol_for, rollout, summarize
-from .runner import latest_checkpoint, load_policy, make_env, task_name
-from .train import _pairs
+from .runner import latest_checkpoint, load_policy, make_env
 
-__all__ = ["evaluate_run", "evaluate_runs", "markdown_tables", "add_arguments", "run", "results_dir", "is_shipped"]
+__all__ = ["evaluate_run", "evaluate_runs", "markdown_tables", "results_dir", "is_shipped"]
 
 #: where evaluations of shipped policies go by default (their own ``eval/`` is the committed record)
 SHIPPED_EVAL_ROOT = Path("eval_out")
@@ -223,118 +214,3 @@ def evaluate_runs(runs, trials: int = 10, out=None, console=None,
         default = SHIPPED_EVAL_ROOT if any(is_shipped(r) for r in runs) else Path(runs[0]).parent
         _write(Path(out) if out else default, pooled, stem="eval")
     return pooled, md
-
-
-def add_arguments(p) -> None:
-    p.add_argument("runs", nargs="+", metavar="RUN", help="run directories (with run.yaml and model_<k>.pt)")
-    p.add_argument("--trials", type=positive_int, default=10, help="trials per condition (default 10, as the paper)")
-    p.add_argument("--checkpoint", default=None, help="a checkpoint file (single run; default: the newest)")
-    p.add_argument("--out", default=None,
-                   help="where the results go: each run's under OUT/<task>/<run>/ (default: <run>/eval/; a "
-                        "shipped policy's, whose committed eval/ is never overwritten, eval_out/<task>/<obs>/) "
-                        "and the pooled tables of several runs (default: the first run's parent)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="task config override for every condition (YAML value), e.g. --set eval_cap_s=40")
-    p.add_argument("--world", choices=("sim", "emulator"), default="sim",
-                   help="'sim': the training simulator (default); 'emulator': through the deployment stack in the "
-                        "emulated real world (docs/world.md)")
-    p.add_argument("--world-config", default=None, metavar="YAML",
-                   help="with --world emulator: the world's gap (default copskin/hardware/data/real.yaml)")
-    p.add_argument("--world-calibration", default="truth", metavar="truth|nominal|YAML",
-                   help="with --world emulator: the skin calibration the client uses: 'truth' (the emulated skin's "
-                        "true file), 'nominal' (none), or a calibration YAML (hw check / calibrate fit)")
-    p.add_argument("--cop-method", choices=("paper", "refined"), default=None,
-                   help="with --world emulator: the deploy observation's taxels -> CoP estimator (refined, or paper: "
-                        "the paper's weighted mean); default as copskin deploy: the policy's own when it trained "
-                        "through the taxels, else refined")
-    p.add_argument("--cop-normal", choices=("estimate", "surface"), default=None,
-                   help="with --world emulator: the normal of the normal-only CoP force: the sensing surface's at "
-                        "the estimated point, as the simulator projects, or the estimator's n_cop (the paper's); "
-                        "default as --cop-method (else surface)")
-    p.add_argument("--observation", choices=("deploy", "oracle"), default="deploy",
-                   help="with --world emulator: 'deploy' (taxels -> CoP, the hardware path) or 'oracle' (the "
-                        "simulator's contact observation of the world's true state: a diagnostic)")
-    p.add_argument("--ball", action="append", default=None, metavar="NAME",
-                   help="with --world emulator: only these conditions (repeatable; default all)")
-
-
-def run(args) -> int:
-    from rich.console import Console
-
-    if getattr(args, "world", "sim") == "emulator":
-        return _run_world(args)
-    check_run_dirs(args.runs, checkpoint=args.checkpoint)
-    if args.out is not None:
-        output_dir(args.out, "--out")
-    over = _pairs(getattr(args, "set", []), "--set")
-    if over:
-        for r in args.runs:  # the run's task config under --set: checked before any rollout
-            cfg = RunConfig.load(Path(r) / "run.yaml")
-            with user_input("--set"):
-                tasks.make_config(task_name(cfg.task), num_envs=1, **{**cfg.task_overrides, **over})
-    console = Console()
-    if args.checkpoint is not None:
-        res = evaluate_run(args.runs[0], trials=args.trials, checkpoint=args.checkpoint, console=console,
-                           overrides=over, out=args.out)
-        console.print(markdown_tables([res]))
-        return 0
-    _, md = evaluate_runs(args.runs, trials=args.trials, out=args.out, console=console, overrides=over)
-    console.print(md)
-    return 0
-
-
-def _run_world(args) -> int:
-    """``copskin eval ... --world emulator`` (module docstring); every argument checked first."""
-    import yaml
-    from rich.console import Console
-
-    from copskin.hardware.world_config import WorldConfig, default_world_path
-    from copskin.hardware.world_eval import CALIBRATIONS, evaluate_in_world, world_tables
-
-    if args.checkpoint is not None:
-        raise UsageError("--checkpoint: not with --world emulator (the world runs the exported policy.onnx)")
-    dirs = check_run_dirs(args.runs, need_checkpoint=False, need=("policy.onnx", "policy.yaml"))
-    for d, r in zip(dirs, args.runs):
-        task = RunConfig.load(d / "run.yaml").task
-        if task != "balance":
-            raise UsageError(f"RUN {r}: task {task!r}; --world emulator runs the balance protocol only")
-    path = default_world_path() if args.world_config is None else input_file(args.world_config, "--world-config")
-    with user_input(f"--world-config {path}", (ValueError, TypeError, yaml.YAMLError)):
-        world = WorldConfig.load(path)
-    cal = args.world_calibration
-    if cal not in CALIBRATIONS:  # a file: checked here, loaded (again) by the evaluation, named in its output
-        from copskin.hardware.calibration import XelaCalibration
-
-        input_file(cal, "--world-calibration")
-        with user_input(f"--world-calibration {cal}", (ValueError, KeyError, TypeError, yaml.YAMLError)):
-            XelaCalibration.load(cal)
-    if args.out is not None:
-        output_dir(args.out, "--out")
-    over = _pairs(getattr(args, "set", []), "--set")
-
-    for d in dirs:
-        with user_input("--set"):
-            proto = protocol_for("balance", task_overrides={**RunConfig.load(d / "run.yaml").task_overrides, **over})
-    if args.ball:
-        names = [c.name for c in proto.conditions]
-        bad = [b for b in args.ball if b not in names]
-        if bad:
-            raise UsageError(f"--ball {bad[0]}: expected one of {names}")
-    console = Console()
-    results = []
-    for d, r in zip(dirs, args.runs):
-        with user_input(f"RUN {r}", (ValueError,)):
-            sim_path = d / "eval" / "results.json"
-            import json as _json
-
-            sim_trials = _json.loads(sim_path.read_text())["trials_per_condition"] if sim_path.is_file() else 10
-            if args.trials > sim_trials:
-                raise ValueError(f"--trials {args.trials}: at most the simulator's {sim_trials} trials per condition "
-                                 f"(eval/results.json), so every trial is paired")
-        res = evaluate_in_world(d, world, trials=args.trials, calibration=cal, overrides=over, console=console,
-                                out=args.out, conditions=args.ball, cop_method=args.cop_method,
-                                observation=args.observation, cop_normal=args.cop_normal)
-        results.append(res)
-        console.print(f"wrote {res['written']['json']}")
-    console.print(world_tables(results))
-    return 0
