@@ -38,7 +38,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "deploy": ("copskin.hardware.deploy", "run an exported policy on a hand (emulated or real) at the policy rate, safely"),
     "analyze": ("copskin.analysis.cli", "what a policy learned: probe (linear probe of the latent) | mass (clusters) | collect"),
     "viz": ("copskin.viz.cli", "live web viewer of the hand, taxels and CoP: --replay H5 | --source sim|emulator | --xela URL"),
-    "calibrate": ("copskin.calibration.cli", "taxel orientations from joint torques: collect | fit | delay"),
+    "calibrate": ("copskin.cli.calibrate", "taxel orientations from joint torques: collect | fit | delay"),
 }
 
 

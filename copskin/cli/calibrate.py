@@ -9,10 +9,10 @@ from pathlib import Path
 from copskin.errors import (UsageError, input_file, nonnegative_float, nonnegative_int, output_dir, output_file,
                             positive_float, positive_int, user_input)
 
-from .dataset import finger_of_module, load_recording, save_recording
-from .delay import estimate_delay, resample_uniform
-from .export import export_whole_hand
-from .plots import plot_loss, plot_taxel_errors
+from copskin.calibration.dataset import finger_of_module, load_recording, save_recording
+from copskin.calibration.delay import estimate_delay, resample_uniform
+from copskin.calibration.export import export_whole_hand
+from copskin.calibration.plots import plot_loss, plot_taxel_errors
 
 __all__ = ["add_arguments", "run", "REJECTED_EXIT"]
 
@@ -150,9 +150,9 @@ def _collect(args) -> int:
     from rich.console import Console
     from rich.progress import Progress
 
-    from .calibfile import save_calibration
-    from .collect import MULTI_POSES, CollectConfig, collect
-    from .response import ElasticLayer
+    from copskin.calibration.calibfile import save_calibration
+    from copskin.calibration.collect import MULTI_POSES, CollectConfig, collect
+    from copskin.calibration.response import ElasticLayer
 
     finger = _finger(args.module)
     if args.finger is not None and args.finger != finger:
@@ -188,13 +188,11 @@ def _collect_world(args, cfg, out, console) -> int:
     """``collect --world emulator`` (:func:`copskin.hardware.world_calibration.collect_through_world`)."""
     from rich.progress import Progress
 
+    from copskin.calibration.calibfile import save_calibration
     from copskin.hardware.calibration import XelaCalibration
     from copskin.hardware.world import WorldSkin
     from copskin.hardware.world_calibration import collect_through_world
     from copskin.hardware.world_config import WorldConfig, default_world_path
-
-    from .calibfile import save_calibration
-    from .dataset import save_recording
 
     path = args.world_config or default_world_path()
     input_file(path, "--world-config")
@@ -237,9 +235,9 @@ def _fit(args) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from .calibfile import load_calibration, save_calibration
-    from .orientation import FitConfig, fit_orientations, orientation_errors_deg
-    from .problem import prepare
+    from copskin.calibration.calibfile import load_calibration, save_calibration
+    from copskin.calibration.orientation import FitConfig, fit_orientations, orientation_errors_deg
+    from copskin.calibration.problem import prepare
 
     rec = _recording(args.data, "DATA")
     out = output_file(args.out, "--out")
@@ -269,7 +267,7 @@ def _fit(args) -> int:
         raise UsageError(f"--folds {args.folds}: DATA {args.data} has only {prob.num_samples} contact frames")
     console = Console()
     torch.set_num_threads(1)
-    from .validation import select_and_fit
+    from copskin.calibration.validation import select_and_fit
 
     names = CANDIDATES if args.mapping == "auto" else (args.mapping,)
     sel = select_and_fit(prob, cfg, names, folds=args.folds, seed=args.seed, accept_ratio=args.accept_ratio)
@@ -347,8 +345,8 @@ def _rejected(args, rec, prob, sel, out, truth, console) -> int:
 
     import numpy as np
 
-    from .calibfile import save_calibration
-    from .orientation import orientation_errors_deg
+    from copskin.calibration.calibfile import save_calibration
+    from copskin.calibration.orientation import orientation_errors_deg
 
     extra = {"status": "rejected", "rejected": sel.reasons(), "validation": sel.summary(),
              "recording": {"path": str(args.data), **prob.counts}}
@@ -398,12 +396,11 @@ def _align(args) -> int:
     from rich.console import Console
     from rich.table import Table
 
+    from copskin.calibration.alignment import align_mapping
     from copskin.hardware.protocol import Layout
     from copskin.hardware.recorder import read_recording
     from copskin.tactile.geometry import atomic_write_text
     from copskin.tactile.xela import allegro_right
-
-    from .alignment import align_mapping
 
     layout, arrays = Layout.allegro_right(), allegro_right()
     input_file(args.paired, "PAIRED")
