@@ -20,8 +20,8 @@ def test_hand_render_writes_an_image(tmp_path, gl_backend):
                     "rendering not tested here")
     out = tmp_path / "hand.png"
     env = dict(os.environ, MUJOCO_GL=backend, PYTHONPATH=str(ROOT))
-    code = ("import argparse, sys; from copskin.sim import render; p = argparse.ArgumentParser(); "
-            "render.add_arguments(p); sys.exit(render.run(p.parse_args(sys.argv[1:])))")
+    code = ("import argparse, sys; from copskin.cli import hand; p = argparse.ArgumentParser(); "
+            "hand.add_arguments(p); sys.exit(hand.run(p.parse_args(sys.argv[1:])))")
     proc = subprocess.run([sys.executable, "-c", code, "--render", str(out), "--size", "320", "240"],
                           env=env, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
