@@ -1,4 +1,5 @@
-"""``copskin sensors``: describe the XELA modules of the hand; ``--plot DIR`` writes figures.
+"""Figures of the XELA modules of the hand and of a CoP press (``copskin sensors --plot DIR``,
+:mod:`copskin.cli.sensors`).
 
 Figures (PNG, matplotlib Agg; all geometry in each module's sensor frame ``S``, drawn in mm):
 
@@ -14,26 +15,19 @@ points into the skin. matplotlib is imported inside the functions.
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from copskin.errors import output_dir
 from copskin.tactile import xela, xela_tip
 from copskin.tactile.cop import CoPModel
 from copskin.tactile.geometry import SensorArray
 
-__all__ = ["add_arguments", "run", "module_table", "plot_module", "plot_cop", "plot_modules",
+__all__ = ["module_table", "plot_module", "plot_cop", "plot_modules",
            "plot_hand_modules", "plot_cop_demo", "tip_surface_mesh"]
 
 MM = 1e3
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--plot", metavar="DIR", default=None,
-                        help="write modules.png, hand_modules.png (and cop.png) into DIR")
 
 
 def module_table(hand: dict[str, SensorArray] | None = None) -> list[tuple[str, str, str, int, float]]:
@@ -247,29 +241,3 @@ def _save(fig, path: str | Path) -> Path:
     plt.close(fig)
     tmp.replace(path)
     return path
-
-
-def run(args: argparse.Namespace) -> int:
-    from rich.console import Console
-    from rich.table import Table
-
-    if args.plot:
-        output_dir(args.plot, "--plot")
-
-    table = Table(title="XELA uSkin modules, right Allegro hand (stream order: whole_hand_stream_order.csv)")
-    for col, just in (("name", "left"), ("id", "right"), ("model", "left"), ("taxels", "right"),
-                      ("pitch (mm)", "right")):
-        table.add_column(col, justify=just)
-    rows = module_table()
-    for name, mid, model, n, pitch in rows:
-        table.add_row(name, mid, model, str(n), f"{pitch:.3f}")
-    table.add_row("total", "", "", str(sum(r[3] for r in rows)), "", style="bold")
-    console = Console()
-    console.print(table)
-    if args.plot:
-        out = Path(args.plot)
-        written = [plot_modules(out / "modules.png"), plot_hand_modules(out / "hand_modules.png"),
-                   plot_cop_demo(out / "cop.png")]
-        for p in written:
-            console.print(f"wrote {p}")
-    return 0

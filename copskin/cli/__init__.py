@@ -24,7 +24,7 @@ from copskin.errors import Parser, UsageError
 # verb -> (module, one-line help)
 VERBS: dict[str, tuple[str, str]] = {
     "demo": ("copskin.demo", "the project's tour: sensors, CoP round trips, figures"),
-    "sensors": ("copskin.analysis.sensor_plots", "describe the XELA sensor modules; --plot DIR writes figures"),
+    "sensors": ("copskin.cli.sensors", "describe the XELA sensor modules; --plot DIR writes figures"),
     "hand": ("copskin.cli.hand", "the simulated Allegro hand with XELA pads; --render PNG draws it"),
     "train": ("copskin.rl.train", "train a touch-conditioned PPO policy (rsl-rl) on a task"),
     "eval": ("copskin.cli.eval", "the paper's evaluation protocol on trained runs: tables, CSV, JSON"),
