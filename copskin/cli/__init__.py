@@ -26,7 +26,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "demo": ("copskin.demo", "the project's tour: sensors, CoP round trips, figures"),
     "sensors": ("copskin.cli.sensors", "describe the XELA sensor modules; --plot DIR writes figures"),
     "hand": ("copskin.cli.hand", "the simulated Allegro hand with XELA pads; --render PNG draws it"),
-    "train": ("copskin.rl.train", "train a touch-conditioned PPO policy (rsl-rl) on a task"),
+    "train": ("copskin.cli.train", "train a touch-conditioned PPO policy (rsl-rl) on a task"),
     "eval": ("copskin.cli.eval", "the paper's evaluation protocol on trained runs: tables, CSV, JSON"),
     "export": ("copskin.rl.export", "export a policy to TorchScript and ONNX (+ sidecar), parity-checked"),
     "sweep": ("copskin.cli.sweep", "train representations x seeds, one independent command per run"),

@@ -14,8 +14,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from copskin.cli import train as train_cli
 from copskin.errors import Parser, UsageError, output_dir, positive_int
-from copskin.rl import train as train_cli
 from copskin.rl.sweep import done_iterations, sweep_commands
 from copskin.tactile.representations import REPRESENTATIONS
 
@@ -52,7 +52,7 @@ def run(args) -> int:
             raise UsageError(f"TRAIN_ARGS {bad}: set by the sweep itself (use the sweep's own --task, --obs, "
                              f"--seeds, --out, --iterations)")
     output_dir(args.out, "--out")
-    train_cli._check_task(args.task)
+    train_cli.check_task(args.task)
     train_parser = _train_args_parser()
     train_cli.add_arguments(train_parser)
     for o in args.obs:

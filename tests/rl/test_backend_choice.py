@@ -22,7 +22,7 @@ def _args(*extra):
 
 
 def test_default_is_batch_and_backend_is_saved(tmp_path):
-    from copskin.rl.train import config_from_args
+    from copskin.cli.train import config_from_args
 
     assert preset("cpu").backend == "batch"
     assert config_from_args(_args()).backend == "batch"
@@ -43,7 +43,7 @@ def test_gpu_preset_picks_warp_only_with_cuda():
 
 @pytest.mark.skipif(not HAS_WARP, reason="MuJoCo Warp not installed: pip install 'copskin[warp]'")
 def test_warp_without_cuda_is_a_one_line_usage_error():
-    from copskin.rl.train import config_from_args
+    from copskin.cli.train import config_from_args
     from copskin.sim.warp_backend import warp_cuda_available
 
     if warp_cuda_available() and torch.cuda.is_available():
@@ -59,7 +59,7 @@ def test_warp_without_cuda_is_a_one_line_usage_error():
 def test_missing_mujoco_warp_is_a_one_line_error(monkeypatch):
     import builtins
 
-    from copskin.rl.train import check_backend
+    from copskin.cli.train import check_backend
     from copskin.sim.warp_backend import require_warp
 
     real = builtins.__import__

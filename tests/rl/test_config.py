@@ -64,7 +64,7 @@ def test_bad_config_names_the_field(kw, word):
 def test_dotted_run_overrides_from_the_command_line():
     import argparse
 
-    from copskin.rl import train as train_cli
+    from copskin.cli import train as train_cli
 
     p = argparse.ArgumentParser()
     train_cli.add_arguments(p)
@@ -93,7 +93,7 @@ def test_task_table_overrides_from_the_command_line(tmp_path):
 
     from copskin import tasks
     from copskin.errors import UsageError
-    from copskin.rl import train as train_cli
+    from copskin.cli import train as train_cli
 
     p = argparse.ArgumentParser()
     train_cli.add_arguments(p)

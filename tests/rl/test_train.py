@@ -79,7 +79,7 @@ def test_multi_gpu_device_path():
 
 def test_cli_parses_the_issue_arguments():
     from copskin.cli import build_parser
-    from copskin.rl.train import config_from_args
+    from copskin.cli.train import config_from_args
 
     args = build_parser("train").parse_args(
         ["train", "--task", "insertion", "--obs", "taxel", "--arch", "mlp", "--history", "10", "--seed", "4",

@@ -1,4 +1,5 @@
-"""``copskin train``: one PPO training run (see :mod:`copskin.rl.runner` for the run directory).
+"""``copskin train``: one PPO training run (:func:`copskin.rl.runner.train`; see :mod:`copskin.rl.runner`
+for the run directory, :func:`copskin.rl.recipe.teacher_student` for ``--recipe teacher-student``).
 
 Examples::
 
@@ -19,16 +20,16 @@ from __future__ import annotations
 import os
 
 from copskin import tasks
+from copskin.cli._args import key_values
 from copskin.errors import UsageError, output_dir, positive_int, run_dir, user_input
+from copskin.rl.config import ARCHS, PRESETS, RunConfig, preset, set_dotted
+from copskin.rl.recipe import RecipeConfig, teacher_student
+from copskin.rl.runner import RunExistsError, resolve_device, task_name, train
 from copskin.sim.backend import BACKENDS
 from copskin.sim.warp_backend import require_warp, warp_cuda_available
 from copskin.tactile.representations import REPRESENTATIONS
 
-from .config import ARCHS, PRESETS, RunConfig, preset, set_dotted
-from .recipe import RecipeConfig, teacher_student
-from .runner import RunExistsError, resolve_device, task_name, train
-
-__all__ = ["add_arguments", "run", "config_from_args"]
+__all__ = ["add_arguments", "run", "config_from_args", "check_backend", "check_task"]
 
 
 def add_arguments(p) -> None:
@@ -65,20 +66,8 @@ def add_arguments(p) -> None:
                    help="teacher-student budgets, e.g. --recipe-set distill_iterations=200 (RecipeConfig fields)")
 
 
-def _pairs(items, flag: str) -> dict:
-    import yaml
-
-    out = {}
-    for kv in items:
-        if "=" not in kv or not kv.split("=", 1)[0].strip():
-            raise UsageError(f"{flag} {kv!r}: expected KEY=VALUE")
-        k, v = kv.split("=", 1)
-        with user_input(f"{flag} {kv!r}", (yaml.YAMLError,)):
-            out[k.strip()] = yaml.safe_load(v)
-    return out
-
-
-def _check_task(task: str) -> None:
+def check_task(task: str) -> None:
+    """``--task``: a registered task or an importable ``package.module:Class``, else a :class:`UsageError`."""
     if ":" not in task and task not in tasks.TASKS:
         raise UsageError(f"--task {task!r}: expected one of {sorted(tasks.TASKS)} or package.module:Class "
                          f"(a Task subclass)")
@@ -90,7 +79,7 @@ def config_from_args(args):
     """The :class:`~copskin.rl.config.RunConfig` of ``copskin train`` arguments (no resume), its
     task's config checked too; a bad value raises :class:`~copskin.errors.UsageError` naming
     the argument."""
-    _check_task(args.task)
+    check_task(args.task)
     if args.arch == "gru" and args.history not in (None, 1):
         raise UsageError(f"--history {args.history}: --arch gru keeps its own memory (history 1); stacked "
                          f"observations are for --arch mlp")
@@ -103,8 +92,8 @@ def config_from_args(args):
         v = getattr(args, attr, None)
         if v is not None:
             over[k] = v
-    task_over = _pairs(args.set, "--set")
-    rl = _pairs(getattr(args, "rl", []), "--rl")
+    task_over = key_values(args.set, "--set")
+    rl = key_values(getattr(args, "rl", []), "--rl")
     cfg = preset(args.preset, task=args.task, obs=args.obs, arch=args.arch, history=args.history, seed=args.seed,
                  task_overrides=task_over, **over)
     for k, v in rl.items():
@@ -187,13 +176,13 @@ def run(args) -> int:
 def _run_recipe(args, console) -> int:
     rc = RecipeConfig()
     with user_input("--recipe-set"):
-        for k, v in _pairs(args.recipe_set, "--recipe-set").items():
+        for k, v in key_values(args.recipe_set, "--recipe-set").items():
             set_dotted(rc, k, v)
         rc.validate()
-    _check_task(args.task)
+    check_task(args.task)
     output_dir(args.out, "--out")
     dirs = teacher_student(args.task, args.obs, seed=args.seed, out=args.out, rc=rc,
-                           task_overrides=_pairs(args.set, "--set"), nthread=args.nthread or 1, console=console)
+                           task_overrides=key_values(args.set, "--set"), nthread=args.nthread or 1, console=console)
     for stage, d in dirs.items():
         console.print(f"{stage}: {d}")
     return 0
