@@ -28,7 +28,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "hand": ("copskin.cli.hand", "the simulated Allegro hand with XELA pads; --render PNG draws it"),
     "train": ("copskin.cli.train", "train a touch-conditioned PPO policy (rsl-rl) on a task"),
     "eval": ("copskin.cli.eval", "the paper's evaluation protocol on trained runs: tables, CSV, JSON"),
-    "export": ("copskin.rl.export", "export a policy to TorchScript and ONNX (+ sidecar), parity-checked"),
+    "export": ("copskin.cli.export", "export a policy to TorchScript and ONNX (+ sidecar), parity-checked"),
     "sweep": ("copskin.cli.sweep", "train representations x seeds, one independent command per run"),
     "plot": ("copskin.rl.plot", "training curves (mean reward vs env steps, mean +- std over seeds)"),
     "env": ("copskin.cli.env", "run a task (balance, insertion) for a few seconds; --video FILE films it"),

@@ -1,6 +1,7 @@
-"""``copskin export RUN``: the trained policy as TorchScript and ONNX, checked, with its sidecar.
+"""A trained policy as TorchScript and ONNX, checked, with its sidecar (:func:`export_run`;
+``copskin export RUN``, :mod:`copskin.cli.export`).
 
-Written to ``<run>/export/`` (or ``--out``), through a temporary directory renamed into place:
+Written to ``<run>/export/`` (or ``out``), through a temporary directory renamed into place:
 
 - ``policy.pt`` — TorchScript (rsl-rl's ``as_jit``): ``actions = policy(obs[1, D])``; a GRU
   policy keeps its batch-1 hidden state in the buffer ``hidden_state [L, 1, H]``, and
@@ -30,14 +31,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from copskin.errors import output_dir, positive_int
 from copskin.robot.hand_data import JOINT_NAMES
 
-from .config import check_run_dirs
 from .history import HistoryWrapper
 from .runner import base_env, load_policy
 
-__all__ = ["export_run", "record_observations", "check_parity", "sidecar", "replace_dir", "add_arguments", "run"]
+__all__ = ["export_run", "record_observations", "check_parity", "sidecar", "replace_dir"]
 
 
 def record_observations(env, policy, steps: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -169,24 +168,3 @@ def replace_dir(tmp: Path, out: Path) -> None:
         shutil.rmtree(old)
     else:
         tmp.rename(out)
-
-
-def add_arguments(p) -> None:
-    p.add_argument("run", metavar="RUN", help="a run directory")
-    p.add_argument("--checkpoint", default=None, help="checkpoint file (default: the newest)")
-    p.add_argument("--out", default=None, help="output directory (default RUN/export)")
-    p.add_argument("--steps", type=positive_int, default=60, help="recorded steps for the parity check")
-
-
-def run(args) -> int:
-    from rich.console import Console
-
-    check_run_dirs([args.run], checkpoint=args.checkpoint)
-    output_dir(args.out if args.out is not None else Path(args.run) / "export", "--out")
-    res = export_run(args.run, out=args.out, checkpoint=args.checkpoint, steps=args.steps)
-    c = Console()
-    p = res["parity"]
-    c.print(f"exported {', '.join(res['files'])} to {res['dir']}")
-    c.print(f"parity over {p['steps']} steps: actions jit {p['jit_actions']:.2e} onnx {p['onnx_actions']:.2e}; "
-            f"hidden jit {p['jit_hidden']:.2e} onnx {p['onnx_hidden']:.2e} (tol {p['tol']:g})")
-    return 0
