@@ -30,7 +30,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "eval": ("copskin.cli.eval", "the paper's evaluation protocol on trained runs: tables, CSV, JSON"),
     "export": ("copskin.cli.export", "export a policy to TorchScript and ONNX (+ sidecar), parity-checked"),
     "sweep": ("copskin.cli.sweep", "train representations x seeds, one independent command per run"),
-    "plot": ("copskin.rl.plot", "training curves (mean reward vs env steps, mean +- std over seeds)"),
+    "plot": ("copskin.cli.plot", "training curves (mean reward vs env steps, mean +- std over seeds)"),
     "env": ("copskin.cli.env", "run a task (balance, insertion) for a few seconds; --video FILE films it"),
     "sysid": ("copskin.cli.sysid", "actuator identification: probe plans, simulated recordings, fit actuators.yaml"),
     "emulate": ("copskin.hardware.emulator", "serve emulated XELA frames over WebSocket (loopback by default)"),

@@ -1,4 +1,5 @@
-"""``copskin plot RUNS...``: training curves like the paper's training figure.
+"""Training curves like the paper's training figure (:func:`plot_runs`; ``copskin plot RUNS...``,
+:mod:`copskin.cli.plot`).
 
 Mean episode reward (rsl-rl's mean over the last 100 finished episodes, logged each
 iteration in ``metrics.jsonl``) against environment steps, one curve per representation
@@ -15,9 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from copskin.errors import UsageError, output_file
-
-__all__ = ["load_curve", "group_curves", "plot_runs", "add_arguments", "run"]
+__all__ = ["load_curve", "group_curves", "plot_runs"]
 
 
 def load_curve(run_dir, key: str = "mean_reward") -> tuple[np.ndarray, np.ndarray]:
@@ -99,27 +98,3 @@ def plot_runs(runs, out, key: str = "mean_reward", title: str | None = None) -> 
     plt.close(fig)
     tmp.replace(out)
     return out
-
-
-def add_arguments(p) -> None:
-    p.add_argument("runs", nargs="+", metavar="RUN", help="run directories (metrics.jsonl, run.yaml)")
-    p.add_argument("--out", default="training_curves.png", help="PNG path")
-    p.add_argument("--key", default="mean_reward",
-                   help="metrics.jsonl field or episode metric (e.g. mean_episode_length, episode/length_s)")
-    p.add_argument("--title", default=None)
-
-
-def run(args) -> int:
-    from .config import check_run_dirs
-
-    check_run_dirs(args.runs, need_checkpoint=False, need=("metrics.jsonl",))
-    output_file(args.out, "--out")
-    if Path(args.out).suffix.lower() != ".png":
-        raise UsageError(f"--out {args.out}: expected a .png file name")
-    curves = group_curves(args.runs, args.key)
-    if not curves:
-        raise UsageError(f"--key {args.key}: no RUN has at least two logged values of it (e.g. mean_reward, "
-                         f"mean_episode_length, or an episode metric)")
-    path = plot_runs(args.runs, args.out, key=args.key, title=args.title)
-    print(f"wrote {path}")
-    return 0
