@@ -55,7 +55,7 @@ from copskin.tactile.representations import encode
 
 from .bringup import derive_max_age
 from .calibration import XelaCalibration
-from .deploy import _gate_noise, run_loop
+from .deploy import gate_noise as idle_noise, run_loop
 from .hand import SafetyConfig, SafetyLayer
 from .policy import ObservationBuilder, Policy, deploy_estimator, load_sidecar
 from .world import EmulatedWorld, WorldHand, WorldSkin
@@ -121,7 +121,6 @@ def run_world_trial(world, side: dict, policy, calibration, steps: int, tare_sec
     ``steps`` control ticks through the deploy path (module docstring, steps 1–3). Returns
     ``{"time_s", "terminated", "time_out", "diverged", "steps", "holds", "frames",
     "gate_noise_mN", "safety", "wall_s"}``."""
-    from rich.console import Console
 
     wall0 = time.perf_counter()
     act = side["action"]
@@ -134,7 +133,7 @@ def run_world_trial(world, side: dict, policy, calibration, steps: int, tare_sec
         fut = client.request_tare(frames)
         world.idle_frames(frames)
         fut.result(10.0)
-        gate_noise = _gate_noise(client, side, Console(quiet=True)) if contact_gate else None
+        gate_noise = idle_noise(client, side["observation"]["modules"]) if contact_gate else None
         max_age = derive_max_age(rate)
         client.stale_after = max_age
         safety = SafetyLayer(SafetyConfig(lower=np.array(act["joint_lower_rad"]),

@@ -47,7 +47,7 @@ def test_deploy_tares_an_idle_real_hand(exported, real_servers, tmp_path, capsys
 
 
 def test_deploy_refuses_to_start_when_not_at_rest(exported, real_servers, capsys):
-    from copskin.hardware.deploy import EXIT_NOT_READY
+    from copskin.cli.deploy import EXIT_NOT_READY
 
     srv = real_servers(fmt="whole", rate=100.0, noise=200.0)  # the skin moves by ~1000 counts
     assert _deploy(exported, srv.url, "--steps", "5") == EXIT_NOT_READY
@@ -57,8 +57,8 @@ def test_deploy_refuses_to_start_when_not_at_rest(exported, real_servers, capsys
 
 
 def test_deploy_says_what_arrived_when_nothing_valid_did(exported, real_servers, capsys, monkeypatch):
-    from copskin.hardware import deploy
-    from copskin.hardware.deploy import EXIT_NOT_READY
+    from copskin.cli import deploy
+    from copskin.cli.deploy import EXIT_NOT_READY
 
     first_frame = deploy.first_frame  # deploy waits 10 s for a valid frame; 2 s see ~200 rejected ones
     monkeypatch.setattr(deploy, "first_frame", lambda client, timeout=10.0: first_frame(client, min(timeout, 2.0)))
@@ -84,7 +84,7 @@ def test_deploy_on_a_5hz_server_does_not_hold(exported, real_servers, tmp_path, 
 
 
 def test_deploy_stops_the_hand_and_exits_nonzero_on_a_stall(exported, real_servers, capsys):
-    from copskin.hardware.deploy import EXIT_ABORTED
+    from copskin.cli.deploy import EXIT_ABORTED
 
     srv = real_servers(fmt="whole", rate=100.0)
     timer = threading.Timer(4.0, srv.stall)  # after start-up (rate 1 s + tare 1 s)
@@ -148,7 +148,7 @@ def test_sigusr1_retares_while_running(exported, real_servers):
     import os
     import signal as sig
 
-    from copskin.hardware import deploy as dep
+    from copskin.cli import deploy as dep
 
     srv = real_servers(fmt="whole", rate=100.0)
     seen = {}
