@@ -9,5 +9,5 @@ Built on viser (the ``viz`` extra), imported only by :mod:`.server`; the rest is
 * :mod:`.sources` — non-blocking frame sources: XELA client, simulation, recording, deploy tap;
 * :mod:`.server` — the viser page and its update thread;
 * :mod:`.browser` — headless Chromium over DevTools (the browser test, documentation images);
-* :mod:`.cli` — ``copskin viz``.
+* ``copskin viz`` is :mod:`copskin.cli.viz`.
 """

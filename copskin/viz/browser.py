@@ -9,7 +9,8 @@ package, only ``websockets`` (already the ``hw`` extra's) and a Chromium binary 
 rendering, no GPU or display needed) and a throw-away profile, opens one page and talks to it
 over its DevTools WebSocket: :meth:`~HeadlessChromium.open` (navigate), :meth:`~HeadlessChromium.evaluate`
 (JavaScript), :meth:`~HeadlessChromium.screenshot` (PNG bytes → ``(H, W, 3)`` uint8 with
-:func:`png_to_array`).
+:func:`png_to_array`). :func:`screenshot` saves a PNG of a page after a wait (``copskin viz
+--screenshot``).
 """
 
 from __future__ import annotations
@@ -29,7 +30,9 @@ import urllib.request
 
 import numpy as np
 
-__all__ = ["find_chromium", "HeadlessChromium", "png_to_array", "BrowserError"]
+from copskin.io.files import atomic_path
+
+__all__ = ["find_chromium", "HeadlessChromium", "png_to_array", "BrowserError", "screenshot"]
 
 CANDIDATES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
 
@@ -195,3 +198,17 @@ class HeadlessChromium:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def screenshot(url: str, path, wait: float = 20.0) -> None:
+    """Open ``url`` in headless Chromium, wait ``wait`` s for the scene, save a PNG at ``path``."""
+    with HeadlessChromium() as b:
+        b.open(url)
+        time.sleep(wait)
+        # viser's "software WebGL" notice covers the view: close it (software rendering is the point here)
+        b.evaluate("document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())")
+        time.sleep(1.0)
+        png = b.screenshot()
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(png)

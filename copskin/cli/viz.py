@@ -25,11 +25,9 @@ import time
 
 from copskin.errors import (UsageError, input_file, nonnegative_float, nonnegative_int, output_file, port,
                             positive_float, user_input)
-from copskin.io.files import atomic_path
-
-from .browser import HeadlessChromium, find_chromium
-from .markers import MarkerStyle
-from .sources import ClientSource, ReplaySource, SimSource, load_replay
+from copskin.viz.browser import find_chromium, screenshot
+from copskin.viz.markers import MarkerStyle
+from copskin.viz.sources import ClientSource, ReplaySource, SimSource, load_replay
 
 __all__ = ["add_arguments", "run"]
 
@@ -154,24 +152,10 @@ def _make_source(args, calibration, closers: list):
     return ClientSource(client, joints=lambda: sim.joints()[0], label=f"emulator {emu.url}"), sim.model, sim.joints()[0]
 
 
-def screenshot(url: str, path, wait: float = 20.0) -> None:
-    """Open ``url`` in headless Chromium, wait ``wait`` s for the scene, save a PNG at ``path``."""
-    with HeadlessChromium() as b:
-        b.open(url)
-        time.sleep(wait)
-        # viser's "software WebGL" notice covers the view: close it (software rendering is the point here)
-        b.evaluate("document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())")
-        time.sleep(1.0)
-        png = b.screenshot()
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            fh.write(png)
-
-
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
-    from .server import FINGERTIPS, Viewer
+    from copskin.viz.server import FINGERTIPS, Viewer
 
     calibration = _check_args(args)
     console = Console()
@@ -181,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
         source, model, q0 = _make_source(args, calibration, closers)
         camera = None
         if args.look_at is not None:
-            from .kinematics import HandKinematics, camera_facing
+            from copskin.viz.kinematics import HandKinematics, camera_facing
 
             kin = HandKinematics(model)
             camera = camera_facing(kin.pose(q0), kin.modules, args.look_at, distance=0.12)
