@@ -36,7 +36,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "emulate": ("copskin.hardware.emulator", "serve emulated XELA frames over WebSocket (loopback by default)"),
     "hw": ("copskin.hardware.check", "bring-up of a real hand: hw check --xela ws://HOST:5000 [--out skin.yaml]"),
     "deploy": ("copskin.cli.deploy", "run an exported policy on a hand (emulated or real) at the policy rate, safely"),
-    "analyze": ("copskin.analysis.cli", "what a policy learned: probe (linear probe of the latent) | mass (clusters) | collect"),
+    "analyze": ("copskin.cli.analyze", "what a policy learned: probe (linear probe of the latent) | mass (clusters) | collect"),
     "viz": ("copskin.cli.viz", "live web viewer of the hand, taxels and CoP: --replay H5 | --source sim|emulator | --xela URL"),
     "calibrate": ("copskin.cli.calibrate", "taxel orientations from joint torques: collect | fit | delay"),
 }

@@ -3,10 +3,11 @@
 ``probe``: linear probing of the policy latent for the ball's x/y position and velocity
 (RMSE, r², a rollout figure); ``mass``: PCA clusters of the latent by ball mass and the
 silhouette over time; ``collect``: only the latent collection, into one ``.npz`` (``--out``
-is then the file, default ``RUN/analysis/latents.npz``). Defaults follow the paper (:mod:`.experiments`); outputs go to
-``RUN/analysis/``. Several runs (e.g. a GRU run and its MLP/history variants: the MLP's latent
-is its last hidden layer) are analysed one after the other; ``probe`` then also writes the
-combined table to ``--out`` (default: the first run's parent directory).
+is then the file, default ``RUN/analysis/latents.npz``). Defaults follow the paper
+(:mod:`copskin.analysis.experiments`); outputs go to ``RUN/analysis/``. Several runs (e.g. a
+GRU run and its MLP/history variants: the MLP's latent is its last hidden layer) are analysed
+one after the other; ``probe`` then also writes the combined table to ``--out`` (default: the
+first run's parent directory).
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ def run(args) -> int:
     from copskin.rl.config import check_run_dirs
     from copskin.tactile.geometry import atomic_write_text
 
-    from .experiments import MassAnalysis, ProbeAnalysis, probe_markdown, run_mass, run_probe
+    from copskin.analysis.experiments import MassAnalysis, ProbeAnalysis, probe_markdown, run_mass, run_probe
 
     runs = check_run_dirs(args.runs, checkpoint=args.checkpoint)
     if args.out is not None and args.action == "collect":  # collect: the .npz file itself
@@ -82,7 +83,7 @@ def run(args) -> int:
     console = Console()
     single_out = args.out if len(runs) == 1 else None
     if args.action == "collect":
-        from .collect import COLLECT_SEED_OFFSET, CollectConfig, collect_latents
+        from copskin.analysis.collect import COLLECT_SEED_OFFSET, CollectConfig, collect_latents
 
         cc = CollectConfig(args.trajectories, args.seconds, args.batch,
                            COLLECT_SEED_OFFSET if args.seed_offset is None else args.seed_offset,
