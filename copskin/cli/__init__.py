@@ -33,7 +33,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "plot": ("copskin.cli.plot", "training curves (mean reward vs env steps, mean +- std over seeds)"),
     "env": ("copskin.cli.env", "run a task (balance, insertion) for a few seconds; --video FILE films it"),
     "sysid": ("copskin.cli.sysid", "actuator identification: probe plans, simulated recordings, fit actuators.yaml"),
-    "emulate": ("copskin.hardware.emulator", "serve emulated XELA frames over WebSocket (loopback by default)"),
+    "emulate": ("copskin.cli.emulate", "serve emulated XELA frames over WebSocket (loopback by default)"),
     "hw": ("copskin.hardware.check", "bring-up of a real hand: hw check --xela ws://HOST:5000 [--out skin.yaml]"),
     "deploy": ("copskin.cli.deploy", "run an exported policy on a hand (emulated or real) at the policy rate, safely"),
     "analyze": ("copskin.cli.analyze", "what a policy learned: probe (linear probe of the latent) | mass (clusters) | collect"),

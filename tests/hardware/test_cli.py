@@ -22,7 +22,7 @@ def _free_port() -> int:
 
 
 def test_emulate_verb_registered_and_loopback_by_default():
-    assert VERBS["emulate"][0] == "copskin.hardware.emulator"
+    assert VERBS["emulate"][0] == "copskin.cli.emulate"
     args = build_parser("emulate").parse_args(["emulate", "--port", "5000"])
     assert args.host == "127.0.0.1" and args.format == "whole" and args.source == ["scripted"]
 
@@ -63,7 +63,7 @@ def test_emulate_sim_source_presses_the_chosen_pad():
     pytest.importorskip("mujoco")
     import time
 
-    from copskin.hardware.emulator import _source_from_args
+    from copskin.cli.emulate import _source_from_args
 
     args = build_parser("emulate").parse_args(["emulate", "--source", "sim", "--press-module", "middle_tip",
                                                "--noise", "0"])
