@@ -34,7 +34,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "env": ("copskin.cli.env", "run a task (balance, insertion) for a few seconds; --video FILE films it"),
     "sysid": ("copskin.cli.sysid", "actuator identification: probe plans, simulated recordings, fit actuators.yaml"),
     "emulate": ("copskin.cli.emulate", "serve emulated XELA frames over WebSocket (loopback by default)"),
-    "hw": ("copskin.hardware.check", "bring-up of a real hand: hw check --xela ws://HOST:5000 [--out skin.yaml]"),
+    "hw": ("copskin.cli.hw", "bring-up of a real hand: hw check --xela ws://HOST:5000 [--out skin.yaml]"),
     "deploy": ("copskin.cli.deploy", "run an exported policy on a hand (emulated or real) at the policy rate, safely"),
     "analyze": ("copskin.cli.analyze", "what a policy learned: probe (linear probe of the latent) | mass (clusters) | collect"),
     "viz": ("copskin.cli.viz", "live web viewer of the hand, taxels and CoP: --replay H5 | --source sim|emulator | --xela URL"),
