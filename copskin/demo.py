@@ -133,7 +133,7 @@ def _figures(console, out: Path) -> list[str]:
 # shown when its package and dependencies are installed.
 STAGES = (
     ("the hand in MuJoCo", "copskin.sim.demo_stage"),
-    ("a balancing task", "copskin.tasks.demo_stage"),
+    ("a balancing task", "copskin.tasks.balance_demo"),
     ("peg-in-hole insertion", "copskin.tasks.insertion_demo"),
     ("calibration of taxel orientations", "copskin.calibration.demo_stage"),
     ("actuator identification", "copskin.sysid.demo_stage"),

@@ -1,4 +1,4 @@
-"""The tasks' stage of ``copskin demo``: a few seconds of ball balancing with zero actions.
+"""The balancing stage of ``copskin demo``: a few seconds of ball balancing with zero actions.
 
 Eight environments of ``balance`` (``cop`` observations, the paper's full randomization) run
 ``seconds`` of simulated time holding their reset pose. Printed: the observation sizes of
