@@ -1,10 +1,10 @@
 """The ``copskin`` command: ``copskin <verb> ...``.
 
-Each verb lives in its own module exposing ``add_arguments(parser)`` and ``run(args) -> int``
-(the verbs moved so far in this package, ``copskin/cli/<verb>.py``, named after what they show;
-the others still in their library package, as :data:`VERBS` says); the module is imported
-only when its verb runs, so ``copskin --help`` stays fast and a verb's
-heavy dependencies (MuJoCo, rsl-rl) load only when needed.
+Each verb lives in its own module of this package, ``copskin/cli/<verb>.py`` (``demo``: the
+tour, :mod:`copskin.demo`), exposing ``add_arguments(parser)`` and ``run(args) -> int``: the
+arguments, the checks, the console output and the error mapping, over library functions that
+take plain arguments. The module is imported only when its verb runs, so ``copskin --help``
+stays fast and a verb's heavy dependencies (MuJoCo, rsl-rl) load only when needed.
 
 Errors: a verb raises :class:`copskin.errors.UsageError` for a user's mistake (checked before
 it starts work); :func:`main` prints it as one line, ``copskin VERB: error: <message>``, on
