@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from copskin.errors import UsageError, user_input
 
-__all__ = ["key_values"]
+__all__ = ["key_values", "add_cop_estimator"]
 
 
 def key_values(items, flag: str) -> dict:
@@ -21,3 +21,17 @@ def key_values(items, flag: str) -> dict:
         with user_input(f"{flag} {kv!r}", (yaml.YAMLError,)):
             out[k.strip()] = yaml.safe_load(v)
     return out
+
+
+def add_cop_estimator(p, context: str = "") -> None:
+    """``--cop-method`` / ``--cop-normal``: the deploy observation's taxels → CoP estimator and
+    projection normal (``None`` by default: :func:`copskin.hardware.policy.deploy_estimator`);
+    ``context`` prefixes the help (e.g. ``"with --world emulator: "``)."""
+    p.add_argument("--cop-method", choices=("paper", "refined"), default=None,
+                   help=context + "taxels -> CoP estimator of the observation: refined (it recovers the contact the "
+                        "simulator reports, docs/world.md) or paper (the paper's weighted mean); default: the "
+                        "policy's own when it trained through the taxels (round trip / mask), else refined")
+    p.add_argument("--cop-normal", choices=("estimate", "surface"), default=None,
+                   help=context + "normal of the normal-only CoP force: the sensing surface's at the estimated point, "
+                        "as the simulator projects, or the estimator's n_cop (the paper's); default as --cop-method "
+                        "(else surface)")

@@ -60,6 +60,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from copskin.cli._args import add_cop_estimator
 from copskin.errors import (UsageError, input_file, nonnegative_int, output_file, port, positive_float, positive_int,
                             user_input)
 from copskin.hardware.bringup import BringupError, derive_max_age, first_frame, measure_rate, tare_at_rest
@@ -103,14 +104,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-contact-gate", action="store_true",
                         help="feed the CoP the raw taxel forces (default: connected active set + hysteresis, "
                              "no phantom contact from idle noise)")
-    parser.add_argument("--cop-method", choices=("paper", "refined"), default=None,
-                        help="taxels -> CoP estimator of the observation: refined (it recovers the contact the "
-                             "simulator reports, docs/world.md) or paper (the paper's weighted mean); default: the "
-                             "policy's own when it trained through the taxels (round trip / mask), else refined")
-    parser.add_argument("--cop-normal", choices=("estimate", "surface"), default=None,
-                        help="normal of the normal-only CoP force: the sensing surface's at the estimated point, as "
-                             "the simulator projects, or the estimator's n_cop (the paper's); default as --cop-method "
-                             "(else surface)")
+    add_cop_estimator(parser)
     parser.add_argument("--record", default=None, help="HDF5 file recording every tick")
     parser.add_argument("--viz", action="store_true",
                         help="serve the web viewer of the running loop (hand, targets, taxels, CoP, policy input)")

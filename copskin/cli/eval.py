@@ -37,7 +37,7 @@ from pathlib import Path
 import torch
 
 from copskin import tasks
-from copskin.cli._args import key_values
+from copskin.cli._args import add_cop_estimator, key_values
 from copskin.errors import UsageError, input_file, output_dir, positive_int, user_input
 from copskin.rl.config import RunConfig, check_run_dirs
 from copskin.rl.evaluate import evaluate_run, evaluate_runs, markdown_tables
@@ -65,14 +65,7 @@ def add_arguments(p) -> None:
     p.add_argument("--world-calibration", default="truth", metavar="truth|nominal|YAML",
                    help="with --world emulator: the skin calibration the client uses: 'truth' (the emulated skin's "
                         "true file), 'nominal' (none), or a calibration YAML (hw check / calibrate fit)")
-    p.add_argument("--cop-method", choices=("paper", "refined"), default=None,
-                   help="with --world emulator: the deploy observation's taxels -> CoP estimator (refined, or paper: "
-                        "the paper's weighted mean); default as copskin deploy: the policy's own when it trained "
-                        "through the taxels, else refined")
-    p.add_argument("--cop-normal", choices=("estimate", "surface"), default=None,
-                   help="with --world emulator: the normal of the normal-only CoP force: the sensing surface's at "
-                        "the estimated point, as the simulator projects, or the estimator's n_cop (the paper's); "
-                        "default as --cop-method (else surface)")
+    add_cop_estimator(p, "with --world emulator: ")
     p.add_argument("--observation", choices=("deploy", "oracle"), default="deploy",
                    help="with --world emulator: 'deploy' (taxels -> CoP, the hardware path) or 'oracle' (the "
                         "simulator's contact observation of the world's true state: a diagnostic)")
