@@ -1,29 +1,10 @@
 """``copskin deploy``: run an exported policy on a hand, at the policy rate, safely.
 
-Each control tick (the loop is :func:`copskin.hardware.deploy.run_loop`; rate from the
-export's sidecar ``policy.yaml``, 20 Hz for the paper's tasks):
-
-1. read the hand (joint angles ``q``) and the newest XELA frame (sensor-frame taxel forces
-   of every module, calibrated rotations applied by the client);
-2. build the actor observation with the training code's own pieces and order —
-   ``[q (16) | a_{t−1} (16) | contact encoding]`` (:func:`copskin.tactile.representations.encode`
-   of the CoP of the observed modules from :class:`~copskin.tactile.multi.MultiCoPModel`,
-   normal-only as in training, after the hardware contact gate of
-   :mod:`~copskin.hardware.contact_gate` unless ``--no-contact-gate``; ``taxel`` uses the
-   sensor-frame taxel forces), stacked over
-   ``history`` steps (oldest first) for MLP policies — and check that its layout equals the
-   sidecar's name by name before the first step;
-3. run the policy (ONNX Runtime or TorchScript; the recurrent state is carried across ticks);
-4. apply the training action pipeline (:func:`copskin.tasks.actions.apply_actions`: clip,
-   scale, EMA, add, clamp to the limits);
-5. pass the target through the :class:`~copskin.hardware.hand.SafetyLayer` (joint limits,
-   per-step change limit, torque caps; the watchdog holds position when joint or tactile data
-   are older than ``max_age``) and command the hand;
-6. optionally record the tick (:class:`~copskin.hardware.recorder.Recorder`): the wall-clock
-   Unix ``time`` (the schema's meaning of ``time``) and the ``monotonic`` clock of the tick, the XELA frame used (``xela_seq``,
-   ``xela_time`` server time, raw ``counts`` in module order, ``temp``), the joints, target,
-   action and observation — the one recording schema, so ``copskin emulate --source replay``
-   serves a deploy log and its rows line up with the server's clock.
+Each control tick is :func:`copskin.hardware.deploy.run_loop` (its module docstring lists the
+steps: hand and XELA frame read, the training observation, the policy, the action pipeline, the
+safety layer, the optional recording); the rate comes from the export's sidecar ``policy.yaml``
+(20 Hz for the paper's tasks). ``--no-contact-gate``, ``--cop-method`` and ``--cop-normal`` set
+how the observation's touch is estimated (:class:`~copskin.hardware.policy.ObservationBuilder`).
 
 Start-up (:mod:`copskin.hardware.bringup`): wait for the first valid frame (else fail with what arrived and
 why it was refused), measure the stream rate, derive the watchdog's ``--max-age`` from it

@@ -133,11 +133,18 @@ def _probe(args, console) -> int:
     return 0
 
 
+def _outputs(out) -> Path:
+    """Check ``--out`` and the ``.truth.yaml`` written beside it (the hidden parameters); returns
+    the latter's path."""
+    output_file(out, "--out")
+    truth = Path(str(out).removesuffix(".h5") + ".truth.yaml")
+    output_file(truth, "--out (its .truth.yaml)")
+    return truth
+
+
 def _simulate(args, console) -> int:
     input_file(args.plan, "PLAN")
-    output_file(args.out, "--out")
-    truth = Path(str(args.out).removesuffix(".h5") + ".truth.yaml")
-    output_file(truth, "--out (its .truth.yaml)")
+    truth = _outputs(args.out)
     with user_input(f"PLAN {args.plan}", fields={"path": "PLAN"}):
         plan = read_recording(args.plan, require_q=False)
     true = hidden_dynamics(plan.kp, plan.kv, seed=args.hidden_seed)
@@ -155,9 +162,7 @@ def _record(args, console) -> int:
     from copskin.hardware.world_config import WorldConfig, default_world_path
 
     input_file(args.plan, "PLAN")
-    output_file(args.out, "--out")
-    truth = Path(str(args.out).removesuffix(".h5") + ".truth.yaml")
-    output_file(truth, "--out (its .truth.yaml)")
+    truth = _outputs(args.out)
     world_path = args.world_config or default_world_path()
     input_file(world_path, "--world-config")
     with user_input(f"--world-config {world_path}"):

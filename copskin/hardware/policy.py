@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from copskin.robot.hand_data import JOINT_NAMES, MODULE_PLACEMENTS
-from copskin.robot.pads import pad_normals
+from copskin.robot.pads import surface_normal_force
 from copskin.tactile.cop import CoPResult
 from copskin.tactile.multi import MultiCoPModel
 from copskin.tactile.representations import encode, layout
@@ -204,8 +204,7 @@ class ObservationBuilder:
         with torch.no_grad():
             cop = self.cop.taxels_to_cop(taxels)
         if self.normal_only and self.cop_normal == "surface":
-            n = torch.from_numpy(np.stack([pad_normals(k, cop.point[i].numpy()) for i, k in enumerate(self._kinds)]))
-            force = (cop.force * n).sum(-1, keepdim=True) * n
+            force = surface_normal_force(cop.force, cop.point, self._kinds)
         else:
             force = cop.normal_force() if self.normal_only else cop.force
         on = cop.active.unsqueeze(-1)

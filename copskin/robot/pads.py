@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PadGeom", "PAD_GEOMS", "TIP_SHIELD", "TIP_FIT", "pad_normals", "pad_distance"]
+__all__ = ["PadGeom", "PAD_GEOMS", "TIP_SHIELD", "TIP_FIT", "pad_normals", "pad_distance", "surface_normal_force"]
 
 _MM = 1e-3
 #: the tactile core's curved-tip surface fit (m): a, b, c, z0, y0
@@ -103,3 +103,15 @@ def pad_normals(kind: str, points) -> np.ndarray:
                   (p[..., 2] - f["z0"]) / f["c"] ** 2], axis=-1)
     norm = np.linalg.norm(g, axis=-1, keepdims=True)
     return -g / np.maximum(norm, 1e-300)
+
+
+def surface_normal_force(force, point, kinds):
+    """``(f·n) n`` per module with ``n`` the module's inward sensing-surface normal at ``point``
+    (:func:`pad_normals`, what the simulator projects its contact force on): ``force``, ``point``
+    torch tensors ``(..., M, 3)`` in each module's frame, ``kinds`` the ``M`` module kinds."""
+    import torch
+
+    pts = point.detach().cpu().numpy()
+    n = torch.from_numpy(np.stack([pad_normals(k, pts[..., i, :]) for i, k in enumerate(kinds)], axis=-2))
+    n = n.to(force)
+    return (force * n).sum(-1, keepdim=True) * n

@@ -30,10 +30,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
 import torch
 
 from copskin.robot.hand_data import JOINT_NAMES
+from copskin.robot.pads import surface_normal_force
 from copskin.tactile.cop import CoPResult
 from copskin.tactile.multi import MultiCoPModel
 from copskin.tactile.representations import REPRESENTATIONS, encode, layout, mask_taxels, obs_dim
@@ -197,22 +197,14 @@ class ObservationPipeline:
             cop = self.cop_model.taxels_to_cop(taxels)
             force, point, active = cop.force, cop.point, cop.active
             if self.cfg.normal_only:
-                force = cop.normal_force() if self.cfg.cop_normal == "estimate" else self._surface_normal_force(cop)
+                force = (cop.normal_force() if self.cfg.cop_normal == "estimate"
+                         else surface_normal_force(cop.force, cop.point, self._kinds))
             force = torch.where(active.unsqueeze(-1), force, 0.0)
             point = torch.where(active.unsqueeze(-1), point, 0.0)
         if rep == "taxel":
             return encode("taxel", taxel_forces=taxels)
         cop = CoPResult(force=force, point=point, normal=torch.zeros_like(force), active=active)
         return encode(rep, cop)
-
-    def _surface_normal_force(self, cop: CoPResult) -> torch.Tensor:
-        """``(f·n) n`` with ``n`` the sensing surface's inward normal at each estimated point."""
-        from copskin.robot.pads import pad_normals
-
-        pts = cop.point.detach().numpy()
-        n = torch.from_numpy(np.stack([pad_normals(k, pts[:, i]) for i, k in enumerate(self._kinds)], axis=1))
-        n = n.to(cop.force)
-        return (cop.force * n).sum(-1, keepdim=True) * n
 
     def actor(self, prev_action: torch.Tensor) -> torch.Tensor:
         """The actor observation ``(N, actor_dim)`` float32."""
