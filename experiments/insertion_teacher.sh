@@ -8,12 +8,16 @@
 #      the peg slide in, ~0.5 s, and never to turn it)
 #   2. OUT/2: + the teacher-only yaw_alignment term (weight 1, scale 0.2 rad), 40 iterations
 #   3. OUT/3: yaw_alignment weight 2, scale 0.5 rad, 60 iterations
-#   4. OUT/4: chamfered heads (the default since), 100 iterations, ramp 10-110 -> the teacher
+#   4. OUT/4: chamfered heads (the default since), 100 iterations, ramp 10-110 (0.63 under the
+#      protocol: its action std had grown to 0.7-2.0, beyond the action clip at 1, so training
+#      acted far from the deterministic mean the evaluation runs)
+#   5. OUT/5: the full randomization from the start, action std reset to 0.5 and no entropy
+#      bonus (RecipeConfig teacher_rl), 100 iterations -> the teacher
 #
 #   experiments/insertion_teacher.sh OUT [SEED]
 #
 # Every stage resumes (rerun after an interruption). Then the students:
-#   experiments/insertion_teacher_student.sh OUT/4 SEED FINETUNE_ITERATIONS OBS ...
+#   experiments/insertion_teacher_student.sh OUT/5 SEED FINETUNE_ITERATIONS OBS ...
 set -euo pipefail
 OUT=${1:?OUT}; SEED=${2:-0}
 PY=${PY:-python}
@@ -34,3 +38,6 @@ stage "$OUT/3" 61 "[10,160]" "$OUT/2/$T/model_40.pt" \
       "{rewards.yaw_alignment.weight: 2.0, rewards.yaw_alignment.scale: 0.5}" --set chamfer=0
 stage "$OUT/4" 101 "[10,110]" "$OUT/3/$T/model_60.pt" \
       "{rewards.yaw_alignment.weight: 2.0, rewards.yaw_alignment.scale: 0.5}"
+stage "$OUT/5" 101 "[0,1]" "$OUT/4/$T/model_100.pt" \
+      "{rewards.yaw_alignment.weight: 2.0, rewards.yaw_alignment.scale: 0.5}" \
+      --recipe-set "teacher_rl={ppo.entropy_coef: 0.0, init_from_std: 0.5}"

@@ -237,6 +237,9 @@ class RunConfig:
     (:data:`ACTOR_OBS`); algorithm: ``ppo`` or ``distillation`` (the actor is the student; the
     teacher's checkpoint is ``teacher`` and its network is read from the ``run.yaml`` beside it);
     init_from: a checkpoint whose actor (or distilled student) starts this run's actor;
+    init_from_std: with ``init_from``, the action std the actor starts from instead of the
+    checkpoint's (0: keep it; a PPO actor whose std grew past the action clip acts far from its
+    deterministic mean, which is what the evaluation runs);
     critic_warmup: iterations at the start with the actor frozen, so a fresh critic learns the
     values of the initial policy before PPO moves it; stage: the recipe stage's name (logged);
     curriculum: the difficulty schedule (:class:`CurriculumConfig`)."""
@@ -260,6 +263,7 @@ class RunConfig:
     algorithm: str = "ppo"
     teacher: str = ""
     init_from: str = ""
+    init_from_std: float = 0.0
     critic_warmup: int = 0
     stage: str = ""
     teacher_obs: str = "teacher"
@@ -304,6 +308,9 @@ class RunConfig:
         if self.algorithm == "distillation" and not self.teacher:
             raise ValueError("RunConfig teacher: distillation needs the teacher's checkpoint (model_<k>.pt of a "
                              "run with actor_obs=teacher)")
+        if not self.init_from_std >= 0:
+            raise ValueError(f"RunConfig init_from_std: expected an action std >= 0 (0: the checkpoint's), got "
+                             f"{self.init_from_std}")
         if self.critic_warmup < 0:
             raise ValueError(f"RunConfig critic_warmup: expected >= 0 iterations, got {self.critic_warmup}")
         self.curriculum.validate()

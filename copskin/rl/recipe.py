@@ -29,6 +29,8 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
+from copskin.io.configs import set_dotted
+
 __all__ = ["RecipeConfig", "RECIPES", "teacher_student", "stage_dirs"]
 
 RECIPES = ("paper", "teacher-student")
@@ -58,6 +60,9 @@ class RecipeConfig:
     #: iterations with the actor frozen); empty: from scratch
     teacher_init: str = ""
     teacher_warmup: int = 10
+    #: run config overrides for the teacher stage (dotted :class:`~copskin.rl.config.RunConfig`
+    #: keys, as ``copskin train --rl``), e.g. ``{"ppo.entropy_coef": 0.0, "init_from_std": 0.4}``
+    teacher_rl: dict = dataclasses.field(default_factory=dict)
 
     def validate(self) -> None:
         for f in dataclasses.fields(self):
@@ -67,6 +72,9 @@ class RecipeConfig:
         if not isinstance(self.teacher_overrides, dict):
             raise ValueError(f"RecipeConfig teacher_overrides: expected a mapping of task overrides, got "
                              f"{self.teacher_overrides!r}")
+        if not isinstance(self.teacher_rl, dict):
+            raise ValueError(f"RecipeConfig teacher_rl: expected a mapping of run config overrides, got "
+                             f"{self.teacher_rl!r}")
         if self.teacher_init and not Path(self.teacher_init).is_file():
             raise ValueError(f"RecipeConfig teacher_init: expected a checkpoint file, got {self.teacher_init!r}")
         if self.teacher_iterations < 1 or self.distill_iterations < 1:
@@ -92,6 +100,12 @@ def _teacher_cfg(task: str, seed: int, rc: RecipeConfig, task_overrides: dict, n
     cfg.task_overrides.update(rc.teacher_overrides)
     if rc.teacher_init:
         cfg.init_from, cfg.critic_warmup = str(rc.teacher_init), rc.teacher_warmup
+    for k, v in rc.teacher_rl.items():
+        try:
+            set_dotted(cfg, k, v)
+        except (KeyError, AttributeError, TypeError, ValueError) as exc:
+            raise ValueError(f"RecipeConfig teacher_rl {k!r}: {exc}") from None
+    cfg.validate()
     return cfg
 
 

@@ -24,6 +24,8 @@ only rank 0 writes; each rank's environments are seeded ``seed + RANK``.
 
 from __future__ import annotations
 
+import math
+
 import contextlib
 import io
 import json
@@ -190,6 +192,21 @@ def initialize(runner, cfg: RunConfig, device: str) -> None:
             actor.load_state_dict(sd)
         except RuntimeError as exc:
             raise ValueError(f"init_from {path}: its network does not match this run's actor ({exc})") from None
+        if cfg.init_from_std > 0:
+            set_action_std(actor, cfg.init_from_std)
+
+
+def set_action_std(actor, std: float) -> None:
+    """Set every action's Gaussian std of ``actor`` to ``std`` (rsl-rl's ``GaussianDistribution``:
+    ``std_param``, or ``log_std_param`` for its log parametrization)."""
+    dist = getattr(actor, "distribution", None)
+    param = getattr(dist, "std_param", None)
+    if param is None and getattr(dist, "log_std_param", None) is not None:
+        param, std = dist.log_std_param, math.log(std)
+    if param is None:
+        raise ValueError("init_from_std: this actor has no Gaussian action std (distribution.std_param)")
+    with torch.no_grad():
+        param.fill_(std)
 
 
 def freeze_actor(alg, frozen: bool) -> None:

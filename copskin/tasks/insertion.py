@@ -27,9 +27,10 @@ hand_pose_deviation    ``1 − exp(−0.5 (‖q − q_default‖ / 0.2)²)``,   
                        ``q_default`` the stored grasp's joint angles
 =====================  ===================================================  ========
 
-One row is not the paper's and is off (weight 0) unless a run turns it on: ``yaw_alignment``
+Two rows are not the paper's and are off (weight 0) unless a run turns them on: ``lost_grasp``
+``1(dropped or released)`` on the step that ends the episode so, and ``yaw_alignment``
 ``exp(−0.5 (e / 0.2)²)``, ``e`` the peg's yaw off the nearest orientation that fits its hole
-(:meth:`InsertionTask.yaw_error`). The teacher → student recipe gives it to the privileged
+(:meth:`InsertionTask.yaw_error`). The teacher → student recipe gives them to the privileged
 teacher only (``RecipeConfig.teacher_overrides``): under Table 6 alone a teacher learned to
 let the peg slide down (0.5 s insertions) and never to turn it, failing every peg that did
 not start aligned (diamond, square, triangle ≤ 0.1 at full yaw range). The students are
@@ -151,6 +152,8 @@ class InsertionRewards:
     hand_pose_deviation: RewardTermCfg = reward_term(-1.0, 0.2)    # 1 − exp(−0.5 (‖Δq‖ / scale)²), rad
     #: not in Table 6 (weight 0: off): a shaping term for a privileged teacher only
     yaw_alignment: RewardTermCfg = reward_term(0.0, 0.2)           # exp(−0.5 (e_yaw / scale)²), rad
+    #: not in Table 6 (weight 0: off): a privileged teacher's penalty for losing the peg
+    lost_grasp: RewardTermCfg = reward_term(0.0)                   # 1(dropped or released), at the end
 
 
 @dataclass
@@ -546,7 +549,15 @@ def yaw_alignment(task: InsertionTask, scale: float) -> torch.Tensor:
     return torch.exp(-0.5 * (task.yaw_error() / scale) ** 2)
 
 
+def lost_grasp(task: InsertionTask, scale=None) -> torch.Tensor:
+    """``1`` on the step the episode ends because the peg was dropped or released
+    (:meth:`InsertionTask.dropped`); not in Table 6 (a teacher's penalty, weight 0 by default:
+    under Table 6 a lost peg only forfeits the future reward, and a teacher that let the peg
+    slide lost it in 37 % of the trials, docs/results.md)."""
+    return task.dropped().to(torch.float64)
+
+
 #: term name -> function of the task and the row's scale (InsertionTask.reward_functions)
 REWARD_FUNCTIONS = {f.__name__: f for f in (goal_distance, goal_reached, good_contact, rotation_deviation,
-                                            hand_pose_deviation, yaw_alignment)}
+                                            hand_pose_deviation, yaw_alignment, lost_grasp)}
 InsertionTask.reward_functions = REWARD_FUNCTIONS

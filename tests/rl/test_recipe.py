@@ -61,6 +61,31 @@ def test_init_from_and_critic_warmup_freeze_the_actor_only(tmp_path, small):
         train(bad, run_dir=tmp_path / "bad", console=False)
 
 
+def test_init_from_std_resets_the_action_std_only(tmp_path, small):
+    src = train(small(iterations=1, save_interval=1), run_dir=tmp_path / "src", console=False)
+    init = src["run_dir"] / "model_0.pt"
+    cfg = small(iterations=1, save_interval=1)
+    cfg.init_from, cfg.init_from_std, cfg.critic_warmup = str(init), 0.37, 1
+    d = train(cfg, run_dir=tmp_path / "ft", console=False)["run_dir"]
+    a, b = _actor(init), _actor(d / "model_0.pt")
+    assert torch.allclose(b["distribution.std_param"], torch.full_like(b["distribution.std_param"], 0.37))
+    assert not torch.allclose(a["distribution.std_param"], b["distribution.std_param"])
+    assert all(torch.equal(a[k], b[k]) for k in a if k != "distribution.std_param")
+    with pytest.raises(ValueError, match="init_from_std"):
+        RunConfig(init_from_std=-1.0).validate()
+
+
+def test_teacher_rl_overrides_reach_the_teacher_stage_only():
+    from copskin.rl.recipe import RecipeConfig, _teacher_cfg
+
+    rc = RecipeConfig(teacher_rl={"ppo.entropy_coef": 0.0, "init_from_std": 0.5})
+    cfg = _teacher_cfg("drop", 0, rc, {}, 1)
+    assert (cfg.ppo.entropy_coef, cfg.init_from_std) == (0.0, 0.5)
+    assert _teacher_cfg("drop", 0, RecipeConfig(), {}, 1).ppo.entropy_coef == 0.005
+    with pytest.raises(ValueError, match="teacher_rl 'ppo.entropy'"):
+        _teacher_cfg("drop", 0, RecipeConfig(teacher_rl={"ppo.entropy": 0.0}), {}, 1)
+
+
 def test_teacher_actor_reads_the_teacher_group(tmp_path, small):
     cfg = small(iterations=1, arch="mlp", history=1)
     cfg.actor_obs = "teacher"

@@ -137,7 +137,7 @@ def test_reward_terms_by_hand():
     weights = {t.name: t.weight for t in terms.values()}
     assert weights == {"goal_distance": 1.0, "goal_reached": 400.0, "good_contact": 0.25,
                        "rotation_deviation": -1.0, "hand_pose_deviation": -1.0,
-                       "yaw_alignment": 0.0}
+                       "yaw_alignment": 0.0, "lost_grasp": 0.0}
     # reading the terms changes nothing; the goal-reached reward is given once per episode
     assert torch.equal({t.name: t for t in e.reward_terms()}["goal_reached"].value, terms["goal_reached"].value)
     e.update_episode_state()
@@ -396,3 +396,30 @@ def test_yaw_alignment_is_off_by_default_and_peaks_when_aligned():
         assert abs(got - want) < 0.05, (yaw, got, want)
         assert terms["yaw_alignment"].weight == 1.0
     assert tasks.make_config("insertion", 1).rewards.yaw_alignment.weight == 0.0
+
+
+def test_lost_grasp_is_paid_once_on_the_step_the_peg_is_lost():
+    """The teacher's penalty row (off by default): with weight w the same release (thumb
+    opened) earns the same rewards as with w = 0 on every step but the one that ends the
+    episode, where it differs by w times the task's reward scale."""
+    from copskin.robot.hand_data import JOINT_NAMES
+
+    rewards = []
+    for w in (0.0, -10.0):
+        e = tasks.make("insertion", 1, "cop", 0, shape="circle", randomize=False, **{"rewards.lost_grasp.weight": w})
+        e.reset()
+        a = torch.zeros(1, 16)
+        a[0, JOINT_NAMES.index("thumb_0")] = -1.0
+        r = []
+        for _ in range(60):
+            _, rew, dones, _ = e.step(a)
+            r.append(float(rew[0]))
+            if bool(dones[0]):
+                break
+        rewards.append(r)
+    assert tasks.make_config("insertion", 1).rewards.lost_grasp.weight == 0.0
+    r0, r1 = rewards
+    assert len(r0) == len(r1) < 60
+    np.testing.assert_allclose(r1[:-1], r0[:-1], rtol=0, atol=1e-4)
+    scale = e.control_dt if e.cfg.reward_dt else 1.0
+    assert abs((r1[-1] - r0[-1]) - (-10.0 * scale)) < 1e-4 * max(1.0, abs(r0[-1]))

@@ -38,7 +38,8 @@ def test_insertion_defaults_are_table_6_and_7():
     cfg = InsertionConfig()
     assert _table(cfg) == {"goal_distance": (1.0, 0.015), "goal_reached": (400.0, None), "good_contact": (0.25, 1.0),
                            "rotation_deviation": (-1.0, 0.6), "hand_pose_deviation": (-1.0, 0.2),
-                           "yaw_alignment": (0.0, 0.2)}  # not the paper's: a teacher's shaping term, off
+                           "yaw_alignment": (0.0, 0.2),  # not the paper's: a teacher's shaping term, off
+                           "lost_grasp": (0.0, None)}    # not the paper's: a teacher's penalty, off
     r = cfg.randomization
     assert r.peg_mass == (0.03, 0.04)
     assert (r.peg_friction_static, r.peg_friction) == ((0.2, 0.4), (0.1, 0.2))

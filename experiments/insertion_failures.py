@@ -1,0 +1,128 @@
+"""Why an insertion policy fails: per trial, how its first episode ended (docs/results.md).
+
+    python experiments/insertion_failures.py RUN [--checkpoint CK] [--trials 10] [--json OUT]
+
+Runs the protocol's nominal condition (one batch of ``trials`` environments per shape, the
+evaluation seeds of ``copskin eval``, the 30 s cap, deterministic policy) and classifies the end
+of each first episode: ``success``; ``released`` (fewer than 2 tip pads for 0.25 s);
+``dropped`` (grasp pivot 5 cm off); ``tilted`` (> 1 rad), read from the last state before the end. With it, per trial: the
+yaw error to the hole at the start and at the end (rad, :meth:`InsertionTask.yaw_error`), the
+lowest goal distance reached (mm) and the end time (s). Prints a table per shape.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import math
+from pathlib import Path
+
+import torch
+
+
+def end_state(task) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Per environment: steps in a row not held, grasp pivot distance from where the palm holds
+    it (m), tilt (rad): the three quantities :meth:`InsertionTask.dropped` compares."""
+    from copskin.tasks.insertion import peg_tilt
+    from copskin.tasks.quat import quat_rotate_t
+
+    q = task.peg_quat()
+    c = task.peg_pos() + quat_rotate_t(q / q.norm(dim=-1, keepdim=True), task.pivot_p)
+    held_at = task.palm_pos + quat_rotate_t(task.palm_quat, task.hold_b)
+    return task.unheld_steps.clone(), (c - held_at).norm(dim=-1), peg_tilt(q)
+
+
+def reason(task, unheld: int, far: float, tilt: float) -> str:
+    """The failure a trial's last live state was heading to (the next step ended it)."""
+    if tilt > 0.8 * task.cfg.drop_tilt:
+        return "tilted"
+    if far > 0.8 * task.cfg.drop_distance:
+        return "dropped"
+    if (unheld + 1) * task.control_dt >= task.cfg.release_s - 1e-9:
+        return "released"
+    return "other"
+
+
+def run_shape(run_dir, ckpt, shape: str, trials: int, seed_offset: int) -> list[dict]:
+    from copskin.rl.protocol import protocol_for
+    from copskin.rl.runner import RunConfig, base_env, load_policy, make_env
+
+    cfg = RunConfig.load(Path(run_dir) / "run.yaml")
+    cap = protocol_for("insertion", task_overrides=cfg.task_overrides).eval_cap_s
+    env = make_env(cfg, seed_offset=seed_offset, num_envs=trials, shape=shape, episode_s=cap)
+    _, _, _, policy = load_policy(run_dir, ckpt, env=env)
+    task = base_env(env)
+    E = task.num_envs
+    yaw0 = task.yaw_error().clone()
+    dmin = task.goal_vector().norm(dim=-1).clone()
+    done = torch.zeros(E, dtype=torch.bool)
+    rec = [None] * E
+    policy.reset()
+    obs = env.get_observations()
+    with torch.inference_mode():
+        for step in range(int(task.max_episode_length) + 1):
+            obs, _, dones, _ = env.step(policy(obs))
+            dones = dones.bool()
+            for i in torch.nonzero(dones & ~done).flatten().tolist():
+                # the task has auto-reset i: its outcome was kept in last_success; the reason is
+                # read from the state the step ended in (kept by the wrapper before the reset)
+                rec[i] = {**(rec[i] or {}), "end_s": (step + 1) * task.control_dt,
+                          "success": bool(task.last_success[i])}
+            live = ~done & ~dones
+            dmin = torch.where(live, torch.minimum(dmin, task.goal_vector().norm(dim=-1)), dmin)
+            if bool(live.any()):
+                unheld, far, tilt = end_state(task)
+                yaw = task.yaw_error()
+                for i in torch.nonzero(live).flatten().tolist():
+                    rec_live = {"reason_next": reason(task, int(unheld[i]), float(far[i]), float(tilt[i])),
+                                "yaw_end": float(yaw[i])}
+                    rec[i] = rec_live if rec[i] is None else {**rec[i], **rec_live}
+            done |= dones
+            policy.reset(dones)
+            if bool(done.all()):
+                break
+    out = []
+    for i in range(E):
+        r = rec[i] or {}
+        out.append({"shape": shape, "success": bool(r.get("success", False)), "end_s": r.get("end_s", math.nan),
+                    "yaw_start": float(yaw0[i]), "yaw_end": r.get("yaw_end", math.nan),
+                    "dmin_mm": 1e3 * float(dmin[i]), "state_before_end": r.get("reason_next", "")})
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("run")
+    p.add_argument("--checkpoint", default=None)
+    p.add_argument("--trials", type=int, default=10)
+    p.add_argument("--json", default=None)
+    a = p.parse_args(argv)
+    torch.set_num_threads(1)
+    from copskin.rl.protocol import EVAL_SEED_OFFSET
+    from copskin.rl.runner import latest_checkpoint
+    from copskin.tasks import shapes as S
+
+    ckpt = Path(a.checkpoint) if a.checkpoint else latest_checkpoint(a.run)
+    rows = []
+    for k, shape in enumerate(S.SHAPES):
+        rows += run_shape(a.run, ckpt, shape, a.trials, EVAL_SEED_OFFSET + k)
+        sh = [r for r in rows if r["shape"] == shape]
+        ok = sum(r["success"] for r in sh)
+        fails = [r for r in sh if not r["success"]]
+        print(f"{shape:9s} success {ok}/{len(sh)}  |yaw0| ok {_m([abs(r['yaw_start']) for r in sh if r['success']])}"
+              f" fail {_m([abs(r['yaw_start']) for r in fails])}  fail end_s {_m([r['end_s'] for r in fails])}"
+              f"  fail |yaw_end| {_m([abs(r['yaw_end']) for r in fails])}  fail dmin mm {_m([r['dmin_mm'] for r in fails])}"
+              f"  before end: {sorted(collections.Counter(r['state_before_end'] for r in fails).items())}")
+    if a.json:
+        Path(a.json).write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+def _m(x) -> str:
+    x = [v for v in x if not math.isnan(v)]
+    return f"{sum(x) / len(x):5.2f}" if x else "  -  "
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
