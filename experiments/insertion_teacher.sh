@@ -11,8 +11,11 @@
 #   4. OUT/4: chamfered heads (the default since), 100 iterations, ramp 10-110 (0.63 under the
 #      protocol: its action std had grown to 0.7-2.0, beyond the action clip at 1, so training
 #      acted far from the deterministic mean the evaluation runs)
-#   5. OUT/5: the full randomization from the start, action std reset to 0.5 and no entropy
-#      bonus (RecipeConfig teacher_rl), 100 iterations -> the teacher
+#   5. OUT/5: the hole's 8 mm lead-in (lead_in=0.008; measured on stage 4's teacher without
+#      retraining: 0.69 -> 0.78 success), the full randomization from the start, action std
+#      reset to 0.5 and no entropy bonus (RecipeConfig teacher_rl), the teacher-only lost_grasp
+#      penalty -100 (22 of stage 4's 23 failed trials released the peg), 100 iterations
+#      -> the teacher
 #
 #   experiments/insertion_teacher.sh OUT [SEED]
 #
@@ -39,5 +42,5 @@ stage "$OUT/3" 61 "[10,160]" "$OUT/2/$T/model_40.pt" \
 stage "$OUT/4" 101 "[10,110]" "$OUT/3/$T/model_60.pt" \
       "{rewards.yaw_alignment.weight: 2.0, rewards.yaw_alignment.scale: 0.5}"
 stage "$OUT/5" 101 "[0,1]" "$OUT/4/$T/model_100.pt" \
-      "{rewards.yaw_alignment.weight: 2.0, rewards.yaw_alignment.scale: 0.5}" \
-      --recipe-set "teacher_rl={ppo.entropy_coef: 0.0, init_from_std: 0.5}"
+      "{rewards.yaw_alignment.weight: 2.0, rewards.yaw_alignment.scale: 0.5, rewards.lost_grasp.weight: -100.0}" \
+      --recipe-set "teacher_rl={ppo.entropy_coef: 0.0, init_from_std: 0.5}" --set lead_in=0.008

@@ -213,6 +213,7 @@ class InsertionConfig(TaskConfig):
     hand_lift: bool = False
     taxel_sites: bool = False
     chamfer: float = S.CHAMFER_HEIGHT
+    lead_in: float = 0.0
     collide: str = "grasp"
     randomization: InsertionRandomization = field(default_factory=InsertionRandomization)
     rewards: InsertionRewards = field(default_factory=InsertionRewards)
@@ -230,6 +231,9 @@ class InsertionConfig(TaskConfig):
         if not 0.0 <= self.chamfer < S.HEAD_HEIGHT:
             raise ValueError(f"InsertionConfig chamfer: expected 0 <= chamfer < {S.HEAD_HEIGHT} m (the head's "
                              f"height), got {self.chamfer}")
+        if not 0.0 <= self.lead_in < S.WALL:
+            raise ValueError(f"InsertionConfig lead_in: expected 0 <= lead_in < {S.WALL} m (the wall's "
+                             f"thickness), got {self.lead_in}")
         if not self.release_s >= 0:
             raise ValueError(f"InsertionConfig release_s: expected a duration >= 0 (s), got {self.release_s}")
         if not self.ood_shift >= 0:
@@ -251,7 +255,8 @@ class InsertionTask(Task):
         import dataclasses
 
         self.grasps, self.scene_cfg = load_grasps(self.cfg.grasp_file or GRASP_FILE)
-        self.scene_cfg = dataclasses.replace(self.scene_cfg, chamfer=float(self.cfg.chamfer))
+        self.scene_cfg = dataclasses.replace(self.scene_cfg, chamfer=float(self.cfg.chamfer),
+                                             lead_in=float(self.cfg.lead_in))
         missing = [s for s in S.SHAPES if s not in self.grasps]
         if missing:
             raise ValueError(f"InsertionTask: the grasp file lacks shapes {missing}")

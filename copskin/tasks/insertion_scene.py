@@ -99,6 +99,7 @@ class InsertionSceneConfig:
         self_collision: hand–hand collisions.
         peg_density: density of the peg for its mass properties (kg/m³; a task sets the mass).
         chamfer: height (m) of the heads' chamfered tips (:mod:`.shapes`; 0: straight prisms).
+        lead_in: width (m) of the hole's funnel mouth (:mod:`.shapes`; 0: a plain hole).
     """
 
     palm_pos: Sequence[float] = (0.0, 0.0, 0.30)
@@ -110,6 +111,7 @@ class InsertionSceneConfig:
     self_collision: bool = True
     peg_density: float = 400.0
     chamfer: float = S.CHAMFER_HEIGHT
+    lead_in: float = 0.0
 
     def to_dict(self) -> dict:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
@@ -157,7 +159,7 @@ def add_objects(spec, cfg: InsertionSceneConfig, shapes: Sequence[str] = S.SHAPE
     split = collide == "grasp"
     spec.worldbody.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.3, 0.3, 0.02],
                             pos=[hx, hy, float(cfg.table_top) - 0.02], rgba=(0.55, 0.45, 0.35, 1.0))
-    S.add_hole(spec, shapes, pos=(hx, hy, cfg.hole_floor), shape_bodies=split)
+    S.add_hole(spec, shapes, pos=(hx, hy, cfg.hole_floor), shape_bodies=split, lead_in=float(cfg.lead_in))
     S.add_peg(spec, shapes, pos=(hx, hy, cfg.hole_floor + S.HOLE_DEPTH + 0.01), density=float(cfg.peg_density),
               chamfer=float(cfg.chamfer))
     spec.worldbody.add_camera(name="side", pos=[0.05, -0.45, 0.25], xyaxes=[1, 0, 0, 0, 0.3, 1])
@@ -242,8 +244,16 @@ class SceneIds:
                    peg_dof=int(model.jnt_dofadr[pj]), palm_body=model.body("palm").id,
                    hole_body=model.body("hole").id,
                    head_geoms={s: model.geom(S.peg_geom_names(s)[0]).id for s in shapes},
-                   wall_geoms={s: np.array([model.geom(g).id for g in S.hole_geom_names(s)]) for s in shapes},
+                   wall_geoms={s: np.array([model.geom(g).id for g in S.hole_geom_names(s, _lead_in(model, s))])
+                               for s in shapes},
                    wall_bodies={s: body(f"hole/{s}") for s in shapes})
+
+
+def _lead_in(model, shape: str) -> float:
+    """A positive number when the compiled ``model`` has ``shape``'s funnel pieces, else 0."""
+    import mujoco
+
+    return 1e-3 if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"hole/{shape}/lead0") >= 0 else 0.0
 
 
 @functools.lru_cache(maxsize=None)

@@ -48,6 +48,15 @@ the corner (``T·tan(θ/2)``, ``θ`` the exterior angle). Each box lies in the o
 its edge and ``Q`` in the inner half-plane of every edge (convexity), so no wall enters the hole.
 Under the walls a floor plate (80 × 80 × 4 mm, top face at ``z = 0``) closes the hole.
 
+Lead-in (``add_hole(lead_in=w)``, ``w > 0``; 0 is the plain hole above, bit for bit): the top
+``LEAD_IN_DEPTH`` = 6 mm of the walls is a funnel that widens the mouth by ``w`` on every side
+(the inner face slopes from ``Q`` at ``z = HOLE_DEPTH − LEAD_IN_DEPTH`` to ``Q`` offset outward by
+``w`` at the rim), one convex piece per edge (:func:`lead_in_pieces`) between the two
+corners' miter planes, so the pieces close the funnel without entering it; the boxes below are
+``HOLE_DEPTH − LEAD_IN_DEPTH`` high. Why: the hand's position noise and the peg's tilt put the
+head 4–10 mm off the hole's axis at the reset, where the chamfered tip enters only within
+~1.5 mm; a countersunk mouth, the usual design of an assembly hole, guides it in.
+
 A peg is *inserted* when its frame origin is at the hole frame origin: head bottom on the floor.
 """
 
@@ -61,7 +70,7 @@ import numpy as np
 from copskin.robot.spatial import quat_from_matrix, rot_z
 
 __all__ = ["CHAMFER_HEIGHT", "CHAMFER_FIT", "tip_scale", "inradius", "SHAPES", "SYMMETRY", "HEAD_HEIGHT", "HANDLE_RADIUS", "HANDLE_LENGTH", "PEG_LENGTH", "HOLE_DEPTH",
-           "WALL", "FLOOR_HALF", "FLOOR_THICKNESS", "CLEARANCE", "CURVE_SEGMENTS", "head_profile",
+           "WALL", "LEAD_IN_DEPTH", "lead_in_pieces", "FLOOR_HALF", "FLOOR_THICKNESS", "CLEARANCE", "CURVE_SEGMENTS", "head_profile",
            "hole_profile", "wall_boxes", "WallBox", "add_peg", "add_hole", "peg_geom_names",
            "hole_geom_names", "check_shape"]
 
@@ -79,6 +88,7 @@ WALL = 15 * _MM
 FLOOR_HALF = 40 * _MM
 FLOOR_THICKNESS = 4 * _MM
 CLEARANCE = 1.1
+LEAD_IN_DEPTH = 6 * _MM
 CURVE_SEGMENTS = 32
 CHAMFER_HEIGHT = 8 * _MM
 CHAMFER_FIT = 0.9
@@ -140,10 +150,12 @@ class WallBox:
     half: np.ndarray
 
 
-def wall_boxes(shape: str) -> list[WallBox]:
-    """One box per edge of :func:`hole_profile` (see the module docstring)."""
+def wall_boxes(shape: str, lead_in: float = 0.0) -> list[WallBox]:
+    """One box per edge of :func:`hole_profile` (see the module docstring); with a ``lead_in``
+    the boxes stop ``LEAD_IN_DEPTH`` below the rim."""
     q = hole_profile(shape)
     n = len(q)
+    height = HOLE_DEPTH - (LEAD_IN_DEPTH if _check_lead_in(lead_in) > 0 else 0.0)
     out = []
     for k in range(n):
         a, b = q[k], q[(k + 1) % n]
@@ -158,9 +170,47 @@ def wall_boxes(shape: str) -> list[WallBox]:
             theta = math.atan2(u[0] * v[1] - u[1] * v[0], float(u @ v))
             ext.append(WALL * math.tan(abs(theta) / 2))
         mid = 0.5 * (a + b) + normal * (WALL / 2) + t * (ext[1] - ext[0]) / 2
-        half = np.array([length / 2 + (ext[0] + ext[1]) / 2, WALL / 2, HOLE_DEPTH / 2])
-        out.append(WallBox(centre=np.array([mid[0], mid[1], HOLE_DEPTH / 2]), angle=math.atan2(t[1], t[0]),
+        half = np.array([length / 2 + (ext[0] + ext[1]) / 2, WALL / 2, height / 2])
+        out.append(WallBox(centre=np.array([mid[0], mid[1], height / 2]), angle=math.atan2(t[1], t[0]),
                            half=half))
+    return out
+
+
+def _check_lead_in(lead_in: float) -> float:
+    if not 0.0 <= lead_in < WALL:
+        raise ValueError(f"lead_in: expected a funnel width 0 <= w < {WALL} m (the wall's thickness), got {lead_in}")
+    return float(lead_in)
+
+
+def _miters(q: np.ndarray) -> np.ndarray:
+    """``(n, 2)`` per vertex of the counter-clockwise convex polygon ``q``: the vector ``m`` with
+    ``q + d·m`` at distance ``d`` outside both edge lines through the vertex,
+    ``m = (n₁ + n₂) / (1 + n₁·n₂)`` (``n₁, n₂`` the edges' outward unit normals)."""
+    e = np.roll(q, -1, axis=0) - q
+    nrm = np.stack([e[:, 1], -e[:, 0]], -1) / np.linalg.norm(e, axis=1, keepdims=True)
+    n_prev = np.roll(nrm, 1, axis=0)
+    return (n_prev + nrm) / (1.0 + np.sum(n_prev * nrm, axis=1, keepdims=True))
+
+
+def lead_in_pieces(shape: str, lead_in: float) -> list[np.ndarray]:
+    """The funnel (module docstring): per edge ``(a, b)`` of :func:`hole_profile`, the ``(8, 3)``
+    vertices (m, hole frame) of its convex piece: ``a, b`` at ``z₀ = HOLE_DEPTH − LEAD_IN_DEPTH``,
+    ``a + w·mₐ, b + w·m_b`` at the rim (the sloped inner face), and ``a + T·mₐ, b + T·m_b`` at
+    ``z₀`` and at the rim (the outer face, ``T = WALL``); ``m`` the corners' miter vectors
+    (:func:`_miters`), so neighbouring pieces share their end planes. Empty for ``lead_in = 0``."""
+    w = _check_lead_in(lead_in)
+    if w == 0:
+        return []
+    q = hole_profile(shape)
+    m = _miters(q)
+    z0, z1 = HOLE_DEPTH - LEAD_IN_DEPTH, HOLE_DEPTH
+    out = []
+    for k in range(len(q)):
+        j = (k + 1) % len(q)
+        pts = [(q[k], z0), (q[j], z0), (q[k] + w * m[k], z1), (q[j] + w * m[j], z1),
+               (q[k] + WALL * m[k], z1), (q[j] + WALL * m[j], z1), (q[k] + WALL * m[k], z0),
+               (q[j] + WALL * m[j], z0)]
+        out.append(np.array([[p[0], p[1], z] for p, z in pts]))
     return out
 
 
@@ -169,9 +219,12 @@ def peg_geom_names(shape: str) -> tuple[str, str]:
     return f"peg/head/{check_shape(shape)}", "peg/handle"
 
 
-def hole_geom_names(shape: str) -> tuple[str, ...]:
-    """Names of the wall geoms of ``shape``'s hole (the floor ``hole/floor`` is shared)."""
-    return tuple(f"hole/{check_shape(shape)}/{k}" for k in range(len(hole_profile(shape))))
+def hole_geom_names(shape: str, lead_in: float = 0.0) -> tuple[str, ...]:
+    """Names of the wall geoms of ``shape``'s hole (the floor ``hole/floor`` is shared): the
+    boxes, then with a ``lead_in`` the funnel's pieces ``hole/<shape>/lead<k>``."""
+    n = len(hole_profile(check_shape(shape)))
+    lead = tuple(f"hole/{shape}/lead{k}" for k in range(n)) if _check_lead_in(lead_in) > 0 else ()
+    return tuple(f"hole/{shape}/{k}" for k in range(n)) + lead
 
 
 def inradius(profile: np.ndarray) -> float:
@@ -244,16 +297,18 @@ def add_peg(spec, shapes=SHAPES, name: str = "peg", pos=(0.0, 0.0, 0.0), quat=(1
 
 
 def add_hole(spec, shapes=SHAPES, name: str = "hole", pos=(0.0, 0.0, 0.0), yaw: float = 0.0,
-             friction=(0.2, 0.005, 0.0001), shape_bodies: bool = False):
+             friction=(0.2, 0.005, 0.0001), shape_bodies: bool = False, lead_in: float = 0.0):
     """Add a static body ``name`` (no joint: fixed to the world / table) at ``pos`` with ``yaw``
     (rad) about ``z``: the floor plate ``<name>/floor`` and the walls of every shape in
     ``shapes`` (geoms ``<name>/<shape>/<k>``, boxes). ``pos`` is the floor's top centre (the
     hole frame origin). ``shape_bodies``: each shape's walls on their own static child body
     ``<name>/<shape>`` (the same frame), so that a scene can switch a wall set off at the body
-    level (:func:`copskin.tasks.insertion_scene.select_shapes`). Returns the body."""
+    level (:func:`copskin.tasks.insertion_scene.select_shapes`). ``lead_in`` (m): the funnel's
+    width (module docstring; 0: none), convex meshes ``<name>/<shape>/lead<k>``. Returns the body."""
     import mujoco
 
     shapes = tuple(check_shape(s) for s in shapes)
+    _check_lead_in(lead_in)
     body = spec.worldbody.add_body(name=name, pos=list(map(float, pos)),
                                    quat=quat_from_matrix(rot_z(float(yaw))).tolist())
     body.add_geom(name=f"{name}/floor", type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -261,9 +316,13 @@ def add_hole(spec, shapes=SHAPES, name: str = "hole", pos=(0.0, 0.0, 0.0), yaw: 
                   friction=list(friction), rgba=_HOLE_RGBA)
     for s in shapes:
         parent = body.add_body(name=f"{name}/{s}") if shape_bodies else body
-        for k, w in enumerate(wall_boxes(s)):
+        for k, w in enumerate(wall_boxes(s, lead_in)):
             parent.add_geom(name=f"{name}/{s}/{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=w.half.tolist(),
                             pos=w.centre.tolist(), quat=quat_from_matrix(rot_z(w.angle)).tolist(),
+                            friction=list(friction), rgba=_HOLE_RGBA)
+        for k, v in enumerate(lead_in_pieces(s, lead_in)):
+            mesh = spec.add_mesh(name=f"{name}/{s}/lead{k}", uservert=v.ravel().tolist())
+            parent.add_geom(name=f"{name}/{s}/lead{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name,
                             friction=list(friction), rgba=_HOLE_RGBA)
     body.add_site(name=f"{name}/origin", size=[0.002, 0.002, 0.002], group=4, rgba=(0, 1, 0, 1))
     return body

@@ -155,3 +155,65 @@ def test_chamfered_tip_fits_the_hole_at_any_yaw(shape):
 def test_chamfered_aligned_peg_reaches_the_bottom():
     for shape in S.SHAPES:
         assert abs(_drop(shape, 0.0, "free", S.CHAMFER_HEIGHT)[2]) < 0.5e-3
+
+
+@pytest.mark.parametrize("shape", S.SHAPES)
+def test_lead_in_pieces_form_a_closed_funnel_outside_the_hole(shape):
+    """Each piece: its bottom inner edge on its hole edge, its sloped face ``w`` outside the
+    edge's line at the rim, nothing inside the hole below the funnel or inside the funnel's
+    free region; neighbouring pieces share their corner points (the funnel is closed)."""
+    w = 0.008
+    q = S.hole_profile(shape)
+    pieces = S.lead_in_pieces(shape, w)
+    assert len(pieces) == len(q) and S.lead_in_pieces(shape, 0.0) == []
+    z0, z1 = S.HOLE_DEPTH - S.LEAD_IN_DEPTH, S.HOLE_DEPTH
+    edges = list(_edges(q))
+    for k, (v, (a, b, n)) in enumerate(zip(pieces, edges)):
+        np.testing.assert_allclose(v[:2, :2], [a, b], atol=1e-15)
+        assert np.all(np.isin(np.round(v[:, 2], 12), np.round([z0, z1], 12)))
+        # the sloped face: distance from the edge's line grows linearly to w at the rim
+        np.testing.assert_allclose((v[2:4, :2] - a) @ n, [w, w], atol=1e-12)
+        # no vertex inside the hole's region (every point of the piece is outside this edge)
+        assert np.all((v[:, :2] - a) @ n >= -1e-12)
+        # the free funnel at height z is Q offset by w (z - z0) / LEAD_IN_DEPTH: the piece's
+        # vertices at each height are outside every edge line offset so (no intrusion)
+        for z in (z0, z1):
+            off = w * (z - z0) / S.LEAD_IN_DEPTH
+            pts = v[np.isclose(v[:, 2], z), :2]
+            assert np.all(np.max(np.stack([(pts - a2) @ n2 for a2, _, n2 in edges]), axis=0) >= off - 1e-12)
+        nxt = pieces[(k + 1) % len(q)]
+        np.testing.assert_allclose(v[[1, 3, 5, 7]], nxt[[0, 2, 4, 6]], atol=1e-15)
+    # the boxes below stop where the funnel starts; lead_in=0 is the plain hole
+    assert all(bx.half[2] * 2 == pytest.approx(z0) for bx in S.wall_boxes(shape, w))
+    for a_, b_ in zip(S.wall_boxes(shape), S.wall_boxes(shape, 0.0)):
+        assert np.array_equal(a_.centre, b_.centre) and np.array_equal(a_.half, b_.half)
+    with pytest.raises(ValueError, match="lead_in"):
+        S.lead_in_pieces(shape, S.WALL)
+
+
+def _drop_offset(shape, dx, lead_in):
+    """A chamfered peg released 3 mm above the rim, its axis ``dx`` (m) off the hole's, free to
+    translate (three slide joints, no rotation: a compliant grasp that keeps it upright): the
+    height (m) of its frame above the floor after 0.8 s."""
+    mujoco = pytest.importorskip("mujoco")
+
+    spec = mujoco.MjSpec()
+    spec.compiler.degree = False
+    spec.option.timestep = 0.002
+    S.add_hole(spec, [shape], lead_in=lead_in)
+    body = S.add_peg(spec, [shape], pos=(dx, 0, S.HOLE_DEPTH + 0.003), chamfer=S.CHAMFER_HEIGHT, joint="slide")
+    for axis in ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0]):
+        body.add_joint(type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    for _ in range(400):
+        mujoco.mj_step(model, data)
+    return float(data.body("peg").xpos[2])
+
+
+@pytest.mark.parametrize("shape", ["circle", "hexagon"])
+def test_the_lead_in_guides_an_offset_peg_into_its_hole(shape):
+    """6 mm off the axis (the chamfered tip alone enters within ~1.5 mm): the upright peg stays
+    on the plain hole's rim and slides down the lead-in's funnel to the floor."""
+    assert _drop_offset(shape, 0.006, 0.0) > S.HOLE_DEPTH * 0.6
+    assert abs(_drop_offset(shape, 0.006, 0.008)) < 1e-3
