@@ -46,6 +46,11 @@ Noise levels: ``σ_τ`` the idle frames' torque RMS about their tare, ``σ_f`` t
 reading std (both measured from the recording, :func:`.problem.prepare`), unless given.
 Uncertainty: the rotation block of ``A⁻¹`` (reduced Gauss–Newton matrix, all couplings kept)
 scaled by the reduced χ², worst axis → ``angle_std_deg``.
+
+Code: the model (fixed data, unknowns, residuals, cost, Gauss–Newton blocks) is
+:mod:`.joint_model`, the Schur-complement step :mod:`.schur`; this module holds the options, the
+result, the start, the Levenberg–Marquardt loop and the uncertainty, and :func:`refine_joint`
+drives them.
 """
 
 from __future__ import annotations
@@ -54,14 +59,14 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import roma
 import torch
 
 from copskin.tactile.cop import DEFAULT_SIGMA_PER_PITCH
-from copskin.tactile.spread import apply_m, spread_model
 from copskin.tactile.surface import DELTA_PER_PITCH
 
+from . import joint_model as jm
 from .problem import FitProblem
+from .schur import block_pinv, reduced_system, schur_step
 
 __all__ = ["JointConfig", "JointResult", "refine_joint", "GAINS", "MODELS"]
 
@@ -71,7 +76,6 @@ GAINS = ("none", "global", "taxel")
 #: ``κ_i`` (an elastic layer whose kernel keeps the load's direction): only the part of each
 #: rotated reading across the force direction is a residual
 MODELS = ("cop", "parallel")
-_FD = 1e-6  # m, central-difference step of ∂M f/∂p
 
 
 @dataclass
@@ -132,7 +136,7 @@ class JointResult:
     torque and reading residuals of the joint model, the reduced χ², ``angle_std_deg (N,)`` and
     the tare correction ``tare_offset (G, 4)`` (N·m, added to the tared torques' model; ``None``
     when not estimated) with ``tare_note`` saying why not; ``dropped_directions``: per-frame
-    directions that carried no information at the solution (:func:`_block_pinv`)."""
+    directions that carried no information at the solution (:func:`.schur.block_pinv`)."""
 
     rotations: torch.Tensor
     gains: torch.Tensor
@@ -151,40 +155,6 @@ class JointResult:
     dropped_directions: int = 0
 
 
-def _torque_basis(problem: FitProblem, p0: torch.Tensor):
-    """``C₀ (S, 4, 3)`` at ``p0`` and ``D (S, 3, 4, 3)``: ``C(p) = C₀ + Σ_k (p − p₀)_k D_k``."""
-    kin, q = problem.kinematics, problem.q
-    if kin is None or q is None:
-        raise ValueError("refine_joint problem: needs the hand kinematics and joint angles (use prepare())")
-    h = 0.01
-    p = p0.detach().numpy()
-    C0 = kin.torque_maps(q, p)
-    D = np.stack([(kin.torque_maps(q, p + h * np.eye(3)[k]) - C0) / h for k in range(3)], 1)
-    return torch.from_numpy(C0), torch.from_numpy(D)
-
-
-def _block_pinv(V: torch.Tensor, rtol: float = 1e-10) -> tuple[torch.Tensor, int]:
-    """Pseudo-inverse of symmetric positive semi-definite blocks ``V (S, k, k)`` and the number
-    of directions dropped. Per block ``V = Σ_j λ_j e_j e_jᵀ`` (``eigh``); directions with
-    ``λ_j ≤ rtol · max_j |λ_j|`` carry no information (a frame whose torques see nothing leaves
-    the force along its readings' direction free in the parallel model) and get 0 instead of
-    ``1/λ_j``: the frame then contributes nothing along them, where ``inv`` (issue 16, item 5)
-    raised on a singular block or returned ``~1/eps`` entries that leaked into the reduced
-    system through rounding."""
-    lam, vec = torch.linalg.eigh(V)
-    keep = lam > rtol * lam.abs().amax(-1, keepdim=True).clamp_min(1e-300)
-    inv = torch.where(keep, 1.0 / torch.where(keep, lam, torch.ones_like(lam)), torch.zeros_like(lam))
-    return (vec * inv.unsqueeze(-2)) @ vec.transpose(-1, -2), int((~keep).sum())
-
-
-def _skew(u: torch.Tensor) -> torch.Tensor:
-    """``[u]× (..., 3, 3)``."""
-    z = torch.zeros_like(u[..., 0])
-    return torch.stack([torch.stack([z, -u[..., 2], u[..., 1]], -1),
-                        torch.stack([u[..., 2], z, -u[..., 0]], -1),
-                        torch.stack([-u[..., 1], u[..., 0], z], -1)], -2)
-
-
 def _gain_map(N: int, gains: str) -> torch.Tensor:
     """``E (4N, P)``: the free parameters ``φ`` → per-taxel ``θ_i = (ω_i, log s_i)``."""
     cols = 3 * N + {"none": 0, "global": 1, "taxel": N}[gains]
@@ -199,172 +169,102 @@ def _gain_map(N: int, gains: str) -> torch.Tensor:
     return E
 
 
-def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0,
-                 config: JointConfig | None = None, forces: torch.Tensor | None = None,
-                 progress=None) -> JointResult:
-    """Maximum-likelihood refinement from ``rotations (N, 3, 3)`` and a global ``gain`` (see the
-    module docstring). ``forces (S, 3)``: the start of the per-frame forces (default: least
-    squares of the torques, ``f = C⁺ τ``); points start at ``problem.points``."""
-    cfg = config or JointConfig()
-    cfg.validate()
-    arr = problem.array
-    pos, nrm = arr.geometry(torch.float64)
-    S, N = problem.num_samples, arr.num_taxels
-    sigma = torch.full((S,), cfg.sigma_per_pitch * arr.pitch, dtype=torch.float64)
-    delta = DELTA_PER_PITCH * arr.pitch
+def _noise_levels(problem: FitProblem, cfg: JointConfig):
+    """``(σ_τ, σ_f)``: the config's, else the idle frames' torque RMS and reading std."""
     st = cfg.tau_noise or problem.counts.get("idle_tau_rms")
     sf = cfg.taxel_noise or problem.counts.get("idle_taxel_std")
     if not st or not sf:
         raise ValueError("refine_joint: the torque and taxel noise levels are unknown (no idle frames in the "
                          "recording); give JointConfig tau_noise and taxel_noise")
-    a = problem.forces_t
-    tau = problem.tau
-    p0 = problem.points.clone()
-    C0, D = _torque_basis(problem, p0)
-    parallel = cfg.model == "parallel"
-    E = _gain_map(N, "none" if parallel else cfg.gains)  # κ absorbs any reading gain
-    eye3 = torch.eye(3, dtype=torch.float64)
+    return st, sf
 
+
+def _tare_groups(problem: FitProblem, cfg: JointConfig, st: float) -> jm.Tare:
+    """The tare groups to correct (module docstring): none when ``cfg.tare`` is off, the
+    recording gave its own tare, or there are more than ``max_tare_groups``."""
+    if not cfg.tare:
+        return jm.Tare(note="off")
+    if problem.tare_group is None or problem.tare_frames is None:
+        return jm.Tare(note="the recording gave its own tau_tare")
+    if len(problem.tare_frames) > int(cfg.max_tare_groups):
+        return jm.Tare(note=(f"not corrected: {len(problem.tare_frames)} tare groups (calibration poses) > "
+                             f"max_tare_groups {cfg.max_tare_groups}"))
+    S, G = problem.num_samples, len(problem.tare_frames)
+    grp = torch.from_numpy(np.asarray(problem.tare_group, dtype=np.int64))
+    sb = float(st) / torch.sqrt(torch.from_numpy(np.asarray(problem.tare_frames, dtype=np.float64)))  # (G,)
+    onehot = torch.zeros(S, G, dtype=torch.float64)
+    onehot[torch.arange(S), grp] = 1.0
+    return jm.Tare(G, "", grp, sb, onehot)
+
+
+def _joint_model(problem: FitProblem, cfg: JointConfig, st: float, sf: float) -> jm.JointModel:
+    """The fixed data of the cost from ``problem`` (points start at ``problem.points``)."""
+    arr = problem.array
+    pos, nrm = arr.geometry(torch.float64)
+    p0 = problem.points.clone()
+    C0, D = jm.torque_basis(problem, p0)
+    return jm.JointModel(a=problem.forces_t, tau=problem.tau, p0=p0, C0=C0, D=D, pos=pos, nrm=nrm,
+                       sigma=torch.full((problem.num_samples,), cfg.sigma_per_pitch * arr.pitch, dtype=torch.float64),
+                       delta=DELTA_PER_PITCH * arr.pitch, st=st, sf=sf, sp=float(cfg.point_prior_pitch) * arr.pitch,
+                       parallel=cfg.model == "parallel", tare=_tare_groups(problem, cfg, st))
+
+
+def _start_forces(m: jm.JointModel, R: torch.Tensor, forces: torch.Tensor | None):
+    """``(forces, f)``: the given start, else the torques' least squares ``f_t = C₀,t⁺ τ_t``
+    (``(S, 3)``, N, sensor frame), and ``f`` its copy in which a *blind* frame (``‖f_t‖ < 1e-9``:
+    its torque map vanishes) starts at its rotated readings' sum ``Σ_i R_i a_ti`` instead — at
+    ``f = 0`` the parallel model's direction ``d = f/‖f‖`` is undefined and its Jacobian zero,
+    so such a frame would never move and its readings would stay residuals."""
+    if forces is None:
+        forces = torch.linalg.lstsq(m.C0, m.tau.unsqueeze(-1)).solution.squeeze(-1)
+    f = forces.detach().clone()
+    blind = f.norm(dim=-1) < 1e-9
+    if bool(blind.any()):
+        f[blind] = torch.einsum("nij,snj->si", R, m.a[blind])
+    return forces, f
+
+
+def _start(m: jm.JointModel, rotations: torch.Tensor, gain: float, cfg: JointConfig, forces):
+    """``(start state, start forces)``: the given rotations, every ``log s_i = log gain`` (0 for
+    ``gains="none"`` or a non-positive gain), forces by :func:`_start_forces`, points at ``p0``,
+    tare offsets 0."""
+    N = m.a.shape[1]
     R = rotations.detach().clone().to(torch.float64)
     ls = torch.full((N,), math.log(gain) if gain > 0 else 0.0, dtype=torch.float64)
     if cfg.gains == "none":
         ls.zero_()
-    p = p0.clone()
-    if forces is None:  # f = C⁺ τ at the start points
-        forces = torch.linalg.lstsq(C0, tau.unsqueeze(-1)).solution.squeeze(-1)
-    f = forces.detach().clone()
-    # a frame whose torques give no force (a blind frame: its torque map vanishes) starts at the
-    # readings' sum: at f = 0 the parallel model's direction d = f/‖f‖ is undefined and its
-    # Jacobian zero, so such a frame would never move and its readings would stay residuals
-    blind = f.norm(dim=-1) < 1e-9
-    if bool(blind.any()):
-        f[blind] = torch.einsum("nij,snj->si", R, a[blind])
+    forces, f = _start_forces(m, R, forces)
+    return jm.State(R, ls, f, m.p0.clone(), torch.zeros(m.tare.G, 4, dtype=torch.float64)), forces
 
-    G, tare_note = 0, ""
-    if not cfg.tare:
-        tare_note = "off"
-    elif problem.tare_group is None or problem.tare_frames is None:
-        tare_note = "the recording gave its own tau_tare"
-    elif len(problem.tare_frames) > int(cfg.max_tare_groups):
-        tare_note = (f"not corrected: {len(problem.tare_frames)} tare groups (calibration poses) > "
-                     f"max_tare_groups {cfg.max_tare_groups}")
-    else:
-        G = len(problem.tare_frames)
-        grp = torch.from_numpy(np.asarray(problem.tare_group, dtype=np.int64))
-        sb = float(st) / torch.sqrt(torch.from_numpy(np.asarray(problem.tare_frames, dtype=np.float64)))  # (G,)
-        onehot = torch.zeros(S, G, dtype=torch.float64)
-        onehot[torch.arange(S), grp] = 1.0
-    b = torch.zeros(G, 4, dtype=torch.float64)
 
-    def residuals(R, ls, f, p, b):
-        C = C0 + torch.einsum("sk,skij->sij", p - p0, D)
-        rt = torch.einsum("sij,sj->si", C, f) - tau
-        if G:
-            rt = rt + b[grp]
-        rt = rt / st
-        u = torch.einsum("nij,snj->sni", R, a)
-        if parallel:  # the component of each rotated reading across the force direction
-            d = f / f.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-            rf = (u - (u * d.unsqueeze(1)).sum(-1, keepdim=True) * d.unsqueeze(1)) / sf
-            return rt, rf, C, u, None
-        w, bdir, n = spread_model(p, pos, nrm, sigma, delta)
-        w = w * torch.exp(-ls)  # the gain divides the model, not the readings: the noise stays σ_f
-        rf = (u - apply_m(w, bdir, n, f)) / sf
-        return rt, rf, C, u, (w, bdir, n)
+def _parameter_map(m: jm.JointModel, gains: str) -> torch.Tensor:
+    """``E (K, P)``, ``K = 4N + 4G``: the free globals ``φ`` → per taxel ``(ω_i, log s_i)``
+    (:func:`_gain_map`; the parallel model has no gain: ``κ`` absorbs any), then the tare
+    offsets (all free)."""
+    E = _gain_map(m.a.shape[1], "none" if m.parallel else gains)
+    if m.tare.G:
+        E = torch.block_diag(E, torch.eye(4 * m.tare.G, dtype=torch.float64))
+    return E
 
-    sp = float(cfg.point_prior_pitch) * arr.pitch
 
-    def cost_of(rt, rf, p, b):
-        rp = (p - p0) / sp
-        c = (rt * rt).sum() + (rf * rf).sum() + (rp * rp).sum()
-        if G:
-            c = c + ((b / sb[:, None]) ** 2).sum()
-        return 0.5 * float(c)
-
-    def cop_rows(ls, f, p, rf, u, wbn):
-        """Taxel rows of the CoP model: local ``(S, N, 3, 6)``, global ``(S, N, 3, 4)``."""
-        w, b, n = wbn
-        nn = n[:, :, None] * n[:, None, :]
-        M = w[..., None, None] * (b[..., :, None] * n[:, None, None, :] + eye3 - nn[:, None])
-        dm = []
-        for k in range(3):
-            e = torch.zeros(3, dtype=torch.float64)
-            e[k] = _FD
-            dm.append((apply_m(*spread_model(p + e, pos, nrm, sigma, delta), f)
-                       - apply_m(*spread_model(p - e, pos, nrm, sigma, delta), f)) / (2 * _FD))
-        g = torch.exp(-ls)[None, :, None, None]  # wbn's w already carries it; the differences not
-        Jf = -torch.cat([M, g * torch.stack(dm, -1)], -1) / sf
-        Jg = torch.cat([-_skew(u), (u - sf * rf).unsqueeze(-1)], -1) / sf  # ∂r/∂ℓ = +M f / s
-        return Jf, Jg
-
-    def linearise(ls, f, p, b, rt, rf, C, u, wbn):
-        """Gauss–Newton blocks: ``V (S, 6, 6)``, ``g_l (S, 6)``, ``U (K, K)``, ``g_θ (K,)``,
-        ``W (S, K, 6)`` (``K = 4N + 4G`` globals: per taxel ``(ω_i, log s_i)``, then the tare
-        offsets) from the local torque rows ``(S, 4, 6)``, local taxel rows ``(S, N, 3, 6)``
-        and global taxel rows ``(S, N, 3, 4)``."""
-        Jt = torch.cat([C, torch.einsum("skij,sj->sik", D, f)], -1) / st
-        if parallel:
-            fn = f.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-            d = f / fn
-            P = eye3 - d[:, :, None] * d[:, None, :]  # (S, 3, 3)
-            du = (u * d.unsqueeze(1)).sum(-1)  # (S, N)
-            uP = torch.einsum("sna,sab->snb", u, P)  # uᵀP
-            dF = -(du[..., None, None] * P.unsqueeze(1) + d[:, None, :, None] * uP.unsqueeze(-2)) / fn[:, :, None, None]
-            Jf = torch.cat([dF, torch.zeros(S, N, 3, 3, dtype=torch.float64)], -1) / sf
-            Jg = torch.cat([-torch.einsum("sab,snbc->snac", P, _skew(u)),
-                            torch.zeros(S, N, 3, 1, dtype=torch.float64)], -1) / sf
-        else:
-            Jf, Jg = cop_rows(ls, f, p, rf, u, wbn)
-        Jf2 = Jf.reshape(S, 3 * N, 6)
-        V = Jt.transpose(-1, -2) @ Jt + Jf2.transpose(-1, -2) @ Jf2
-        gl = (Jt.transpose(-1, -2) @ rt.unsqueeze(-1) + Jf2.transpose(-1, -2) @ rf.reshape(S, 3 * N, 1)).squeeze(-1)
-        Jgn = Jg.permute(1, 0, 2, 3).reshape(N, 3 * S, 4)
-        U = Jgn.transpose(-1, -2) @ Jgn
-        gth = (Jgn.transpose(-1, -2) @ rf.permute(1, 0, 2).reshape(N, 3 * S, 1)).squeeze(-1)
-        W = (Jg.reshape(S * N, 3, 4).transpose(-1, -2) @ Jf.reshape(S * N, 3, 6)).reshape(S, 4 * N, 6)
-        V[:, 3:, 3:] += torch.eye(3, dtype=torch.float64) / sp ** 2  # the point prior
-        gl[:, 3:] += (p - p0) / sp ** 2
-        U, gth = torch.block_diag(*U), gth.reshape(-1)
-        if G:  # tare offsets: ∂r_τ/∂b_g = I/σ_τ on the group's frames
-            m_g = onehot.sum(0)  # contact frames per group
-            Ub = torch.block_diag(*[(m_g[g] / st ** 2 + 1.0 / sb[g] ** 2) * eye4 for g in range(G)])
-            gb = (onehot.T @ rt / st + b / sb[:, None] ** 2).reshape(-1)
-            Wb = (onehot[:, :, None, None] * (Jt / st)[:, None]).reshape(S, 4 * G, 6)
-            U, gth, W = torch.block_diag(U, Ub), torch.cat([gth, gb]), torch.cat([W, Wb], 1)
-        return V, gl, U, gth, W
-
-    eye4 = torch.eye(4, dtype=torch.float64)
-    if G:
-        E = torch.block_diag(E, torch.eye(4 * G, dtype=torch.float64))
-    K = E.shape[0]
-    rt, rf, C, u, wbn = residuals(R, ls, f, p, b)
-    cost = [cost_of(rt, rf, p, b)]
+def _levenberg_marquardt(m: jm.JointModel, E: torch.Tensor, s: jm.State, cfg: JointConfig, progress=None):
+    """Minimise ``Φ`` from ``s``: per iteration linearise once, then try damped steps
+    (:func:`.schur.schur_step`), ``μ ← 4μ`` until the cost falls (at most 12 tries; none: stop);
+    an accepted step sets ``μ ← max(μ/3, 1e-9)``; stop after ``cfg.iterations`` or when the
+    relative decrease is below ``cfg.tol``. Returns ``(state, residuals, cost per accepted
+    iteration, iterations begun)``."""
+    r = jm.residuals(m, s)
+    cost = [jm.cost(m, r, s)]
     mu = float(cfg.damping)
     its = 0
-    A = None
     for its in range(1, int(cfg.iterations) + 1):
-        V, gl, U, gth, W = linearise(ls, f, p, b, rt, rf, C, u, wbn)
+        V, gl, U, gth, W = jm.linearise(m, s, r)
         accepted = False
         for _ in range(12):
-            Vd = V + mu * torch.diag_embed(torch.diagonal(V, dim1=-2, dim2=-1))
-            Vinv, _ = _block_pinv(Vd)
-            WV = W @ Vinv  # (S, K, 6)
-            Ud = U + mu * torch.diag(torch.diagonal(U))
-            WV2 = WV.permute(1, 0, 2).reshape(K, S * 6)
-            A = Ud - WV2 @ W.permute(1, 0, 2).reshape(K, S * 6).T
-            bvec = gth - WV2 @ gl.reshape(-1)
-            Ap = E.T @ A @ E
-            Ap = Ap + 1e-12 * torch.eye(Ap.shape[0], dtype=torch.float64) * float(torch.diagonal(Ap).mean())
-            dphi = -torch.linalg.solve(Ap, E.T @ bvec)
-            dglob = E @ dphi
-            dth = dglob[:4 * N].reshape(N, 4)
-            dx = -(Vinv @ (gl.unsqueeze(-1) + W.transpose(-1, -2) @ dglob.view(1, -1, 1))).squeeze(-1)
-            R_new = roma.rotvec_to_rotmat(dth[:, :3]) @ R
-            ls_new = ls + dth[:, 3]
-            b_new = b + dglob[4 * N:].reshape(G, 4)
-            f_new, p_new = f + dx[:, :3], p + dx[:, 3:]
-            rt_n, rf_n, C_n, u_n, wbn_n = residuals(R_new, ls_new, f_new, p_new, b_new)
-            c_new = cost_of(rt_n, rf_n, p_new, b_new)
+            dglob, dx = schur_step(V, gl, U, gth, W, E, mu)
+            s_new = jm.apply_step(s, dglob, dx)
+            r_new = jm.residuals(m, s_new)
+            c_new = jm.cost(m, r_new, s_new)
             if math.isfinite(c_new) and c_new < cost[-1]:
                 accepted = True
                 break
@@ -372,45 +272,81 @@ def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0
         if not accepted:
             break
         rel = (cost[-1] - c_new) / max(cost[-1], 1e-300)
-        R, ls, f, p, b = R_new, ls_new, f_new, p_new, b_new
-        rt, rf, C, u, wbn = rt_n, rf_n, C_n, u_n, wbn_n
+        s, r = s_new, r_new
         cost.append(c_new)
         mu = max(mu / 3.0, 1e-9)
         if progress is not None:
             progress(its, c_new)
         if rel < cfg.tol:
             break
-    # uncertainty at the solution: undamped reduced Gauss–Newton matrix
-    n_f = rf.numel() * 2 // 3 if parallel else rf.numel()  # across-force part: 2 per taxel
-    dof = max(rt.numel() + n_f + 3 * S + 4 * G - 6 * S - E.shape[1], 1)  # prior rows count as data
-    chi2 = 2.0 * cost[-1] / dof
-    std = np.full(N, np.nan)
-    dropped = 0
-    if A is not None:
-        V, _, U, _, W = linearise(ls, f, p, b, rt, rf, C, u, wbn)
-        Vinv, dropped = _block_pinv(V)
-        A = U - (W @ Vinv).permute(1, 0, 2).reshape(K, S * 6) @ W.permute(1, 0, 2).reshape(K, S * 6).T
-        Ap = E.T @ A @ E
-        cov = torch.linalg.pinv(Ap, hermitian=True) * chi2
-        rot_idx = torch.arange(3 * N).reshape(N, 3)
-        blocks = torch.stack([cov[idx][:, idx] for idx in rot_idx])
-        std = np.degrees(np.sqrt(np.clip(torch.linalg.eigvalsh(blocks)[:, -1].numpy(), 0.0, None)))
-    if G and float((b / sb[:, None]).abs().max()) > float(cfg.tare_bound):
-        # the data want a tare error its idle frames say is improbable: model error (a response
-        # the readings' model does not hold) finds an outlet there. Bound it and refit the rest.
-        ratio = float((b / sb[:, None]).abs().max())
-        bound = float(cfg.tare_bound) * sb[:, None]
-        b_fix = torch.maximum(torch.minimum(b, bound), -bound)
-        shifted = FitProblem(**{**problem.__dict__, "tau": problem.tau - b_fix[grp]})
-        out = refine_joint(shifted, rotations, gain, JointConfig(**{**cfg.to_dict(), "tare": False,
-                                                                    "tau_noise": float(st), "taxel_noise": float(sf)}),
-                           forces=forces, progress=progress)
-        out.tare_offset = b_fix.numpy()
-        out.tare_note = (f"bounded: the estimate reached {ratio:.1f}x its prior std (sigma_tau/sqrt(n_g)); clipped "
-                         f"to {cfg.tare_bound:g}x and the rest refitted with it fixed")
-        return out
-    return JointResult(rotations=R, gains=ls.exp(), forces=f, points=p, cost=cost, tau_noise=float(st),
-                       taxel_noise=float(sf), rms_tau=float(torch.sqrt((rt * rt).mean())) * float(st),
-                       rms_taxel=float(torch.sqrt((rf * rf).mean())) * float(sf), chi2=chi2,
-                       angle_std_deg=std, iterations=its, tare_offset=b.numpy() if G else None,
-                       tare_note=tare_note, dropped_directions=dropped)
+    return s, r, cost, its
+
+
+def _reduced_chi2(m: jm.JointModel, r: jm.Residuals, cost: float, E: torch.Tensor) -> float:
+    """``χ²/dof = 2 Φ / (rows − unknowns)``: rows are the torque components, the reading
+    components (2 per taxel in the parallel model: the part across the force), and the prior
+    rows (3 per point, 4 per offset); unknowns 6 per frame and the free globals."""
+    S = m.a.shape[0]
+    n_f = r.rf.numel() * 2 // 3 if m.parallel else r.rf.numel()
+    dof = max(r.rt.numel() + n_f + 3 * S + 4 * m.tare.G - 6 * S - E.shape[1], 1)  # prior rows count as data
+    return 2.0 * cost / dof
+
+
+def _rotation_std(m: jm.JointModel, E: torch.Tensor, s: jm.State, r: jm.Residuals, chi2: float):
+    """``(angle_std_deg (N,), dropped directions)``: the covariance of the free globals
+    ``χ² (Eᵀ A E)⁺`` from the undamped reduced matrix ``A`` (:func:`.schur.reduced_system`, all
+    couplings kept); per taxel the largest eigenvalue of its rotation's 3×3 block, as a
+    standard deviation in degrees (the worst axis)."""
+    N = m.a.shape[1]
+    V, _, U, _, W = jm.linearise(m, s, r)
+    Vinv, dropped = block_pinv(V)
+    A, _ = reduced_system(U, W, Vinv)
+    cov = torch.linalg.pinv(E.T @ A @ E, hermitian=True) * chi2
+    rot_idx = torch.arange(3 * N).reshape(N, 3)
+    blocks = torch.stack([cov[idx][:, idx] for idx in rot_idx])
+    return np.degrees(np.sqrt(np.clip(torch.linalg.eigvalsh(blocks)[:, -1].numpy(), 0.0, None))), dropped
+
+
+def _refit_with_bounded_tare(problem: FitProblem, rotations, gain, cfg: JointConfig, forces, progress,
+                             m: jm.JointModel, b: torch.Tensor) -> JointResult:
+    """The data want a tare error its idle frames say is improbable (``|b_g| > tare_bound σ_b,g``
+    in some component): model error (a response the readings' model does not hold) finds an
+    outlet there. Clip ``b`` to ``± tare_bound σ_b``, subtract it from the tared torques, and
+    refit everything else with the offsets fixed (same start and noise levels)."""
+    t = m.tare
+    ratio = float((b / t.sb[:, None]).abs().max())
+    bound = float(cfg.tare_bound) * t.sb[:, None]
+    b_fix = torch.maximum(torch.minimum(b, bound), -bound)
+    shifted = FitProblem(**{**problem.__dict__, "tau": problem.tau - b_fix[t.grp]})
+    out = refine_joint(shifted, rotations, gain, JointConfig(**{**cfg.to_dict(), "tare": False,
+                                                                "tau_noise": float(m.st), "taxel_noise": float(m.sf)}),
+                       forces=forces, progress=progress)
+    out.tare_offset = b_fix.numpy()
+    out.tare_note = (f"bounded: the estimate reached {ratio:.1f}x its prior std (sigma_tau/sqrt(n_g)); clipped "
+                     f"to {cfg.tare_bound:g}x and the rest refitted with it fixed")
+    return out
+
+
+def refine_joint(problem: FitProblem, rotations: torch.Tensor, gain: float = 1.0,
+                 config: JointConfig | None = None, forces: torch.Tensor | None = None,
+                 progress=None) -> JointResult:
+    """Maximum-likelihood refinement from ``rotations (N, 3, 3)`` and a global ``gain`` (see the
+    module docstring). ``forces (S, 3)``: the start of the per-frame forces (default: least
+    squares of the torques, ``f = C⁺ τ``); points start at ``problem.points``. ``progress``: an
+    optional callable ``(iteration, cost)`` per accepted step."""
+    cfg = config or JointConfig()
+    cfg.validate()
+    st, sf = _noise_levels(problem, cfg)
+    m = _joint_model(problem, cfg, st, sf)
+    start, forces = _start(m, rotations, gain, cfg, forces)
+    E = _parameter_map(m, cfg.gains)
+    s, r, cost, its = _levenberg_marquardt(m, E, start, cfg, progress)
+    if m.tare.G and float((s.b / m.tare.sb[:, None]).abs().max()) > float(cfg.tare_bound):
+        return _refit_with_bounded_tare(problem, rotations, gain, cfg, forces, progress, m, s.b)
+    chi2 = _reduced_chi2(m, r, cost[-1], E)
+    std, dropped = _rotation_std(m, E, s, r, chi2) if its else (np.full(m.a.shape[1], np.nan), 0)
+    return JointResult(rotations=s.R, gains=s.ls.exp(), forces=s.f, points=s.p, cost=cost, tau_noise=float(st),
+                       taxel_noise=float(sf), rms_tau=float(torch.sqrt((r.rt * r.rt).mean())) * float(st),
+                       rms_taxel=float(torch.sqrt((r.rf * r.rf).mean())) * float(sf), chi2=chi2,
+                       angle_std_deg=std, iterations=its, tare_offset=s.b.numpy() if m.tare.G else None,
+                       tare_note=m.tare.note, dropped_directions=dropped)

@@ -6,7 +6,8 @@ parallel model; such directions are dropped (pseudo-inverse), not inverted."""
 import numpy as np
 import torch
 
-from copskin.calibration.joint import JointConfig, _block_pinv, refine_joint
+from copskin.calibration.joint import JointConfig, refine_joint
+from copskin.calibration.schur import block_pinv as _block_pinv
 from copskin.calibration.problem import prepare
 from copskin.calibration.synthetic import synthetic_recording
 
