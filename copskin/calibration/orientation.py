@@ -212,6 +212,152 @@ def _loss(pred: torch.Tensor, tau: torch.Tensor, kind: str) -> torch.Tensor:
     return ((s * pred - tau) ** 2).mean()
 
 
+@dataclass
+class _Mapping:
+    """The CoP mapping's parameters as the fit holds them (0-dim float64 tensors, trainable per
+    the config): ``log σ`` (σ in m, the spread), ``λ`` (used as ``|λ|``, the regularisation) and
+    ``log g`` (the global force gain ``g``, 1 at the start)."""
+
+    log_sigma: torch.Tensor
+    lam: torch.Tensor
+    log_gain: torch.Tensor
+
+    @classmethod
+    def start(cls, problem: FitProblem, cfg: FitConfig) -> "_Mapping":
+        """``σ₀ = sigma_per_pitch · pitch``, ``λ₀ = cfg.lam``, ``g₀ = 1``."""
+        sigma0 = cfg.sigma_per_pitch * problem.array.pitch
+        return cls(torch.tensor(math.log(sigma0), dtype=torch.float64, requires_grad=cfg.learn_mapping),
+                   torch.tensor(cfg.lam, dtype=torch.float64, requires_grad=cfg.learn_mapping),
+                   torch.tensor(0.0, dtype=torch.float64, requires_grad=cfg.learn_gain))
+
+    def trainable(self, cfg: FitConfig) -> list:
+        """The parameters Adam moves besides the rotations: ``log σ, λ`` (``learn_mapping``), ``log g``
+        (``learn_gain``)."""
+        return ([self.log_sigma, self.lam] if cfg.learn_mapping else []) + ([self.log_gain] if cfg.learn_gain else [])
+
+    def values(self) -> tuple[float, float, float]:
+        """``(σ, |λ|, g)`` as floats."""
+        return tuple(float(x.detach()) for x in (self.log_sigma.exp(), self.lam.abs(), self.log_gain.exp()))
+
+
+def _predict(problem: FitProblem, R: torch.Tensor, mp: _Mapping, cfg: FitConfig) -> torch.Tensor:
+    """``τ̂ (S, 4)`` (N·m, base frame) of the paper's CoP predictor at rotations ``R (N, 3, 3)``
+    with the mapping ``mp`` and ``problem``'s points (:func:`.problem.predict_torques`; the
+    force-sum mapping for ``mapping="sum"``); no gradient."""
+    with torch.no_grad():
+        return predict_torques(problem, R, mp.log_sigma.exp(), mp.lam.abs(), mp.log_gain.exp(),
+                               "sum" if cfg.mapping == "sum" else None)
+
+
+def _rms(problem: FitProblem, R: torch.Tensor, mp: _Mapping, cfg: FitConfig) -> float:
+    """Torque RMS residual ``sqrt(mean_t,k (τ̂_tk − τ_tk)²)`` (N·m) of :func:`_predict`."""
+    r = _predict(problem, R, mp, cfg) - problem.tau
+    return float(torch.sqrt((r * r).mean()))
+
+
+def _initial_rotations(problem: FitProblem, nominal: torch.Tensor, cfg: FitConfig) -> torch.Tensor:
+    """The start ``(N, 3, 3)``: the nominal rotations, or the least-squares start
+    (:func:`lstsq_rotations` at ``σ₀``, ``λ₀``, gain 1) for ``init="lstsq"``."""
+    if cfg.init == "nominal":
+        return nominal
+    return lstsq_rotations(problem, nominal, cfg.sigma_per_pitch * problem.array.pitch, cfg.lam, 1.0, cfg.ridge,
+                           cfg.mapping)
+
+
+def _initial_gain(problem: FitProblem, R: torch.Tensor, mp: _Mapping, cfg: FitConfig) -> float:
+    """The gain's least-squares value at rotations ``R``: ``τ̂`` is linear in ``g``, so with
+    ``τ̂₁`` the prediction at ``g = 1``, ``g₀ = Σ τ̂₁·τ / Σ ‖τ̂₁‖²``."""
+    with torch.no_grad():
+        pred = predict_torques(problem, R, mp.log_sigma.exp(), mp.lam.abs(), torch.tensor(1.0, dtype=torch.float64),
+                               "sum" if cfg.mapping == "sum" else None)
+        return float((pred * problem.tau).sum() / (pred * pred).sum().clamp_min(1e-300))
+
+
+def _round_spread(problem: FitProblem, mp: _Mapping, cfg: FitConfig):
+    """What a round's steps pass to :func:`.problem.predict_torques` as ``spread``: ``"sum"``,
+    ``None`` (recompute the spread: σ, λ are learnt), or — ``cop`` with σ, λ fixed, where the CoP
+    force is linear in the rotated readings, ``f = Σ_i K M_iᵀ f_S,i`` — the design matrix
+    ``X (4S, 9N)`` (:func:`_design_matrix`) computed once per round (same numbers, ~5x faster steps)."""
+    if cfg.mapping == "cop" and not cfg.learn_mapping:
+        return _design_matrix(problem, float(mp.log_sigma.detach().exp()), float(mp.lam.detach().abs()))
+    return "sum" if cfg.mapping == "sum" else None
+
+
+def _adam_rounds(problem: FitProblem, raw: torch.nn.Parameter, mp: _Mapping, cfg: FitConfig, progress=None):
+    """``cfg.rounds`` rounds of ``cfg.steps`` full-batch Adam steps (lr ``cfg.lr``, a fresh
+    optimiser per round) on the free matrices ``P = raw (N, 3, 3)`` (rotations ``SVD⁺(P)``) and the
+    mapping's trainable parameters, minimising :func:`_loss` of the predicted against the tared
+    torques. Before every round but the first the CoP points are re-estimated with the refined
+    estimator at the current rotations and mapping. ``raw`` and ``mp`` move in place. Returns
+    ``(problem at the last round's points, loss per step)``."""
+    params = [raw] + mp.trainable(cfg)
+    losses = []
+    for rnd in range(int(cfg.rounds)):
+        if rnd > 0:
+            problem = problem.with_points(problem.refined_points(svd_project(raw.detach()),
+                                                                 float(mp.log_sigma.detach().exp()),
+                                                                 float(mp.lam.detach().abs())))
+        opt = torch.optim.Adam(params, lr=cfg.lr)
+        spread = _round_spread(problem, mp, cfg)
+        for _ in range(int(cfg.steps)):
+            opt.zero_grad()
+            pred = predict_torques(problem, svd_project(raw), mp.log_sigma.exp(), mp.lam.abs(), mp.log_gain.exp(),
+                                   spread)
+            loss = _loss(pred, problem.tau, cfg.loss)
+            loss.backward()
+            if not all(bool(torch.isfinite(p.grad).all()) for p in params):
+                raise ValueError(f"fit_orientations: non-finite gradient at step {len(losses)}")
+            opt.step()
+            losses.append(float(loss.detach()))
+            if progress is not None:
+                progress(len(losses) - 1, losses[-1])
+    return problem, losses
+
+
+def _joint_refinement(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float, gain: float,
+                      rms_adam: float, cfg: FitConfig):
+    """The errors-in-variables stage (:func:`.joint_stage.joint_stage`) with model selection:
+    the readings' models in turn (``"auto"``: the CoP mapping, then the parallel model) until one's
+    reduced χ² is at most ``joint_chi2_max``. Returns ``(summary, stage output)``, the output
+    ``None`` when even the last model's χ² exceeds it (the summary then says why, ``rejected``:
+    the Adam fit is kept); the summary lists every model's χ² (``chi2_by_model``)."""
+    models = ("cop", "parallel") if cfg.joint_model == "auto" else (cfg.joint_model,)
+    tried = {}
+    for model in models:
+        out = joint_stage(problem, R, sigma, lam, gain, rms_adam, cfg, model)
+        tried[model] = out[4].get("chi2")
+        if out[4].get("chi2") is None or out[4]["chi2"] <= cfg.joint_chi2_max:
+            break
+    out[4]["chi2_by_model"] = tried
+    if out[4].get("chi2") is not None and out[4]["chi2"] > cfg.joint_chi2_max:
+        joint = out[4]
+        joint["rejected"] = (f"its reduced chi-square is {joint['chi2']:.2f} > {cfg.joint_chi2_max} "
+                             f"(models tried: {tried}): neither the CoP mapping nor the parallel model "
+                             f"explains the readings, so their consistency cannot be trusted")
+        joint.pop("angle_std_deg", None)
+        return joint, None
+    return out[4], out
+
+
+def _confidence(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float, gain: float, noise: float,
+                cfg: FitConfig, joint: dict):
+    """``(angle_std_deg (N,), active_samples (N,), flagged)``: :func:`taxel_confidence` (per-taxel
+    Gauss–Newton blocks at the torque noise ``noise``), unless the joint refinement left its own
+    covariance (all couplings kept) in ``joint["angle_std_deg"]``, which is then taken (popped)
+    and the taxels flagged by it."""
+    std, samples, flagged = taxel_confidence(problem, R, sigma, lam, gain, noise, cfg.flag_deg, cfg.min_samples,
+                                             cfg.mapping)
+    if joint.get("angle_std_deg") is not None:
+        std = np.asarray(joint.pop("angle_std_deg"))
+        flagged = [int(i) for i in np.nonzero((std > cfg.flag_deg) | (samples < cfg.min_samples))[0]]
+    return std, samples, flagged
+
+
+def _rms_np(tau_hat: np.ndarray, tau: torch.Tensor) -> float:
+    """Torque RMS residual (N·m) of predicted torques ``(S, 4)`` against ``tau``."""
+    return float(np.sqrt(((tau_hat - tau.numpy()) ** 2).mean()))
+
+
 def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progress=None) -> FitResult:
     """Fit the taxel rotations of ``problem`` (see the module docstring). ``progress``: an
     optional callable ``(step, loss)``. Deterministic given the config (its ``seed`` seeds
@@ -220,94 +366,36 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
     cfg.validate()
     torch.manual_seed(cfg.seed)
     t0 = time.perf_counter()
-    a = problem.array
-    nominal = a.rotations.clone()
-    sigma0 = cfg.sigma_per_pitch * a.pitch
-    log_sigma = torch.tensor(math.log(sigma0), dtype=torch.float64, requires_grad=cfg.learn_mapping)
-    lam = torch.tensor(cfg.lam, dtype=torch.float64, requires_grad=cfg.learn_mapping)
-    log_gain = torch.tensor(0.0, dtype=torch.float64, requires_grad=cfg.learn_gain)
-
-    def predict(R):
-        with torch.no_grad():  # uses the current problem (its points) at call time
-            return predict_torques(problem, R, log_sigma.exp(), lam.abs(), log_gain.exp(),
-                                   "sum" if cfg.mapping == "sum" else None)
-
-    def rms(R):
-        r = predict(R) - problem.tau
-        return float(torch.sqrt((r * r).mean()))
-
-    tau_hat_nominal = predict(nominal).numpy()
-    rms_nominal = rms(nominal)
-    init = nominal if cfg.init == "nominal" else lstsq_rotations(problem, nominal, sigma0, cfg.lam, 1.0, cfg.ridge,
-                                                                 cfg.mapping)
+    nominal = problem.array.rotations.clone()
+    mp = _Mapping.start(problem, cfg)
+    tau_hat_nominal = _predict(problem, nominal, mp, cfg).numpy()
+    rms_nominal = _rms(problem, nominal, mp, cfg)
+    init = _initial_rotations(problem, nominal, cfg)
     if cfg.learn_gain:  # start the gain at its least-squares value for the initial rotations
-        with torch.no_grad():
-            pred = predict_torques(problem, init, log_sigma.exp(), lam.abs(), torch.tensor(1.0, dtype=torch.float64),
-                                   "sum" if cfg.mapping == "sum" else None)
-            g0 = float((pred * problem.tau).sum() / (pred * pred).sum().clamp_min(1e-300))
+        g0 = _initial_gain(problem, init, mp, cfg)
         if g0 > 0:
-            log_gain = torch.tensor(math.log(g0), dtype=torch.float64, requires_grad=True)
-    rms_init = rms(init)
+            mp.log_gain = torch.tensor(math.log(g0), dtype=torch.float64, requires_grad=True)
+    rms_init = _rms(problem, init, mp, cfg)
     raw = torch.nn.Parameter(init.clone())
-    params = [raw] + ([log_sigma, lam] if cfg.learn_mapping else []) + ([log_gain] if cfg.learn_gain else [])
-    losses = []
-    step = 0
-    for rnd in range(int(cfg.rounds)):
-        if rnd > 0:  # re-estimate the points with the refined CoP fit at the current rotations
-            problem = problem.with_points(problem.refined_points(svd_project(raw.detach()),
-                                                                 float(log_sigma.detach().exp()), float(lam.detach().abs())))
-        opt = torch.optim.Adam(params, lr=cfg.lr)
-        spread = "sum" if cfg.mapping == "sum" else None
-        if cfg.mapping == "cop" and not cfg.learn_mapping:
-            # σ, λ fixed: the CoP force is linear in the rotated readings, f = Σ_i K M_iᵀ f_S,i;
-            # precompute the per-taxel torque maps once per round (same numbers, ~5x faster steps)
-            spread = _design_matrix(problem, float(log_sigma.detach().exp()), float(lam.detach().abs()))
-        for _ in range(int(cfg.steps)):
-            opt.zero_grad()
-            pred = predict_torques(problem, svd_project(raw), log_sigma.exp(), lam.abs(), log_gain.exp(), spread)
-            loss = _loss(pred, problem.tau, cfg.loss)
-            loss.backward()
-            if not all(bool(torch.isfinite(p.grad).all()) for p in params):
-                raise ValueError(f"fit_orientations: non-finite gradient at step {step}")
-            opt.step()
-            losses.append(float(loss.detach()))
-            if progress is not None:
-                progress(step, losses[-1])
-            step += 1
+    problem, losses = _adam_rounds(problem, raw, mp, cfg, progress)
     with torch.no_grad():
         R = svd_project(raw.detach())
-    rms_after = rms(R)
-    sigma_f, lam_f, gain_f = (float(x.detach()) for x in (log_sigma.exp(), lam.abs(), log_gain.exp()))
-    R_adam, joint, taxel_gains, tau_hat = R, {}, None, predict(R).numpy()
-    check = lambda X: predict(X).numpy()  # noqa: E731 — the torque check's predictor, rebound below
+    rms_after = _rms(problem, R, mp, cfg)
+    sigma_f, lam_f, gain_f = mp.values()
+    R_adam, joint, taxel_gains, tau_hat = R, {}, None, _predict(problem, R, mp, cfg).numpy()
+    adam_problem = problem
+    check = lambda X: _predict(adam_problem, X, mp, cfg).numpy()  # noqa: E731 — the torque check's predictor
     floor = 1.0
     if int(cfg.joint) > 0 and cfg.mapping == "cop":
-        models = ("cop", "parallel") if cfg.joint_model == "auto" else (cfg.joint_model,)
-        tried = {}
-        for model in models:
-            out = joint_stage(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg, model)
-            tried[model] = out[4].get("chi2")
-            if out[4].get("chi2") is None or out[4]["chi2"] <= cfg.joint_chi2_max:
-                break
-        out[4]["chi2_by_model"] = tried
-        if out[4].get("chi2") is not None and out[4]["chi2"] > cfg.joint_chi2_max:
-            joint = out[4]  # keep the Adam fit; say why
-            joint["rejected"] = (f"its reduced chi-square is {joint['chi2']:.2f} > {cfg.joint_chi2_max} "
-                                 f"(models tried: {tried}): neither the CoP mapping nor the parallel model "
-                                 f"explains the readings, so their consistency cannot be trusted")
-            joint.pop("angle_std_deg", None)
-        else:
+        joint, out = _joint_refinement(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg)
+        if out is not None:
             R, taxel_gains, gain_f, problem, joint, tau_hat, check = out
-            rms_after = float(np.sqrt(((tau_hat - problem.tau.numpy()) ** 2).mean()))
+            rms_after = _rms_np(tau_hat, problem.tau)
             if joint.get("model") == "parallel":  # its own torque check before the fit too
                 floor = math.sqrt(0.75)  # one magnitude per frame fitted: 3 of 4 dofs left
                 tau_hat_nominal = check(nominal)
-                rms_nominal = float(np.sqrt(((tau_hat_nominal - problem.tau.numpy()) ** 2).mean()))
-    std, samples, flagged = taxel_confidence(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg.flag_deg,
-                                             cfg.min_samples, cfg.mapping)
-    if joint.get("angle_std_deg") is not None:  # the joint model's covariance (all couplings kept)
-        std = np.asarray(joint.pop("angle_std_deg"))
-        flagged = [int(i) for i in np.nonzero((std > cfg.flag_deg) | (samples < cfg.min_samples))[0]]
+                rms_nominal = _rms_np(tau_hat_nominal, problem.tau)
+    std, samples, flagged = _confidence(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg, joint)
     return FitResult(rotations=R.numpy(), init_rotations=init.numpy(), nominal_rotations=nominal.numpy(),
                      loss=losses, rms_nominal=rms_nominal, rms_init=rms_init, rms_after=rms_after,
                      sigma=sigma_f, lam=lam_f, gain=gain_f, angle_std_deg=std, active_samples=samples,
