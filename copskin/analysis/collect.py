@@ -126,106 +126,165 @@ def _task_hooks(task):
                              f"({{name: (N,) tensor}}); ball balancing has one")
 
 
-def collect_latents(run_dir, cfg: CollectConfig | None = None, console=None, description: str = "collect") -> LatentSet:
-    """Collect ``cfg.trajectories`` trajectories of run ``run_dir`` (module docstring)."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+#: how a trajectory can end (module docstring, step 3), one 0/1 variable each
+_ENDINGS = ("fell", "diverged", "time_out")
 
-    cfg = cfg or CollectConfig()
-    cfg.validate()
-    run_dir = Path(run_dir)
+
+@dataclass
+class _Rollout:
+    """What a collection rolls: the run's environment ``env`` (``batch`` environments) and its
+    task, the deterministic ``policy`` and the reader of its latent, the recurrent ``critic`` and
+    its reader (``None`` unless recorded), ``T`` control steps of ``dt`` seconds per chunk."""
+
+    env: object
+    task: object
+    policy: object
+    actor_reader: LatentReader
+    critic: object
+    critic_reader: LatentReader | None
+    batch: int
+    dt: float
+    T: int
+
+    def close(self) -> None:
+        self.actor_reader.close()
+        if self.critic_reader is not None:
+            self.critic_reader.close()
+
+
+def _open_run(run_dir: Path, cfg: CollectConfig):
+    """``(run config, checkpoint path, rollout)`` for ``run_dir``: the run's environment with
+    ``min(batch, trajectories)`` environments, seed ``run seed + seed_offset``, ``cfg.overrides``
+    and the episode cap raised to ``seconds + 1`` s (a trajectory ends only by a task reason);
+    the policy of ``cfg.checkpoint`` (default the newest); ``T = round(seconds / control_dt)``."""
     if not (run_dir / "run.yaml").exists():
         raise ValueError(f"run_dir: expected a run directory with run.yaml, got {run_dir}")
     rcfg = RunConfig.load(run_dir / "run.yaml")
     ckpt = Path(cfg.checkpoint) if cfg.checkpoint is not None else latest_checkpoint(run_dir)
-    n_total, batch = int(cfg.trajectories), min(int(cfg.batch), int(cfg.trajectories))
+    batch = min(int(cfg.batch), int(cfg.trajectories))
     overrides = dict(cfg.overrides)
     overrides.setdefault("episode_s", float(cfg.seconds) + 1.0)
     env = make_env(rcfg, seed_offset=int(cfg.seed_offset), num_envs=batch, **overrides)
     task = base_env(env)
     _task_hooks(task)
+    dt = float(task.control_dt)
+    T = int(round(cfg.seconds / dt))
+    if T < 1:
+        raise ValueError(f"seconds: expected at least one control period ({dt} s), got {cfg.seconds}")
     torch.set_num_threads(int(rcfg.torch_threads))
     _, _, runner, policy = load_policy(run_dir, ckpt, env=env)
     critic = runner.alg.critic if cfg.critic else None
     if critic is not None and not getattr(critic, "is_recurrent", False):
         critic = None  # an MLP critic has no state worth recording beyond the actor's
-    actor_reader = LatentReader(policy)
-    critic_reader = LatentReader(critic) if critic is not None else None
-    dt = float(task.control_dt)
-    T = int(round(cfg.seconds / dt))
-    if T < 1:
-        raise ValueError(f"seconds: expected at least one control period ({dt} s), got {cfg.seconds}")
-    chunks = math.ceil(n_total / batch)
-    lat, crit, states, alive, variables = [], [], [], [], {}
-    names = None
+    ro = _Rollout(env, task, policy, LatentReader(policy), critic, LatentReader(critic) if critic is not None else None,
+                  batch, dt, T)
+    return rcfg, ckpt, ro
+
+
+def _record_endings(how: dict, dones: torch.Tensor, extras: dict, live: torch.Tensor) -> None:
+    """Mark in ``how`` (``{ending: (E,) bool}``, in place) how the live trajectories that are
+    ``done`` after this step ended: ``diverged`` (the simulation diverged), else ``time_out``
+    (the episode cap), else ``fell`` (a task termination: ``extras["terminated"]``, or any done
+    that is not a time-out when the task gives no such key). Ended trajectories are not live."""
+    d = dones.bool() & live
+    div = extras.get("diverged", torch.zeros_like(d)).bool()
+    how["diverged"] |= d & div
+    how["time_out"] |= d & extras["time_outs"].bool() & ~div
+    term = extras.get("terminated", dones.bool() & ~extras["time_outs"].bool()).bool()
+    how["fell"] |= d & term & ~div
+
+
+def _stack_padded(steps: list, T: int) -> np.ndarray:
+    """Per-step tensors ``(E, ...)`` stacked along time into ``(E, T, ...)``, zero (``False``)
+    after an early end of the chunk."""
+    steps = steps + [torch.zeros_like(steps[0])] * (T - len(steps))
+    return torch.stack(steps, 1).numpy()
+
+
+def _roll_chunk(ro: _Rollout, names, tick):
+    """One chunk of ``ro.batch`` trajectories (module docstring, steps 1–3) from a full reset
+    with zeroed recurrent states. Returns ``(arrays, variables, state names)``: ``arrays`` holds
+    ``latents (E, T, H)``, ``states (E, T, D)`` (in ``names`` order, fixed by the first chunk),
+    ``alive (E, T)`` and ``critic (E, T, H_c)`` or ``None`` — zero where not alive;
+    ``variables``: the task variables at ``t = 0`` then the endings (0/1), ``(E,)`` each.
+    ``tick(n)``: ``n`` control steps done (an early end ticks the rest)."""
+    obs, _ = ro.env.reset()
+    ro.policy.reset()
+    if ro.critic is not None:
+        ro.critic.reset()
+    live = torch.ones(ro.batch, dtype=torch.bool)
+    how = {k: torch.zeros(ro.batch, dtype=torch.bool) for k in _ENDINGS}
+    variables = {k: v.detach().double().numpy().copy() for k, v in ro.task.task_variables().items()}
+    z_c, zc_c, s_c, a_c = [], [], [], []
+    with torch.no_grad():  # (not inference_mode: the task keeps tensors across resets)
+        for t in range(ro.T):
+            st = ro.task.probe_state()  # s_t, read before the policy acts on o_t
+            if names is None:
+                names = tuple(st)
+            s = torch.stack([st[k].double() for k in names], -1)
+            actions = ro.policy(obs)
+            z = ro.actor_reader.read().float()  # z_t
+            if ro.critic is not None:
+                ro.critic(obs)
+                zc_c.append(torch.where(live[:, None], ro.critic_reader.read().float(), 0.0))
+            z_c.append(torch.where(live[:, None], z, 0.0))
+            s_c.append(torch.where(live[:, None], s, 0.0))
+            a_c.append(live.clone())
+            obs, _, dones, extras = ro.env.step(actions)
+            _record_endings(how, dones, extras, live)
+            live &= ~dones.bool()
+            ro.policy.reset(dones)
+            if ro.critic is not None:
+                ro.critic.reset(dones)
+            tick(1)
+            if not live.any():  # every trajectory of the chunk ended: the rest is padding
+                tick(ro.T - 1 - t)
+                break
+    arrays = {"latents": _stack_padded(z_c, ro.T), "states": _stack_padded(s_c, ro.T),
+              "alive": _stack_padded(a_c, ro.T), "critic": _stack_padded(zc_c, ro.T) if ro.critic is not None else None}
+    variables.update({k: v.double().numpy() for k, v in how.items()})
+    return arrays, variables, names
+
+
+def _progress_ticker(progress, description: str, total: int):
+    """``tick(n)``: advance the progress bar (if any) by ``n`` of ``total`` control steps."""
+    if progress is None:
+        return lambda n: None
+    bar = progress.add_task(description, total=total)
+    return lambda n: progress.update(bar, advance=n)
+
+
+def collect_latents(run_dir, cfg: CollectConfig | None = None, console=None, description: str = "collect") -> LatentSet:
+    """Collect ``cfg.trajectories`` trajectories of run ``run_dir`` (module docstring): open the
+    run, roll ``ceil(N / batch)`` chunks, keep the first ``N`` trajectories."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    cfg = cfg or CollectConfig()
+    cfg.validate()
+    run_dir = Path(run_dir)
+    rcfg, ckpt, ro = _open_run(run_dir, cfg)
+    n_total = int(cfg.trajectories)
+    chunks = math.ceil(n_total / ro.batch)
+    parts, variables, names = [], {}, None
     progress = None
     if console is not False:
         progress = Progress(TextColumn(f"{description} {run_dir.name}"), BarColumn(), MofNCompleteColumn(),
                             TextColumn("steps"), TimeRemainingColumn(), console=console, transient=False)
     try:
         with progress if progress is not None else contextlib.nullcontext():
-            bar = progress.add_task(description, total=chunks * T) if progress is not None else None
-            for c in range(chunks):
-                obs, _ = env.reset()
-                policy.reset()
-                if critic is not None:
-                    critic.reset()
-                live = torch.ones(batch, dtype=torch.bool)
-                how = {k: torch.zeros(batch, dtype=torch.bool) for k in ("fell", "diverged", "time_out")}
-                for k, v in task.task_variables().items():
-                    variables.setdefault(k, []).append(v.detach().double().numpy().copy())
-                z_c, zc_c, s_c, a_c = [], [], [], []
-                with torch.no_grad():  # (not inference_mode: the task keeps tensors across resets)
-                    for t in range(T):
-                        st = task.probe_state()
-                        if names is None:
-                            names = tuple(st)
-                        s = torch.stack([st[k].double() for k in names], -1)
-                        actions = policy(obs)
-                        z = actor_reader.read().float()
-                        if critic is not None:
-                            critic(obs)
-                            zc_c.append(torch.where(live[:, None], critic_reader.read().float(), 0.0))
-                        z_c.append(torch.where(live[:, None], z, 0.0))
-                        s_c.append(torch.where(live[:, None], s, 0.0))
-                        a_c.append(live.clone())
-                        obs, _, dones, extras = env.step(actions)
-                        d = dones.bool() & live
-                        div = extras.get("diverged", torch.zeros_like(d)).bool()
-                        how["diverged"] |= d & div
-                        how["time_out"] |= d & extras["time_outs"].bool() & ~div
-                        term = extras.get("terminated", dones.bool() & ~extras["time_outs"].bool()).bool()
-                        how["fell"] |= d & term & ~div
-                        live &= ~dones.bool()
-                        policy.reset(dones)
-                        if critic is not None:
-                            critic.reset(dones)
-                        if bar is not None:
-                            progress.update(bar, advance=1)
-                        if not live.any():  # every trajectory of the chunk ended: the rest is padding
-                            if bar is not None:
-                                progress.update(bar, advance=T - 1 - t)
-                            break
-                pad = T - len(z_c)
-                z_c += [torch.zeros_like(z_c[0])] * pad
-                s_c += [torch.zeros_like(s_c[0])] * pad
-                a_c += [torch.zeros_like(a_c[0])] * pad
-                if critic is not None:
-                    zc_c += [torch.zeros_like(zc_c[0])] * pad
-                lat.append(torch.stack(z_c, 1).numpy())
-                states.append(torch.stack(s_c, 1).numpy())
-                alive.append(torch.stack(a_c, 1).numpy())
-                if critic is not None:
-                    crit.append(torch.stack(zc_c, 1).numpy())
-                for k, v in how.items():
-                    variables.setdefault(k, []).append(v.double().numpy())
+            tick = _progress_ticker(progress, description, chunks * ro.T)
+            for _ in range(chunks):
+                arrays, chunk_vars, names = _roll_chunk(ro, names, tick)
+                parts.append(arrays)
+                for k, v in chunk_vars.items():
+                    variables.setdefault(k, []).append(v)
     finally:
-        actor_reader.close()
-        if critic_reader is not None:
-            critic_reader.close()
-    cut = lambda parts: np.concatenate(parts)[:n_total]  # noqa: E731
+        ro.close()
+    cut = lambda key: np.concatenate([p[key] for p in parts])[:n_total]  # noqa: E731
     meta = {"run": str(run_dir), "checkpoint": ckpt.name, "task": rcfg.task, "obs": rcfg.obs, "arch": rcfg.arch,
-            "history": int(rcfg.history), "latent": actor_reader.kind, "state_frame": "plate (xy-plane), "
+            "history": int(rcfg.history), "latent": ro.actor_reader.kind, "state_frame": "plate (xy-plane), "
             "relative to the plate centre; m and m/s" if rcfg.task == "balance" else "task-defined",
             "collect": cfg.to_dict(), "seed": int(rcfg.seed) + int(cfg.seed_offset)}
-    return LatentSet(cut(lat), cut(states), names, dt, cut(alive), None, meta,
-                     {k: cut(v) for k, v in variables.items()}, cut(crit) if crit else None)
+    return LatentSet(cut("latents"), cut("states"), names, ro.dt, cut("alive"), None, meta,
+                     {k: np.concatenate(v)[:n_total] for k, v in variables.items()},
+                     cut("critic") if ro.critic is not None else None)

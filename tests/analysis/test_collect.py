@@ -176,3 +176,53 @@ def test_bad_settings_are_rejected(tmp_path):
         MassAnalysis(masses=(0.05, 0.05)).validate()
     with pytest.raises(ValueError, match="rollout"):
         ProbeAnalysis(test=4, rollout=4).validate()
+
+
+def test_endings_are_classified_once_and_in_order():
+    """Five environments, one step: live+diverged (diverged wins over a time-out), live+time-out,
+    live+terminated, live and not done, already ended (ignored)."""
+    from copskin.analysis.collect import _record_endings
+
+    live = torch.tensor([True, True, True, True, False])
+    dones = torch.tensor([1, 1, 1, 0, 1])
+    extras = {"time_outs": torch.tensor([1, 1, 0, 0, 0]), "diverged": torch.tensor([1, 0, 0, 0, 0]),
+              "terminated": torch.tensor([0, 0, 1, 0, 1])}
+    how = {k: torch.zeros(5, dtype=torch.bool) for k in ("fell", "diverged", "time_out")}
+    _record_endings(how, dones, extras, live)
+    assert how["diverged"].tolist() == [True, False, False, False, False]
+    assert how["time_out"].tolist() == [False, True, False, False, False]
+    assert how["fell"].tolist() == [False, False, True, False, False]
+    # without "terminated" / "diverged" keys: any done that is not a time-out is a fall
+    how = {k: torch.zeros(5, dtype=torch.bool) for k in ("fell", "diverged", "time_out")}
+    _record_endings(how, dones, {"time_outs": extras["time_outs"]}, live)
+    assert how["fell"].tolist() == [False, False, True, False, False] and not how["diverged"].any()
+    assert how["time_out"].tolist() == [True, True, False, False, False]
+
+
+def test_chunks_pad_with_zeros_and_the_bar_counts_every_step():
+    from copskin.analysis.collect import _progress_ticker, _stack_padded
+
+    steps = [torch.full((2, 3), float(t + 1)) for t in range(2)]
+    out = _stack_padded(steps, 4)
+    assert out.shape == (2, 4, 3) and np.all(out[:, :2] == [[1.0] * 3, [2.0] * 3]) and np.all(out[:, 2:] == 0)
+    alive = _stack_padded([torch.ones(2, dtype=torch.bool)], 3)
+    assert alive.dtype == bool and alive.tolist() == [[True, False, False]] * 2
+
+    class Bar:  # the part of rich's Progress the ticker uses
+        def __init__(self):
+            self.done = 0
+
+        def add_task(self, description, total):
+            self.total = total
+            return 7
+
+        def update(self, task, advance):
+            assert task == 7
+            self.done += advance
+
+    bar = Bar()
+    tick = _progress_ticker(bar, "collect", 10)
+    tick(1)
+    tick(9)
+    assert bar.total == 10 and bar.done == 10
+    _progress_ticker(None, "collect", 10)(3)  # no bar: nothing to advance
