@@ -135,7 +135,8 @@ from .insertion_scene import (LIFT_KP, SceneIds, add_hand_lift, add_objects, han
                               shape_mass_properties)
 from .quat import peg_tilt, quat_mul_t, quat_rotate_t, rpy_quat_t
 
-__all__ = ["InsertionConfig", "InsertionRewards", "InsertionRandomization", "InsertionTask", "REWARD_FUNCTIONS", "SHAPES"]
+__all__ = ["InsertionConfig", "InsertionRewards", "InsertionRandomization", "InsertionTask", "REWARD_FUNCTIONS", "SHAPES",
+           "tip_modules", "goal_reached_at", "held_by", "peg_left_grasp", "released"]
 
 SHAPES = S.SHAPES
 
@@ -432,12 +433,12 @@ class InsertionTask(Task):
         return self.hole_pos - self.peg_pos()
 
     def goal_reached(self) -> torch.Tensor:
-        return self.goal_vector().norm(dim=-1) <= self.cfg.goal_eps
+        return goal_reached_at(self.peg_pos(), self.hole_pos, self.cfg.goal_eps)
 
     def held(self) -> torch.Tensor:
         if not hasattr(self, "_tip_modules"):  # the observed tip modules, found once
-            self._tip_modules = [i for i, m in enumerate(self.simcop.modules) if m.endswith("_tip")]
-        return self.contact.active[:, self._tip_modules].sum(-1) >= self.cfg.hold_modules
+            self._tip_modules = tip_modules(self.simcop.modules)
+        return held_by(self.contact.active[:, self._tip_modules], self.cfg.hold_modules)
 
     def privileged(self) -> torch.Tensor:
         return torch.cat([self.peg_pos(), self.peg_quat(), self.goal_vector(),
@@ -488,12 +489,10 @@ class InsertionTask(Task):
         """The peg left the grasp: its grasp pivot is ``drop_distance`` from where the palm holds
         it, it tilted more than ``drop_tilt``, or (``release_s > 0``) it has not been held for
         ``release_s``."""
-        q = self.peg_quat()
-        c = self.peg_pos() + quat_rotate_t(q / q.norm(dim=-1, keepdim=True), self.pivot_p)
-        held_at = self.palm_pos + quat_rotate_t(self.palm_quat, self.hold_b)
-        out = ((c - held_at).norm(dim=-1) > self.cfg.drop_distance) | (peg_tilt(q) > self.cfg.drop_tilt)
+        out = peg_left_grasp(self.peg_pos(), self.peg_quat(), self.pivot_p, self.palm_pos, self.palm_quat, self.hold_b,
+                             self.cfg.drop_distance, self.cfg.drop_tilt)
         if self.cfg.release_s > 0:
-            out = out | (self.unheld_steps.to(torch.float64) * self.control_dt >= self.cfg.release_s - 1e-9)
+            out = out | released(self.unheld_steps, self.control_dt, self.cfg.release_s)
         return out
 
     def terminated(self) -> torch.Tensor:
@@ -513,6 +512,41 @@ class InsertionTask(Task):
         if bool(ok.any()):
             out["completion_time_s"] = float(self.success_time[ids][ok].mean())
         return out
+
+
+# ---- the success and failure tests (the task's, and the emulator world's referee's) ----------
+def tip_modules(modules) -> list[int]:
+    """Indices of the fingertip modules (``*_tip``) in ``modules`` (the sensed modules' order)."""
+    return [i for i, m in enumerate(modules) if m.endswith("_tip")]
+
+
+def goal_reached_at(peg_pos: torch.Tensor, hole_pos: torch.Tensor, eps: float) -> torch.Tensor:
+    """``(...,)`` bool: ``‖p_goal − p_peg‖ ≤ eps`` (world frame, m; ``(..., 3)`` each)."""
+    return (hole_pos - peg_pos).norm(dim=-1) <= eps
+
+
+def held_by(tip_active: torch.Tensor, hold_modules: int) -> torch.Tensor:
+    """``(...,)`` bool: at least ``hold_modules`` of the fingertip modules are in contact with
+    the peg (``tip_active`` ``(..., M_tip)`` bool, the contact sensors' ``active``)."""
+    return tip_active.sum(-1) >= hold_modules
+
+
+def peg_left_grasp(peg_pos, peg_quat, pivot_p, palm_pos, palm_quat, hold_b, drop_distance: float,
+                   drop_tilt: float) -> torch.Tensor:
+    """``(...,)`` bool: the peg dropped — its grasp pivot (``pivot_p``, peg frame) is more than
+    ``drop_distance`` (m) from where the palm holds it (``hold_b``, palm frame; the palm at
+    ``palm_pos``/``palm_quat`` in the world), or its axis is tilted more than ``drop_tilt`` (rad)
+    from world ``z``. ``peg_pos (..., 3)``, quaternions ``(..., 4)`` w x y z, world frame."""
+    q = peg_quat
+    c = peg_pos + quat_rotate_t(q / q.norm(dim=-1, keepdim=True), pivot_p)
+    held_at = palm_pos + quat_rotate_t(palm_quat, hold_b)
+    return ((c - held_at).norm(dim=-1) > drop_distance) | (peg_tilt(q) > drop_tilt)
+
+
+def released(unheld_steps: torch.Tensor, control_dt: float, release_s: float) -> torch.Tensor:
+    """``(...,)`` bool: the peg has not been held for ``release_s`` (s): ``unheld_steps`` control
+    steps in a row of ``control_dt`` (s) each."""
+    return unheld_steps.to(torch.float64) * control_dt >= release_s - 1e-9
 
 
 # ---- reward terms (Table 6; the table is InsertionRewards) -----------------------------------
