@@ -20,14 +20,16 @@ recorded as ``eval_cap_s`` in the JSON and under the tables. ``--set KEY=VALUE``
 the task config of every condition (on top of the run's ``task_overrides``), e.g. ``--set
 eval_cap_s=40``.
 
-``--world emulator`` runs the same protocol (conditions, seeds, cap, metric) through the
-deployment stack instead of the simulator (:mod:`copskin.hardware.world_eval`): an emulated
-"real" world described by ``--world-config`` (default ``copskin/hardware/data/real.yaml``,
-:mod:`copskin.hardware.world_config`), the emulator's XELA server, the client with
-``--world-calibration``, CoP, the exported ONNX policy and the safety layer. Each policy
-directory needs ``policy.onnx`` and ``policy.yaml``; results go to
-``<dir>/eval/world_<name>.{json,md}`` (or ``--out``), next to — never over — the simulator's
-``results.json``, and the table puts both side by side.
+``--world emulator`` runs the same protocol (seeds, cap, metric) through the deployment stack
+instead of the simulator (:mod:`copskin.hardware.world_eval`) — balancing's evaluation balls
+(``--ball`` picks some), insertion's nominal condition per shape (``--shape`` picks some): an
+emulated "real" world described by ``--world-config`` (default
+``copskin/hardware/data/real.yaml``, :mod:`copskin.hardware.world_config`), the emulator's XELA
+server, the client with ``--world-calibration``, CoP, the exported ONNX policy and the safety
+layer. Each policy directory needs ``policy.onnx`` and ``policy.yaml``; results go to
+``--out``, by default balancing's to ``<dir>/eval/world_<name>.{json,md}`` (next to — never
+over — the simulator's ``results.json``) and insertion's to ``eval_out/insertion/<obs>/``; the
+table puts the simulator's results and the world's side by side.
 """
 
 from __future__ import annotations
@@ -70,7 +72,9 @@ def add_arguments(p) -> None:
                    help="with --world emulator: 'deploy' (taxels -> CoP, the hardware path) or 'oracle' (the "
                         "simulator's contact observation of the world's true state: a diagnostic)")
     p.add_argument("--ball", action="append", default=None, metavar="NAME",
-                   help="with --world emulator: only these conditions (repeatable; default all)")
+                   help="with --world emulator, balancing: only these balls (repeatable; default all)")
+    p.add_argument("--shape", action="append", default=None, metavar="NAME",
+                   help="with --world emulator, insertion: only these shapes (repeatable; default all six)")
 
 
 def run(args) -> int:
@@ -105,15 +109,26 @@ def _run_world(args) -> int:
 
     from copskin.hardware.world_config import WorldConfig, default_world_path
     from copskin.hardware.world_eval import CALIBRATIONS, evaluate_in_world, world_tables
+    from copskin.hardware.world_tasks import WORLD_TASKS
 
     if args.checkpoint is not None:
         raise UsageError("--checkpoint: not with --world emulator (the world runs the exported policy.onnx)")
     dirs = check_run_dirs(args.runs, need_checkpoint=False, need=("policy.onnx", "policy.yaml"))
     torch.set_num_threads(1)  # the deploy loop's tensors are tiny: as copskin deploy
+    kinds = {}
     for d, r in zip(dirs, args.runs):
         task = RunConfig.load(d / "run.yaml").task
-        if task != "balance":
-            raise UsageError(f"RUN {r}: task {task!r}; --world emulator runs the balance protocol only")
+        if task not in WORLD_TASKS:
+            raise UsageError(f"RUN {r}: task {task!r}; --world emulator runs the tasks {sorted(WORLD_TASKS)}")
+        kinds[task] = r
+    if len(kinds) > 1:
+        raise UsageError(f"RUN: --world emulator evaluates runs of one task at a time, got {sorted(kinds)} "
+                         f"({', '.join(kinds.values())})")
+    wt = WORLD_TASKS[next(iter(kinds))]
+    picked = {"--ball": args.ball, "--shape": getattr(args, "shape", None)}
+    for flag, val in picked.items():
+        if val and flag != wt.option:
+            raise UsageError(f"{flag}: not for a {wt.name} policy (its conditions are chosen with {wt.option})")
     path = default_world_path() if args.world_config is None else input_file(args.world_config, "--world-config")
     with user_input(f"--world-config {path}", (ValueError, TypeError, yaml.YAMLError)):
         world = WorldConfig.load(path)
@@ -130,12 +145,13 @@ def _run_world(args) -> int:
 
     for d in dirs:
         with user_input("--set"):
-            proto = protocol_for("balance", task_overrides={**RunConfig.load(d / "run.yaml").task_overrides, **over})
-    if args.ball:
-        names = [c.name for c in proto.conditions]
-        bad = [b for b in args.ball if b not in names]
+            proto = protocol_for(wt.name, task_overrides={**RunConfig.load(d / "run.yaml").task_overrides, **over})
+    chosen = picked[wt.option]
+    if chosen:
+        names = [c.name for c in wt.conditions(proto)]
+        bad = [b for b in chosen if b not in names]
         if bad:
-            raise UsageError(f"--ball {bad[0]}: expected one of {names}")
+            raise UsageError(f"{wt.option} {bad[0]}: expected one of {names}")
     console = Console()
     results = []
     for d, r in zip(dirs, args.runs):
@@ -148,7 +164,7 @@ def _run_world(args) -> int:
                 raise ValueError(f"--trials {args.trials}: at most the simulator's {sim_trials} trials per condition "
                                  f"(eval/results.json), so every trial is paired")
         res = evaluate_in_world(d, world, trials=args.trials, calibration=cal, overrides=over, console=console,
-                                out=args.out, conditions=args.ball, cop_method=args.cop_method,
+                                out=args.out, conditions=chosen, cop_method=args.cop_method,
                                 observation=args.observation, cop_normal=args.cop_normal)
         results.append(res)
         console.print(f"wrote {res['written']['json']}")

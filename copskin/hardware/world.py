@@ -93,8 +93,9 @@ class EmulatedWorld:
         nominal: the actuator values of ``actuators.base = "nominal"`` (``actuator_values``
             shape; default: the model's own).
         trial: offsets the noise seeds.
-        referee: optional ``referee(data) → bool`` (e.g. "the ball fell"), evaluated at
-            :meth:`check`, never seen by the policy.
+        referee: optional ``referee(data, t) → bool`` (e.g. "the ball fell"; ``t`` the world's
+            time, s), evaluated by :meth:`check` once per new state, never seen by the policy
+            (:mod:`.world_tasks`: the tasks' referees).
     """
 
     def __init__(self, model, data, cfg: WorldConfig, modules, initial_targets, nominal: dict | None = None,
@@ -136,7 +137,8 @@ class EmulatedWorld:
         self._record()
         self.emulator = self.client = None
         self.frames = 0
-        self.fell_at: float | None = None
+        self.ended_at: float | None = None
+        self._checked = 0  # the step count of the last referee call (the initial state is not judged)
         st = cfg.stream
         # the stream runs before the trial: the first frame is sent one period (plus the latency) early
         self._k = -int(math.ceil((st.delay_s + st.jitter_s) * st.rate_hz - 1e-9)) - 1
@@ -258,10 +260,19 @@ class EmulatedWorld:
         self.advance_to(self._now + max(0.0, float(seconds)))
 
     def check(self) -> bool:
-        """Run the referee at the current time; the first time it says yes is :attr:`fell_at`."""
-        if self.fell_at is None and self.referee is not None and self.referee(self.data):
-            self.fell_at = self.sim_time
-        return self.fell_at is not None
+        """Run the referee on the current state (once per state: a second call at the same time,
+        or a call before the first step, only returns the verdict so far); the first time it says
+        yes is :attr:`ended_at`. The simulator judges a state after each step, never the reset."""
+        if self.ended_at is None and self.referee is not None and self.steps > self._checked:
+            self._checked = self.steps
+            if self.referee(self.data, self.sim_time):
+                self.ended_at = self.sim_time
+        return self.ended_at is not None
+
+    @property
+    def fell_at(self) -> float | None:
+        """:attr:`ended_at` under balancing's name (the time the ball fell)."""
+        return self.ended_at
 
     # hand ----------------------------------------------------------------------------------
     def read_joints(self) -> tuple[np.ndarray, np.ndarray]:

@@ -1,37 +1,45 @@
 """``copskin eval POLICY_DIR --world emulator``: the paper's protocol through the deployment stack.
 
-For every condition of the task's protocol (:func:`copskin.rl.protocol.protocol_for`:
-balancing, one condition per evaluation ball, the evaluation cap ``eval_cap_s``) the task is
-built exactly as the simulator's evaluation builds it — ``sim_trials`` environments (the
-shipped ``eval/results.json``'s ``trials_per_condition``, else 10), seeded
-``seed + 10_000 + condition index`` — so environment ``j`` holds the same ball, masses,
-frictions, tilt, offsets and Table 7 actuator draw as the simulator's trial ``j``. The first
-``trials`` of them then run, one by one, in an :class:`~.world.EmulatedWorld` made from that
-environment's model and state, under the gap of a ``real.yaml``
-(:class:`~.world_config.WorldConfig`), and reached only through the deployment stack:
+For every condition the world runs (:meth:`~.world_tasks.WorldTask.conditions` of the task's
+protocol, :func:`copskin.rl.protocol.protocol_for`: balancing, one condition per evaluation
+ball; insertion, the nominal group, one condition per shape; each with the evaluation cap
+``eval_cap_s``) the task is built exactly as the simulator's evaluation builds it —
+``sim_trials`` environments (the shipped ``eval/results.json``'s ``trials_per_condition``, else
+10), seeded ``seed + 10_000 + condition index`` — so environment ``j`` holds the same ball or
+peg, masses, frictions, tilts, offsets and Table 7 actuator draw as the simulator's trial ``j``.
+The first ``trials`` of them then run, one by one, in an :class:`~.world.EmulatedWorld` made
+from that environment's model and state (:func:`~.world_tasks.task_world`), under the gap of a
+``real.yaml`` (:class:`~.world_config.WorldConfig`), and reached only through the deployment
+stack:
 
 1. the world's XELA server (a real WebSocket server, raw counts, whole-hand format) and a
    :class:`~.xela.XelaClient` with the skin calibration (``truth``: the emulated skin's true
    calibration file, what a perfect bring-up writes; ``nominal``: none, nominal gains, signs
    and rotations; or a calibration YAML, e.g. from ``copskin hw check`` / ``calibrate fit``);
 2. the deploy start-up: a tare at rest over ``tare_seconds`` of idle frames (the skin
-   untouched, before the plate is placed), the contact gate's thresholds from the tare noise,
-   the watchdog's ``max_age = max(0.1, 2.5 / rate)``;
+   untouched, before the plate or the peg is placed), the contact gate's thresholds from the
+   tare noise, the watchdog's ``max_age = max(0.1, 2.5 / rate)``;
 3. the deploy loop (:func:`~.deploy.run_loop`, lock-step in the world's simulated time): the
-   exported ONNX policy, its sidecar's observation, the training action pipeline, the
-   :class:`~.hand.SafetyLayer`, the :class:`~.world.WorldHand`.
+   exported ONNX policy, its sidecar's observation, the training action pipeline (the
+   sidecar's action scale and EMA, checked against the task's), the
+   :class:`~.hand.SafetyLayer`, the :class:`~.world.WorldHand`, starting from the targets the
+   servos hold (the trial's initial targets).
 
-Metric (identical to the simulator's ``time_to_fall``): the world's referee checks, at every
-control boundary ``k · dt``, the balance task's own fall test (the ball's centre more than its
-radius below the plate's default top); the first ``k · dt`` at which it holds is the trial's
-time-to-fall; a trial that never falls scores the cap (``ceil(eval_cap_s / dt)`` ticks). The
-referee reads the simulation; the policy never sees it.
+Metric (identical to the simulator's): the task's referee (:mod:`.world_tasks`) applies the
+task's own termination tests to the world's simulation at every control boundary ``k · dt``
+(``k ≥ 1``); the first boundary at which it says the trial is over ends it, a trial it never
+ends runs to the cap (``ceil(eval_cap_s / dt)`` ticks). Balancing: time-to-fall (the ball's
+centre more than its radius below the plate's default top; the cap if it never falls).
+Insertion: success (goal reached while ≥ 2 fingertip pads hold the peg) and its completion
+time; failure (dropped, tilted, released) ends the trial. The referee reads the simulation;
+the policy never sees it.
 
-Output (``<policy>/eval/world_<name>.{json,md}``, never the shipped ``results.json``): the
-world config, the calibration used, per-trial outcomes and deploy counters, the summary rows
-(:func:`~copskin.rl.protocol.summarize`), and the simulator's rows from the shipped
-``results.json`` — over all its trials and over the same (paired) trial indices — with the
-ratio emulator / simulator per condition.
+Output (``--out``; by default balancing's ``<policy>/eval/world_<name>.{json,md}`` next to the
+shipped ``results.json``, insertion's ``eval_out/insertion/<obs>/``, never the committed
+results): the world config, the calibration used, per-trial outcomes and deploy counters, the
+summary rows (:func:`~copskin.rl.protocol.summarize`), and the simulator's rows from the
+shipped ``results.json`` — over all its trials and over the same (paired) trial indices — with
+the ratio emulator / simulator per condition (time-to-fall; insertion: success rate).
 """
 
 from __future__ import annotations
@@ -48,7 +56,6 @@ from copskin.io.files import atomic_write_text
 from copskin.rl.config import RunConfig
 from copskin.rl.protocol import EVAL_SEED_OFFSET, protocol_for, summarize
 from copskin.rl.runner import base_env, make_env
-from copskin.robot.dynamics import HandDynamics
 from copskin.sim.contact import SimCoP
 from copskin.tactile.cop import CoPResult
 from copskin.tactile.representations import encode
@@ -58,8 +65,9 @@ from .calibration import XelaCalibration
 from .deploy import gate_noise as idle_noise, run_loop
 from .hand import SafetyConfig, SafetyLayer
 from .policy import ObservationBuilder, Policy, deploy_estimator, load_sidecar
-from .world import EmulatedWorld, WorldHand, WorldSkin
+from .world import WorldHand, WorldSkin
 from .world_config import WorldConfig, default_world_path
+from .world_tasks import WorldTask, task_world, world_task
 from .xela import XelaClient
 
 __all__ = ["evaluate_in_world", "run_world_trial", "world_tables", "OracleBuilder", "CALIBRATIONS", "OBSERVATIONS"]
@@ -116,12 +124,17 @@ def _calibration(which, world: WorldConfig):
 
 def run_world_trial(world, side: dict, policy, calibration, steps: int, tare_seconds: float = 1.0,
                     contact_gate: bool = True, max_step: float = 0.05, cop_method: str | None = None,
-                    observation: str = "deploy", cop_normal: str | None = None) -> dict:
+                    observation: str = "deploy", cop_normal: str | None = None,
+                    task: WorldTask | None = None, torque_caps=None) -> dict:
     """One trial in ``world`` (an :class:`~.world.EmulatedWorld` with a referee) for at most
-    ``steps`` control ticks through the deploy path (module docstring, steps 1–3). Returns
-    ``{"time_s", "terminated", "time_out", "diverged", "steps", "holds", "frames",
-    "gate_noise_mN", "safety", "wall_s"}``."""
+    ``steps`` control ticks through the deploy path (module docstring, steps 1–3). Returns the
+    task's record (:meth:`~.world_tasks.WorldTask.record`, default balancing's: ``time_s``,
+    ``terminated``, ``time_out``, ``diverged``, ``steps``; insertion adds ``success``,
+    ``completion_s``, ``failure``) and ``holds``, ``frames``, ``gate_noise_mN``, ``safety``,
+    ``wall_s``. ``torque_caps`` ``(16,)`` N·m: the safety layer's PD torque caps (default
+    :data:`~.hand.TORQUE_CAPS`, the hand's)."""
 
+    task = world_task("balance") if task is None else task
     wall0 = time.perf_counter()
     act = side["action"]
     dt = float(side["control"]["dt_s"])
@@ -138,7 +151,8 @@ def run_world_trial(world, side: dict, policy, calibration, steps: int, tare_sec
         client.stale_after = max_age
         safety = SafetyLayer(SafetyConfig(lower=np.array(act["joint_lower_rad"]),
                                           upper=np.array(act["joint_upper_rad"]),
-                                          max_step=max_step, kp=float(act.get("kp", 3.0)), max_age=max_age))
+                                          max_step=max_step, kp=float(act.get("kp", 3.0)), max_age=max_age,
+                                          **({} if torque_caps is None else {"torque_caps": np.asarray(torque_caps)})))
         hand = WorldHand(world)
         world.start()
         policy.reset()
@@ -146,40 +160,25 @@ def run_world_trial(world, side: dict, policy, calibration, steps: int, tare_sec
                          contact_gate=contact_gate, gate_noise=gate_noise, clock=world.clock, sleep=world.sleep,
                          initial_targets=hand.targets, cop_method=cop_method, cop_normal=cop_normal,
                          builder=_oracle_class()(side, world) if observation == "oracle" else None)
-        if world.fell_at is None:
+        # the loop judged every boundary before its last tick's; judge that one, then the end
+        if not world.check():
             world.advance_to(stats.steps * dt)
             world.check()
     finally:
         client.stop()
         world.close()
-    fell = world.fell_at is not None
-    t = float(world.fell_at) if fell else steps * dt
-    return {"time_s": t, "terminated": fell, "time_out": not fell, "diverged": False,
-            "steps": int(round(t / dt)), "holds": int(stats.holds), "frames": int(world.frames),
-            "gate_noise_mN": None if gate_noise is None else 1e3 * gate_noise, "safety": dict(safety.counters),
-            "wall_s": time.perf_counter() - wall0}
-
-
-def _balance_world(task, j: int, world_cfg: WorldConfig, modules, trial: int):
-    """The :class:`~.world.EmulatedWorld` of the balance task's environment ``j``, with the
-    task's fall test as its referee."""
-    model, data = task.render_data(j)
-    z_min = float(task.plate_top0 - task.ball_spec.radius)
-    bz = int(task.ball_q) + 2
-
-    # the world's hand is the nominal hand for the task's gains, whatever actuators.yaml the
-    # simulator uses (an identified file aligns the simulator to the hand, not the hand to it)
-    nominal = {k: v for k, v in HandDynamics(kp=task.cfg.kp, kv=task.cfg.kv).per_joint().items()
-               if k in ("kp", "kv", "damping", "frictionloss")}
-    return EmulatedWorld(model, data, world_cfg, modules, task.targets[j].numpy(), nominal=nominal, trial=trial,
-                         referee=lambda d: bool(d.qpos[bz] < z_min))
+    rec = task.record(world, steps, dt)
+    rec.update({"holds": int(stats.holds), "frames": int(world.frames),
+                "gate_noise_mN": None if gate_noise is None else 1e3 * gate_noise, "safety": dict(safety.counters),
+                "wall_s": time.perf_counter() - wall0})
+    return rec
 
 
 def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int = 10, calibration="truth",
                       sim_trials: int | None = None, overrides: dict | None = None, console=None,
                       contact_gate: bool = True, tare_seconds: float = 1.0, write: bool = True, out=None,
                       policy=None, conditions=None, cop_method: str | None = None, observation: str = "deploy",
-                      cop_normal: str | None = None) -> dict:
+                      cop_normal: str | None = None, torque_caps=None) -> dict:
     """Evaluate a shipped/exported policy directory through the world (module docstring).
 
     Args:
@@ -192,11 +191,15 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
             evaluation's ``trials_per_condition``, else 10), so trial ``j`` is the simulator's ``j``.
         overrides: task config overrides for every condition (as ``copskin eval --set``).
         policy: an object with ``act(obs)`` and ``reset()`` instead of the ONNX policy (tests).
-        conditions: condition names to run (default all).
+        conditions: condition names to run (default all the world runs for the task:
+            balancing's balls, insertion's shapes).
         cop_method: the deploy observation's taxels → CoP estimator (``"refined"`` or
             ``"paper"``; ``None``: deploy's default for the policy, :func:`~.policy.deploy_estimator`).
         observation: ``"deploy"`` (the hardware observation) or ``"oracle"`` (:class:`OracleBuilder`).
         cop_normal: ``"surface"`` or ``"estimate"`` (``None``: as ``cop_method``).
+        torque_caps: ``(16,)`` N·m, the safety layer's PD torque caps instead of the hand's
+            (a diagnostic: the simulator's actuators saturate at the same caps but keep the
+            target, while the safety layer moves the target to ``q ± cap / kp``).
     """
     if observation not in OBSERVATIONS:
         raise ValueError(f"observation: expected one of {OBSERVATIONS}, got {observation!r}")
@@ -206,9 +209,10 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
     world = WorldConfig.load(_default_path()) if world is None else world
     world.validate()
     cfg = RunConfig.load(policy_dir / "run.yaml")
-    if cfg.task != "balance":
-        raise ValueError(f"policy_dir {policy_dir}: task {cfg.task!r}; the emulator world runs the balance "
-                         "protocol only (insertion is not emulated yet)")
+    try:
+        wt = world_task(cfg.task)
+    except ValueError as exc:
+        raise ValueError(f"policy_dir {policy_dir}: {exc}") from None
     onnx = policy_dir / "policy.onnx"
     side = load_sidecar(onnx)
     cop_method, cop_normal = deploy_estimator(side, cop_method, cop_normal)
@@ -223,15 +227,18 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
     overrides = dict(overrides or {})
     proto = protocol_for(cfg.task, trials=sim_trials, task_overrides={**cfg.task_overrides, **overrides})
     proto.validate()
-    names = [c.name for c in proto.conditions]
+    runs = {c.name for c in wt.conditions(proto)}
+    names = [c.name for c in proto.conditions if c.name in runs]
     if conditions is not None:
         bad = [c for c in conditions if c not in names]
         if bad:
             raise ValueError(f"conditions: unknown {bad}; expected names from {names}")
     dt = float(side["control"]["dt_s"])
+    act = side["action"]
     per, groups, details = {}, {}, {}
+    # the index in the protocol's full list sets the seed, as in the simulator's evaluation
     for i, cond in enumerate(proto.conditions):
-        if conditions is not None and cond.name not in conditions:
+        if cond.name not in runs or (conditions is not None and cond.name not in conditions):
             continue
         env = make_env(cfg, seed_offset=EVAL_SEED_OFFSET + i, num_envs=sim_trials, **{**overrides, **cond.overrides})
         task = base_env(env)
@@ -239,28 +246,33 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
         if abs(task.control_dt - dt) > 1e-9:
             raise ValueError(f"policy_dir {policy_dir}: sidecar control period {dt} s != the task's "
                              f"{task.control_dt} s")
+        for key, mine in (("scale_rad", task.cfg.action.scale), ("ema_alpha", task.cfg.action.alpha)):
+            if abs(float(act[key]) - float(mine)) > 1e-12:
+                raise ValueError(f"policy_dir {policy_dir}: sidecar action.{key} {act[key]} != the task's {mine}")
         recs = []
         for j in range(trials):
-            w = _balance_world(task, j, world, side["observation"]["modules"], trial=1000 * i + j)
+            w = task_world(task, j, world, side["observation"]["modules"], trial=1000 * i + j,
+                           referee=lambda m, j=j: wt.referee(task, j, m))
             recs.append(run_world_trial(w, side, pol, cal, steps, tare_seconds=tare_seconds, contact_gate=contact_gate,
-                                        cop_method=cop_method, observation=observation, cop_normal=cop_normal))
+                                        cop_method=cop_method, observation=observation, cop_normal=cop_normal,
+                                        task=wt, torque_caps=torque_caps))
             if console is not None:
                 r = recs[-1]
-                console.print(f"  world {world.name} {policy_dir.name} {cond.name} trial {j}: "
-                              f"{'fell at' if r['terminated'] else 'held'} {r['time_s']:.2f} s "
+                console.print(f"  world {world.name} {policy_dir.name} {cond.name} trial {j}: {wt.describe(r)} "
                               f"({r['holds']} holds, {r['frames']} frames, {r['wall_s']:.1f} s wall)")
-        per[cond.name] = {k: [r[k] for r in recs] for k in ("time_s", "terminated", "time_out", "diverged", "steps")}
-        details[cond.name] = [{k: r[k] for k in ("holds", "frames", "gate_noise_mN", "safety", "wall_s")} for r in recs]
+        per[cond.name] = {k: [r[k] for r in recs] for k in wt.keys}
+        details[cond.name] = [{k: r[k] for k in ("holds", "frames", "gate_noise_mN", "safety", "wall_s", "failure")
+                               if k in r} for r in recs]
         groups[cond.name] = cond.group
     rows = summarize(proto.kind, per, groups)
-    res = {"policy": str(policy_dir), "label": sim["label"] if sim else cfg.obs, "kind": proto.kind,
+    res = {"policy": str(policy_dir), "task": wt.name, "label": sim["label"] if sim else cfg.obs, "kind": proto.kind,
            "world": world.to_dict(), "world_name": world.name, "calibration": cal_name,
            "trials_per_condition": trials, "sim_trials_per_condition": sim_trials, "eval_cap_s": proto.eval_cap_s,
            "task_overrides": overrides, "contact_gate": contact_gate, "cop_method": cop_method,
            "cop_normal": cop_normal, "observation": observation, "trials": per, "groups": groups,
            "details": details, "rows": rows, "sim": _sim_rows(sim, per, groups, summarize) if sim else None}
     if write:
-        _write(Path(out) if out else policy_dir / "eval", res)
+        _write(Path(out) if out else Path(wt.default_out(policy_dir)), res)
     return res
 
 
@@ -280,7 +292,12 @@ def _sim_rows(sim: dict, per: dict, groups: dict, summarize) -> dict:
 
 def world_tables(results: list[dict]) -> str:
     """Markdown: per representation and condition, simulator (all trials, and the paired
-    trials), emulator world, and the ratio emulator / simulator (paired)."""
+    trials), emulator world, and the ratio emulator / simulator (paired) of the task's headline
+    number (balancing: time-to-fall; insertion: success rate). Results of one task."""
+    tasks = {r.get("task", "balance") for r in results}
+    if len(tasks) != 1:
+        raise ValueError(f"world_tables results: expected one task, got {sorted(tasks)}")
+    wt = world_task(tasks.pop())
     lines = ["| Representation | condition | simulator (all) | simulator (paired) | emulator world | ratio |",
              "|---|---|---|---|---|---|"]
     for r in results:
@@ -288,15 +305,14 @@ def world_tables(results: list[dict]) -> str:
         paired = {row["condition"]: row for row in (r["sim"] or {}).get("paired_rows", [])}
         for row in r["rows"]:
             c = row["condition"]
-            m = row["time_to_fall_mean"]
             s_all, s_p = sim.get(c), paired.get(c)
-            ratio = m / s_p["time_to_fall_mean"] if s_p and s_p["time_to_fall_mean"] > 0 else math.nan
-            fmt = lambda x: "–" if x is None else (  # noqa: E731
-                f"{x['time_to_fall_mean']:.2f} ± {x['time_to_fall_std']:.2f} (n={x['trials']})")
-            lines.append(f"| {r['label']} | {c} | {fmt(s_all)} | {fmt(s_p)} | {fmt(row)} | "
+            ratio = wt.score(row) / wt.score(s_p) if s_p and wt.score(s_p) > 0 else math.nan
+            lines.append(f"| {r['label']} | {c} | {wt.cell(s_all)} | {wt.cell(s_p)} | {wt.cell(row)} | "
                          f"{'–' if math.isnan(ratio) else f'{ratio:.2f}'} |")
     r0 = results[0]
-    lines += ["", f"Time-to-fall (s), mean ± std over trials. World {r0['world_name']!r}, calibration "
+    what = ("Time-to-fall (s), mean ± std over trials" if wt.name == "balance" else
+            "Success rate, completion time (s) of the successful trials (mean ± std); ratio: success rates")
+    lines += ["", f"{what}. World {r0['world_name']!r}, calibration "
                   f"{r0['calibration']!r}, observation {r0.get('observation', 'deploy')!r} (CoP "
                   f"{r0.get('cop_method', 'paper')!r}, normal {r0.get('cop_normal', 'estimate')!r}), "
                   f"{r0['trials_per_condition']} emulator trials per condition (the first of the simulator's "
