@@ -210,7 +210,9 @@ class BalanceWorld(WorldTask):
         return FallReferee(int(task.ball_q) + 2, float(task.plate_top0 - task.ball_spec.radius))
 
     def cell(self, row):
-        return "–" if row is None else f"{row['time_to_fall_mean']:.2f} ± {row['time_to_fall_std']:.2f} (n={row['trials']})"
+        if row is None:
+            return "–"
+        return f"{row['time_to_fall_mean']:.2f} ± {row['time_to_fall_std']:.2f} (n={row['trials']})"
 
     def score(self, row):
         return row["time_to_fall_mean"]
@@ -250,7 +252,8 @@ class InsertionWorld(WorldTask):
     def cell(self, row):
         if row is None:
             return "–"
-        ct = "–" if math.isnan(row["completion_mean"]) else f"{row['completion_mean']:.2f} ± {row['completion_std']:.2f} s"
+        ct = ("–" if math.isnan(row["completion_mean"])
+              else f"{row['completion_mean']:.2f} ± {row['completion_std']:.2f} s")
         return f"{row['success_rate']:.2f}, {ct} (n={row['trials']})"
 
     def score(self, row):
@@ -259,7 +262,9 @@ class InsertionWorld(WorldTask):
     def describe(self, rec):
         if rec["success"]:
             return f"inserted at {rec['completion_s']:.2f} s"
-        return f"{rec['failure']} at {rec['time_s']:.2f} s" if rec["terminated"] else f"held to the cap {rec['time_s']:.2f} s"
+        if rec["terminated"]:
+            return f"{rec['failure']} at {rec['time_s']:.2f} s"
+        return f"held to the cap {rec['time_s']:.2f} s"
 
 
 WORLD_TASKS = {t.name: t for t in (BalanceWorld(), InsertionWorld())}

@@ -111,6 +111,24 @@ def test_referee_refuses_a_skipped_or_repeated_boundary():
                          np.array([1.0, 0, 0, 0]), np.zeros(3))
 
 
+def test_every_boundary_to_the_cap_is_judged_once():
+    """A trial that outlives the cap: the deploy loop's world is judged at each of the cap's
+    boundaries 1..n exactly once (the referee refuses a skipped one), and the trial scores
+    the cap as a time-out, not a success."""
+    from copskin.hardware.policy import load_sidecar
+    from copskin.hardware.world import WorldSkin
+    from copskin.hardware.world_eval import run_world_trial
+    from copskin.hardware.world_tasks import task_world, world_task
+
+    task, wt, cfg = _task(1, episode_s=0.5), world_task("insertion"), WorldConfig.ideal()
+    w = task_world(task, 0, cfg, TIPS, trial=0, referee=lambda m: wt.referee(task, 0, m))
+    rec = run_world_trial(w, load_sidecar(INS / "policy.onnx"), _Const(0.0), WorldSkin.true_calibration(cfg),
+                          int(task.max_episode_length), task=wt)
+    assert task.max_episode_length == 10 and w.referee.clock.k == 10
+    assert rec["time_out"] and not rec["terminated"] and rec["time_s"] == pytest.approx(0.5) and rec["steps"] == 10
+    assert not rec["success"] and rec["completion_s"] != rec["completion_s"] and rec["failure"] == ""
+
+
 # ---- the skin reads the pads that hold the peg -----------------------------------------------
 def test_the_grasps_peg_contacts_feed_the_worlds_skin():
     """The insertion scene's pads sense only the peg; the world's skin reads those same
