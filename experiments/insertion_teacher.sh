@@ -14,7 +14,7 @@
 #   5. OUT/5: the hole's 8 mm lead-in (lead_in=0.008; measured on stage 4's teacher without
 #      retraining: 0.69 -> 0.78 success), the full randomization from the start, action std
 #      reset to 0.5 and no entropy bonus (RecipeConfig teacher_rl), the teacher-only lost_grasp
-#      penalty -100 (22 of stage 4's 23 failed trials released the peg), 100 iterations
+#      penalty -100 (19 of stage 4's 22 failed trials released the peg), 100 iterations
 #      -> the teacher
 #
 #   experiments/insertion_teacher.sh OUT [SEED]
