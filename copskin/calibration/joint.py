@@ -216,7 +216,9 @@ def _start_forces(m: jm.JointModel, R: torch.Tensor, forces: torch.Tensor | None
     ``f = 0`` the parallel model's direction ``d = f/‖f‖`` is undefined and its Jacobian zero,
     so such a frame would never move and its readings would stay residuals."""
     if forces is None:
-        forces = torch.linalg.lstsq(m.C0, m.tau.unsqueeze(-1)).solution.squeeze(-1)
+        # gelsd (SVD): the default CPU driver gelsy's last bits vary from run to run
+        driver = "gelsd" if m.C0.device.type == "cpu" else None
+        forces = torch.linalg.lstsq(m.C0, m.tau.unsqueeze(-1), driver=driver).solution.squeeze(-1)
     f = forces.detach().clone()
     blind = f.norm(dim=-1) < 1e-9
     if bool(blind.any()):

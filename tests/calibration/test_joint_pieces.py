@@ -153,6 +153,17 @@ def test_start_forces_are_least_squares_and_blind_frames_start_at_the_readings(s
     torch.testing.assert_close(s_b.f[0], torch.einsum("nij,nj->i", prob.array.rotations, m.a[0]))
 
 
+def test_start_forces_are_the_same_bits_every_time(small_problem):
+    """The least-squares start goes through an SVD driver (gelsd): the same problem gives the
+    same bits on every call (the default gelsy's last bits varied from run to run)."""
+    prob = small_problem
+    cfg = JointConfig(gains="global")
+    m = _joint_model(prob, cfg, *_noise_levels(prob, cfg))
+    first = _start(m, prob.array.rotations, 1.0, cfg, None)[0].f
+    for _ in range(5):
+        assert torch.equal(_start(m, prob.array.rotations, 1.0, cfg, None)[0].f, first)
+
+
 def test_reduced_chi2_counts_rows_and_unknowns(small_problem):
     prob = small_problem
     for model, per_taxel in (("cop", 3), ("parallel", 2)):
