@@ -106,8 +106,11 @@ the body level and the fixed hand skips the table and hole it cannot reach; the 
 the same as ``collide="all"`` (the scene before) bit for bit, 3–6 % cheaper
 (``benchmarks/insertion_physics.py``).
 
-Pegs (:mod:`.shapes`): the heads have an 8 mm chamfered tip (``chamfer``; 0 restores the
-straight prisms), so that the rim turns a misaligned head into its hole.
+Pegs and hole (:mod:`.shapes`): the heads have an 8 mm chamfered tip (``chamfer``; 0 restores
+the straight prisms), so that the rim turns a misaligned head into its hole; the hole has an
+8 mm lead-in (``lead_in``: its mouth a 6 mm deep funnel, 8 mm wider on every side; 0 restores
+the plain hole), which guides a head the reset's hand and tilt noise put 4–10 mm off the axis
+(docs/insertion.md).
 
 Variants: ``init="ood"``: the peg starts ``ood_shift`` (10 mm) higher along its own axis in
 the grasp (the fingers hold it lower on the handle), so the hand must move it further down
@@ -214,7 +217,7 @@ class InsertionConfig(TaskConfig):
     hand_lift: bool = False
     taxel_sites: bool = False
     chamfer: float = S.CHAMFER_HEIGHT
-    lead_in: float = 0.0
+    lead_in: float = 0.008
     collide: str = "grasp"
     randomization: InsertionRandomization = field(default_factory=InsertionRandomization)
     rewards: InsertionRewards = field(default_factory=InsertionRewards)

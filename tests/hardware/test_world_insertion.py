@@ -173,9 +173,10 @@ def test_ideal_world_gives_the_simulators_insertion_outcomes():
     from copskin.hardware.world_eval import evaluate_in_world
     from copskin.rl.protocol import rollout
 
-    over = {"randomization.hand_dof": 0.0, "eval_cap_s": 2.0}
+    # the plain hole (lead_in 0), on which these two outcomes and times were measured
+    over = {"randomization.hand_dof": 0.0, "eval_cap_s": 2.0, "lead_in": 0.0}
     pol = _Const(-0.1)
-    sim = rollout(pol, _task(10, episode_s=2.0, **{"randomization.hand_dof": 0.0}))
+    sim = rollout(pol, _task(10, episode_s=2.0, lead_in=0.0, **{"randomization.hand_dof": 0.0}))
     assert sim["success"][:2].tolist() == [True, False]
     kw = dict(trials=2, write=False, conditions=["circle"], policy=pol, overrides=over)
     exact = evaluate_in_world(INS, WorldConfig.ideal(), torque_caps=np.full(16, 100.0), **kw)

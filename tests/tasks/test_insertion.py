@@ -365,7 +365,8 @@ def test_a_released_peg_ends_the_episode_without_the_goal_bonus():
     with the printed term (goal_needs_hold=false) the same fall would be paid if it reached."""
     from copskin.robot.hand_data import JOINT_NAMES
 
-    e = tasks.make("insertion", 1, "cop", 0, shape="circle", randomize=False)
+    # the plain hole: in the lead-in's funnel the falling peg can lean on two fingertips (held)
+    e = tasks.make("insertion", 1, "cop", 0, shape="circle", randomize=False, lead_in=0.0)
     e.reset()
     a = torch.zeros(1, 16)
     a[0, JOINT_NAMES.index("thumb_0")] = -1.0
@@ -406,7 +407,8 @@ def test_lost_grasp_is_paid_once_on_the_step_the_peg_is_lost():
 
     rewards = []
     for w in (0.0, -10.0):
-        e = tasks.make("insertion", 1, "cop", 0, shape="circle", randomize=False, **{"rewards.lost_grasp.weight": w})
+        e = tasks.make("insertion", 1, "cop", 0, shape="circle", randomize=False, lead_in=0.0,
+                       **{"rewards.lost_grasp.weight": w})
         e.reset()
         a = torch.zeros(1, 16)
         a[0, JOINT_NAMES.index("thumb_0")] = -1.0

@@ -97,7 +97,7 @@ def test_the_dropped_pairs_are_exactly_hand_with_table_and_hole():
     for i in range(6):
         old, new = _pairs(a.backend.batch.get_model(i)), _pairs(g.backend.batch.get_model(i))
         assert new <= old
-        static = {"table", "hole/floor"} | set(S.hole_geom_names(a.shape_names[i]))
+        static = {"table", "hole/floor"} | set(S.hole_geom_names(a.shape_names[i], a.cfg.lead_in))
         intended = {p for p in old if (p[0] in hand and p[1] in static) or (p[1] in hand and p[0] in static)}
         assert old - new == intended
         moving = [n for n in hand if a.model.body_dofnum[a.model.body_weldid[a.model.geom(n).bodyid[0]]] > 0]

@@ -28,8 +28,10 @@ def test_scripted_descent_inserts_every_aligned_shape():
 
 
 def _descend(shape, yaw, chamfer):
+    """The scripted descent into the plain hole (``lead_in=0``: these checks are the chamfer's;
+    the lead-in's own is in test_shapes.py)."""
     env = tasks.make("insertion", 1, "cop", 0, shape=shape, randomize=False, peg_yaw=(yaw, yaw), hand_lift=True,
-                     chamfer=chamfer)
+                     chamfer=chamfer, lead_in=0.0)
     return run_scripted(env, seconds=5.0, speed=0.01)
 
 
