@@ -47,6 +47,10 @@ observation:
   contact_delay_s:
   - 0.05
   - 0.1
+  round_trip: false
+  taxel_mask: 0.0
+  cop_method: paper
+  cop_normal: estimate
 control:
   rate_hz: 20.0
   dt_s: 0.05

@@ -16,7 +16,8 @@ logger: tensorboard
 actor_obs: actor
 algorithm: ppo
 teacher: ''
-init_from: /work/exp/ins4/insertion/base-gru-s0-distill/model_59.pt
+init_from: /work/exp/ins5/insertion/base-gru-s0-distill/model_59.pt
+init_from_std: 0.0
 critic_warmup: 10
 stage: finetune
 teacher_obs: teacher
@@ -45,7 +46,8 @@ distill:
   mix_beta: 0.0
   mix_updates: 50
   label_clip: 0.0
-task_overrides: {}
+task_overrides:
+  lead_in: 0.008
 ppo:
   num_learning_epochs: 5
   num_mini_batches: 4

@@ -44,6 +44,8 @@ observation:
   - 0.1
   taxel_mask: 0.0
   round_trip: false
+  cop_method: paper
+  cop_normal: estimate
 randomization:
   kp_scale:
   - 0.8
@@ -98,6 +100,9 @@ rewards:
   yaw_alignment:
     weight: 0.0
     scale: 0.2
+  lost_grasp:
+    weight: 0.0
+    scale: null
 eval_cap_s: 30.0
 shape: all
 init: nominal
@@ -113,4 +118,5 @@ grasp_file: ''
 hand_lift: false
 taxel_sites: false
 chamfer: 0.008
+lead_in: 0.008
 collide: grasp
