@@ -7,7 +7,7 @@
 # Writes experiments/results/world/insertion/<rep>/world_{real,ideal}_refined_surface[_oracle].{json,md}.
 set -euo pipefail
 TRIALS=${TRIALS:-10}
-REPS=${REPS:-"cop vec base"}
+REPS=${REPS:-"cop vec bin base"}
 PY=${PY:-python}
 OUT=${OUT:-experiments/results/world/insertion}
 W=copskin/hardware/data
