@@ -20,35 +20,29 @@ import math
 from pathlib import Path
 
 import torch
+import yaml
+
+from copskin.rl.protocol import EVAL_SEED_OFFSET, protocol_for
+from copskin.rl.runner import RunConfig, base_env, latest_checkpoint, load_policy, make_env
+from copskin.tasks import shapes as S
+from copskin.tasks.insertion import peg_left_grasp, released
+from copskin.tasks.quat import peg_tilt
 
 
-def end_state(task) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Per environment: steps in a row not held, grasp pivot distance from where the palm holds
-    it (m), tilt (rad): the three quantities :meth:`InsertionTask.dropped` compares."""
-    from copskin.tasks.insertion import peg_tilt
-    from copskin.tasks.quat import quat_rotate_t
-
-    q = task.peg_quat()
-    c = task.peg_pos() + quat_rotate_t(q / q.norm(dim=-1, keepdim=True), task.pivot_p)
-    held_at = task.palm_pos + quat_rotate_t(task.palm_quat, task.hold_b)
-    return task.unheld_steps.clone(), (c - held_at).norm(dim=-1), peg_tilt(q)
-
-
-def reason(task, unheld: int, far: float, tilt: float) -> str:
-    """The failure a trial's last live state was heading to (the next step ended it)."""
-    if tilt > 0.8 * task.cfg.drop_tilt:
-        return "tilted"
-    if far > 0.8 * task.cfg.drop_distance:
-        return "dropped"
-    if (unheld + 1) * task.control_dt >= task.cfg.release_s - 1e-9:
-        return "released"
-    return "other"
+def reasons(task) -> list[str]:
+    """Per environment, the failure its live state is heading to (the task's own tests of
+    :meth:`InsertionTask.dropped` at 0.8 of their thresholds, and the release one step on):
+    ``tilted``, ``dropped``, ``released`` or ``other``."""
+    cfg = task.cfg
+    tilted = peg_tilt(task.peg_quat()) > 0.8 * cfg.drop_tilt
+    far = peg_left_grasp(task.peg_pos(), task.peg_quat(), task.pivot_p, task.palm_pos, task.palm_quat, task.hold_b,
+                         0.8 * cfg.drop_distance, math.inf)
+    rel = released(task.unheld_steps + 1, task.control_dt, cfg.release_s)
+    return ["tilted" if t else "dropped" if f else "released" if r else "other"
+            for t, f, r in zip(tilted.tolist(), far.tolist(), rel.tolist())]
 
 
 def run_shape(run_dir, ckpt, shape: str, trials: int, seed_offset: int, overrides: dict | None = None) -> list[dict]:
-    from copskin.rl.protocol import protocol_for
-    from copskin.rl.runner import RunConfig, base_env, load_policy, make_env
-
     cfg = RunConfig.load(Path(run_dir) / "run.yaml")
     cap = protocol_for("insertion", task_overrides=cfg.task_overrides).eval_cap_s
     env = make_env(cfg, seed_offset=seed_offset, num_envs=trials, **{**(overrides or {}), "shape": shape,
@@ -56,8 +50,6 @@ def run_shape(run_dir, ckpt, shape: str, trials: int, seed_offset: int, override
     _, _, _, policy = load_policy(run_dir, ckpt, env=env)
     task = base_env(env)
     E = task.num_envs
-    from copskin.tasks.insertion import peg_tilt
-
     yaw0 = task.yaw_error().clone()
     xy0 = task.goal_vector()[:, :2].norm(dim=-1).clone()
     tilt0 = peg_tilt(task.peg_quat()).clone()
@@ -71,18 +63,17 @@ def run_shape(run_dir, ckpt, shape: str, trials: int, seed_offset: int, override
             obs, _, dones, _ = env.step(policy(obs))
             dones = dones.bool()
             for i in torch.nonzero(dones & ~done).flatten().tolist():
-                # the task has auto-reset i: its outcome was kept in last_success; the reason is
-                # read from the state the step ended in (kept by the wrapper before the reset)
+                # the task has auto-reset i: its outcome was kept in last_success; the failure's
+                # reason is the one its last live state was heading to (recorded below)
                 rec[i] = {**(rec[i] or {}), "end_s": (step + 1) * task.control_dt,
                           "success": bool(task.last_success[i])}
             live = ~done & ~dones
             dmin = torch.where(live, torch.minimum(dmin, task.goal_vector().norm(dim=-1)), dmin)
             if bool(live.any()):
-                unheld, far, tilt = end_state(task)
+                why = reasons(task)
                 yaw = task.yaw_error()
                 for i in torch.nonzero(live).flatten().tolist():
-                    rec_live = {"reason_next": reason(task, int(unheld[i]), float(far[i]), float(tilt[i])),
-                                "yaw_end": float(yaw[i])}
+                    rec_live = {"reason_next": why[i], "yaw_end": float(yaw[i])}
                     rec[i] = rec_live if rec[i] is None else {**rec[i], **rec_live}
             done |= dones
             policy.reset(dones)
@@ -92,8 +83,8 @@ def run_shape(run_dir, ckpt, shape: str, trials: int, seed_offset: int, override
     for i in range(E):
         r = rec[i] or {}
         out.append({"shape": shape, "success": bool(r.get("success", False)), "end_s": r.get("end_s", math.nan),
-                    "yaw_start": float(yaw0[i]), "xy_start_mm": 1e3 * float(xy0[i]), "tilt_start": float(tilt0[i]), "yaw_end": r.get("yaw_end", math.nan),
-                    "dmin_mm": 1e3 * float(dmin[i]), "state_before_end": r.get("reason_next", "")})
+                    "yaw_start": float(yaw0[i]), "xy_start_mm": 1e3 * float(xy0[i]), "tilt_start": float(tilt0[i]),
+                    "yaw_end": r.get("yaw_end", math.nan), "dmin_mm": 1e3 * float(dmin[i]), "state_before_end": r.get("reason_next", "")})
     return out
 
 
@@ -107,12 +98,6 @@ def main(argv=None) -> int:
                    help="task override (YAML value), e.g. --set randomization.hand_pos=0")
     a = p.parse_args(argv)
     torch.set_num_threads(1)
-    from copskin.rl.protocol import EVAL_SEED_OFFSET
-    from copskin.rl.runner import latest_checkpoint
-    from copskin.tasks import shapes as S
-
-    import yaml
-
     over = {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in a.set)}
     ckpt = Path(a.checkpoint) if a.checkpoint else latest_checkpoint(a.run)
     rows = []

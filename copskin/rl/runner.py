@@ -24,11 +24,10 @@ only rank 0 writes; each rank's environments are seeded ``seed + RANK``.
 
 from __future__ import annotations
 
-import math
-
 import contextlib
 import io
 import json
+import math
 import os
 import re
 import statistics

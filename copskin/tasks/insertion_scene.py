@@ -244,16 +244,18 @@ class SceneIds:
                    peg_dof=int(model.jnt_dofadr[pj]), palm_body=model.body("palm").id,
                    hole_body=model.body("hole").id,
                    head_geoms={s: model.geom(S.peg_geom_names(s)[0]).id for s in shapes},
-                   wall_geoms={s: np.array([model.geom(g).id for g in S.hole_geom_names(s, _lead_in(model, s))])
-                               for s in shapes},
+                   wall_geoms={s: _wall_geoms(model, s) for s in shapes},
                    wall_bodies={s: body(f"hole/{s}") for s in shapes})
 
 
-def _lead_in(model, shape: str) -> float:
-    """A positive number when the compiled ``model`` has ``shape``'s funnel pieces, else 0."""
+def _wall_geoms(model, shape: str) -> np.ndarray:
+    """Ids of ``shape``'s wall geoms in the compiled ``model`` (:func:`~.shapes.hole_geom_names`:
+    the boxes, then the lead-in's pieces where the model has them)."""
     import mujoco
 
-    return 1e-3 if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"hole/{shape}/lead0") >= 0 else 0.0
+    has_lead = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"hole/{shape}/lead0") >= 0
+    names = S.hole_geom_names(shape) + (S.lead_in_geom_names(shape) if has_lead else ())
+    return np.array([model.geom(g).id for g in names])
 
 
 @functools.lru_cache(maxsize=None)

@@ -72,7 +72,7 @@ from copskin.robot.spatial import quat_from_matrix, rot_z
 __all__ = ["CHAMFER_HEIGHT", "CHAMFER_FIT", "tip_scale", "inradius", "SHAPES", "SYMMETRY", "HEAD_HEIGHT", "HANDLE_RADIUS", "HANDLE_LENGTH", "PEG_LENGTH", "HOLE_DEPTH",
            "WALL", "LEAD_IN_DEPTH", "lead_in_pieces", "FLOOR_HALF", "FLOOR_THICKNESS", "CLEARANCE", "CURVE_SEGMENTS", "head_profile",
            "hole_profile", "wall_boxes", "WallBox", "add_peg", "add_hole", "peg_geom_names",
-           "hole_geom_names", "check_shape"]
+           "hole_geom_names", "lead_in_geom_names", "check_shape"]
 
 _MM = 1e-3
 SHAPES: tuple[str, ...] = ("circle", "diamond", "ellipse", "hexagon", "square", "triangle")
@@ -221,10 +221,15 @@ def peg_geom_names(shape: str) -> tuple[str, str]:
 
 def hole_geom_names(shape: str, lead_in: float = 0.0) -> tuple[str, ...]:
     """Names of the wall geoms of ``shape``'s hole (the floor ``hole/floor`` is shared): the
-    boxes, then with a ``lead_in`` the funnel's pieces ``hole/<shape>/lead<k>``."""
+    boxes, then with a ``lead_in`` the funnel's pieces (:func:`lead_in_geom_names`)."""
     n = len(hole_profile(check_shape(shape)))
-    lead = tuple(f"hole/{shape}/lead{k}" for k in range(n)) if _check_lead_in(lead_in) > 0 else ()
+    lead = lead_in_geom_names(shape) if _check_lead_in(lead_in) > 0 else ()
     return tuple(f"hole/{shape}/{k}" for k in range(n)) + lead
+
+
+def lead_in_geom_names(shape: str) -> tuple[str, ...]:
+    """Names of the lead-in's pieces of ``shape``'s hole, ``hole/<shape>/lead<k>`` (one per edge)."""
+    return tuple(f"hole/{shape}/lead{k}" for k in range(len(hole_profile(check_shape(shape)))))
 
 
 def inradius(profile: np.ndarray) -> float:
