@@ -13,13 +13,15 @@
 # Every line resumes: rerun the same command after an interruption. Two invocations at a time
 # on a 2-core machine (NTHREAD=1 each). SET="key=value ..." passes task overrides (`--set`) to
 # the student stages (e.g. SET=observation.round_trip=true: the deploy estimator's CoP); give it
-# its own OUT with the teacher linked in.
+# its own OUT with the teacher linked in. RECIPE="key=value ..." appends recipe overrides
+# (`--recipe-set`, after the budgets above: e.g. RECIPE=distill_iterations=150).
 set -euo pipefail
 OUT=${1:?OUT}; SEED=${2:?SEED}; FT=${3:?FINETUNE_ITERATIONS}; shift 3
 PY=${PY:-python}
 NTHREAD=${NTHREAD:-2}
 EXTRA=(); for kv in ${SET:-}; do EXTRA+=(--set "$kv"); done
 RECIPE_SET=(--recipe-set teacher_iterations=101 --recipe-set distill_iterations=60 --recipe-set finetune_warmup=10)
+for kv in ${RECIPE:-}; do RECIPE_SET+=(--recipe-set "$kv"); done
 for OBS in "$@"; do
   $PY -m copskin train --task insertion --obs "$OBS" --seed "$SEED" --recipe teacher-student --out "$OUT" \
       --nthread "$NTHREAD" "${RECIPE_SET[@]}" --recipe-set finetune_iterations=0 ${EXTRA[@]+"${EXTRA[@]}"}
