@@ -22,7 +22,8 @@ eval_cap_s=40``.
 
 ``--world emulator`` runs the same protocol (seeds, cap, metric) through the deployment stack
 instead of the simulator (:mod:`copskin.hardware.world_eval`) — balancing's evaluation balls
-(``--ball`` picks some), insertion's nominal condition per shape (``--shape`` picks some): an
+(``--ball`` picks some), insertion's nominal, OOD-init and masked conditions per shape
+(``--shape`` and ``--group`` pick some): an
 emulated "real" world described by ``--world-config`` (default
 ``copskin/hardware/data/real.yaml``, :mod:`copskin.hardware.world_config`), the emulator's XELA
 server, the client with ``--world-calibration``, CoP, the exported ONNX policy and the safety
@@ -75,6 +76,9 @@ def add_arguments(p) -> None:
                    help="with --world emulator, balancing: only these balls (repeatable; default all)")
     p.add_argument("--shape", action="append", default=None, metavar="NAME",
                    help="with --world emulator, insertion: only these shapes (repeatable; default all six)")
+    p.add_argument("--group", action="append", default=None, metavar="NAME",
+                   help="with --world emulator: only these protocol groups (repeatable; insertion: nominal, ood, "
+                        "masked, default all three; balancing: balls)")
 
 
 def run(args) -> int:
@@ -146,12 +150,18 @@ def _run_world(args) -> int:
     for d in dirs:
         with user_input("--set"):
             proto = protocol_for(wt.name, task_overrides={**RunConfig.load(d / "run.yaml").task_overrides, **over})
-    chosen = picked[wt.option]
-    if chosen:
-        names = [c.name for c in wt.conditions(proto)]
-        bad = [b for b in chosen if b not in names]
-        if bad:
-            raise UsageError(f"{wt.option} {bad[0]}: expected one of {names}")
+    chosen, groups = picked[wt.option], getattr(args, "group", None)
+    if chosen or groups:
+        conds = wt.conditions(proto, args.observation)
+        for flag, val, names in ((wt.option, chosen, [c.name.split("/")[-1] for c in conds]),
+                                 ("--group", groups, [c.group for c in conds])):
+            names = list(dict.fromkeys(names))
+            bad = [b for b in val or () if b not in names]
+            if bad:
+                raise UsageError(f"{flag} {bad[0]}: expected one of {names}")
+        # a shape (ball) is picked in every group run; a group with all its shapes
+        chosen = [c.name for c in conds if (not chosen or c.name.split("/")[-1] in chosen)
+                  and (not groups or c.group in groups)]
     console = Console()
     results = []
     for d, r in zip(dirs, args.runs):

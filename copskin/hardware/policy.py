@@ -25,7 +25,7 @@ from copskin.robot.hand_data import JOINT_NAMES, MODULE_PLACEMENTS
 from copskin.robot.pads import surface_normal_force
 from copskin.tactile.cop import CoPResult
 from copskin.tactile.multi import MultiCoPModel
-from copskin.tactile.representations import encode, layout
+from copskin.tactile.representations import encode, layout, mask_taxels
 from copskin.tactile.xela import allegro_right
 
 from .contact_gate import ContactGate
@@ -139,10 +139,20 @@ class ObservationBuilder:
     the taxels, is far from it where contacts lie at the edge of the taxel area — at the balance
     plate's contacts 0.59 of the force, 3.1 mm off and 26° turned (median;
     ``experiments/roundtrip_contacts.py``), and the shipped cop policy falls at 0.7 s through it
-    in simulation and in the emulator (16 s with refined + surface; docs/results.md)."""
+    in simulation and in the emulator (16 s with refined + surface; docs/results.md).
+
+    ``taxel_mask`` (fraction in [0, 1], default 0): zero that fraction of each module's taxel
+    readings, a fresh random subset every tick (``torch`` generator seeded ``mask_seed``), before
+    the gate and the estimator — the paper's masked-taxel test (Table 1, 40 %) on a real skin, as
+    the simulator's ``taxel_mask`` does to its ``cop_to_taxels`` readings."""
 
     def __init__(self, sidecar: dict, contact_gate: bool = True, gate_noise: float | None = None,
-                 cop_method: str | None = None, cop_normal: str | None = None):
+                 cop_method: str | None = None, cop_normal: str | None = None, taxel_mask: float = 0.0,
+                 mask_seed: int = 0):
+        if not (isinstance(taxel_mask, (int, float)) and 0.0 <= float(taxel_mask) <= 1.0):
+            raise ValueError(f"taxel_mask: expected a fraction in [0, 1], got {taxel_mask!r}")
+        self.taxel_mask = float(taxel_mask)
+        self._mask_gen = torch.Generator().manual_seed(int(mask_seed))
         obs = sidecar["observation"]
         self.rep = sidecar["representation"]
         self.modules = tuple(obs["modules"])
@@ -197,6 +207,8 @@ class ObservationBuilder:
         taxels = [torch.as_tensor(np.asarray(module_forces[m], np.float64)) for m in self.modules]
         if self.rep == "base":
             return np.zeros(0)
+        if self.taxel_mask > 0:
+            taxels = [mask_taxels(t, self.taxel_mask, self._mask_gen)[0] for t in taxels]
         if self.rep == "taxel":
             return encode("taxel", taxel_forces=taxels).numpy()
         if self.gate is not None:

@@ -2,7 +2,8 @@
 
 For every condition the world runs (:meth:`~.world_tasks.WorldTask.conditions` of the task's
 protocol, :func:`copskin.rl.protocol.protocol_for`: balancing, one condition per evaluation
-ball; insertion, the nominal group, one condition per shape; each with the evaluation cap
+ball; insertion, the nominal, OOD-init and 40 % masked groups, one condition per shape (the
+round trip is left out: in the world every observation goes through the taxels); each with the evaluation cap
 ``eval_cap_s``) the task is built exactly as the simulator's evaluation builds it —
 ``sim_trials`` environments (the shipped ``eval/results.json``'s ``trials_per_condition``, else
 10), seeded ``seed + 10_000 + condition index`` — so environment ``j`` holds the same ball or
@@ -67,7 +68,7 @@ from .hand import SafetyConfig, SafetyLayer
 from .policy import ObservationBuilder, Policy, deploy_estimator, load_sidecar
 from .world import WorldHand, WorldSkin
 from .world_config import WorldConfig, default_world_path
-from .world_tasks import WorldTask, task_world, world_task
+from .world_tasks import WorldTask, task_world, taxel_mask_of, world_task
 from .xela import XelaClient
 
 __all__ = ["evaluate_in_world", "run_world_trial", "world_tables", "OracleBuilder", "CALIBRATIONS", "OBSERVATIONS"]
@@ -125,16 +126,21 @@ def _calibration(which, world: WorldConfig):
 def run_world_trial(world, side: dict, policy, calibration, steps: int, tare_seconds: float = 1.0,
                     contact_gate: bool = True, max_step: float = 0.05, cop_method: str | None = None,
                     observation: str = "deploy", cop_normal: str | None = None,
-                    task: WorldTask | None = None, torque_caps=None) -> dict:
+                    task: WorldTask | None = None, torque_caps=None, taxel_mask: float = 0.0,
+                    mask_seed: int = 0) -> dict:
     """One trial in ``world`` (an :class:`~.world.EmulatedWorld` with a referee) for at most
     ``steps`` control ticks through the deploy path (module docstring, steps 1–3). Returns the
     task's record (:meth:`~.world_tasks.WorldTask.record`, default balancing's: ``time_s``,
     ``terminated``, ``time_out``, ``diverged``, ``steps``; insertion adds ``success``,
     ``completion_s``, ``failure``) and ``holds``, ``frames``, ``gate_noise_mN``, ``safety``,
     ``wall_s``. ``torque_caps`` ``(16,)`` N·m: the safety layer's PD torque caps (default
-    :data:`~.hand.TORQUE_CAPS`, the hand's)."""
+    :data:`~.hand.TORQUE_CAPS`, the hand's). ``taxel_mask``: the fraction of taxel readings the
+    deploy observation drops each tick (:class:`~.policy.ObservationBuilder`, seeded ``mask_seed``;
+    the protocol's ``masked`` condition)."""
 
     task = world_task("balance") if task is None else task
+    if taxel_mask > 0 and observation == "oracle":
+        raise ValueError("taxel_mask: the oracle observation reads no taxels; expected 0 with observation='oracle'")
     wall0 = time.perf_counter()
     act = side["action"]
     dt = float(side["control"]["dt_s"])
@@ -156,10 +162,13 @@ def run_world_trial(world, side: dict, policy, calibration, steps: int, tare_sec
         hand = WorldHand(world)
         world.start()
         policy.reset()
+        if observation == "oracle":
+            builder = _oracle_class()(side, world)
+        else:
+            builder = ObservationBuilder(side, contact_gate=contact_gate, gate_noise=gate_noise, cop_method=cop_method,
+                                         cop_normal=cop_normal, taxel_mask=taxel_mask, mask_seed=mask_seed)
         stats = run_loop(policy, side, client, hand, safety, steps, stop=world.check, max_holds=None,
-                         contact_gate=contact_gate, gate_noise=gate_noise, clock=world.clock, sleep=world.sleep,
-                         initial_targets=hand.targets, cop_method=cop_method, cop_normal=cop_normal,
-                         builder=_oracle_class()(side, world) if observation == "oracle" else None)
+                         clock=world.clock, sleep=world.sleep, initial_targets=hand.targets, builder=builder)
         # the loop judged every boundary before its last tick's; judge that one, then the end
         if not world.check():
             world.advance_to(stats.steps * dt)
@@ -227,7 +236,7 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
     overrides = dict(overrides or {})
     proto = protocol_for(cfg.task, trials=sim_trials, task_overrides={**cfg.task_overrides, **overrides})
     proto.validate()
-    runs = {c.name for c in wt.conditions(proto)}
+    runs = {c.name for c in wt.conditions(proto, observation)}
     names = [c.name for c in proto.conditions if c.name in runs]
     if conditions is not None:
         bad = [c for c in conditions if c not in names]
@@ -255,7 +264,9 @@ def evaluate_in_world(policy_dir, world: WorldConfig | None = None, trials: int 
                            referee=lambda m, j=j: wt.referee(task, j, m))
             recs.append(run_world_trial(w, side, pol, cal, steps, tare_seconds=tare_seconds, contact_gate=contact_gate,
                                         cop_method=cop_method, observation=observation, cop_normal=cop_normal,
-                                        task=wt, torque_caps=torque_caps))
+                                        task=wt, torque_caps=torque_caps,
+                                        taxel_mask=taxel_mask_of({**overrides, **cond.overrides}),
+                                        mask_seed=1000 * i + j))
             if console is not None:
                 r = recs[-1]
                 console.print(f"  world {world.name} {policy_dir.name} {cond.name} trial {j}: {wt.describe(r)} "

@@ -5,8 +5,8 @@ client, the tare, the deploy loop, the summary and the side-by-side tables — i
 for every task. What differs per task is a :class:`WorldTask`:
 
 * which protocol conditions the world runs (:meth:`WorldTask.conditions`; balancing: every
-  evaluation ball; insertion: the nominal group, one condition per shape) and the CLI option
-  that selects among them (``--ball`` / ``--shape``);
+  evaluation ball; insertion: the nominal, OOD-init and masked groups, one condition per shape)
+  and the CLI option that selects among them (``--ball`` / ``--shape``, with ``--group``);
 * the referee (:meth:`WorldTask.referee`): the task's own termination tests applied to the
   world's simulation at every control boundary, never seen by the policy;
 * the trial record (:meth:`WorldTask.record`): the per-trial keys the task's protocol metric
@@ -35,8 +35,13 @@ from copskin.robot.dynamics import HandDynamics
 
 from .world import EmulatedWorld
 
-__all__ = ["WorldTask", "BalanceWorld", "InsertionWorld", "FallReferee", "InsertionReferee", "WORLD_TASKS",
+__all__ = ["WorldTask", "BalanceWorld", "taxel_mask_of", "InsertionWorld", "FallReferee", "InsertionReferee", "WORLD_TASKS",
            "world_task", "task_world"]
+
+
+def taxel_mask_of(overrides: dict) -> float:
+    """The fraction of taxel readings a condition's task ``overrides`` drop (``taxel_mask``)."""
+    return float(overrides.get("taxel_mask", overrides.get("observation.taxel_mask", 0.0)) or 0.0)
 
 
 def task_world(task, j: int, world_cfg, modules, trial: int, referee=None) -> EmulatedWorld:
@@ -166,9 +171,14 @@ class WorldTask:
     option = ""
     keys: tuple[str, ...] = ("time_s", "terminated", "time_out", "diverged", "steps")
 
-    def conditions(self, proto) -> list:
-        """The protocol conditions (:class:`~copskin.rl.protocol.Condition`) the world runs."""
-        return list(proto.conditions)
+    #: the protocol groups the world runs (``None``: all)
+    groups: tuple[str, ...] | None = None
+
+    def conditions(self, proto, observation: str = "deploy") -> list:
+        """The protocol conditions (:class:`~copskin.rl.protocol.Condition`) the world runs with
+        the ``observation`` (``"oracle"`` reads no taxels: no condition that masks them)."""
+        return [c for c in proto.conditions if (self.groups is None or c.group in self.groups)
+                and (observation != "oracle" or taxel_mask_of(c.overrides) == 0)]
 
     def referee(self, task, j: int, model):
         raise NotImplementedError
@@ -229,14 +239,16 @@ class BalanceWorld(WorldTask):
 
 
 class InsertionWorld(WorldTask):
-    """Peg-in-hole insertion: the protocol's nominal group (one condition per shape); success
+    """Peg-in-hole insertion: the protocol's nominal, OOD-init and masked groups (one condition per
+    shape each; the masked group's taxels are dropped by the deploy observation); success
     (goal reached while held) and its completion time, failure (dropped, tilted, released)."""
 
     name, option = "insertion", "--shape"
     keys = WorldTask.keys + ("success", "completion_s")
 
-    def conditions(self, proto):
-        return [c for c in proto.conditions if c.group == "nominal"]
+    #: the protocol groups the world runs: ``roundtrip`` is left out, since in the world every
+    #: observation goes through the taxels (its nominal group is the round trip)
+    groups = ("nominal", "ood", "masked")
 
     def referee(self, task, j, model):
         return InsertionReferee.of_task(task, j, model)

@@ -36,6 +36,34 @@ def test_observation_layout_matches_training(exported):
         ObservationBuilder(bad)
 
 
+def test_taxel_mask_drops_that_fraction_of_the_readings_each_tick(exported):
+    """``taxel_mask=0.4``: 12 of a tip's 30 taxels read zero each tick, a fresh subset each
+    time (the paper's masked test on hardware). A press on one taxel vanishes from the
+    observation on ≈ 40 % of the ticks; the same seed repeats the sequence, another does not."""
+    from copskin.hardware.deploy import ObservationBuilder, load_sidecar
+    from copskin.tactile.xela import allegro_right
+
+    side = load_sidecar(exported / "policy.onnx")
+    tip = allegro_right()["index_tip"]
+    one = {m: np.zeros((30, 3)) for m in side["observation"]["modules"]}
+    one["index_tip"][12] = tip.normals_np[12]
+    kw = dict(contact_gate=False, cop_method="paper", cop_normal="estimate")
+    k = ObservationBuilder(side, **kw).layout.index("index_tip/fx") - 32
+
+    def seen(seed, ticks=300):
+        b = ObservationBuilder(side, taxel_mask=0.4, mask_seed=seed, **kw)
+        return np.array([np.abs(b.contact(one)[k:k + 3]).max() > 0 for _ in range(ticks)])
+
+    s0 = seen(0)
+    assert abs((~s0).mean() - 12 / 30) < 0.07, (~s0).mean()
+    assert np.array_equal(s0, seen(0)) and not np.array_equal(s0, seen(1))
+    plain = ObservationBuilder(side, **kw)
+    assert all(np.abs(plain.contact(one)[k:k + 3]).max() > 0 for _ in range(20))
+    for bad in (-0.1, 1.5, "0.4"):
+        with pytest.raises(ValueError, match="taxel_mask: expected a fraction in"):
+            ObservationBuilder(side, taxel_mask=bad)
+
+
 def test_default_deploy_observation_is_the_simulators_contact(exported):
     """The deploy default (refined estimator, force projected on the sensing surface's normal)
     reproduces the simulator's contact observation of a press at the tip's end — where the

@@ -37,13 +37,14 @@ class _Const:
         pass
 
 
-def _task(num_envs: int, shape: str = "circle", **over):
+def _task(num_envs: int, shape: str = "circle", index: int = 0, **over):
+    """The simulator's evaluation batch of the protocol's condition ``index`` (its seed)."""
     from copskin.rl.config import RunConfig
     from copskin.rl.protocol import EVAL_SEED_OFFSET
     from copskin.rl.runner import base_env, make_env
 
     cfg = RunConfig.load(INS / "run.yaml")
-    return base_env(make_env(cfg, seed_offset=EVAL_SEED_OFFSET, num_envs=num_envs, shape=shape, **over))
+    return base_env(make_env(cfg, seed_offset=EVAL_SEED_OFFSET + index, num_envs=num_envs, shape=shape, **over))
 
 
 # ---- the referee -------------------------------------------------------------------------------
@@ -199,7 +200,7 @@ def test_ideal_world_gives_the_simulators_insertion_outcomes():
 
 # ---- the command --------------------------------------------------------------------------------
 def test_cli_emulator_insertion_end_to_end(tmp_path, monkeypatch):
-    """`copskin eval policies/insertion/cop --world emulator --shape circle`: one short trial
+    """`copskin eval policies/insertion/cop --world emulator --shape circle --group nominal`: one short trial
     through the default real world; results under eval_out/insertion/cop/ (the shipped eval/
     untouched), the simulator's rows beside the world's."""
     pytest.importorskip("onnxruntime")
@@ -207,7 +208,7 @@ def test_cli_emulator_insertion_end_to_end(tmp_path, monkeypatch):
 
     shipped = (INS / "eval" / "results.json").read_bytes()
     monkeypatch.chdir(tmp_path)
-    assert main(["eval", str(INS), "--world", "emulator", "--trials", "1", "--shape", "circle",
+    assert main(["eval", str(INS), "--world", "emulator", "--trials", "1", "--shape", "circle", "--group", "nominal",
                  "--set", "eval_cap_s=1.0"]) == 0
     assert hashlib.sha256((INS / "eval" / "results.json").read_bytes()).digest() == hashlib.sha256(shipped).digest()
     out = tmp_path / "eval_out" / "insertion" / "cop"
@@ -228,6 +229,8 @@ def test_cli_emulator_insertion_end_to_end(tmp_path, monkeypatch):
 @pytest.mark.parametrize("argv, match", [
     ([str(INS), "--shape", "hexagonal"], r"--shape hexagonal: expected one of \['circle', 'diamond'"),
     ([str(INS), "--ball", "tennis"], "--ball: not for a insertion policy"),
+    ([str(INS), "--group", "roundtrip"], r"--group roundtrip: expected one of \['nominal', 'ood', 'masked'\]"),
+    ([str(INS), "--observation", "oracle", "--group", "masked"], r"--group masked: expected one of \['nominal', 'ood'\]"),
     ([str(BAL), "--shape", "circle"], "--shape: not for a balance policy"),
     ([str(INS), str(BAL)], "RUN: --world emulator evaluates runs of one task at a time"),
 ])
@@ -241,7 +244,44 @@ def test_cli_emulator_refuses_bad_arguments_naming_them(argv, match, capsys):
 def test_evaluate_in_world_refuses_conditions_it_does_not_run():
     from copskin.hardware.world_eval import evaluate_in_world
 
-    with pytest.raises(ValueError, match=r"conditions: unknown \['ood/circle'\]; expected names from \['circle'"):
-        evaluate_in_world(INS, WorldConfig.ideal(), trials=1, write=False, conditions=["ood/circle"])
+    with pytest.raises(ValueError, match=r"conditions: unknown \['roundtrip/circle'\]; expected names from "
+                                         r"\['circle'.*'ood/circle'.*'masked/circle'"):
+        evaluate_in_world(INS, WorldConfig.ideal(), trials=1, write=False, conditions=["roundtrip/circle"])
+    with pytest.raises(ValueError, match=r"conditions: unknown \['masked/circle'\]"):  # the oracle reads no taxels
+        evaluate_in_world(INS, WorldConfig.ideal(), trials=1, write=False, conditions=["masked/circle"],
+                          observation="oracle")
     with pytest.raises(ValueError, match=r"trials: expected an integer in \[1, 10\]"):
         evaluate_in_world(INS, WorldConfig.ideal(), trials=11, write=False)
+
+
+def test_ood_and_masked_conditions_in_the_world(monkeypatch):
+    """The OOD-init group starts the world from the simulator's OOD reset: with no gap and the
+    torque band lifted, a scripted policy's outcomes on ``ood/circle`` are the simulator's
+    there. The masked group's deploy observation drops 40 % of the taxels (seeded per trial),
+    the nominal group's none."""
+    from copskin.hardware import world_eval
+    from copskin.rl.protocol import rollout
+
+    over = {"randomization.hand_dof": 0.0, "eval_cap_s": 1.0}
+    pol = _Const(-0.1)
+    # ood/circle is the protocol's condition 6: its seed
+    sim = rollout(pol, _task(2, index=6, episode_s=1.0, init="ood", **{"randomization.hand_dof": 0.0}))
+    masks = []
+
+    class Recording(world_eval.ObservationBuilder):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            masks.append((self.taxel_mask, kw["mask_seed"]))
+
+    monkeypatch.setattr(world_eval, "ObservationBuilder", Recording)
+    res = world_eval.evaluate_in_world(INS, WorldConfig.ideal(), trials=2, sim_trials=2, write=False, policy=pol,
+                                       overrides=over, conditions=["ood/circle", "masked/circle"],
+                                       torque_caps=np.full(16, 100.0))
+    w = res["trials"]["ood/circle"]
+    assert w["success"] == sim["success"][:2].tolist()
+    assert w["time_s"] == pytest.approx(sim["time_s"][:2].tolist(), abs=1e-9)
+    assert min(w["time_s"]) < 0.9  # a trial ends well before the cap: the times discriminate
+    assert res["groups"] == {"ood/circle": "ood", "masked/circle": "masked"}
+    # protocol order: ood/circle is condition 6, masked/circle 12; seeds 1000 i + j
+    assert masks == [(0.0, 6000), (0.0, 6001), (0.4, 12000), (0.4, 12001)]
+    assert {r["condition"] for r in res["sim"]["paired_rows"]} >= {"ood/circle", "masked/circle"}
