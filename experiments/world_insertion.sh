@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# Shipped insertion policies through the emulated world (docs/world.md, "Insertion"): the
-# protocol's nominal condition, TRIALS per shape (default 10, the paper's), the deploy default
-# estimator (refined + surface). REPS: the representations. Per representation, three runs:
-# real.yaml (the gap), ideal.yaml (no gap: the deploy path alone) and real.yaml with the oracle
-# contact observation (the actuator, joint and command-delay gap alone).
+# Shipped insertion policies through the emulated world (docs/world.md, "Insertion"): TRIALS per
+# shape (default 10, the paper's), the deploy default estimator (refined + surface). REPS: the
+# representations. Per representation, three runs: real.yaml (the gap; the protocol's nominal,
+# OOD-init and masked groups), and on the nominal group only ideal.yaml (no gap: the deploy path
+# alone) and real.yaml with the oracle contact observation (the actuator, joint and
+# command-delay gap alone).
 # Writes experiments/results/world/insertion/<rep>/world_{real,ideal}_refined_surface[_oracle].{json,md}.
 # POLICIES: the policies' folder (default policies/insertion); SET="key=value ...": task overrides
 # (--set), e.g. the plain-hole policies shipped until the lead-in (restored from git: `git archive
@@ -21,6 +22,6 @@ for r in $REPS; do
   d=$POLICIES/$r
   X=(--world emulator --trials $TRIALS --out $OUT/$r ${EXTRA[@]+"${EXTRA[@]}"})
   $PY -m copskin eval $d "${X[@]}"                               # real world
-  $PY -m copskin eval $d "${X[@]}" --world-config $W/ideal.yaml  # no gap
-  $PY -m copskin eval $d "${X[@]}" --observation oracle          # the hand's gap alone
+  $PY -m copskin eval $d "${X[@]}" --world-config $W/ideal.yaml --group nominal  # no gap
+  $PY -m copskin eval $d "${X[@]}" --observation oracle --group nominal          # the hand's gap alone
 done
