@@ -3,6 +3,7 @@
 import json
 import math
 
+import pytest
 import torch
 
 #: the easy variant of the learning check: a light ball starting near the plate centre, no joint
@@ -41,13 +42,36 @@ def test_short_balance_run_and_protocol(tmp_path, small):
         assert 0 < r["time_to_fall_mean"] <= 20.0
 
 
+def test_easy_variant_check_runs_short(tmp_path, small):
+    """The learning check's path at toy length (the check itself is slow, below): the easy
+    variant trains, its checkpoint and the untrained and zero-action policies roll out on the
+    same seeded episodes, and holding still drops the ball on the tilted plate in about a second
+    (measured 0.99-1.03 s on 16 episodes; it is the baseline the trained policy must beat)."""
+    from copskin.rl.checks import compare, improved
+    from copskin.rl.runner import train
+
+    cfg = _easy_cfg(small, 2)
+    cfg.num_envs = 16
+    res = train(cfg, out=tmp_path, console=False)
+    cmp = compare(res["run_dir"], trials=4, checkpoint=res["run_dir"] / "model_1.pt")
+    assert set(cmp) == {"trained", "untrained", "zero"}
+    for r in cmp.values():
+        assert 0 < r["duration_s"] <= EASY["episode_s"] and 0 <= r["terminated"] <= 1
+    # measured 0.93 s on these 4 episodes; on a level hand holding still lasts ≈ 1.36 s (docs/rl.md)
+    assert 0.7 < cmp["zero"]["duration_s"] < 1.2, cmp
+    assert cmp["zero"]["terminated"] == 1.0  # every ball falls: none reaches the 4 s cap
+    assert improved(cmp, margin=-EASY["episode_s"]) and not improved(cmp, margin=EASY["episode_s"])
+
+
+@pytest.mark.slow
 def test_easy_variant_learns_over_untrained_and_zero_action(tmp_path, small):
-    """60 iterations (≈ 61 k env steps; run in CI) beat both the untrained policy and holding
-    still by ≥ 0.2 s of deterministic time-to-fall on 16 seeded evaluation episodes. Measured on
-    the balance physics of 10 ms × 5 substeps (seeds 0 / 1 / 2): untrained 0.83 / 0.84 / 0.88 s,
-    zero action 0.99 / 1.01 / 1.03 s; trained 1.43 / 1.59 / 1.40 s after 61 iterations (margins
-    +0.44 / +0.58 / +0.36 s), 1.18 / 1.44 / 1.32 s after 41 (+0.19 / +0.44 / +0.29 s, too close
-    to the margin; the old 5 ms × 10 physics gave +0.32 / +0.38 / +0.39 s there)."""
+    """60 iterations (≈ 61 k env steps; slow: about a minute on two cores) beat both the
+    untrained policy and holding still by ≥ 0.2 s of deterministic time-to-fall on 16 seeded
+    evaluation episodes. Measured on the balance physics of 10 ms × 5 substeps (seeds 0 / 1 / 2):
+    untrained 0.83 / 0.84 / 0.88 s, zero action 0.99 / 1.01 / 1.03 s; trained 1.43 / 1.59 /
+    1.40 s after 61 iterations (margins +0.44 / +0.58 / +0.36 s), 1.18 / 1.44 / 1.32 s after 41
+    (+0.19 / +0.44 / +0.29 s, too close to the margin; the old 5 ms × 10 physics gave +0.32 /
+    +0.38 / +0.39 s there)."""
     from copskin.rl.checks import compare, improved
     from copskin.rl.runner import train
 

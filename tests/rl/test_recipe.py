@@ -156,13 +156,15 @@ def test_ship_makes_a_run_directory_without_optimizer_that_evaluates_the_same(tm
         assert f in r["files"], r["files"]
     saved = torch.load(out / "model_1.pt", weights_only=False)
     assert "optimizer_state_dict" not in saved and "student_state_dict" in saved
-    a, b = compare(run, trials=4), compare(out, trials=4)
+    # 0.5 s episodes (25 steps; the task's 2 s only repeat the same check): equal returns mean
+    # the shipped actor acts as the run's did at every step
+    a, b = compare(run, trials=4, episode_s=0.5), compare(out, trials=4, episode_s=0.5)
     assert a["trained"] == b["trained"]
     # a PPO run ships the same way (actor and critic, no optimizer)
     plain = train(small(iterations=1), run_dir=tmp_path / "plain", console=False)["run_dir"]
     ppo = ship(plain, tmp_path / "policies" / "drop" / "plain")
     assert "optimizer_state_dict" not in torch.load(ppo["dir"] / "model_0.pt", weights_only=False)
-    assert compare(plain, trials=4)["trained"] == compare(ppo["dir"], trials=4)["trained"]
+    assert compare(plain, trials=4, episode_s=0.5)["trained"] == compare(ppo["dir"], trials=4, episode_s=0.5)["trained"]
     with pytest.raises(ValueError, match="run.yaml"):
         ship(tmp_path, tmp_path / "x")
 

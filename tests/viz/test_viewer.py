@@ -69,10 +69,14 @@ def _red(img: np.ndarray) -> int:
     return int(((r > 150) & (g < 0.45 * r) & (b < 0.45 * r)).sum())
 
 
+@pytest.mark.slow
 def test_browser_draws_taxel_markers_that_change_with_the_replay(recording):
     """Headless Chromium opens the page of a paused replay at row 0 (at rest), then the viewer
     seeks to row 50 (the full press on index_tip): the screenshots show the hand, no hot taxels
-    at rest, hot taxels under the press, and differ where the markers are."""
+    at rest, hot taxels under the press, and differ where the markers are. Slow (issue 20): the
+    first frame of WebGL on SwiftShader alone took 18 s of a loaded two-core machine; the fast
+    suite keeps the same viewer and markers without the browser
+    (``test_viewer_sends_the_markers_of_the_row_shown``)."""
     from copskin.viz.browser import BrowserError, HeadlessChromium, find_chromium, png_to_array
     from copskin.viz.markers import MarkerStyle
     from copskin.viz.server import Viewer
