@@ -197,12 +197,12 @@ def test_debug_shows_the_traceback_of_a_user_error(scratch):
 
 
 def test_a_bug_keeps_its_traceback(scratch, monkeypatch):
-    import copskin.demo
+    import copskin.cli.demo
 
     def broken(args):
         raise ValueError("a bug, not the user's input")
 
-    monkeypatch.setattr(copskin.demo, "run", broken)
+    monkeypatch.setattr(copskin.cli.demo, "run", broken)
     with pytest.raises(ValueError, match="a bug"):
         main(["demo"])
 

@@ -1,6 +1,8 @@
 """The layers of DESIGN.md as an import-linter contract (pyproject.toml ``[tool.importlinter]``):
 imports go downward only, every import counted (those inside functions too), the known upward
-ones listed with their reason. ``make test`` runs it here."""
+ones listed with their reason; and a second contract: the library packages import neither
+``copskin.cli`` nor rich nor argparse (the command layer talks to the person). ``make test``
+runs them here."""
 
 import os
 import shutil
@@ -25,14 +27,20 @@ def test_the_package_keeps_its_layers():
     assert Path(copskin.__file__).resolve().parent == ROOT / "copskin"  # the tree under test is this one
     proc = _lint(ROOT)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "1 kept, 0 broken" in proc.stdout, proc.stdout
+    assert "2 kept, 0 broken" in proc.stdout, proc.stdout
 
 
 def test_an_upward_import_breaks_the_contract(tmp_path):
-    """The contract can fail: the same tree with tactile importing rl inside a function."""
+    """The contracts can fail: the same tree with tactile importing rl, and sim importing rich
+    and argparse, inside functions."""
     shutil.copytree(ROOT / "copskin", tmp_path / "copskin", ignore=shutil.ignore_patterns("__pycache__"))
     with open(tmp_path / "copskin" / "tactile" / "cop.py", "a") as fh:
         fh.write("\n\ndef _upward():\n    from copskin.rl import runner  # noqa: F401\n")
+    with open(tmp_path / "copskin" / "sim" / "probe.py", "a") as fh:
+        fh.write("\n\ndef _talks():\n    import argparse  # noqa: F401\n    from rich.table import Table  # noqa: F401\n")
     proc = _lint(tmp_path)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "copskin.tactile is not allowed to import copskin.rl" in proc.stdout, proc.stdout
+    assert "0 kept, 2 broken" in proc.stdout, proc.stdout
+    for lib in ("rich", "argparse"):
+        assert f"copskin.sim.probe -> {lib}" in proc.stdout, proc.stdout

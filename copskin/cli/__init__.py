@@ -1,10 +1,11 @@
 """The ``copskin`` command: ``copskin <verb> ...``.
 
 Each verb lives in its own module of this package, ``copskin/cli/<verb>.py`` (``demo``: the
-tour, :mod:`copskin.demo`), exposing ``add_arguments(parser)`` and ``run(args) -> int``: the
-arguments, the checks, the console output and the error mapping, over library functions that
-take plain arguments. The module is imported only when its verb runs, so ``copskin --help``
-stays fast and a verb's heavy dependencies (MuJoCo, rsl-rl) load only when needed.
+tour, the package :mod:`copskin.cli.demo` with one module per stage), exposing
+``add_arguments(parser)`` and ``run(args) -> int``: the arguments, the checks, the console
+output and the error mapping, over library functions that take plain arguments. The module is
+imported only when its verb runs, so ``copskin --help`` stays fast and a verb's heavy
+dependencies (MuJoCo, rsl-rl) load only when needed.
 
 Errors: a verb raises :class:`copskin.errors.UsageError` for a user's mistake (checked before
 it starts work); :func:`main` prints it as one line, ``copskin VERB: error: <message>``, on
@@ -23,7 +24,7 @@ from copskin.errors import Parser, UsageError
 
 # verb -> (module, one-line help)
 VERBS: dict[str, tuple[str, str]] = {
-    "demo": ("copskin.demo", "the project's tour: sensors, CoP round trips, figures"),
+    "demo": ("copskin.cli.demo", "the project's tour: sensors, CoP round trips, figures"),
     "sensors": ("copskin.cli.sensors", "describe the XELA sensor modules; --plot DIR writes figures"),
     "hand": ("copskin.cli.hand", "the simulated Allegro hand with XELA pads; --render PNG draws it"),
     "train": ("copskin.cli.train", "train a touch-conditioned PPO policy (rsl-rl) on a task"),

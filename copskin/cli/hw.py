@@ -29,7 +29,7 @@
    the dead and stuck taxels as ``masked`` (read as absent), and ``server.use_calibrated: false``.
 
 The statistics, the press detection and the calibration file are those of
-:mod:`copskin.hardware.check`, the printed report that of :mod:`copskin.hardware.check_report`.
+:mod:`copskin.hardware.check`, the printed report that of :mod:`copskin.cli._hw_report`.
 
 Exit status: 0 all good; 1 the check ran but found problems (dead or stuck taxels, no press
 seen, rejected frames); 2 a user error (:class:`copskin.errors.UsageError`, one line on
@@ -44,9 +44,9 @@ from pathlib import Path
 
 import numpy as np
 
+from copskin.cli._hw_report import print_press, print_report
 from copskin.errors import UsageError, input_file, output_file, positive_float, user_input
 from copskin.hardware.check import analyze_idle, calibration_from_check, detect_press
-from copskin.hardware.check_report import print_press, print_report
 from copskin.hardware.recorder import Field, Recorder
 
 __all__ = ["add_arguments", "run"]

@@ -6,7 +6,10 @@
 - :mod:`.protocol`, :mod:`.evaluate` — the paper's evaluation protocol and its tables;
 - :mod:`.checks` — trained vs untrained vs zero-action comparisons;
 - :mod:`.export` — TorchScript / ONNX with a parity check and the deployment sidecar;
-- :mod:`.sweep`, :mod:`.plot`, :mod:`.demo_stage`.
+- :mod:`.sweep`, :mod:`.plot`, :mod:`.ship`.
+
+Their stages of ``copskin demo`` (a short training run, the shipped policy) are in
+:mod:`copskin.cli.demo`.
 
 rsl-rl, tensordict and tensorboard are the ``rl`` extra; they are imported inside functions.
 """

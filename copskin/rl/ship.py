@@ -1,7 +1,7 @@
 """Ship a trained policy into the repository: ``policies/<task>/<obs>/`` (paper_spec Decisions).
 
-``python -m copskin.rl.ship RUN OUT [--checkpoint CKPT]`` writes, through a temporary
-directory renamed into place:
+``python -m copskin.cli.tools.ship RUN OUT [--checkpoint CKPT]`` (:func:`ship`) writes, through
+a temporary directory renamed into place:
 
 - the export of ``copskin export`` (``policy.pt``, ``policy.onnx``, ``policy.yaml`` — the
   sidecar ``copskin deploy --policy OUT/policy.onnx`` reads — and ``parity.json``);
@@ -23,7 +23,7 @@ import torch
 from .export import export_run, replace_dir
 from .runner import latest_checkpoint
 
-__all__ = ["ship", "main"]
+__all__ = ["ship"]
 
 #: checkpoint entries kept in a shipped policy (the optimizer and RND states are dropped)
 KEEP = ("actor_state_dict", "critic_state_dict", "student_state_dict", "teacher_state_dict", "iter", "env_steps",
@@ -58,23 +58,3 @@ def ship(run_dir, out, checkpoint=None) -> dict:
     files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     return {"dir": out, "checkpoint": ckpt.name, "files": files,
             "bytes": sum((out / f).stat().st_size for f in files)}
-
-
-def main(argv=None) -> int:
-    import argparse
-
-    p = argparse.ArgumentParser(prog="python -m copskin.rl.ship", description=__doc__.splitlines()[0])
-    p.add_argument("run", metavar="RUN")
-    p.add_argument("out", metavar="OUT")
-    p.add_argument("--checkpoint", default=None)
-    a = p.parse_args(argv)
-    try:
-        r = ship(a.run, a.out, a.checkpoint)
-    except (ValueError, FileNotFoundError) as exc:
-        p.error(str(exc))
-    print(f"shipped {a.run} ({r['checkpoint']}) to {r['dir']}: {len(r['files'])} files, {r['bytes'] / 1e6:.1f} MB")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -3,7 +3,7 @@
 Binding decision (paper_spec.md): no weld, no equality constraint, no hidden force on the peg.
 The grasp is a set of joint *targets* for the PD servos; the peg hangs between the pads.
 
-Search (:func:`find_grasp`, run once by ``python -m copskin.tasks.grasp``):
+Search (:func:`find_grasp`, run once by ``python -m copskin.cli.tools.grasps``):
 
 1. *Candidates*: the thumb's joints are drawn around a seed pose; a point of its tip pad
    (:func:`copskin.sim.probe.pad_point`) whose inward normal has a horizontal part ``n_h``
@@ -51,7 +51,7 @@ from .grasp_ik import TIP_MODULE, finger_ik, pad_world
 from .insertion_scene import InsertionSceneConfig, SceneIds, compile_scene, select_shapes
 
 __all__ = ["Grasp", "WorstCase", "GRASP_FILE", "load_grasps", "save_grasps", "find_grasp", "verify_grasp",
-           "restore_state", "peg_pose_from_palm", "main"]
+           "restore_state", "peg_pose_from_palm"]
 
 GRASP_FILE = Path(__file__).with_name("data") / "insertion_grasps.yaml"
 _LO = np.array([JOINT_LIMITS[j][0] for j in JOINT_NAMES])
@@ -114,7 +114,8 @@ def load_grasps(path=GRASP_FILE) -> tuple[dict, InsertionSceneConfig]:
 
     path = Path(path)
     if not path.exists():
-        raise ValueError(f"load_grasps path: {path} does not exist; run `python -m copskin.tasks.grasp` to search")
+        raise ValueError(f"load_grasps path: {path} does not exist; "
+                         "run `python -m copskin.cli.tools.grasps` to search")
     d = yaml.safe_load(path.read_text())
     if d.get("version") != 1:
         raise ValueError(f"load_grasps path: {path} has version {d.get('version')}, expected 1")
@@ -363,32 +364,3 @@ def verify_grasp(grasp: Grasp, cfg: InsertionSceneConfig | None = None, worst: W
     b.step(nstep=max(1, round(duration / model.opt.timestep)))
     end, _ = _peg_in_palm(qpos, model, ids)
     return np.linalg.norm(end - start, axis=1)
-
-
-def main(argv=None) -> int:
-    """``python -m copskin.tasks.grasp [--shapes ...] [--n 64] [--out FILE]``: search and store."""
-    import argparse
-
-    ap = argparse.ArgumentParser(description="search the insertion grasps and store them")
-    ap.add_argument("--shapes", nargs="*", default=list(S.SHAPES))
-    ap.add_argument("--n", type=int, default=64)
-    ap.add_argument("--rounds", type=int, default=2)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--nthread", type=int, default=2)
-    ap.add_argument("--out", type=Path, default=GRASP_FILE)
-    args = ap.parse_args(argv)
-    cfg, worst = InsertionSceneConfig(), WorstCase()
-    grasps = {}
-    for s in args.shapes:
-        g = find_grasp(s, cfg, worst, n=args.n, rounds=args.rounds, seed=args.seed, nthread=args.nthread)
-        d = verify_grasp(g, cfg, worst, yaws=np.linspace(0, 2 * math.pi, 4, endpoint=False))
-        print(f"{s}: drift {1e3 * g.drift:.2f} mm in the search, replay {np.round(1e3 * d, 2)} mm, "
-              f"contacts {g.contacts}")
-        grasps[s] = g
-    path = save_grasps(grasps, cfg, worst, args.out, meta={"n": args.n, "rounds": args.rounds, "seed": args.seed})
-    print(f"wrote {path}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

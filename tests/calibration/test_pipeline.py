@@ -18,7 +18,7 @@ def test_demo_stage_small(tmp_path):
     the CoP-mapping fit to reach the noise floor, so it reports the nominal rotations."""
     from rich.console import Console
 
-    from copskin.calibration.demo_stage import demo_stage
+    from copskin.cli.demo.taxel_orientations import demo_stage
 
     out = demo_stage(tmp_path, Console(file=open(tmp_path / "log.txt", "w")), samples=120)  # >= 10 idle frames
     assert not out["accepted"] and out["chosen"] is None and out["rms_after"] is None
@@ -37,7 +37,7 @@ def test_demo_stage_accepts_the_paper_simulation_fit(tmp_path):
     recording's rotation-invariant points) with ~0.15 deg median error."""
     from rich.console import Console
 
-    from copskin.calibration.demo_stage import demo_stage
+    from copskin.cli.demo.taxel_orientations import demo_stage
 
     out = demo_stage(tmp_path, Console(file=open(tmp_path / "log.txt", "w")))
     assert out["accepted"] and out["chosen"] == "configured"

@@ -89,7 +89,7 @@ def test_policy_demo_compares_with_zero_action_on_the_same_seeds(tmp_path, small
     the last recorded step (distances stop there) and never beyond the cap."""
     import numpy as np
 
-    from copskin.rl.policy_demo import compare_rollouts
+    from copskin.cli.demo.shipped_policy import compare_rollouts
     from copskin.rl.runner import train
 
     res = train(small(task="balance", num_envs=8, iterations=1, num_steps_per_env=8), out=tmp_path, console=False)

@@ -19,7 +19,7 @@ def test_compare_zero_and_untrained(trained_run):
 def test_demo_stage_runs_on_a_real_task(tmp_path):
     from rich.console import Console
 
-    from copskin.rl.demo_stage import demo_stage
+    from copskin.cli.demo.short_training import demo_stage
 
     console = Console(record=True, width=100)
     out = demo_stage(tmp_path, console, task="drop", iterations=2, num_envs=8, trials=2, num_steps_per_env=8)

@@ -10,7 +10,7 @@ pytest.importorskip("mujoco")
 def test_demo_stage_rows_and_figure(tmp_path, monkeypatch):
     from rich.console import Console
 
-    from copskin.sim import demo_stage as ds
+    from copskin.cli.demo import hand_presses as ds
 
     monkeypatch.setattr("copskin.sim.render.gl_backend_error", lambda: "disabled in this test")
     buf = io.StringIO()

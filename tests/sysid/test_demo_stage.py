@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from rich.console import Console
 
-from copskin.sysid.demo_stage import demo_stage
+from copskin.cli.demo.actuator_fit import demo_stage
 
 from .conftest import SHORT
 
@@ -12,7 +12,7 @@ def test_demo_stage_short(tmp_path, monkeypatch, noisy_recording, lsq_fit):
     fixture (plan, hidden seed 1, noise seed 2) and fits it by least squares, which converges
     in fewer rollouts than either budget: the stage's fit call is checked to receive exactly that
     recording and an lsq budget that the shared fit stayed under, and gets the shared result."""
-    import copskin.sysid.demo_stage as stage
+    import copskin.cli.demo.actuator_fit as stage
 
     calls = []
 

@@ -76,7 +76,7 @@ def test_env_verb_video(tmp_path, gl_backend):
 def test_demo_stage(tmp_path):
     from rich.console import Console
 
-    from copskin.tasks.balance_demo import demo_stage
+    from copskin.cli.demo.balance import demo_stage
 
     buf = io.StringIO()
     r = demo_stage(tmp_path, Console(file=buf, width=120), seconds=1.0, num_envs=4)

@@ -4,8 +4,8 @@ import pytest
 
 pytest.importorskip("mujoco")
 
+from copskin.cli.demo.insertion import demo_stage  # noqa: E402
 from copskin.tasks import shapes as S  # noqa: E402
-from copskin.tasks.insertion_demo import demo_stage  # noqa: E402
 
 
 @pytest.mark.slow

@@ -33,7 +33,7 @@ def compare_rollouts(run_dir, ball: str = "tennis", episodes: int = 8, seconds: 
     from copskin.rl.checks import ZeroPolicy
     from copskin.rl.config import RunConfig
 
-    from .runner import load_policy, make_env
+    from copskin.rl.runner import load_policy, make_env
 
     cfg = RunConfig.load(Path(run_dir) / "run.yaml")
     out = {}

@@ -7,9 +7,15 @@
 3. Whole hand — one frame of the 368-taxel stream reordered into modules and turned into 18
    CoPs in one batched call, with its latency.
 4. Figures — module geometry with normals and a fingertip press (taxel arrows, both CoPs).
-5. Later capabilities (``STAGES``): the hand in MuJoCo (one press per module, simulated CoP
-   against the applied force), a task, calibration, actuator identification, a short training
-   run — each shown when its package and dependencies are installed.
+5. Later capabilities (``STAGES``, one module of this package each, named after what it shows):
+   the hand in MuJoCo (``hand_presses``: one press per module, simulated CoP against the
+   applied force), the tasks (``balance``, ``insertion``), calibration
+   (``taxel_orientations``), actuator identification (``actuator_fit``), a short training run
+   (``short_training``) and the shipped policy (``shipped_policy``) — each shown when its
+   dependencies are installed.
+
+The stages live here, in the command layer, so that the library packages they show import
+neither argparse nor rich.
 
 Every number printed is computed here, now; the JSON summary is written next to the figures.
 """
@@ -18,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import importlib.util
 import json
 import time
 from pathlib import Path
@@ -129,25 +134,25 @@ def _figures(console, out: Path) -> list[str]:
     return written
 
 
-# Later capabilities, each exposing ``demo_stage(out_dir, console)`` in its package. A stage is
-# shown when its package and dependencies are installed.
+# Later capabilities: ``(title, module of this package)``, each module exposing
+# ``demo_stage(out_dir, console)`` and named after what it shows; its result goes into the
+# summary under that name. A stage whose dependencies (MuJoCo, rsl-rl, ...) are not installed
+# is skipped with a note.
 STAGES = (
-    ("the hand in MuJoCo", "copskin.sim.demo_stage"),
-    ("a balancing task", "copskin.tasks.balance_demo"),
-    ("peg-in-hole insertion", "copskin.tasks.insertion_demo"),
-    ("calibration of taxel orientations", "copskin.calibration.demo_stage"),
-    ("actuator identification", "copskin.sysid.demo_stage"),
-    ("a short training run", "copskin.rl.demo_stage"),
-    ("the shipped cop policy balancing", "copskin.rl.policy_demo"),
+    ("the hand in MuJoCo", "hand_presses"),
+    ("a balancing task", "balance"),
+    ("peg-in-hole insertion", "insertion"),
+    ("calibration of taxel orientations", "taxel_orientations"),
+    ("actuator identification", "actuator_fit"),
+    ("a short training run", "short_training"),
+    ("the shipped cop policy balancing", "shipped_policy"),
 )
 
 
-def _optional_stage(console, out: Path, module: str):
+def _optional_stage(console, out: Path, name: str):
     try:
-        stage = importlib.import_module(module).demo_stage
+        stage = importlib.import_module(f"{__name__}.{name}").demo_stage
     except ModuleNotFoundError as e:
-        if e.name == module:
-            return None  # this capability is not part of the installed copskin
         console.print(f"skipped: {e.name} is not installed (`pip install 'copskin[all]'`)", markup=False)
         return None
     return stage(out, console)
@@ -172,11 +177,9 @@ def run(args: argparse.Namespace) -> int:
     _stage(console, "4 · figures")
     summary["figures"] = _figures(console, out)
     if not args.no_sim:
-        for k, (title, module) in enumerate(STAGES):
-            if importlib.util.find_spec(module.rsplit(".", 1)[0]) is None:
-                continue
+        for k, (title, name) in enumerate(STAGES):
             _stage(console, f"{5 + k} · {title}")
-            summary[module.split(".")[1]] = _optional_stage(console, out, module)
+            summary[name] = _optional_stage(console, out, name)
     summary["seconds"] = time.perf_counter() - t0
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, default=str))
     console.print(f"[bold]demo finished in {summary['seconds']:.1f} s; summary in {out / 'summary.json'}")

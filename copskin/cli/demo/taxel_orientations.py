@@ -4,10 +4,11 @@ simulation makes them), the torque-based fit (Adam + the joint refinement), and 
 before/after orientation error and torque residual; plus the same fit on readings from an
 independent elastic-layer response, for contrast.
 
-Both go through what ``copskin calibrate fit`` does (:func:`~.validation.select_and_fit`): the
-candidate mappings are judged on held-out contact frames, and when none is accepted the demo
-reports the nominal rotations that ``fit`` would write (with ``status: rejected``), not the
-rejected fit — the demo never shows a result the tool would refuse."""
+Both go through what ``copskin calibrate fit`` does
+(:func:`~copskin.calibration.validation.select_and_fit`): the candidate mappings are judged on
+held-out contact frames, and when none is accepted the demo reports the nominal rotations that
+``fit`` would write (with ``status: rejected``), not the rejected fit — the demo never shows a
+result the tool would refuse."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .plots import plot_loss, plot_taxel_errors
+from copskin.calibration.plots import plot_loss, plot_taxel_errors
 
 __all__ = ["demo_stage"]
 
@@ -28,8 +29,8 @@ def demo_stage(out_dir: Path, console, module: str = "index_tip", samples: int =
     import torch
     from rich.table import Table
 
-    from .collect import CollectConfig, collect
-    from .problem import prepare
+    from copskin.calibration.collect import CollectConfig, collect
+    from copskin.calibration.problem import prepare
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -49,7 +50,7 @@ def demo_stage(out_dir: Path, console, module: str = "index_tip", samples: int =
                   f"{e1.max():.2f}", row["rms"])
     # the same fit on readings made by an independent elastic-layer response (synthetic contacts,
     # exact Jacobians): what the fit does when the sensor does not behave like the mapping
-    from .synthetic import synthetic_recording
+    from copskin.calibration.synthetic import synthetic_recording
 
     srec, s_true, kin = synthetic_recording(module, T=prob.num_samples, idle=60, response="kernel",
                                             tau_noise=0.002, taxel_noise=0.005, seed=seed)
@@ -87,8 +88,8 @@ def _judged(prob, truth, seed: int, folds: int) -> dict:
     """What ``copskin calibrate fit`` makes of ``prob``: the held-out selection, the orientation
     errors (deg) of the nominal rotations and of the rotations it would write (the fit when
     accepted, else the nominal ones), a verdict and the torque RMS text of the table."""
-    from .orientation import FitConfig, orientation_errors_deg
-    from .validation import select_and_fit
+    from copskin.calibration.orientation import FitConfig, orientation_errors_deg
+    from copskin.calibration.validation import select_and_fit
 
     sel = select_and_fit(prob, FitConfig(seed=seed), folds=folds, seed=seed)
     nominal = orientation_errors_deg(prob.array.rotations_np, truth)

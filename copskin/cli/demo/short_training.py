@@ -18,7 +18,7 @@ __all__ = ["demo_stage", "demo_config"]
 
 def demo_config(task: str = "balance", iterations: int = 8, num_envs: int = 32, **overrides):
     """The demo's run config: the CPU preset scaled down (GRU 64, MLP [64, 64])."""
-    from .config import preset
+    from copskin.rl.config import preset
 
     cfg = preset("cpu", task=task, obs="cop", arch="gru", seed=0, num_envs=num_envs, iterations=iterations,
                  save_interval=max(iterations, 1), **overrides)
@@ -35,9 +35,9 @@ def demo_stage(out_dir, console, task: str = "balance", iterations: int = 8, num
     from rich.markdown import Markdown
     from rich.table import Table
 
-    from .checks import compare
-    from .evaluate import evaluate_run, markdown_tables
-    from .runner import checkpoints, train
+    from copskin.rl.checks import compare
+    from copskin.rl.evaluate import evaluate_run, markdown_tables
+    from copskin.rl.runner import checkpoints, train
 
     out_dir = Path(out_dir)
     cfg = demo_config(task, iterations, num_envs, **overrides)

@@ -3,8 +3,8 @@
 One batch of 12 environments: the six shapes aligned with their holes (yaw 0) and the six
 turned by half their symmetry period (the circle by 1 rad), every one held by its stored grasp
 (contact and friction only), the hand lowered at 1 cm/s on the scripted lift
-(:mod:`.insertion_script`). Reported per environment: the shape, the yaw, whether the peg
-reached the bottom of the hole while held, and when. Expected: every aligned peg and the
+(:mod:`copskin.tasks.insertion_script`). Reported per environment: the shape, the yaw,
+whether the peg reached the bottom of the hole while held, and when. Expected: every aligned peg and the
 turned circle succeed, the other turned pegs stay on the rim. With an offscreen GL backend
 ``insertion_shapes.png`` (the six pegs over their holes at reset) goes to ``out_dir``.
 """
@@ -18,7 +18,7 @@ from pathlib import Path
 from copskin import tasks
 from copskin.sim.render import gl_backend_error
 
-from . import shapes as S
+from copskin.tasks import shapes as S
 
 __all__ = ["demo_stage"]
 
@@ -28,7 +28,7 @@ def demo_stage(out_dir, console=None, render: bool = True) -> list[dict]:
     os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo loads, for the render
     import torch
 
-    from .insertion_script import run_scripted
+    from copskin.tasks.insertion_script import run_scripted
 
     torch.set_num_threads(1)
     rows = []
@@ -38,7 +38,7 @@ def demo_stage(out_dir, console=None, render: bool = True) -> list[dict]:
                          peg_yaw=(0.0, 0.0))
         yaw = [(S.SYMMETRY[s] / 2 if S.SYMMETRY[s] else 1.0) if turned else 0.0 for s in S.SHAPES]
         if turned:  # set each environment's yaw about the peg's own axis, then settle as a reset does
-            from .quat import quat_mul_t, rpy_quat_t
+            from copskin.tasks.quat import quat_mul_t, rpy_quat_t
 
             z = torch.zeros(6, dtype=torch.float64)
             q = env.backend.qpos[:, env.qa + 3:env.qa + 7]

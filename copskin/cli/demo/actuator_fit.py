@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .identify import fit
-from .plot import plot_fit
-from .probes import make_plan
-from .simulate import hidden_dynamics, simulate_recording
+from copskin.sysid.identify import fit
+from copskin.sysid.plot import plot_fit
+from copskin.sysid.probes import make_plan
+from copskin.sysid.simulate import hidden_dynamics, simulate_recording
 
 __all__ = ["demo_stage"]
 

@@ -1,4 +1,5 @@
-"""The table ``copskin hw check`` prints (rich): one summary block and one row per module.
+"""The table ``copskin hw check`` prints (rich): one summary block and one row per module
+(the statistics it shows are :mod:`copskin.hardware.check`'s).
 
 Noise in mN is ``σ_counts / 700 · 1000`` at the nominal gain (700 counts/N): an indication
 until gains are measured.
@@ -75,7 +76,7 @@ def print_report(console, url: str, first, idle, stats, layout, rest_spread: flo
     if idle.spread is not None:
         moving = (idle.spread.max(axis=1) > rest_spread) & ~idle.dead
         if moving.any():
-            from .tare import describe_row
+            from copskin.hardware.tare import describe_row
 
             worst = int(np.argmax(np.where(moving, idle.spread.max(axis=1), 0)))
             problems.append(f"not idle: {int(moving.sum())} taxels moved more than {rest_spread:g} counts "
