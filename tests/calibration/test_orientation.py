@@ -48,8 +48,11 @@ def test_finite_gradients_from_nominal_and_reproducible(consistent):
                             torch.tensor(1.0, dtype=torch.float64)) - prob.tau).pow(2).mean()
     loss.backward()
     assert torch.isfinite(raw.grad).all() and raw.grad.abs().sum() > 0
-    a = fit_orientations(prob, FitConfig(steps=10, rounds=2, seed=3))
-    b = fit_orientations(prob, FitConfig(steps=10, rounds=2, seed=3))
+    # reproducible through both stages (Adam rounds, then the joint refinement): 3 of the joint's
+    # default 30 iterations show any unseeded randomness as well as 30 do
+    a = fit_orientations(prob, FitConfig(steps=10, rounds=2, seed=3, joint=3))
+    b = fit_orientations(prob, FitConfig(steps=10, rounds=2, seed=3, joint=3))
+    assert a.joint is not None and a.joint == b.joint, (a.joint, b.joint)
     np.testing.assert_array_equal(a.rotations, b.rotations)
     assert a.loss == b.loss
 
