@@ -69,7 +69,7 @@ def test_lstsq_init_beats_nominal(consistent):
 def test_flags_unexcited_taxels():
     rec, Rt, kin = synthetic_recording(T=300, idle=30, region=12, seed=1)
     prob = prepare(rec, kinematics=kin)
-    res = fit_orientations(prob, FitConfig(steps=30, rounds=1))
+    res = fit_orientations(prob, FitConfig(steps=30, rounds=1, joint=0))  # flags come from excitation
     arr = prob.array
     far = [i for i in range(arr.num_taxels) if np.linalg.norm(arr.positions_np[i] - arr.positions_np[12]) > 2.2 * arr.pitch]
     assert set(far) <= set(res.flagged)
