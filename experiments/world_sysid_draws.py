@@ -31,7 +31,8 @@ def main() -> None:
     from copskin.sysid.probes import make_plan
     from copskin.sysid.recording import SysidRecording
 
-    short = dict(settle=0.3, step_hold=0.3, ramp_amplitude=0.2, ramp_rate=0.4, chirp_duration=1.5, chirp_f1=3.0)
+    short = dict(settle=0.3, step_hold=0.3, ramp_amplitude=0.2, ramp_rate=0.4, chirp_duration=1.5, chirp_f1=3.0,
+                 step_amplitude=0.2)  # the plan of tests/hardware/test_playback.py
     plan = SysidRecording.from_plan(make_plan(joints="index_1", kinds=("step", "ramp"), kp=3.0, kv=0.1, **short))
     cfg = WorldConfig.load(default_world_path())
     t = world_truth(cfg, 3.0, 0.1).per_joint()
@@ -40,7 +41,7 @@ def main() -> None:
     for trial in range(args.draws):
         w = hand_world(cfg, plan.kp, plan.kv, plan.q_target[0], trial=trial)
         rec = play_plan(plan, WorldHand(w), w.clock, w.sleep)
-        r = fit(rec, method="lsq", budget=40, threads=2, command_delay=0.02)
+        r = fit(rec, method="lsq", budget=40, threads=2, command_delay=0.02, samples="probed")  # as when measured
         kp, kv, fl = r.values()[0]
         row = {"trial": trial, "kp_err_pct": 100 * (kp / kp0 - 1), "kv_damping_err_pct": 100 * ((kv + 0.1) / c0 - 1),
                "frictionloss_err_pct": 100 * (fl / fl0 - 1), "residual_over_noise": r.rms_after_mrad / r.noise_mrad,

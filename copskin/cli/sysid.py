@@ -22,9 +22,9 @@ from copskin.errors import (UsageError, input_file, nonnegative_float, output_fi
                             user_input)
 
 from copskin.sysid.actuators import ActuatorFile, load_actuators, save_actuators
-from copskin.sysid.identify import DEFAULT_BUDGET, NOISE_WARN_RATIO, FitConfig, fit, fit_with_delay
+from copskin.sysid.identify import DEFAULT_BUDGET, NOISE_WARN_RATIO, FitConfig, fit, fit_with_delay, parameter_std
 from copskin.sysid.plot import plot_fit
-from copskin.sysid.probes import ProbeConfig, make_plan, resolve_joints
+from copskin.sysid.probes import DEFAULT_KINDS, ProbeConfig, make_plan, resolve_joints
 from copskin.sysid.recording import read_recording, write_plan, write_recording
 from copskin.sysid.simulate import hidden_dynamics, simulate_recording
 from copskin.sysid.space import IDENTIFIABLE
@@ -43,7 +43,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--kp", type=positive_float, default=3.0, help="P gain the hand plays the plan with (default 3.0)")
     p.add_argument("--kv", type=nonnegative_float, default=0.1, help="D gain the hand plays the plan with (default 0.1)")
     p.add_argument("--rate", type=positive_float, default=200.0, help="target rate (Hz)")
-    p.add_argument("--kinds", default="step,ramp,chirp", help="probe types, comma-separated")
+    p.add_argument("--kinds", default=",".join(DEFAULT_KINDS),
+                   help=f"probes per joint in order, comma-separated, repeats allowed (default {','.join(DEFAULT_KINDS)})")
     p.add_argument("--sequential", action="store_true", help="one joint at a time (default: fingers in parallel)")
     p.add_argument("--config", default=None, help="ProbeConfig YAML (fields override the defaults)")
 
@@ -53,6 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     s.add_argument("--noise", type=nonnegative_float, default=1e-3, help="measurement noise, rad (default 0.001)")
     s.add_argument("--seed", type=int, default=0, help="noise seed")
     s.add_argument("--hidden-seed", type=int, default=1, help="seed of the hidden per-joint parameters")
+    s.add_argument("--command-delay", type=nonnegative_float, default=0.0,
+                   help="s between a target and its effect on the simulated hand (hidden; fit it with --fit-delay)")
 
     r = sub.add_parser("record", help="play a plan on a hand and record it (today: the emulated world's hand)")
     r.add_argument("plan", help="plan file (.h5)")
@@ -82,6 +85,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--threads", type=positive_int, default=None)
     f.add_argument("--replay", choices=("continuous", "segments"), default="continuous")
+    f.add_argument("--samples", choices=("all", "probed"), default="all",
+                   help="the samples each joint is fitted on: all of the recording (default; maximum likelihood "
+                        "for white noise) or only those of the segments that probe it")
     f.add_argument("--command-delay", type=nonnegative_float, default=0.0, help="s from a target to its effect")
     f.add_argument("--fit-delay", type=positive_float, default=None, metavar="MAX_S",
                    help="also identify the command delay: fit at every simulation timestep from 0 to MAX_S and "
@@ -148,11 +154,13 @@ def _simulate(args, console) -> int:
     with user_input(f"PLAN {args.plan}", fields={"path": "PLAN"}):
         plan = read_recording(args.plan, require_q=False)
     true = hidden_dynamics(plan.kp, plan.kv, seed=args.hidden_seed)
-    rec = simulate_recording(plan, true, noise=args.noise, seed=args.seed)
+    rec = simulate_recording(plan, true, noise=args.noise, seed=args.seed, command_delay=args.command_delay)
     write_recording(args.out, rec)
     save_actuators(truth, ActuatorFile(plan.kp, plan.kv, true, plan.probed_joints(), ("kp", "kv", "frictionloss"),
-                                       0.005, {"simulated": True, "hidden_seed": args.hidden_seed}))
-    console.print(f"wrote {args.out} ({len(rec.time)} samples, noise {args.noise:g} rad) and {truth}")
+                                       0.005, {"simulated": True, "hidden_seed": args.hidden_seed,
+                                               "command_delay_s": args.command_delay}))
+    console.print(f"wrote {args.out} ({len(rec.time)} samples, noise {args.noise:g} rad"
+                  + (f", command delay {1e3 * args.command_delay:g} ms" if args.command_delay else "") + f") and {truth}")
     return 0
 
 
@@ -226,7 +234,7 @@ def _fit(args, console) -> int:
                                  f"{list(rec.probed_joints())})")
         cfg = FitConfig(method=args.method, parameters=params, joints=args.joints, mode=args.mode,
                         budget=args.budget, seed=args.seed, threads=args.threads, replay=args.replay,
-                        command_delay=args.command_delay, hand_config=hand)
+                        samples=args.samples, command_delay=args.command_delay, hand_config=hand)
         cfg.validate()
     total = args.budget or DEFAULT_BUDGET[args.method]
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total} rollouts"),
@@ -240,10 +248,17 @@ def _fit(args, console) -> int:
             res = fit_with_delay(rec, cfg, delays=grid, progress=tick)
         else:
             res = fit(rec, cfg, progress=tick)
+    std = None
+    if res.noise:  # the fit's error bars: the Cramer-Rao bound at the fitted parameters (n + 1 rollouts)
+        std = 100 * parameter_std(rec, res.dynamics, joints=res.space.joints, parameters=res.space.names,
+                                  noise=res.noise, samples=cfg.samples, command_delay=res.config.command_delay,
+                                  replay=cfg.replay, hand_config=hand, threads=cfg.threads)
     table = Table(title=f"identified actuators ({args.method}, {res.rollouts} rollouts, {res.seconds:.1f} s)")
     table.add_column("joint")
     for p in res.space.names:
         table.add_column(p, justify="right")
+        if std is not None:
+            table.add_column("±1σ %", justify="right")
         if truth is not None:
             table.add_column("err %", justify="right")
     vals = res.values()
@@ -264,12 +279,17 @@ def _fit(args, console) -> int:
         cells = []
         for k in range(len(res.space.names)):
             cells.append(f"{vals[i, k]:.4g}")
+            if std is not None:
+                cells.append(f"{std[i, k]:.2f}")
             if tv is not None:
                 cells.append(f"{100 * (vals[i, k] / tv[i, k] - 1):+.2f}")
         if eff is not None:
             cells.append(f"{eff[i]:+.2f}")
         table.add_row(j, *cells)
     console.print(table)
+    if std is not None:
+        console.print("±1σ: the Cramér-Rao bound at the identified parameters for the recording's noise (white "
+                      "noise, the model right): what these data pin each parameter to, not a measured error")
     if eff is not None:
         console.print("kv+damping: the fitted kv plus the damping it assumed, against the truth's kv + damping "
                       "(the two act alike; only their sum is identifiable)")
@@ -293,6 +313,7 @@ def _fit(args, console) -> int:
          "rollouts": res.rollouts, "seconds": res.seconds, "recording": str(args.recording),
          "noise_mrad": res.noise_mrad, "warnings": res.warnings(), "command_delay_s": res.config.command_delay,
          "delay_scan": res.delay_scan,
+         "std_pct": None if std is None else {p: std[:, k].tolist() for k, p in enumerate(res.space.names)},
          "config": cfg.to_dict()}))
     if args.plot:
         plot_fit(rec, res.nominal, res.dynamics, args.plot, hand_config=hand)

@@ -5,9 +5,14 @@ Objective (the paper's): the mean squared error between simulated and recorded j
 
     J(x) = (1/M) Σ_j Σ_{t ∈ T_j} (q_sim,j(t; x) − q_rec,j(t))²     (rad²)
 
-over the fitted joints ``j`` and the recorded samples ``T_j`` of the segments that probe
-joint ``j`` (hold and body; every sample for a recording without segments), ``M`` the number
-of terms. ``q_sim`` replays the recorded targets (:class:`~copskin.sysid.replay.Replay`);
+over the fitted joints ``j`` and their recorded samples ``T_j``, ``M`` the number of terms.
+``samples="all"`` (default) takes every sample of the recording for every fitted joint: with
+white measurement noise that is the maximum-likelihood estimate, and a joint holding while
+its neighbours move still tells its stiffness and damping from the reaction it feels
+(:func:`parameter_std` measures what that is worth, docs/sysid.md §4). ``samples="probed"``
+keeps only the samples of the segments that probe joint ``j`` (hold and body; every sample for
+a recording without segments). ``q_sim`` replays the recorded targets
+(:class:`~copskin.sysid.replay.Replay`);
 ``x`` is the log-parameter vector of :class:`~copskin.sysid.space.ParameterSpace`. The
 parameters not fitted keep the nominal values: the hand's own gains ``kp``, ``kv`` and the
 defaults of :class:`~copskin.robot.dynamics.HandDynamics`.
@@ -36,7 +41,7 @@ from .replay import Replay
 from .space import ParameterSpace, default_bounds
 
 __all__ = ["FitConfig", "FitResult", "Objective", "fit", "fit_with_delay", "nominal_dynamics", "DEFAULT_BUDGET",
-           "noise_floor", "NOISE_WARN_RATIO"]
+           "noise_floor", "NOISE_WARN_RATIO", "parameter_std"]
 
 #: a fit whose RMS residual exceeds this many times the measurement noise does not explain the motion
 NOISE_WARN_RATIO = 1.5
@@ -77,6 +82,7 @@ class FitConfig(DictConfig):
     seed: int = 0
     threads: int | None = None
     replay: str = "continuous"
+    samples: str = "all"
     command_delay: float = 0.0
     bounds: dict | None = None
     hand_config: dict | None = None
@@ -86,6 +92,8 @@ class FitConfig(DictConfig):
             raise ValueError(f"method: expected one of {sorted(METHODS)}, got {self.method!r}")
         if self.mode not in ("all", "joint"):
             raise ValueError(f"mode: expected 'all' or 'joint', got {self.mode!r}")
+        if self.samples not in ("all", "probed"):
+            raise ValueError(f"samples: expected 'all' or 'probed', got {self.samples!r}")
         if self.budget is not None and int(self.budget) < 1:
             raise ValueError(f"budget: expected a positive number of rollouts, got {self.budget}")
         if int(self.sweeps) < 1:
@@ -101,8 +109,10 @@ class Objective:
     """
 
     def __init__(self, replay: Replay, space: ParameterSpace, base: HandDynamics,
-                 callback: Callable[[int, float], None] | None = None):
+                 callback: Callable[[int, float], None] | None = None, samples: str = "all"):
         self.replay, self.space, self.base, self.callback = replay, space, base, callback
+        if samples not in ("all", "probed"):
+            raise ValueError(f"samples: expected 'all' or 'probed', got {samples!r}")
         rec = replay.rec
         self._cols, self._rows = [], []
         for j in space.joints:
@@ -113,6 +123,8 @@ class Objective:
             mask &= replay.covered
             if not mask.any():
                 raise ValueError(f"joints: {j} is not probed in the recording (no segment moves it)")
+            if samples == "all":
+                mask = replay.covered.copy()
             self._rows.append(np.nonzero(mask)[0])
             self._cols.append(JOINT_NAMES.index(j))
         self._meas = np.concatenate([rec.q[r, c] for r, c in zip(self._rows, self._cols)])
@@ -241,13 +253,13 @@ def fit(rec: SysidRecording, config: FitConfig | None = None, *, progress: Calla
     t0 = time.perf_counter()
     history: list = []
     with Replay(rec, cfg.hand_config, mode=cfg.replay, threads=cfg.threads, command_delay=cfg.command_delay) as rp:
-        full = Objective(rp, space, nominal)
+        full = Objective(rp, space, nominal, samples=cfg.samples)
         before = float(full.cost(space.x0()[None])[0])
         current = nominal
         blocks = [space] if cfg.mode == "all" else [space.subspace([j]) for j in joints] * int(cfg.sweeps)
         per_block = max(1, (budget - 1) // len(blocks))
         for sub in blocks:
-            obj = Objective(rp, sub, current)
+            obj = Objective(rp, sub, current, samples=cfg.samples)
             if cfg.mode == "all":
                 def tell(n, best, obj=obj):
                     history.append((rp.rollouts, time.perf_counter() - t0, best, obj.best_x.copy()))
@@ -292,3 +304,40 @@ def fit_with_delay(rec: SysidRecording, config: FitConfig | None = None, *, dela
             best = res
     best.delay_scan = scan
     return best
+
+
+def parameter_std(rec: SysidRecording, dynamics: HandDynamics, *, joints: Sequence[str] | None = None,
+                  parameters: Sequence[str] = ("kp", "kv", "frictionloss"), noise: float | None = None,
+                  samples: str = "all", command_delay: float = 0.0, replay: str = "continuous",
+                  hand_config: dict | None = None, threads: int | None = None, step: float = 1e-3,
+                  covariance: bool = False) -> np.ndarray:
+    """Cramér-Rao bound of the fit's parameters: the ``(joints, parameters)`` standard deviations
+    of ``log`` of each parameter (≈ relative errors; ×100 for %) that any unbiased estimate from
+    ``rec`` has at least, with white measurement noise of std ``noise`` rad (default: the
+    recording's :func:`noise_floor`) and the model at ``dynamics``:
+
+        Cov(x̂) ≥ σ² (Jᵀ J)⁻¹,    J = ∂q_sim / ∂x   (every objective sample, x = log parameters)
+
+    ``J`` by forward differences (step ``step`` in log space, ``n + 1`` rollouts in one call).
+    At the true parameters this says what a probe plan can identify before any noise is drawn
+    (``benchmarks/sysid_methods.py --crb``); at the fitted ones it is the fit's error bar.
+    ``covariance=True`` returns the ``(n, n)`` bound on the covariance of ``x`` instead
+    (joint-major, as :class:`~copskin.sysid.space.ParameterSpace`). Where a parameter's effect is
+    not smooth (torque saturation, stick-slip) forward differences can overstate ``J``, and the
+    bound then reads too small for that parameter."""
+    nominal = nominal_dynamics(rec.kp, rec.kv)
+    joints = resolve_joints(joints) if joints is not None else rec.probed_joints()
+    space = ParameterSpace(tuple(joints), tuple(parameters), default_bounds(rec.kp, rec.kv), nominal)
+    x = space.from_dynamics(dynamics)
+    if not np.all(np.isfinite(x)):
+        raise ValueError("dynamics: expected positive values of the fitted parameters")
+    with Replay(rec, hand_config, mode=replay, threads=threads, command_delay=command_delay) as rp:
+        obj = Objective(rp, space, dynamics, samples=samples)
+        X = np.vstack([x[None], x[None] + step * np.eye(space.size)])
+        R = obj.residuals(X) * math.sqrt(obj.m)
+    J = ((R[1:] - R[0][None]) / step).T
+    sigma = noise_floor(rec.q[:, [JOINT_NAMES.index(j) for j in joints]]) if noise is None else float(noise)
+    cov = sigma ** 2 * np.linalg.pinv(J.T @ J)
+    if covariance:
+        return cov
+    return np.sqrt(np.clip(np.diag(cov), 0.0, None)).reshape(len(joints), len(parameters))

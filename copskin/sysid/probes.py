@@ -20,7 +20,9 @@ more room, ``τ = t − body_start`` and ``T`` the body's duration:
 Amplitudes are reduced, per joint, so every target stays inside the joint range shrunk by
 ``margin`` (rad). With ``parallel_fingers`` the k-th joint of every probed finger runs the same
 probe at the same time (the fingers are separate chains on a fixed palm, so they do not move
-each other); otherwise one joint at a time. The plan starts at rest and ends with a hold.
+each other); otherwise one joint at a time. ``kinds`` lists the probes of each joint in order and
+may repeat one (the default runs step, ramp, chirp, step, chirp). The plan starts at rest and
+ends with a hold.
 Times in s, angles in rad, joints in the canonical order (``copskin.robot.hand_data``).
 """
 
@@ -34,9 +36,18 @@ import numpy as np
 
 from copskin.robot.hand_data import FINGERS, JOINT_LIMITS, JOINT_NAMES
 
-__all__ = ["ProbeConfig", "Segment", "ProbePlan", "make_plan", "resolve_joints", "rest_pose", "PROBE_KINDS"]
+__all__ = ["ProbeConfig", "Segment", "ProbePlan", "make_plan", "resolve_joints", "rest_pose", "PROBE_KINDS",
+           "DEFAULT_KINDS"]
 
 PROBE_KINDS = ("step", "ramp", "chirp")
+
+#: the default probes per joint, in order: the slow ramp once (friction), the step and the chirp
+#: twice. Chosen by the Cramér-Rao bound of the 12 index-finger parameters over hidden draws
+#: (``benchmarks/sysid_methods.py --crb``, docs/sysid.md §1): the stiffness of the light joints
+#: is told apart from their damping only by the motion's inertial and torque-limited parts, which
+#: the steps and chirps carry; repeating them halves the variance that limited the old plan
+#: (``("step", "ramp", "chirp")`` with 0.2 rad steps and 0.1 rad chirps: damping 2-3 % at 1 mrad).
+DEFAULT_KINDS = ("step", "ramp", "chirp", "step", "chirp")
 
 
 def resolve_joints(joints) -> tuple[str, ...]:
@@ -93,14 +104,14 @@ class ProbeConfig(DictConfig):
     """Settings of :func:`make_plan` (angles rad, times s, rates Hz)."""
 
     joints: Sequence[str] | str | None = None
-    kinds: Sequence[str] = PROBE_KINDS
+    kinds: Sequence[str] = DEFAULT_KINDS
     rate: float = 200.0
     settle: float = 0.5
-    step_amplitude: float = 0.2
+    step_amplitude: float = 0.6
     step_hold: float = 0.6
     ramp_amplitude: float = 0.3
     ramp_rate: float = 0.3
-    chirp_amplitude: float = 0.1
+    chirp_amplitude: float = 0.3
     chirp_f0: float = 0.5
     chirp_f1: float = 4.0
     chirp_duration: float = 3.0

@@ -17,7 +17,8 @@ from copskin.hardware.world import WorldHand
 from copskin.hardware.world_config import WorldConfig, default_world_path
 
 #: a short plan: one joint, a step and a ramp (2.5 s at 200 Hz), as the sysid tests' tiny recording
-SHORT = dict(settle=0.3, step_hold=0.3, ramp_amplitude=0.2, ramp_rate=0.4, chirp_duration=1.5, chirp_f1=3.0)
+SHORT = dict(settle=0.3, step_hold=0.3, ramp_amplitude=0.2, ramp_rate=0.4, chirp_duration=1.5, chirp_f1=3.0,
+             step_amplitude=0.2, chirp_amplitude=0.1)
 J = 1  # index_1 in the canonical order
 
 

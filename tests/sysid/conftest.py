@@ -5,15 +5,17 @@ import torch
 
 torch.set_num_threads(1)
 
-#: a short plan: 0.3 s holds, 0.3 s step holds, 1 s ramps, 1.5 s chirps (index finger: ~13 s)
-SHORT = dict(settle=0.3, step_hold=0.3, ramp_amplitude=0.2, ramp_rate=0.4, chirp_duration=1.5, chirp_f1=3.0)
+#: a short plan: 0.3 s holds, 0.3 s step holds, 1 s ramps, 1.5 s chirps (index finger: ~13 s), with the
+#: amplitudes of the plan before issue 16 (0.2 rad steps, 0.1 rad chirps; the tolerances below were set on them)
+SHORT = dict(settle=0.3, step_hold=0.3, ramp_amplitude=0.2, ramp_rate=0.4, chirp_duration=1.5, chirp_f1=3.0,
+             step_amplitude=0.2, chirp_amplitude=0.1)
 
 
 @pytest.fixture(scope="session")
 def short_plan():
     from copskin.sysid.probes import make_plan
 
-    return make_plan(joints="index", kp=3.0, kv=0.1, **SHORT)
+    return make_plan(joints="index", kinds=("step", "ramp", "chirp"), kp=3.0, kv=0.1, **SHORT)
 
 
 @pytest.fixture(scope="session")

@@ -25,7 +25,7 @@ def test_demo_stage_short(tmp_path, monkeypatch, noisy_recording, lsq_fit):
 
     monkeypatch.setattr(stage, "fit", shared_fit)
     console = Console(record=True, width=160)
-    s = demo_stage(tmp_path, console, budget=120, probe_overrides=SHORT)
+    s = demo_stage(tmp_path, console, budget=120, probe_overrides={**SHORT, "kinds": ("step", "ramp", "chirp")})
     assert len(calls) == 1
     assert s["rms_after_mrad"] < 1.05 < 3 < s["rms_before_mrad"]
     assert s["max_err_pct"]["kp"] < 2 and s["max_err_pct"]["kv"] < 2 and s["max_err_pct"]["frictionloss"] < 10

@@ -56,10 +56,13 @@ def test_signals_match_their_definitions():
 
 def test_parallel_groups_and_timing():
     plan = make_plan(joints="index,thumb_2")
-    groups = [s.joints for s in plan.segments if s.kind == "step"]
+    groups = [s.joints for s in plan.segments if s.kind == "ramp"]
     assert groups == [("index_0",), ("index_1",), ("index_2", "thumb_2"), ("index_3",)]
+    # each group runs the default kinds in order (step, ramp, chirp, step, chirp) before the next
+    assert [s.kind for s in plan.segments] == ["step", "ramp", "chirp", "step", "chirp"] * 4
+    assert [s.joints for s in plan.segments[:5]] == [("index_0",)] * 5
     seq = make_plan(joints="index,thumb_2", parallel_fingers=False)
-    assert len(seq.segments) == 5 * 3
+    assert len(seq.segments) == 5 * 5
     for a, b in zip(plan.segments[:-1], plan.segments[1:]):
         assert a.end == pytest.approx(b.start) and b.body_start - b.start == pytest.approx(plan.config.settle)
     assert plan.time[-1] >= plan.segments[-1].end
