@@ -27,7 +27,7 @@ noise seeds; and the Cramér-Rao bound of every parameter at the truth
 (``identify.parameter_std``, 1 mrad), the same for every noise seed. ``--crb`` prints only the
 bound (no fits; seconds per plan):
 
-    PYTHONPATH=. python benchmarks/sysid_methods.py --accuracy --draws 1,2,3 --noise-seeds 2,3,4 --out bench_out/sysid
+    PYTHONPATH=. python benchmarks/sysid_methods.py --accuracy --draws 1,2,3 --noise-seeds 2,3,4 --out experiments/results/sysid_accuracy
     PYTHONPATH=. python benchmarks/sysid_methods.py --accuracy --command-delay 0.01 --fit-delay 0.015 ...
     PYTHONPATH=. python benchmarks/sysid_methods.py --crb --plan v1 --draws 1,2,3,4,5,6
 """
@@ -64,6 +64,8 @@ def main() -> None:
     ap.add_argument("--samples", choices=("all", "probed"), default="all", help="objective samples (--accuracy)")
     ap.add_argument("--command-delay", type=float, default=0.0, help="hidden command delay, s (--accuracy)")
     ap.add_argument("--fit-delay", type=float, default=None, help="scan the delay from 0 to this, s (--accuracy)")
+    ap.add_argument("--parameters", default="kp,kv,frictionloss",
+                    help="fitted parameters (--accuracy; the bound of --crb is for kp,kv,frictionloss)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -133,7 +135,9 @@ def _accuracy(args, out: Path) -> None:
     plan = make_plan(joints=args.joints, kp=3.0, kv=0.1, **PLANS[args.plan])
     draws = [int(d) for d in args.draws.split(",")]
     seeds = [int(d) for d in args.noise_seeds.split(",")]
-    tag = (f"sysid_accuracy_{args.joints}_{args.plan}_{args.samples}" + (f"_delay{1e3 * args.command_delay:g}ms"
+    tag = (f"sysid_accuracy_{args.joints}_{args.plan}_{args.samples}"
+           + ("" if args.parameters == "kp,kv,frictionloss" else "_" + args.parameters.replace(",", "_"))
+           + (f"_delay{1e3 * args.command_delay:g}ms"
            if args.command_delay else "") + (f"_fit{1e3 * args.fit_delay:g}ms" if args.fit_delay else "")
            + ("_crb" if args.crb else ""))
     print(f"plan {args.plan} ({plan.duration:.1f} s, {len(plan.segments)} probes), joints {args.joints}, samples "
@@ -155,7 +159,7 @@ def _accuracy(args, out: Path) -> None:
         for s in ([] if args.crb else seeds):
             rec = simulate_recording(plan, truth, noise=1e-3, seed=s, command_delay=args.command_delay)
             t0 = time.perf_counter()
-            kw = dict(method="lsq", samples=args.samples, threads=args.threads)
+            kw = dict(method="lsq", samples=args.samples, threads=args.threads, parameters=args.parameters.split(","))
             if args.fit_delay is not None:
                 grid = [k * 0.005 for k in range(int(args.fit_delay / 0.005 + 1e-9) + 1)]
                 res = fit_with_delay(rec, delays=grid, **kw)
@@ -171,9 +175,9 @@ def _accuracy(args, out: Path) -> None:
             rows.append(row)
             worst.append(row["worst_pct"])
             print(f"  draw {d} noise {s}: {res.rollouts} rollouts, {wall:.0f} s, residual {row['ratio']:.3f}x noise, "
-                  f"delay {row['delay_ms']:.0f} ms{' REJECTED' if row['rejected'] else ''}; worst |err| kp "
-                  f"{err[:, 0].max():.2f} kv {err[:, 1].max():.2f} friction {err[:, 2].max():.2f} % "
-                  f"(worst {row['worst_param']} {row['worst_pct']:.2f} %)", flush=True)
+                  f"delay {row['delay_ms']:.0f} ms{' REJECTED' if row['rejected'] else ''}; worst |err| "
+                  + " ".join(f"{n} {err[:, k].max():.2f}" for k, n in enumerate(res.space.names))
+                  + f" % (worst {row['worst_param']} {row['worst_pct']:.2f} %)", flush=True)
             (out / f"{tag}.json").write_text(json.dumps({"args": vars(args), "rows": rows, "summary": summary}, indent=1))
         summary.append(dict(draw=d, crb_max_pct=float(crb.max()), crb_pct=crb.tolist(), kp_kv_corr=corr.tolist(),
                             worst_median_pct=float(np.median(worst)) if worst else None,

@@ -77,8 +77,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="lsq (default; reaches the noise floor); cmaes and bo are for comparison only: at their "
                         "default budgets their parameters can end worse than the nominal start (docs/sysid.md)")
     f.add_argument("--joints", default=None, help="joints to fit (default: the probed ones)")
-    f.add_argument("--parameters", default="kp,kv,frictionloss",
-                   help="comma-separated, from kp,kv,frictionloss,armature,damping")
+    f.add_argument("--parameters", default="kp,kv,damping,frictionloss",
+                   help="comma-separated, from kp,kv,frictionloss,armature,damping (default kp,kv,damping,frictionloss: "
+                        "the default plan saturates the servos' torque, where the servo's kv and the passive damping "
+                        "act differently; docs/sysid.md)")
     f.add_argument("--armature", action="store_true", help="also fit armature")
     f.add_argument("--mode", choices=("all", "joint"), default="all", help="all joints at once or one at a time")
     f.add_argument("--budget", type=positive_int, default=None, help="rollouts (default lsq 400, cmaes 1000, bo 300)")

@@ -42,11 +42,12 @@ __all__ = ["ProbeConfig", "Segment", "ProbePlan", "make_plan", "resolve_joints",
 PROBE_KINDS = ("step", "ramp", "chirp")
 
 #: the default probes per joint, in order: the slow ramp once (friction), the step and the chirp
-#: twice. Chosen by the Cramér-Rao bound of the 12 index-finger parameters over hidden draws
-#: (``benchmarks/sysid_methods.py --crb``, docs/sysid.md §1): the stiffness of the light joints
+#: twice. Chosen with the Cramér-Rao bound of the 12 index-finger parameters over hidden draws
+#: 1-6 (``benchmarks/sysid_methods.py --crb``, docs/sysid.md §1): the stiffness of the light joints
 #: is told apart from their damping only by the motion's inertial and torque-limited parts, which
-#: the steps and chirps carry; repeating them halves the variance that limited the old plan
-#: (``("step", "ramp", "chirp")`` with 0.2 rad steps and 0.1 rad chirps: damping 2-3 % at 1 mrad).
+#: the steps and chirps carry. With the 0.6 rad steps and 0.3 rad chirps the largest bound at
+#: 1 mrad is 0.43-0.83 %; the plan before (``("step", "ramp", "chirp")``, 0.2 rad steps, 0.1 rad
+#: chirps) had 1.7-2.5 %, and its fits 2-6 % worst errors.
 DEFAULT_KINDS = ("step", "ramp", "chirp", "step", "chirp")
 
 
