@@ -122,6 +122,10 @@ class ProbeConfig(DictConfig):
     kp: float = 3.0
     kv: float = 0.1
 
+    def __post_init__(self):
+        if not isinstance(self.kinds, str):  # one type, whether given as a list (YAML) or a tuple
+            self.kinds = tuple(self.kinds)
+
     def validate(self) -> None:
         resolve_joints(self.joints)
         rest_pose(self.rest)
