@@ -34,7 +34,9 @@ class FitConfig:
     torques to their noise); otherwise the Adam rotations are kept and a warning says why.
     ``joint_model``: the readings' model of the refinement (:data:`copskin.calibration.joint.MODELS`):
     ``"cop"``, ``"parallel"``, or ``"auto"`` — the CoP mapping first, the parallel model when
-    the mapping's χ² exceeds ``joint_chi2_max``. ``tare_correction``: the refinement also
+    the mapping's χ² exceeds ``joint_chi2_max``; ``"symmetric"`` — the symmetry-constrained
+    learned response of :mod:`.symmetric` (not in ``auto``: a candidate of its own in the held-out
+    selection). ``tare_correction``: the refinement also
     estimates the common error of each tare (:mod:`.joint`, "Tare correction").
     """
 
@@ -73,8 +75,9 @@ class FitConfig:
             raise ValueError(f"FitConfig loss: expected 'mse' or 'scale_free', got {self.loss!r}")
         if self.init not in INITS:
             raise ValueError(f"FitConfig init: expected one of {INITS}, got {self.init!r}")
-        if self.joint_model not in ("auto", "cop", "parallel"):
-            raise ValueError(f"FitConfig joint_model: expected 'auto', 'cop' or 'parallel', got {self.joint_model!r}")
+        if self.joint_model not in ("auto", "cop", "parallel", "symmetric"):
+            raise ValueError(f"FitConfig joint_model: expected 'auto', 'cop', 'parallel' or 'symmetric', "
+                             f"got {self.joint_model!r}")
         if not self.joint_chi2_max > 0:
             raise ValueError(f"FitConfig joint_chi2_max: expected > 0, got {self.joint_chi2_max}")
         if int(self.joint) < 0:

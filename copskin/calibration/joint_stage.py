@@ -53,6 +53,8 @@ def joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float, 
         skipped = {"skipped": "the taxel noise is unknown (no idle frames); give --taxel-noise"}
         predictor = cop_check(problem, 1.0, gain)
         return R, None, gain, problem, skipped, predictor(R), predictor
+    if model == "symmetric":
+        return _symmetric_stage(problem, R, st, sf, rms_adam, cfg)
     parallel = model == "parallel"
     jc = JointConfig(iterations=int(cfg.joint), gains="none" if parallel else cfg.gains, tau_noise=st,
                      taxel_noise=sf, sigma_per_pitch=sigma / problem.array.pitch, model=model,
@@ -75,3 +77,44 @@ def joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float, 
                    tare_offset_Nm=None if jr.tare_offset is None else jr.tare_offset.tolist(), tare_note=jr.tare_note)
     g = float(s.mean()) if cfg.gains == "global" and not parallel else 1.0
     return Rj, s.numpy(), g, problem, summary, predictor(Rj), predictor
+
+
+def symmetric_predict(problem: FitProblem, R, coef, gains, taxel_noise: float) -> np.ndarray:
+    """The symmetric model's torque predictor (:mod:`.symmetric`): each frame's force direction and
+    point from its readings alone at rotations ``R`` (:func:`.symmetric.solve_frames`), the magnitude
+    from the torques by least squares per frame, ``τ̂_t = m_t C(p_t) d_t`` — as
+    :func:`direction_predict`, so pure noise leaves ``σ_τ √(3/4)``; the magnitude is not taken from
+    the readings, whose absolute gain a skin holds less well than its directions."""
+    from .symmetric import solve_frames
+
+    with torch.no_grad():
+        f, p = solve_frames(problem, R, coef, gains, taxel_noise)
+        C = (torch.from_numpy(problem.kinematics.torque_maps(problem.q, p.numpy()))
+             if problem.kinematics is not None and problem.q is not None else problem.torque_maps)
+        d = f / f.norm(dim=-1, keepdim=True).clamp_min(1e-300)
+        v = torch.einsum("tkj,tj->tk", C, d)
+        m = (v * problem.tau).sum(-1, keepdim=True) / (v * v).sum(-1, keepdim=True).clamp_min(1e-300)
+        return (m * v).numpy()
+
+
+def _symmetric_stage(problem: FitProblem, R: torch.Tensor, st: float, sf: float, rms_adam: float, cfg: FitConfig):
+    """The symmetric readings' model (:func:`.symmetric.fit_symmetric`) from ``R``; same outputs as
+    :func:`joint_stage`, with the model's coefficients and gains in the summary (``coef``,
+    ``taxel_gains``) for the held-out predictor (:func:`symmetric_predict`)."""
+    from .symmetric import fit_symmetric
+
+    jc = JointConfig(iterations=int(cfg.joint), tau_noise=st, taxel_noise=sf, tare=bool(cfg.tare_correction))
+    jr = fit_symmetric(problem, R, jc, gains=cfg.gains == "taxel")
+    Rj, s = jr.rotations, jr.gains
+    coef = jr.coef.numpy()
+    final = problem.with_points(jr.points)
+
+    def predictor(X):
+        return symmetric_predict(final, X, coef, s.numpy(), sf)
+
+    summary = dict(model="symmetric", iterations=jr.iterations, cost=[float(c) for c in jr.cost], tau_noise=jr.tau_noise,
+                   taxel_noise=jr.taxel_noise, rms_tau=jr.rms_tau, rms_taxel=jr.rms_taxel, chi2=jr.chi2,
+                   gains=cfg.gains, rms_adam=rms_adam, angle_std_deg=jr.angle_std_deg.tolist(), coef=coef.tolist(),
+                   symmetric_gains=s.numpy().tolist(),
+                   tare_offset_Nm=None if jr.tare_offset is None else jr.tare_offset.tolist(), tare_note=jr.tare_note)
+    return Rj, s.numpy(), 1.0, final, summary, predictor(Rj), predictor

@@ -391,7 +391,7 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
         if out is not None:
             R, taxel_gains, gain_f, problem, joint, tau_hat, check = out
             rms_after = _rms_np(tau_hat, problem.tau)
-            if joint.get("model") == "parallel":  # its own torque check before the fit too
+            if joint.get("model") in ("parallel", "symmetric"):  # its own torque check before the fit too
                 floor = math.sqrt(0.75)  # one magnitude per frame fitted: 3 of 4 dofs left
                 tau_hat_nominal = check(nominal)
                 rms_nominal = _rms_np(tau_hat_nominal, problem.tau)

@@ -38,7 +38,10 @@ behind the floor and ``e`` (the relative std of an RMS of ``M`` Gaussian terms i
 which :meth:`FitResult.warnings` says the mapping does not explain the torques; on the
 independent half-space skin that let through fits at 1.2–1.5× the floor with errors up to 2×
 nominal on the phalanx, so the bound is now the statistical one — a change made *after* seeing
-that skin's results, docs/calibration.md.) The first accepted candidate in the order given wins (``configured``, the
+that skin's results, docs/calibration.md.) ``taxel-gain`` is not scored when every fold of
+``configured`` ended in the parallel model (which has no gains: it would repeat ``configured``).
+The ``symmetric`` candidates (:mod:`.symmetric`) predict like the parallel model (the readings'
+direction and point, the torques' magnitude; floor × √(3/4)). The first accepted candidate in the order given wins (``configured``, the
 joint model, first): among models that all reach the floor the held-out torques cannot rank
 them — where the nominal residual is itself near the floor (a phalanx patch) the paper's CoP
 fit scored 2.60 against the joint model's 2.85 mN·m at 13° against 0.1° error — and the joint
@@ -61,7 +64,7 @@ import torch
 
 from copskin.tactile.rotations import geodesic_angle
 
-from .joint_stage import direction_predict
+from .joint_stage import direction_predict, symmetric_predict
 from .orientation import FitConfig, FitResult, fit_orientations, predict_torques
 from .problem import FitProblem
 
@@ -69,7 +72,7 @@ __all__ = ["CANDIDATES", "candidate_configs", "subset", "heldout_predict", "CVSc
            "cross_validate", "select_and_fit"]
 
 #: the mappings compared by held-out torque residual (``configured``: the fit the flags describe)
-CANDIDATES = ("configured", "taxel-gain", "paper", "refined", "sum")
+CANDIDATES = ("configured", "symmetric", "symmetric-gain", "taxel-gain", "paper", "refined", "sum")
 
 
 def candidate_configs(configured: FitConfig, names=CANDIDATES) -> dict:
@@ -78,11 +81,19 @@ def candidate_configs(configured: FitConfig, names=CANDIDATES) -> dict:
     correction); ``refined`` the same with a global gain and three rounds of refined CoP points;
     ``sum`` the force-sum mapping ``f = g Σ_i R_i f_T,i`` with a global gain; ``taxel-gain``
     the configured fit with a learned gain per taxel in the joint model (``gains="taxel"``: the
-    free similarity ``s_i R_i``, :mod:`.joint`)."""
+    free similarity ``s_i R_i``, :mod:`.joint`); ``symmetric`` the symmetry-constrained learned
+    response of :mod:`.symmetric` from the nominal rotations (no Adam stage; at least 40
+    Levenberg–Marquardt iterations; no χ² gate: the held-out check decides), ``symmetric-gain``
+    the same with a learned gain per taxel (the issue's "learned per-taxel gain" in a model
+    where a gain means something: the parallel model absorbs any gain into its free scales)."""
     base = dict(steps=configured.steps, lr=configured.lr, seed=configured.seed, flag_deg=configured.flag_deg,
                 min_samples=configured.min_samples, tau_noise=configured.tau_noise,
                 taxel_noise=configured.taxel_noise)
+    sym = FitConfig(**{**base, "steps": 0}, joint=max(int(configured.joint), 40), joint_model="symmetric", gains="none",
+                    joint_chi2_max=math.inf, tare_correction=configured.tare_correction)
     table = {"configured": configured,
+             "symmetric": sym,
+             "symmetric-gain": replace(sym, gains="taxel"),
              "taxel-gain": replace(configured, gains="taxel"),
              "paper": FitConfig(**base, joint=0, learn_gain=False, tare_correction=False, rounds=1),
              "refined": FitConfig(**base, joint=0, learn_gain=True, tare_correction=False, rounds=3),
@@ -120,6 +131,9 @@ def heldout_predict(res: FitResult, test: FitProblem, rotations) -> np.ndarray:
     with torch.no_grad():
         if kind == "parallel":
             return direction_predict(test, R)
+        if kind == "symmetric":
+            j = res.joint
+            return symmetric_predict(test, R, np.asarray(j["coef"]), np.asarray(j["symmetric_gains"]), j["taxel_noise"])
         if kind == "cop":
             s = torch.as_tensor(np.asarray(res.taxel_gains), dtype=torch.float64)
             Rs = s[:, None, None] * R
@@ -141,7 +155,7 @@ def _joint_points(test: FitProblem, rotations: torch.Tensor, res: FitResult) -> 
 def _nominal_predict(res: FitResult, train: FitProblem, test: FitProblem, nominal) -> np.ndarray:
     """The nominal rotations through the same predictor, its global gain refitted on ``train``."""
     kind = _kind(res)
-    if kind == "parallel":
+    if kind in ("parallel", "symmetric"):
         return heldout_predict(res, test, nominal)
     R = torch.tensor(np.array(nominal, dtype=np.float64))
     if kind == "cop":  # the joint model's predictor places the points from the readings, at these rotations
@@ -168,6 +182,8 @@ class CVScore:
     accepted: bool = False
     reason: str = ""
     bound: float | None = None
+    kinds: tuple = ()
+    skipped: bool = False
 
     @property
     def ratio(self) -> float:
@@ -190,6 +206,7 @@ def cross_validate(problem: FitProblem, config: FitConfig, name: str = "configur
     err_nom = np.zeros((S, 4))
     Rs = []
     floor_factor = 1.0
+    kinds: set = set()
     nominal = problem.array.rotations_np
     noise = config.tau_noise or problem.counts.get("idle_tau_rms")
     n_idle = 0 if config.tau_noise else int(problem.counts.get("idle") or 0)
@@ -207,13 +224,14 @@ def cross_validate(problem: FitProblem, config: FitConfig, name: str = "configur
         tau = test.tau.numpy()
         err[np.sort(test_idx)] = heldout_predict(res, test, res.rotations) - tau
         err_nom[np.sort(test_idx)] = _nominal_predict(res, train, test, nominal) - tau
-        if _kind(res) == "parallel":
+        kinds.add(_kind(res))
+        if _kind(res) in ("parallel", "symmetric"):
             floor_factor = math.sqrt(0.75)
     floor = noise * floor_factor if noise else None
     seen = np.concatenate(parts[:len(Rs)])
     score = CVScore(name=name, rms=float(np.sqrt((err[seen] ** 2).mean())),
                     rms_nominal=float(np.sqrt((err_nom[seen] ** 2).mean())),
-                    floor=floor, fold_rotations=np.stack(Rs))
+                    floor=floor, fold_rotations=np.stack(Rs), kinds=tuple(sorted(kinds)))
     if floor is None:
         score.reason = ("no idle frames to measure the torque noise floor (record the hand at rest too, or give "
                         "the torque noise)")
@@ -279,6 +297,13 @@ def select_and_fit(problem: FitProblem, configured: FitConfig, names=CANDIDATES,
     after the first accepted one are not scored (absent from ``scores``)."""
     scores = {}
     for n, cfg in candidate_configs(configured, names).items():
+        c = scores.get("configured")
+        if n == "taxel-gain" and c is not None and c.kinds == ("parallel",):
+            # gains do not enter the parallel model (its free scales absorb any): the same fit again
+            scores[n] = CVScore(n, c.rms, c.rms_nominal, c.floor, c.fold_rotations, False,
+                                "not scored: it repeats configured (its folds all ended in the parallel model, which "
+                                "has no gains)", c.bound, c.kinds, True)
+            continue
         scores[n] = cross_validate(problem, cfg, n, folds, seed, accept_ratio, accept_z)
         if scores[n].accepted:
             break  # the first accepted wins: the later candidates need not be scored

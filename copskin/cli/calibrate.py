@@ -18,7 +18,7 @@ __all__ = ["add_arguments", "run", "REJECTED_EXIT"]
 
 #: exit code of ``copskin calibrate fit`` when no candidate explains held-out torques (docs/calibration.md)
 REJECTED_EXIT = 3
-CANDIDATES = ("configured", "taxel-gain", "paper", "refined", "sum")  # copskin.calibration.validation.CANDIDATES (no torque import here)
+CANDIDATES = ("configured", "symmetric", "symmetric-gain", "taxel-gain", "paper", "refined", "sum")  # copskin.calibration.validation.CANDIDATES (no torque import here)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -83,7 +83,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--mapping", default="auto", choices=("auto",) + CANDIDATES,
                    help="torque mapping, chosen by held-out torque residual: auto (every candidate), configured "
-                        "(the fit the other flags describe), taxel-gain (the same with a learned gain per taxel), "
+                        "(the fit the other flags describe), symmetric (a learned symmetry-constrained response: any "
+                        "isotropic layer), symmetric-gain (the same with a learned gain per taxel), taxel-gain (the "
+                        "configured fit with a learned gain per taxel; skipped when configured ended in the parallel "
+                        "model, which has no gains), "
                         "paper (the paper's plain recipe), refined (refined CoP points, global gain), sum (force sum, "
                         "global gain); auto tries them in this order and stops at the first accepted")
     f.add_argument("--folds", type=positive_int, default=4, help="cross-validation folds over the contact frames (>= 2)")
@@ -277,7 +280,8 @@ def _fit(args) -> int:
     for n, sc in sel.scores.items():
         vt.add_row(n, f"{sc.rms * 1e3:.2f}", f"{sc.rms_nominal * 1e3:.2f}",
                    "?" if sc.floor is None else f"{sc.floor * 1e3:.2f}",
-                   "chosen" if n == sel.chosen else ("accepted" if sc.accepted else "rejected"))
+                   "chosen" if n == sel.chosen else ("accepted" if sc.accepted else
+                                                      ("skipped (repeats configured)" if sc.skipped else "rejected")))
     console.print(vt)
     if not sel.accepted:
         return _rejected(args, rec, prob, sel, out, truth, console)

@@ -47,7 +47,8 @@ def test_cli_rejects_and_keeps_nominal(tmp_path, halfspace_tip, capsys):
     assert "calibration rejected" in err and "noise floor" in err and len(err.strip().splitlines()) == 1
     d = yaml.safe_load(out.read_text())
     assert d["status"] == "rejected" and d["validation"]["chosen"] is None
-    assert list(d["validation"]["candidates"]) == ["configured", "taxel-gain", "paper", "refined", "sum"]
+    assert list(d["validation"]["candidates"]) == ["configured", "symmetric", "symmetric-gain", "taxel-gain", "paper",
+                                                   "refined", "sum"]
     from copskin.tactile.xela import allegro_right
 
     tip = allegro_right()["index_tip"]
