@@ -5,7 +5,11 @@ magnitude and direction; the parallel model's per-taxel direction error) split b
 contact's shear and by where it lands (flat part vs the tip's curved end).
 
     PYTHONPATH=. python benchmarks/calibration_halfspace_diagnosis.py [--module index_tip] [--corrupted]
-        [--family halfspace|boussinesq|kernel]
+    PYTHONPATH=. python benchmarks/calibration_halfspace_diagnosis.py --polar   # the gain/crosstalk floor
+
+``--polar``: the rotation that the corruption of ``halfspace.corrupt`` (gain 10 % per axis,
+crosstalk 5 %) hides in each taxel — the polar factor of ``K_i`` and, to first order, the
+antisymmetric part of the crosstalk — over 100 000 draws (median / p95 / max, deg).
 """
 
 from __future__ import annotations
@@ -32,7 +36,20 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=2400)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--corrupted", action="store_true")
+    ap.add_argument("--polar", action="store_true")
     args = ap.parse_args()
+    if args.polar:
+        rng = np.random.default_rng(0)
+        n = 100000
+        K = np.eye(3) * (1 + 0.1 * rng.standard_normal((n, 1, 3))) + 0.05 * rng.standard_normal((n, 3, 3)) * (1 - np.eye(3))
+        U, _, Vt = np.linalg.svd(K)
+        Rp = U @ Vt
+        ang = np.degrees(np.arccos(np.clip((np.trace(Rp, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+        A = (K - K.transpose(0, 2, 1)) / 2
+        w = np.degrees(np.linalg.norm(np.stack([A[:, 2, 1], A[:, 0, 2], A[:, 1, 0]], 1), axis=1))
+        print(f"polar factor of K_i: median {np.median(ang):.2f}, p95 {np.percentile(ang, 95):.2f}, max {ang.max():.2f} deg; "
+              f"antisymmetric part of the crosstalk: median {np.median(w):.2f} deg")
+        return
     warnings.simplefilter("ignore")
     torch.set_num_threads(1)
     kw = {} if args.corrupted else dict(shear=0.0, gain_err=0.0, crosstalk=0.0, offset=0.0)
