@@ -19,7 +19,7 @@ from copskin.tactile.spread import apply_m, spread_model
 
 from .problem import FitProblem
 
-__all__ = ["Tare", "JointModel", "State", "Residuals", "torque_basis", "residuals", "cost", "linearise",
+__all__ = ["Tare", "JointModel", "State", "Residuals", "torque_basis", "magnitudes_along", "residuals", "cost", "linearise",
            "apply_step", "torque_residuals", "parallel_residuals", "cop_residuals", "torque_rows", "cop_rows",
            "parallel_rows", "gauss_newton_blocks", "tare_blocks", "skew"]
 
@@ -98,6 +98,15 @@ def torque_basis(problem: FitProblem, p0: torch.Tensor):
     C0 = kin.torque_maps(q, p)
     D = np.stack([(kin.torque_maps(q, p + h * np.eye(3)[k]) - C0) / h for k in range(3)], 1)
     return torch.from_numpy(C0), torch.from_numpy(D)
+
+
+def magnitudes_along(C: torch.Tensor, f: torch.Tensor, tau: torch.Tensor):
+    """Each frame's least-squares force magnitude along the direction of ``f (S, 3)``:
+    ``d_t = f_t / ‖f_t‖``, ``v_t = C_t d_t`` (``C (S, 4, 3)``: torque per newton), ``m_t = v_t·τ_t /
+    ‖v_t‖²``. Returns ``(m (S,), v (S, 4))``; ``m_t v_t`` is the torque it predicts."""
+    d = f / f.norm(dim=-1, keepdim=True).clamp_min(1e-300)
+    v = torch.einsum("tkj,tj->tk", C, d)
+    return (v * tau).sum(-1) / (v * v).sum(-1).clamp_min(1e-300), v
 
 
 def skew(u: torch.Tensor) -> torch.Tensor:

@@ -10,6 +10,7 @@ import torch
 
 from .fit_config import FitConfig
 from .joint import JointConfig, refine_joint
+from .joint_model import magnitudes_along
 from .problem import FitProblem, predict_torques
 
 __all__ = ["joint_stage", "direction_predict"]
@@ -24,10 +25,8 @@ def direction_predict(problem: FitProblem, R: torch.Tensor) -> np.ndarray:
     ``σ_τ √(3/4)``."""
     with torch.no_grad():
         f_sum = torch.einsum("nij,tnj->ti", torch.as_tensor(R, dtype=torch.float64), problem.forces_t)
-        d = f_sum / f_sum.norm(dim=-1, keepdim=True).clamp_min(1e-300)
-        v = torch.einsum("tkj,tj->tk", problem.torque_maps, d)  # (S, 4): τ per newton along d
-        m = (v * problem.tau).sum(-1, keepdim=True) / (v * v).sum(-1, keepdim=True).clamp_min(1e-300)
-        return (m * v).numpy()
+        m, v = magnitudes_along(problem.torque_maps, f_sum, problem.tau)
+        return (m[:, None] * v).numpy()
 
 
 def joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float, gain: float, rms_adam: float,
@@ -85,16 +84,12 @@ def symmetric_predict(problem: FitProblem, R, coef, gains, taxel_noise: float) -
     from the torques by least squares per frame, ``τ̂_t = m_t C(p_t) d_t`` — as
     :func:`direction_predict`, so pure noise leaves ``σ_τ √(3/4)``; the magnitude is not taken from
     the readings, whose absolute gain a skin holds less well than its directions."""
-    from .symmetric import solve_frames
+    from .symmetric import solve_frames, torque_maps_at
 
     with torch.no_grad():
         f, p = solve_frames(problem, R, coef, gains, taxel_noise)
-        C = (torch.from_numpy(problem.kinematics.torque_maps(problem.q, p.numpy()))
-             if problem.kinematics is not None and problem.q is not None else problem.torque_maps)
-        d = f / f.norm(dim=-1, keepdim=True).clamp_min(1e-300)
-        v = torch.einsum("tkj,tj->tk", C, d)
-        m = (v * problem.tau).sum(-1, keepdim=True) / (v * v).sum(-1, keepdim=True).clamp_min(1e-300)
-        return (m * v).numpy()
+        m, v = magnitudes_along(torque_maps_at(problem, p), f, problem.tau)
+        return (m[:, None] * v).numpy()
 
 
 def _symmetric_stage(problem: FitProblem, R: torch.Tensor, st: float, sf: float, rms_adam: float, cfg: FitConfig):

@@ -42,9 +42,10 @@ central differences. Start: the given rotations, points ``p⁰`` (the rotation-i
 estimate), forces with the rotated readings' direction and the torques' magnitude, ``c`` by
 linear least squares at that start.
 
-**Torque check on other frames** (:func:`predict_heldout`): each frame's force and point from its
-readings alone at the fitted ``R``, ``c``, ``s`` (Gauss–Newton on the six locals, same point
-prior), ``τ̂ = C(p) f``: nothing of the held-out torques is used, so pure noise leaves ``σ_τ``.
+**Torque check on other frames** (:func:`copskin.calibration.joint_stage.symmetric_predict`): each
+frame's force direction and point from its readings alone at the fitted ``R``, ``c``, ``s``
+(:func:`solve_frames`: Gauss–Newton on the six locals, same point prior), the magnitude from the
+torques, as the parallel model's check.
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ from .problem import FitProblem
 from .schur import block_pinv, reduced_system, schur_step
 
 __all__ = ["WIDTHS", "TENSORS", "SymmetricResult", "basis_forces", "model_forces", "fit_symmetric",
-           "solve_frames", "predict_heldout"]
+           "solve_frames", "torque_maps_at"]
 
 #: widths of the radial profiles, in pitches (fixed: the coefficients are learned)
 WIDTHS = (0.35, 0.6, 1.0, 1.6)
@@ -172,17 +173,23 @@ def _cost(D: _Data, rt, rf, p, ls, b, gains: bool) -> float:
     return 0.5 * float(c)
 
 
-def _local_rows(D: _Data, ls, coef, f, p):
-    """``Jf (S, N, 3, 6)``: ``−[G/s, ∂(G f/s)/∂p] / σ_f`` (``G`` from the basis at unit forces)."""
+def _model_jacobian(p, f, coef, ls, pos, nrm, pitch) -> torch.Tensor:
+    """``(S, N, 3, 6)``: ``[G/s, ∂(G f/s)/∂p]``, the model readings' derivative in each frame's
+    force (``G`` from the model at unit forces) and point (central differences, step :data:`FD`)."""
     S = f.shape[0]
     eye = torch.eye(3, dtype=torch.float64)
-    cols = [model_forces(p, eye[k].expand(S, 3), coef, ls, D.pos, D.nrm, D.pitch) for k in range(3)]
+    cols = [model_forces(p, eye[k].expand(S, 3), coef, ls, pos, nrm, pitch) for k in range(3)]
     for k in range(3):
         e = torch.zeros(3, dtype=torch.float64)
         e[k] = FD
-        cols.append((model_forces(p + e, f, coef, ls, D.pos, D.nrm, D.pitch)
-                     - model_forces(p - e, f, coef, ls, D.pos, D.nrm, D.pitch)) / (2 * FD))
-    return -torch.stack(cols, -1) / D.m.sf
+        cols.append((model_forces(p + e, f, coef, ls, pos, nrm, pitch)
+                     - model_forces(p - e, f, coef, ls, pos, nrm, pitch)) / (2 * FD))
+    return torch.stack(cols, -1)
+
+
+def _local_rows(D: _Data, ls, coef, f, p):
+    """``Jf (S, N, 3, 6)``: ``−[G/s, ∂(G f/s)/∂p] / σ_f``."""
+    return -_model_jacobian(p, f, coef, ls, D.pos, D.nrm, D.pitch) / D.m.sf
 
 
 def _linearise(D: _Data, R, ls, coef, f, p, b, gains: bool):
@@ -241,10 +248,9 @@ def _start(D: _Data, R: torch.Tensor):
     coefficients: linear least squares of the readings at that start (module docstring)."""
     m = D.m
     u = torch.einsum("nij,snj->sni", R, m.a)
-    d = u.sum(1)
-    d = d / d.norm(dim=-1, keepdim=True).clamp_min(1e-300)
-    v = torch.einsum("skj,sj->sk", m.C0, d)
-    mag = ((v * m.tau).sum(-1) / (v * v).sum(-1).clamp_min(1e-300)).clamp_min(0.05)
+    u_sum = u.sum(1)
+    d = u_sum / u_sum.norm(dim=-1, keepdim=True).clamp_min(1e-300)
+    mag = jm.magnitudes_along(m.C0, u_sum, m.tau)[0].clamp_min(0.05)
     f = mag[:, None] * d
     B = basis_forces(m.p0, f, D.pos, D.nrm, D.pitch)
     K = B.shape[-1]
@@ -353,13 +359,7 @@ def solve_frames(problem: FitProblem, rotations, coef, gains, taxel_noise: float
     c, r = cost(f, p)
     mu = torch.full((S,), 1e-3, dtype=torch.float64)
     for _ in range(int(iterations)):
-        cols = [model_forces(p, eye[k].expand(S, 3), coef, ls, pos, nrm, pitch) for k in range(3)]
-        for k in range(3):
-            e = torch.zeros(3, dtype=torch.float64)
-            e[k] = FD
-            cols.append((model_forces(p + e, f, coef, ls, pos, nrm, pitch)
-                         - model_forces(p - e, f, coef, ls, pos, nrm, pitch)) / (2 * FD))
-        J = torch.stack(cols, -1)  # (S, N, 3, 6): ∂model/∂x
+        J = _model_jacobian(p, f, coef, ls, pos, nrm, pitch)  # (S, N, 3, 6): ∂model/∂x
         H = torch.einsum("snai,snaj->sij", J, J)
         g = torch.einsum("snai,sna->si", J, r)
         H[:, 3:, 3:] += Pi
@@ -377,13 +377,9 @@ def solve_frames(problem: FitProblem, rotations, coef, gains, taxel_noise: float
     return f, p
 
 
-def predict_heldout(problem: FitProblem, rotations, coef, gains, taxel_noise: float) -> np.ndarray:
-    """``τ̂ (S, 4)``: each frame's force and point from its readings (:func:`solve_frames`), then
-    ``τ̂ = C(p) f`` with the hand model's torque maps at that point (no torque is used)."""
-    with torch.no_grad():
-        f, p = solve_frames(problem, rotations, coef, gains, taxel_noise)
-        if problem.kinematics is not None and problem.q is not None:
-            C = torch.from_numpy(problem.kinematics.torque_maps(problem.q, p.numpy()))
-        else:
-            C = problem.torque_maps
-        return torch.einsum("skj,sj->sk", C, f).numpy()
+def torque_maps_at(problem: FitProblem, points: torch.Tensor) -> torch.Tensor:
+    """``C (S, 4, 3)``: the hand model's torque maps at ``points (S, 3)`` (the problem's own maps,
+    at its points, when it has no hand model)."""
+    if problem.kinematics is not None and problem.q is not None:
+        return torch.from_numpy(problem.kinematics.torque_maps(problem.q, points.detach().numpy()))
+    return problem.torque_maps

@@ -300,9 +300,9 @@ def select_and_fit(problem: FitProblem, configured: FitConfig, names=CANDIDATES,
         c = scores.get("configured")
         if n == "taxel-gain" and c is not None and c.kinds == ("parallel",):
             # gains do not enter the parallel model (its free scales absorb any): the same fit again
-            scores[n] = CVScore(n, c.rms, c.rms_nominal, c.floor, c.fold_rotations, False,
-                                "not scored: it repeats configured (its folds all ended in the parallel model, which "
-                                "has no gains)", c.bound, c.kinds, True)
+            scores[n] = replace(c, name=n, accepted=False, skipped=True,
+                                reason="not scored: it repeats configured (its folds all ended in the parallel "
+                                       "model, which has no gains)")
             continue
         scores[n] = cross_validate(problem, cfg, n, folds, seed, accept_ratio, accept_z)
         if scores[n].accepted:

@@ -97,3 +97,11 @@ def test_align_cli_recovers_sigma(tmp_path, capsys):
         assert abs(r["sigma_per_pitch"] - 0.6) < 0.05, (m, r)
         assert r["force_rmse_N"][1] < r["force_rmse_N"][0]
     assert main(["calibrate", "align", str(tmp_path / "p.h5"), "--modules", "palm_9"]) == 2
+
+
+def test_cli_mapping_choices_are_the_libraries_candidates():
+    # the CLI keeps its own copy (it must not import torch to build --help): the two must agree
+    from copskin.calibration.validation import CANDIDATES
+    from copskin.cli.calibrate import CANDIDATES as CLI
+
+    assert CLI == CANDIDATES
