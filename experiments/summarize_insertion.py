@@ -1,6 +1,7 @@
 """The tables of docs/results.md (issue 15) from the evaluation JSONs of the insertion experiment.
 
     python experiments/summarize_insertion.py OUT [--seed 0] [--zero] [--json FILE]
+    python experiments/summarize_insertion.py OUT [OUT ...] --seeds 0 1 2 [--suffix distill]
 
 Reads ``OUT/insertion/<run>/eval/results.json`` (``copskin eval``, made by
 ``experiments/insertion_teacher_student.sh``) of the teacher, every distilled student
@@ -9,6 +10,11 @@ Reads ``OUT/insertion/<run>/eval/results.json`` (``copskin eval``, made by
 rate per shape and overall for nominal, OOD init, 40 % masked and the unmasked round trip,
 then the completion time (s, successful trials, mean ± std). ``--zero`` adds zero action on
 the same protocol (the evaluation's seeds and cap), computed here.
+
+``--seeds``: the across-seed table instead — per representation, the stage ``--suffix``
+(``distill``, ``ts``, or empty for plain PPO) of each seed, read from the first ``OUT`` that
+holds it: the four group rates per seed, then their mean ± std over the seeds found (sample
+std, n − 1).
 """
 
 from __future__ import annotations
@@ -55,14 +61,47 @@ def zero_rows(trials: int = 10) -> dict:
     return _rows(summarize("success", per, groups))
 
 
+def seeds_table(outs: list[str], seeds: list[int], suffix: str) -> list[str]:
+    """Markdown lines: per representation, ``overall / ood / masked / roundtrip`` per seed and
+    the mean ± std of each over the seeds found."""
+    import statistics
+
+    tail = f"-{suffix}" if suffix else ""
+    lines = ["| Representation | " + " | ".join(f"seed {s}" for s in seeds) + " | mean ± std over seeds |",
+             "|---|" + "---|" * (len(seeds) + 1)]
+    for rep in REPS:
+        per = {}
+        for s in seeds:
+            for out in outs:
+                r = _load(Path(out) / "insertion" / f"{rep}-gru-s{s}{tail}")
+                if r:
+                    per[s] = [r[g]["success_rate"] for g in GROUPS]
+                    break
+        if not per:
+            continue
+        cells = [" / ".join(f"{v:.2f}" for v in per[s]) if s in per else "-" for s in seeds]
+        cols = list(zip(*per.values()))
+        stats = [f"{statistics.mean(c):.2f} ± {statistics.stdev(c):.2f}" if len(c) > 1 else f"{c[0]:.2f}"
+                 for c in cols]
+        lines.append(f"| {rep} | " + " | ".join(cells) + f" | {' / '.join(stats)} (n={len(per)}) |")
+    return lines
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("out")
+    p.add_argument("out", nargs="+")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seeds", type=int, nargs="+", default=None)
+    p.add_argument("--suffix", default="distill", help="with --seeds: distill | ts | '' (plain PPO)")
     p.add_argument("--zero", action="store_true")
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
-    root = Path(a.out) / "insertion"
+    if a.seeds:
+        print(f"**Success rate over seeds** (stage '{a.suffix or 'paper PPO'}'; per seed: "
+              "nominal / OOD init / 40 % masked / round trip, 10 trials per shape and condition)\n")
+        print("\n".join(seeds_table(a.out, a.seeds, a.suffix)))
+        return 0
+    root = Path(a.out[0]) / "insertion"
     table = []
     t = _load(root / f"teacher-mlp1-s{a.seed}")
     if t:

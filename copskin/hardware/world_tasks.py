@@ -139,12 +139,13 @@ class InsertionReferee:
 
     def tests(self, data) -> dict:
         """The state tests of ``data`` now (no bookkeeping): ``reached``, ``held``, ``left_grasp``."""
-        from copskin.tasks.insertion import goal_reached_at, held_by, peg_left_grasp
+        from copskin.tasks.insertion import goal_height_limit, goal_reached_at, held_by, peg_left_grasp
 
         qp = torch.from_numpy(np.array(data.qpos[self.peg_q:self.peg_q + 7], dtype=np.float64))
         pos, quat = qp[:3], qp[3:]
         c = self.reader.from_data(data)
-        return {"reached": bool(goal_reached_at(pos, self.hole_pos, self.cfg.goal_eps)),
+        return {"reached": bool(goal_reached_at(pos, self.hole_pos, self.cfg.goal_eps,
+                                                         goal_height_limit(self.cfg))),
                 "held": bool(held_by(torch.from_numpy(c.active[self.tips]), self.cfg.hold_modules)),
                 "left_grasp": bool(peg_left_grasp(pos, quat, self.pivot_p, self.palm_pos, self.palm_quat, self.hold_b,
                                                   self.cfg.drop_distance, self.cfg.drop_tilt))}

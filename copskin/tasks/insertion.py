@@ -139,7 +139,7 @@ from .insertion_scene import (LIFT_KP, SceneIds, add_hand_lift, add_objects, han
 from .quat import peg_tilt, quat_mul_t, quat_rotate_t, rpy_quat_t
 
 __all__ = ["InsertionConfig", "InsertionRewards", "InsertionRandomization", "InsertionTask", "REWARD_FUNCTIONS", "SHAPES",
-           "tip_modules", "goal_reached_at", "held_by", "peg_left_grasp", "released"]
+           "tip_modules", "goal_reached_at", "bore_height_limit", "goal_height_limit", "held_by", "peg_left_grasp", "released"]
 
 SHAPES = S.SHAPES
 
@@ -207,6 +207,7 @@ class InsertionConfig(TaskConfig):
     init: str = "nominal"
     ood_shift: float = 0.010
     goal_eps: float = 0.003
+    goal_in_bore: bool = False
     terminate_on_success: bool = True
     hold_modules: int = 2
     goal_needs_hold: bool = True
@@ -232,6 +233,8 @@ class InsertionConfig(TaskConfig):
             raise ValueError(f"InsertionConfig eval_cap_s: expected a positive duration (s), got {self.eval_cap_s}")
         if not self.goal_eps > 0:
             raise ValueError(f"InsertionConfig goal_eps: expected a positive distance (m), got {self.goal_eps}")
+        if not isinstance(self.goal_in_bore, bool):
+            raise ValueError(f"InsertionConfig goal_in_bore: expected a bool, got {self.goal_in_bore!r}")
         if not 0.0 <= self.chamfer < S.HEAD_HEIGHT:
             raise ValueError(f"InsertionConfig chamfer: expected 0 <= chamfer < {S.HEAD_HEIGHT} m (the head's "
                              f"height), got {self.chamfer}")
@@ -441,7 +444,7 @@ class InsertionTask(Task):
         return self.hole_pos - self.peg_pos()
 
     def goal_reached(self) -> torch.Tensor:
-        return goal_reached_at(self.peg_pos(), self.hole_pos, self.cfg.goal_eps)
+        return goal_reached_at(self.peg_pos(), self.hole_pos, self.cfg.goal_eps, goal_height_limit(self.cfg))
 
     def held(self) -> torch.Tensor:
         if not hasattr(self, "_tip_modules"):  # the observed tip modules, found once
@@ -528,9 +531,30 @@ def tip_modules(modules) -> list[int]:
     return [i for i, m in enumerate(modules) if m.endswith("_tip")]
 
 
-def goal_reached_at(peg_pos: torch.Tensor, hole_pos: torch.Tensor, eps: float) -> torch.Tensor:
-    """``(...,)`` bool: ``‖p_goal − p_peg‖ ≤ eps`` (world frame, m; ``(..., 3)`` each)."""
-    return (hole_pos - peg_pos).norm(dim=-1) <= eps
+def goal_reached_at(peg_pos: torch.Tensor, hole_pos: torch.Tensor, eps: float,
+                    height_limit: float = math.inf) -> torch.Tensor:
+    """``(...,)`` bool: ``‖p_goal − p_peg‖ ≤ eps`` and ``z_peg − z_goal ≤ height_limit`` (world
+    frame, m; ``(..., 3)`` each; the second test is off at the default ``inf``)."""
+    ok = (hole_pos - peg_pos).norm(dim=-1) <= eps
+    if math.isfinite(height_limit):
+        ok = ok & (peg_pos[..., 2] - hole_pos[..., 2] <= height_limit)
+    return ok
+
+
+def bore_height_limit(chamfer: float, lead_in: float) -> float:
+    """The highest the peg frame's origin (the head's bottom face) may stand above the hole
+    floor with the head's full-width section inside the straight bore (m):
+    ``HOLE_DEPTH − LEAD_IN_DEPTH·[lead_in > 0] − chamfer`` (15 − 6 − 8 = 1 mm with the default
+    chamfer and a lead-in; 7 mm for the plain hole). Below it the head cannot be jammed on the
+    funnel: a head turned off its symmetry fits the funnel's mouth but not the bore."""
+    top = S.HOLE_DEPTH - (S.LEAD_IN_DEPTH if lead_in > 0 else 0.0)
+    return float(top - chamfer)
+
+
+def goal_height_limit(cfg) -> float:
+    """``cfg.goal_in_bore``: :func:`bore_height_limit` of the config's head and hole; else
+    ``inf`` (the goal test is the distance ``goal_eps`` alone)."""
+    return bore_height_limit(cfg.chamfer, cfg.lead_in) if cfg.goal_in_bore else math.inf
 
 
 def held_by(tip_active: torch.Tensor, hold_modules: int) -> torch.Tensor:
