@@ -31,8 +31,10 @@ def run_scripted(env, seconds: float = 6.0, speed: float = 0.01, on_step=None) -
     while lowering each running environment's hand at ``speed`` (m/s) for up to ``seconds``.
 
     Returns per environment ``success`` (bool), ``time`` (s of the first success, NaN if
-    none) and ``d_min`` (the closest goal distance, m). An environment stops moving once its
-    episode ends (the task resets it)."""
+    none), ``d_min`` (the closest goal distance, m) and ``yaw_error`` (|rad|, the peg's yaw off
+    the nearest orientation that fits its hole, :meth:`~.insertion.InsertionTask.yaw_error`, at
+    the last control step before its episode ended, or at the end). An environment stops moving
+    once its episode ends (the task resets it)."""
     if not speed >= 0:
         raise ValueError(f"run_scripted speed: expected a speed >= 0 (m/s), got {speed}")
     N = env.num_envs
@@ -41,6 +43,7 @@ def run_scripted(env, seconds: float = 6.0, speed: float = 0.01, on_step=None) -
     t_succ = torch.full((N,), float("nan"), dtype=torch.float64)
     dmin = env.goal_vector().norm(dim=-1).clone()
     alive = torch.ones(N, dtype=torch.bool)
+    yaw_err = env.yaw_error().abs().clone()
     if env.lift is None:
         raise ValueError("run_scripted env: expected an insertion task made with hand_lift=True")
     qadr, act = env.lift
@@ -48,6 +51,7 @@ def run_scripted(env, seconds: float = 6.0, speed: float = 0.01, on_step=None) -
     for t in range(steps):
         idx = alive.nonzero().flatten()
         env.backend.ctrl[idx, act] -= speed * env.control_dt
+        yaw_before = env.yaw_error().abs()
         _, _, dones, _ = env.step(zeros)
         # the task's reference for "dropped" follows the hand
         base_z = torch.from_numpy(env.backend.field("body_pos")[:, env.ids.palm_body, 2].copy())
@@ -56,10 +60,11 @@ def run_scripted(env, seconds: float = 6.0, speed: float = 0.01, on_step=None) -
         new = ended & env.last_success
         t_succ[new] = env.last_time[new]
         success |= new
+        yaw_err = torch.where(ended, yaw_before, torch.where(alive, env.yaw_error().abs(), yaw_err))
         alive &= ~dones.bool()
         dmin = torch.where(alive, torch.minimum(dmin, env.goal_vector().norm(dim=-1)), dmin)
         if on_step is not None:
             on_step(env, t)
         if not bool(alive.any()):
             break
-    return {"success": success, "time": t_succ, "d_min": dmin}
+    return {"success": success, "time": t_succ, "d_min": dmin, "yaw_error": yaw_err}

@@ -32,7 +32,8 @@ paper's reset turns the peg U(0, 2π) about its axis and the blind policy cannot
 with straight prisms a misaligned head lands on the rim. Measured (scripted firm-grasp
 descent at 1 cm/s, ``insertion_script``): straight heads go in up to 0.1–0.35 rad off;
 chamfered heads are turned into the hole by the rim from 30 % of their symmetry period off
-(all six) and from 45 % (square, hexagon). Peg dimensions are open in the paper (its figure
+(all six) and from 45 % (square, hexagon); the hexagon, whose head overlaps the hole by at most
+0.71 mm (at 30°), is squeezed in at any yaw (docs/insertion.md, the scripted check). Peg dimensions are open in the paper (its figure
 is missing); chamfered pegs are the usual industrial design.
 Curved profiles (circle, ellipse) are polygons of ``CURVE_SEGMENTS`` = 32 vertices *on* the
 curve (the head is at most ``1 − cos(π/32)`` = 0.5 % smaller than the true curve).

@@ -1,11 +1,20 @@
 """The insertion stage of ``copskin demo``: six stored grasps carried into their holes.
 
 One batch of 12 environments: the six shapes aligned with their holes (yaw 0) and the six
-turned by half their symmetry period (the circle by 1 rad), every one held by its stored grasp
-(contact and friction only), the hand lowered at 1 cm/s on the scripted lift
-(:mod:`copskin.tasks.insertion_script`). Reported per environment: the shape, the yaw,
-whether the peg reached the bottom of the hole while held, and when. Expected: every aligned peg and the
-turned circle succeed, the other turned pegs stay on the rim. With an offscreen GL backend
+turned by half their symmetry period, the largest misalignment a head can have (the circle by
+1 rad), every one held by its stored grasp (contact and friction only), the hand lowered at
+1 cm/s on the scripted lift (:mod:`copskin.tasks.insertion_script`), in the task's default hole
+(8 mm lead-in) and chamfered heads. Reported per environment: the shape, the yaw, whether the
+peg reached the goal (head bottom within ``goal_eps`` = 3 mm of the floor) while held, when,
+the closest approach, and the yaw still off at the end. Expected (tested,
+``tests/tasks/test_insertion_demo.py``): every aligned peg and the turned circle succeed; so does
+the turned hexagon, *without* turning in (≈ 27° of its 30° still off): its head turned 30°
+overlaps the hole by only 0.7 mm (vertex 15 mm, the hole's inradius 14.3 mm), and at the goal
+height its shoulder (8 mm above the tip) is 2 mm up in the lead-in's funnel, which is 2.7 mm
+wider there than the hole, so the goal test is met with the shoulder still in the funnel (with
+``lead_in=0`` the chamfer turns it only ~6° and the hand's push squeezes it through ~0.8 mm of
+MuJoCo's soft wall contact). The other four turned heads overlap the hole by 3.8–9.9 mm and
+stop in the funnel or on the rim, still misaligned. With an offscreen GL backend
 ``insertion_shapes.png`` (the six pegs over their holes at reset) goes to ``out_dir``.
 """
 
@@ -49,16 +58,18 @@ def demo_stage(out_dir, console=None, render: bool = True) -> list[dict]:
         res = run_scripted(env, seconds=5.0, speed=0.01)
         for i, s in enumerate(S.SHAPES):
             rows.append({"shape": s, "yaw_deg": math.degrees(yaw[i]), "success": bool(res["success"][i]),
-                         "time_s": float(res["time"][i]), "d_min_mm": 1e3 * float(res["d_min"][i])})
+                         "time_s": float(res["time"][i]), "d_min_mm": 1e3 * float(res["d_min"][i]),
+                         "yaw_end_deg": math.degrees(float(res["yaw_error"][i]))})
     if console is not None:
         from rich.table import Table
 
         t = Table(title="insertion: stored grasps lowered into their holes (1 cm/s, zero actions)")
-        for c in ("shape", "yaw (deg)", "success", "time (s)", "closest (mm)"):
+        for c in ("shape", "yaw (deg)", "success", "time (s)", "closest (mm)", "yaw off at end (deg)"):
             t.add_column(c)
         for r in rows:
             t.add_row(r["shape"], f"{r['yaw_deg']:.0f}", "yes" if r["success"] else "no",
-                      "-" if not r["success"] else f"{r['time_s']:.2f}", f"{r['d_min_mm']:.1f}")
+                      "-" if not r["success"] else f"{r['time_s']:.2f}", f"{r['d_min_mm']:.1f}",
+                      f"{r['yaw_end_deg']:.0f}" if S.SYMMETRY[r["shape"]] else "-")
         console.print(t)
     if render:
         try:
