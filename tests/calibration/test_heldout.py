@@ -38,8 +38,11 @@ def test_default_fit_on_the_halfspace_skin_is_worse_than_nominal_and_rejected(ha
     assert len(sc.fold_rotations) == 1  # rejected after one fold: the rest could only add
 
 
-def test_cli_rejects_and_keeps_nominal(tmp_path, halfspace_tip, capsys):
-    rec, Rt, _ = halfspace_tip
+def test_cli_rejects_and_keeps_nominal(tmp_path, capsys):
+    """Every candidate is fitted and rejected (120 contact frames: the CLI's behaviour, not the
+    fit's accuracy; measured on seeds 0–2 the closest candidate's held-out RMS is 4.4–6.4x the
+    noise floor against an acceptance bound of 1.28x; 300 frames, 3.6x, cost 3x the CPU)."""
+    rec, Rt, _ = halfspace_recording("index_tip", T=120, idle=40, seed=0)
     data = save_recording(rec, tmp_path / "half.h5")
     out = tmp_path / "rot.yaml"
     assert main(["calibrate", "fit", str(data), "--out", str(out), "--joint", "5"]) == 3

@@ -95,3 +95,14 @@ def exported(tmp_path_factory):
     cfg.actor.hidden_dims = cfg.critic.hidden_dims = (16, 16)
     run_dir = train(cfg, out=out, console=False)["run_dir"]
     return export_run(run_dir, out=out / "export", steps=10)["dir"]
+
+
+@pytest.fixture
+def quick_rate(monkeypatch):
+    """``copskin deploy`` measures the stream rate over 0.3 s instead of 1 s (on a 100 Hz stream:
+    30 frames instead of 100, the derived watchdog age is the 0.1 s floor either way). Not for
+    slow streams: :func:`~copskin.hardware.bringup.measure_rate` needs 3 frames in its window."""
+    from copskin.cli import deploy
+    from copskin.hardware.bringup import measure_rate
+
+    monkeypatch.setattr(deploy, "measure_rate", lambda client, seconds=1.0: measure_rate(client, min(seconds, 0.3)))

@@ -104,7 +104,7 @@ def test_onnx_and_torchscript_agree(exported, fmt):
         np.testing.assert_allclose(a.act(obs), b.act(obs), atol=1e-5)
 
 
-def test_deploy_loop_on_the_emulator(exported, tmp_path):
+def test_deploy_loop_on_the_emulator(exported, tmp_path, quick_rate):
     from copskin.cli import main
     from copskin.hardware.recorder import read_recording
 

@@ -26,7 +26,7 @@ def _force_entries(exported):
     return [i for i, n in enumerate(names) if n.split("/")[-1] in ("fx", "fy", "fz")]
 
 
-def test_deploy_tares_an_idle_real_hand(exported, real_servers, tmp_path, capsys):
+def test_deploy_tares_an_idle_real_hand(exported, real_servers, tmp_path, capsys, quick_rate):
     """Idle z counts near 36 600: without a tare the policy sees a press of several newtons on
     every fingertip with nothing touching; with the default tare on connect it sees ~0."""
     from copskin.hardware.recorder import read_recording
@@ -46,7 +46,7 @@ def test_deploy_tares_an_idle_real_hand(exported, real_servers, tmp_path, capsys
     assert np.abs(tared).max() < 0.1
 
 
-def test_deploy_refuses_to_start_when_not_at_rest(exported, real_servers, capsys):
+def test_deploy_refuses_to_start_when_not_at_rest(exported, real_servers, capsys, quick_rate):
     from copskin.cli.deploy import EXIT_NOT_READY
 
     srv = real_servers(fmt="whole", rate=100.0, noise=200.0)  # the skin moves by ~1000 counts
@@ -83,11 +83,11 @@ def test_deploy_on_a_5hz_server_does_not_hold(exported, real_servers, tmp_path, 
     assert read_recording(tmp_path / "f.h5")["held"].mean() > 0.25
 
 
-def test_deploy_stops_the_hand_and_exits_nonzero_on_a_stall(exported, real_servers, capsys):
+def test_deploy_stops_the_hand_and_exits_nonzero_on_a_stall(exported, real_servers, capsys, quick_rate):
     from copskin.cli.deploy import EXIT_ABORTED
 
     srv = real_servers(fmt="whole", rate=100.0)
-    timer = threading.Timer(4.0, srv.stall)  # after start-up (rate 1 s + tare 1 s)
+    timer = threading.Timer(4.0, srv.stall)  # after start-up (rate 0.3 s + tare 1 s)
     timer.start()
     t0 = time.monotonic()
     try:
@@ -119,7 +119,7 @@ def test_run_loop_holds_then_aborts_after_max_holds(exported):
         run_loop(Policy(exported / "policy.onnx"), side, NoFrames(), hand, SafetyLayer(), steps=1, max_holds=-1)
 
 
-def test_deploy_recording_replays_and_lines_up_with_server_time(exported, real_servers, tmp_path):
+def test_deploy_recording_replays_and_lines_up_with_server_time(exported, real_servers, tmp_path, quick_rate):
     from copskin.hardware.recorder import read_recording
     from copskin.hardware.sources import ReplaySource
 
@@ -143,7 +143,7 @@ def test_deploy_recording_replays_and_lines_up_with_server_time(exported, real_s
     assert 10 < rep.rate < 30  # the tick rate (20 Hz)
 
 
-def test_sigusr1_retares_while_running(exported, real_servers):
+def test_sigusr1_retares_while_running(exported, real_servers, quick_rate):
     """kill -USR1 during a run re-tares: the offsets follow the idle level the server moved to."""
     import os
     import signal as sig
