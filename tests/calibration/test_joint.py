@@ -125,8 +125,10 @@ def test_kernel_response_selects_the_parallel_model():
 
 def test_joint_result_not_used_when_no_model_explains_the_readings():
     """Boussinesq–Cerruti readings (shear loads taxels ahead and behind differently): neither the
-    CoP mapping nor the parallel model explains them; the fit keeps the Adam rotations, says why."""
-    rec, Rt, kin = synthetic_recording("index_tip", T=300, idle=40, response="boussinesq", tau_noise=0.002,
+    CoP mapping nor the parallel model explains them; the fit keeps the Adam rotations, says why.
+    150 contact frames: measured χ² 54–60 (parallel) and 168–208 (CoP) over seeds 0–2, against
+    the bound 1.5 (at 300 frames the test cost twice the CPU)."""
+    rec, Rt, kin = synthetic_recording("index_tip", T=150, idle=40, response="boussinesq", tau_noise=0.002,
                                        taxel_noise=0.005)
     res = fit_orientations(prepare(rec, kinematics=kin), FitConfig())
     assert res.joint["chi2"] > 1.5 and "rejected" in res.joint

@@ -110,8 +110,8 @@ def test_calibrates_the_projects_boussinesq_layer_where_no_other_model_holds():
     assert res.chi2 < 1.2
 
 
-def test_symmetric_candidate_is_selected_and_accepted_on_the_boussinesq_layer():
-    rec, Rt, kin = synthetic_recording("index_middle", T=360, idle=40, response="boussinesq", tau_noise=0.002,
+def _selected_and_accepted(T):
+    rec, Rt, kin = synthetic_recording("index_middle", T=T, idle=40, response="boussinesq", tau_noise=0.002,
                                        taxel_noise=0.005, seed=2)
     prob = prepare(rec, kinematics=kin)
     sel = select_and_fit(prob, FitConfig(), names=("configured", "symmetric", "taxel-gain"), folds=3)
@@ -120,6 +120,17 @@ def test_symmetric_candidate_is_selected_and_accepted_on_the_boussinesq_layer():
     e = orientation_errors_deg(sel.result.rotations, Rt)
     assert np.median(e) < 1.0
     assert "taxel-gain" not in sel.scores  # the first accepted wins
+
+
+def test_symmetric_candidate_is_selected_and_accepted_on_the_boussinesq_layer_short():
+    """240 contact frames (measured, seeds 2 / 3: configured 2.1x the noise floor, rejected;
+    symmetric 1.12x / 1.05x against the bound 1.19x, accepted; median 0.20 / 0.23°)."""
+    _selected_and_accepted(240)
+
+
+@pytest.mark.slow
+def test_symmetric_candidate_is_selected_and_accepted_on_the_boussinesq_layer():
+    _selected_and_accepted(360)
 
 
 def test_taxel_gain_is_skipped_when_configured_ended_in_the_parallel_model():
@@ -146,7 +157,10 @@ def test_never_worse_than_nominal_on_the_independent_halfspace():
     # never used to develop the model: whatever the selection returns is no worse than nominal
     from .halfspace import halfspace_recording
 
-    rec, Rt, kin = halfspace_recording("index_middle", T=300, idle=40, seed=3, shear=0.0, gain_err=0.0,
+    # 180 contact frames: measured accepted (held-out RMS 1.02x the noise floor, bound 1.19x),
+    # median 0.19° against nominal 15.6°, so the comparison below is the fit's (300 frames: 0.96x,
+    # 0.27°, 1.6x the CPU)
+    rec, Rt, kin = halfspace_recording("index_middle", T=180, idle=40, seed=3, shear=0.0, gain_err=0.0,
                                        crosstalk=0.0, offset=0.0)
     prob = prepare(rec, kinematics=kin)
     e0 = orientation_errors_deg(prob.array.rotations_np, Rt)

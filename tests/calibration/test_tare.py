@@ -38,15 +38,11 @@ def test_tare_groups_follow_the_idle_frames_used():
     assert g2 is None and f2 is None
 
 
-def test_tare_correction_removes_a_common_tare_error():
-    """Elastic-layer readings (the parallel model, where only the torques pin the common
-    rotation): idle torques off by 0.4 mN·m per joint — 3σ of a 200-frame tare at 2 mN·m — shift
-    every tared contact torque alike. Uncorrected, a common rotation absorbs it (measured 0.80°
-    median); the correction estimates it and the error falls (0.36°)."""
-    rec, Rt, kin = synthetic_recording("index_tip", T=600, idle=200, response="kernel", tau_noise=0.002,
+def _common_tare_error(T, ratio, bound):
+    rec, Rt, kin = synthetic_recording("index_tip", T=T, idle=200, response="kernel", tau_noise=0.002,
                                        taxel_noise=0.005, seed=0)
     delta = np.array([0.4, -0.4, 0.4, 0.4]) * 1e-3
-    rec.tau[600:] -= delta
+    rec.tau[T:] -= delta
     off = fit_orientations(prepare(rec, kinematics=kin), FitConfig(tare_correction=False))
     on = fit_orientations(prepare(rec, kinematics=kin), FitConfig())
     assert on.joint["model"] == off.joint["model"] == "parallel"
@@ -55,7 +51,23 @@ def test_tare_correction_removes_a_common_tare_error():
     assert b.shape == (1, 4) and float(b[0] @ delta) > 0, b  # moved toward the injected error
     e_off = np.median(orientation_errors_deg(off.rotations, Rt))
     e_on = np.median(orientation_errors_deg(on.rotations, Rt))
-    assert e_on < 0.6 * e_off and e_on < 0.5, (e_on, e_off)
+    assert e_on < ratio * e_off and e_on < bound, (e_on, e_off)
+
+
+def test_tare_correction_removes_a_common_tare_error_short():
+    """As the test below on 300 contact frames, where the rotations are noisier (measured, seeds
+    0–2: 1.79 / 1.30 / 1.73° median uncorrected, 1.30 / 0.93 / 1.18° corrected, ratio 0.68–0.73):
+    the correction still moves toward the injected error and lowers the error."""
+    _common_tare_error(300, 0.8, 1.5)
+
+
+@pytest.mark.slow
+def test_tare_correction_removes_a_common_tare_error():
+    """Elastic-layer readings (the parallel model, where only the torques pin the common
+    rotation): idle torques off by 0.4 mN·m per joint — 3σ of a 200-frame tare at 2 mN·m — shift
+    every tared contact torque alike. Uncorrected, a common rotation absorbs it (measured 0.80°
+    median); the correction estimates it and the error falls (0.36°)."""
+    _common_tare_error(600, 0.6, 0.5)
 
 
 def test_tare_groups_beyond_the_limit_are_left_uncorrected():
@@ -75,20 +87,22 @@ def test_tare_correction_per_pose():
     """Two calibration poses, each tared from its own idle frames with opposite errors
     (+0.4 / −0.4 mN·m per joint): one offset per pose, each nearer its own pose's error than the
     other's. (The rotations are not asserted better here: opposite errors at two poses largely
-    cancel in the uncorrected fit — measured 0.17° without, 0.29° with the correction, whose
-    eight offsets cost variance; over seeds and on MuJoCo presses the correction helps on
-    average, docs/calibration.md.)"""
+    cancel in the uncorrected fit — measured at 500 contact frames per pose 0.17° without, 0.29°
+    with the correction, whose eight offsets cost variance; over seeds and on MuJoCo presses the
+    correction helps on average, docs/calibration.md.) 300 frames per pose: measured offsets
+    0.63 / 0.59 mN·m from their own pose's error against 1.03 / 1.05 from the other's, median 0.30°."""
     from copskin.calibration.dataset import CalibrationRecording as Rec
 
-    a, Rt, kin = synthetic_recording("index_tip", T=500, idle=200, response="kernel", tau_noise=0.002,
+    T = 300
+    a, Rt, kin = synthetic_recording("index_tip", T=T, idle=200, response="kernel", tau_noise=0.002,
                                      taxel_noise=0.005, seed=4)
-    b, _, _ = synthetic_recording("index_tip", T=500, idle=200, response="kernel", tau_noise=0.002,
+    b, _, _ = synthetic_recording("index_tip", T=T, idle=200, response="kernel", tau_noise=0.002,
                                   taxel_noise=0.005, seed=5, pose=(0.0, 0.8, 0.6, 0.4), rotations=Rt)
     deltas = (np.full(4, 0.4e-3), np.full(4, -0.4e-3))
-    a.tau[500:] -= deltas[0]
-    b.tau[500:] -= deltas[1]
+    a.tau[T:] -= deltas[0]
+    b.tau[T:] -= deltas[1]
     rec = Rec(q=np.concatenate([a.q, b.q]), tau=np.concatenate([a.tau, b.tau]),
-              taxel_forces=np.concatenate([a.taxel_forces, b.taxel_forces]), time=np.arange(1400) * 0.05,
+              taxel_forces=np.concatenate([a.taxel_forces, b.taxel_forces]), time=np.arange(2 * (T + 200)) * 0.05,
               module="index_tip", finger="index")
     prob = prepare(rec)
     assert sorted(prob.tare_frames.tolist()) == [200, 200]
