@@ -21,7 +21,7 @@ def test_scripted_descent_inserts_every_aligned_shape():
     dz0 = -env.goal_vector()[:, 2].clone()  # head bottom above the floor at the start (m)
     res = run_scripted(env, seconds=6.0, speed=0.01)
     assert bool(res["success"].all()), res
-    assert torch.all(res["yaw_error"] < math.radians(5)), res["yaw_error"]  # aligned, and stays so
+    assert torch.all(res["yaw_error"] < math.radians(5)), res["yaw_error"]  # aligned, and stays so (measured <= 2.6 deg)
     # the peg follows the hand: success when the head is within eps of the floor, after
     # (dz0 - eps) / v seconds, give or take the servo lag and the grasp's give
     expected = (dz0 - env.cfg.goal_eps) / 0.01
