@@ -38,8 +38,11 @@ def test_default_fit_on_the_halfspace_skin_is_worse_than_nominal_and_rejected(ha
     assert len(sc.fold_rotations) == 1  # rejected after one fold: the rest could only add
 
 
-def test_cli_rejects_and_keeps_nominal(tmp_path, halfspace_tip, capsys):
-    rec, Rt, _ = halfspace_tip
+def test_cli_rejects_and_keeps_nominal(tmp_path, capsys):
+    """Every candidate is fitted and rejected (120 contact frames: the CLI's behaviour, not the
+    fit's accuracy; measured on seeds 0–2 the closest candidate's held-out RMS is 4.4–6.4x the
+    noise floor against an acceptance bound of 1.28x; 300 frames, 3.6x, cost 3x the CPU)."""
+    rec, Rt, _ = halfspace_recording("index_tip", T=120, idle=40, seed=0)
     data = save_recording(rec, tmp_path / "half.h5")
     out = tmp_path / "rot.yaml"
     assert main(["calibrate", "fit", str(data), "--out", str(out), "--joint", "5"]) == 3
@@ -60,8 +63,10 @@ def test_cli_rejects_and_keeps_nominal(tmp_path, halfspace_tip, capsys):
 def test_accepted_fit_reports_heldout_uncertainty_of_the_right_size():
     """On the project's elastic layer the joint model reaches the noise floor on held-out
     frames; the reported spread (jackknife over folds, the model's std scaled by the held-out
-    excess) is the size of the actual error, not 20x below it."""
-    rec, Rt, kin = synthetic_recording("index_tip", T=300, idle=40, response="kernel", tau_noise=0.002,
+    excess) is the size of the actual error, not 20x below it. 200 contact frames (measured,
+    seeds 1–3: held-out 0.90–1.01x the noise floor, median error 0.52–0.62°, error / reported
+    spread 0.62–0.86)."""
+    rec, Rt, kin = synthetic_recording("index_tip", T=200, idle=40, response="kernel", tau_noise=0.002,
                                        taxel_noise=0.005, seed=1)
     prob = prepare(rec, kinematics=kin)
     sel = select_and_fit(prob, FitConfig(), names=("configured", "paper"), folds=3)
