@@ -34,7 +34,17 @@ reset, forward, read, set_field, set_const) on ``mujoco_warp`` (the optional ext
   ``types.Model``: masses, inertias, body poses, frictions, actuator gains/biases/force
   ranges, dof damping/armature/friction loss, ``qpos0``, ...) can differ per world; the first
   write expands the field to ``(N, ...)``. Collision filters (``geom_contype``/
-  ``geom_conaffinity``) are fixed at :func:`mujoco_warp.put_model` and cannot.
+  ``geom_conaffinity``, ``body_contype``/``body_conaffinity``) are fixed at
+  :func:`mujoco_warp.put_model` and cannot (a scene that needs a geom out of play in some
+  worlds moves it out of reach through ``geom_pos``, as the insertion scene does).
+* **Static geoms follow per-world poses.** MuJoCo Warp computes ``geom_xpos``/``geom_xquat``
+  of geoms on bodies welded to the world only once, in :func:`mujoco_warp.make_data`, from the
+  compiled model (its kinematics kernel skips them), so a per-world ``body_pos``/``body_quat``
+  of a fixed body (a fixed hand's palm, a hole) or a per-world ``geom_pos``/``geom_quat`` of
+  such a geom would move its frame and sites but not its collision geometry. Whenever one of
+  those four fields is per world, the backend recomputes those geoms' world poses from the
+  model fields (float64 on the device, the chain of fixed bodies from the world) before every
+  step and forward pass, as C MuJoCo's ``mj_kinematics`` does every step.
 
 Freshness matches ``BatchBackend``: :meth:`step` ends with a forward pass (``stage`` other
 than ``"none"``), so positions, contacts and the netforce contact sensors describe the new
@@ -56,6 +66,8 @@ __all__ = ["WarpBackend", "require_warp", "warp_cuda_available"]
 # derived constants that MuJoCo Warp's set_const writes per world (expanded with the inputs)
 _DERIVED = ("body_subtreemass", "body_invweight0", "dof_invweight0", "tendon_invweight0", "actuator_acc0",
             "geom_aabb", "geom_rbound")
+# the model fields that place a fixed body's geoms (WarpBackend._place_static_geoms)
+_STATIC_POSE = ("body_pos", "body_quat", "geom_pos", "geom_quat")
 _QUIETED = False
 _INSTALL = "pip install 'copskin[warp]' (mujoco-warp, which brings warp-lang)"
 
@@ -106,6 +118,21 @@ def _check_torch_cuda(device: str) -> None:
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise RuntimeError(f"backend 'warp': device {device!r} needs a CUDA build of torch (this torch "
                            f"{torch.__version__} has no CUDA); the torch views share Warp's GPU memory")
+
+
+def _quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Hamilton product ``a ⊗ b`` of quaternions ``(..., 4)`` (w, x, y, z, MuJoCo's order)."""
+    aw, ax, ay, az = a.unbind(-1)
+    bw, bx, by, bz = b.unbind(-1)
+    return torch.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                        aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
+
+
+def _quat_rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """``R(q) v`` for unit quaternions ``q (..., 4)`` (w, x, y, z) and vectors ``v (..., 3)``."""
+    w, u = q[..., :1], q[..., 1:]
+    t = 2.0 * torch.linalg.cross(u, v)
+    return v + w * t + torch.linalg.cross(u, t)
 
 
 def _ids_mask(ids, n: int, device) -> torch.Tensor | None:
@@ -197,12 +224,50 @@ class WarpBackend:
             self._sig = int(mujoco.mjtState.mjSTATE_INTEGRATION)
             self._state = wp.zeros((self.num_envs, mujoco.mj_stateSize(model, self._sig)), dtype=float)
             self._simple = torch.from_numpy(np.nonzero(np.asarray(model.body_simple) == 2)[0]).to(self.torch_device)
+            self._init_static(model)
             self._fields: dict[str, torch.Tensor] = {}
             self._graphs: dict[int, object] = {}
             self._div_total = torch.zeros((), dtype=torch.long, device=self.torch_device)
             self.forward()
 
     # ------------------------------------------------------------------------------------
+    def _init_static(self, model) -> None:
+        """The fixed bodies and their geoms, as MuJoCo Warp's ``_geom_local_to_global`` skips
+        them: body welded to the world (``body_weldid == 0``) and not under a mocap body."""
+        weld, root, mocap = (np.asarray(getattr(model, k)) for k in ("body_weldid", "body_rootid", "body_mocapid"))
+        static = (weld == 0) & (mocap[root] == -1)
+        # bodies are numbered parents first, so one pass in id order walks every chain down
+        self._static_bodies = [int(b) for b in range(1, model.nbody) if static[b]]
+        self._parent = [int(p) for p in model.body_parentid]
+        sg = np.nonzero(static[np.asarray(model.geom_bodyid)])[0]
+        self._static_geoms = torch.from_numpy(sg).to(self.torch_device)
+        self._static_geom_body = torch.from_numpy(np.asarray(model.geom_bodyid)[sg].astype(np.int64)).to(
+            self.torch_device)
+        self._geom_xpos = self.wp.to_torch(self.d.geom_xpos)
+        self._geom_xquat = self.wp.to_torch(self.d.geom_xquat)
+
+    def _place_static_geoms(self) -> None:
+        """World poses of the fixed bodies' geoms from the per-world model fields (module
+        docstring): ``x_b = x_p + R(q_p) body_pos_b``, ``q_b = normalize(q_p ⊗ body_quat_b)`` down
+        the chain from the world, then ``geom_xpos = x_b + R(q_b) geom_pos``, ``geom_xquat =
+        q_b ⊗ geom_quat``. Nothing to do until one of those fields has been handed out for
+        writing (:meth:`field`): make_data's poses are the compiled model's."""
+        if not len(self._static_geoms) or not any(k in self._fields for k in _STATIC_POSE):
+            return
+        n, f64 = self.num_envs, torch.float64
+        bp, bq, gp, gq = (self.wp.to_torch(getattr(self.m, k)).to(f64).expand(n, -1, -1) for k in _STATIC_POSE)
+        xpos = torch.zeros((n, bp.shape[1], 3), dtype=f64, device=self.torch_device)
+        xquat = torch.zeros((n, bp.shape[1], 4), dtype=f64, device=self.torch_device)
+        xquat[..., 0] = 1.0
+        for b in self._static_bodies:
+            p = self._parent[b]
+            xpos[:, b] = xpos[:, p] + _quat_rotate(xquat[:, p], bp[:, b])
+            q = _quat_mul(xquat[:, p], bq[:, b])
+            xquat[:, b] = q / q.norm(dim=-1, keepdim=True)
+        g, gb = self._static_geoms, self._static_geom_body
+        self._geom_xpos[:, g] = (xpos[:, gb] + _quat_rotate(xquat[:, gb], gp[:, g])).to(self._geom_xpos.dtype)
+        self._geom_xquat[:, g] = _quat_mul(xquat[:, gb], gq[:, g]).to(self._geom_xquat.dtype)
+
     def _scope(self):
         import contextlib
 
@@ -265,6 +330,7 @@ class WarpBackend:
         if sel is not None and not bool(sel.any()):
             return torch.zeros(self.num_envs, dtype=torch.bool, device=self.torch_device)
         with self._scope():
+            self._place_static_geoms()
             self._overflow.zero_()
             if sel is not None:
                 keep = self.wp.from_torch(~sel)
@@ -300,6 +366,7 @@ class WarpBackend:
         if ids is not None and not bool(_ids_mask(ids, self.num_envs, self.torch_device).any()):
             return
         with self._scope():
+            self._place_static_geoms()
             self.mjw.forward(self.m, self.d)
         self._refresh_mats()
 

@@ -3,6 +3,7 @@ scene, per-world fields, state and controls agree in qpos, contact-sensor force 
 short horizon; masked resets, subset steps, divergence and the host mirror behave as the CPU
 backend's. Skipped, with the reason, where mujoco_warp is not installed (``copskin[warp]``)."""
 
+import math
 import os
 
 import mujoco
@@ -251,3 +252,49 @@ def test_graph_replay_equals_the_plain_loop(model):
     wb.step(5, ids=torch.tensor([0]))
     eager.step(5, ids=torch.tensor([0]))
     assert torch.equal(wb.qpos[1:], before[1:]) and torch.equal(wb.qpos, eager.qpos)
+
+
+# a ball dropped on a board fixed to the world through two fixed bodies (no joint: MuJoCo Warp
+# places such geoms once, in make_data, and WarpBackend must move them when their pose is per world)
+STATIC_XML = """
+<mujoco>
+  <option timestep="0.002"/>
+  <worldbody>
+    <body name="stand" pos="0 0 0"><body name="shelf" pos="0 0 0.1">
+      <geom name="board" type="box" size="0.2 0.2 0.01" friction="0.8"/></body></body>
+    <body name="ball" pos="0 0 0.2"><freejoint/><geom name="b" size="0.03" mass="0.1"/></body>
+  </worldbody>
+  <sensor><contact name="c" body1="ball" body2="shelf" reduce="netforce" data="found force pos"/></sensor>
+</mujoco>
+"""
+
+
+def test_fixed_bodies_per_world_poses_move_their_geoms():
+    """Per-world body_pos/body_quat of fixed bodies (a chain of two under the world) and geom_pos
+    of a fixed geom move its collision geometry on Warp as on C MuJoCo: the ball lands on each
+    world's board (different heights, a tilt that rolls it, a board shifted sideways). Fails
+    without WarpBackend._place_static_geoms (every world's ball lands on the compiled board)."""
+    m = mujoco.MjModel.from_xml_string(STATIC_XML)
+    out = ("sensordata", "geom_xpos")
+    cb = BatchBackend(m, N, 1, outputs=out)
+    wb = WarpBackend(m, N, device=DEV, outputs=out)
+    stand, shelf, board = m.body("stand").id, m.body("shelf").id, m.geom("board").id
+    tilt = 0.15
+    for b in (cb, wb):
+        b.set_field("body_pos", torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, 0.03], [0.01, 0.0, -0.04]]), index=stand)
+        b.set_field("body_quat", torch.tensor([[1.0, 0, 0, 0], [math.cos(tilt / 2), math.sin(tilt / 2), 0, 0],
+                                               [1.0, 0, 0, 0]]), index=shelf)
+        b.set_field("geom_pos", torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.05, 0.0, 0.0]]), index=board,
+                    set_const=False)
+        b.set_const()  # C MuJoCo 4 takes a fixed geom's new geom_pos only through mj_setConst
+        b.forward()
+    np.testing.assert_allclose(wb.read("geom_xpos")[:, board].double().cpu().numpy(),
+                               cb.read("geom_xpos")[:, board].numpy(), atol=1e-6)
+    worst = 0.0
+    for _ in range(40):  # 0.4 s: falls 3-14 cm, lands, rolls on the tilted board
+        assert not cb.step(5).any() and not wb.step(5).any()
+        worst = max(worst, float((cb.qpos - wb.qpos.double().cpu()).abs().max()))
+    z = cb.qpos[:, 2]
+    assert float(z.max() - z.min()) > 0.05 and (cb.read("sensordata")[:, 0] > 0).all()  # each on its own board
+    assert abs(float(cb.qvel[1, 1])) > 0.05                                              # rolling down the tilt
+    assert worst < 2e-5, worst  # m (measured: 4.7e-7)
