@@ -219,6 +219,13 @@ class InsertionConfig(TaskConfig):
     chamfer: float = S.CHAMFER_HEIGHT
     lead_in: float = 0.008
     collide: str = "grasp"
+    #: MuJoCo Warp's capacities per world (0 there: its guess, 48 contacts, too few here): a peg
+    #: in its hole passes the broad phase with each of the hole's walls and lead-in pieces
+    #: (measured on Warp's CPU device, 3 worlds carried into their holes: 149 candidate pairs
+    #: for the 3 worlds, 21 contacts, 45 rows in a world; 6 worlds of random actions: 155
+    #: candidates, 14 contacts and 58 rows in a world); a world that overflows is flagged diverged
+    warp_nconmax: int = 128
+    warp_njmax: int = 256
     randomization: InsertionRandomization = field(default_factory=InsertionRandomization)
     rewards: InsertionRewards = field(default_factory=InsertionRewards)
 
@@ -287,8 +294,11 @@ class InsertionTask(Task):
         if self.cfg.hand_lift:
             self.lift = (int(m.jnt_qposadr[m.joint("palm/lift").id]), m.actuator("palm/lift").id)
             self.backend.ctrl[:, self.lift[1]] = self.lift_offset()
+        # MuJoCo Warp fixes collision bits for all worlds: there the unused shapes are parked
+        # out of reach instead (select_shapes; the same contacts for the shape in play)
         select_shapes(self.backend.batch, m, ids, self.shape_names, masses=np.mean(self.cfg.randomization.peg_mass),
-                      density=self.scene_cfg.peg_density, chamfer=self.scene_cfg.chamfer)
+                      density=self.scene_cfg.peg_density, chamfer=self.scene_cfg.chamfer,
+                      park=self.cfg.backend == "warp")
         # a renderer draws with the compiled model, not a simulation's: show environment 0's
         # shape there (visual only; the simulations' collision bits are per simulation)
         for s in S.SHAPES:

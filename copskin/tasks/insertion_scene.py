@@ -15,6 +15,10 @@ One compiled model holds every shape, so that one ``mujoco.batch`` serves ``shap
 * per simulation, :func:`select_shapes` keeps one head and one wall set collidable (the others
   get ``contype = conaffinity = 0`` and alpha 0) and gives the peg body that shape's mass
   properties (MuJoCo's own, from a one-shape compile at the same density, scaled to the mass).
+  On MuJoCo Warp, whose collision bits are one set for all worlds, the others are parked out
+  of reach instead (``park=True``: heads :data:`PARK_HEAD` up the peg's axis, walls
+  :data:`PARK_WALL` below the hole, through per-world ``geom_pos``); on C MuJoCo both ways
+  give the same physics (``tests/tasks/test_insertion_collide.py``).
 
 The hand's pads sense only the peg (``sense="peg"``), the hand collides with itself
 (``self_collision``, so fingers cannot pass through each other in a grasp) and with the peg,
@@ -59,7 +63,7 @@ from copskin.robot.spatial import quat_from_matrix, rot_y
 from . import shapes as S
 
 __all__ = ["InsertionSceneConfig", "build_scene", "hand_options", "add_objects", "compile_scene", "shape_mass_properties", "select_shapes",
-           "palm_rotation", "SceneIds", "add_hand_lift", "LIFT_KP", "LIFT_KV", "COLLIDE", "PEG_BIT",
+           "park_offsets", "PARK_HEAD", "PARK_WALL", "palm_rotation", "SceneIds", "add_hand_lift", "LIFT_KP", "LIFT_KV", "COLLIDE", "PEG_BIT",
            "HAND_DEPTH", "HAND_RADIUS", "HAND_MARGIN", "hand_clearance", "exclude_hand_from_static"]
 
 #: scene collision variants (module docstring): ``"all"`` as built before; ``"grasp"`` the
@@ -283,12 +287,50 @@ def shape_mass_properties(shape: str, density: float = 400.0,
     return float(m.body_mass[b]), m.body_ipos[b].copy(), inertia
 
 
+#: how far (m) :func:`select_shapes` with ``park=True`` moves an unused head from its place in
+#: the peg frame (along the peg's axis, up the handle): it then stays 100 ± 0.04 m from the peg
+#: frame's origin whatever the peg's orientation, while every other geom of the scene lies
+#: within 1 m of the world origin (table ±0.3 m, hand within 0.23 m of the palm at 0.3 m; a
+#: peg dropped 5 cm from the grasp ends its episode), so it cannot touch one
+PARK_HEAD = 100.0
+#: how far (m) ``park=True`` moves an unused wall below its place in the hole frame: 1000 m
+#: below the table, so parked heads (at most ~101 m from the origin) never meet it; walls
+#: never collide with each other, the floor or the table (all fixed to the world: MuJoCo's
+#: and MuJoCo Warp's pair filters drop pairs of bodies without degrees of freedom)
+PARK_WALL = 1000.0
+
+
+def park_offsets(model, ids: SceneIds) -> dict[int, np.ndarray]:
+    """``geom → geom_pos`` of each head and wall geom when its shape is not in play
+    (:func:`select_shapes` with ``park=True``): heads :data:`PARK_HEAD` up the peg's axis,
+    walls :data:`PARK_WALL` down their body's ``z`` (the hole frame's)."""
+    out = {}
+    for s in ids.shapes:
+        out[int(ids.head_geoms[s])] = model.geom_pos[ids.head_geoms[s]] + (0.0, 0.0, PARK_HEAD)
+        for g in ids.wall_geoms[s]:
+            out[int(g)] = model.geom_pos[g] - (0.0, 0.0, PARK_WALL)
+    return out
+
+
 def select_shapes(batch, model, ids: SceneIds, shape_of_sim: Sequence[str], masses=None,
-                  density: float = 400.0, chamfer: float = S.CHAMFER_HEIGHT) -> None:
+                  density: float = 400.0, chamfer: float = S.CHAMFER_HEIGHT, park: bool = False) -> None:
     """Per simulation, make ``shape_of_sim[i]``'s head and walls the collidable, visible ones and
     give the peg that shape's mass properties, scaled to ``masses[i]`` (kg; default: the
-    shape's own mass at ``density``). In a ``collide="grasp"`` scene the other shapes' wall
-    bodies lose their collision bits too. Runs ``set_const`` (masses change the constants)."""
+    shape's own mass at ``density``). Runs ``set_const`` (masses change the constants).
+
+    How the other shapes' heads and walls leave play:
+
+    * ``park=False`` (``mujoco.batch``): their ``geom_contype``/``geom_conaffinity`` become 0
+      per simulation; in a ``collide="grasp"`` scene the other shapes' wall bodies lose their
+      collision bits too (``body_contype``/``body_conaffinity``), so the broad phase drops them.
+    * ``park=True`` (MuJoCo Warp, whose collision bits are one set for all worlds, fixed at
+      ``put_model``): they keep their bits and are moved out of reach per simulation through
+      ``geom_pos`` (:func:`park_offsets`: heads :data:`PARK_HEAD` up the peg's axis, walls
+      :data:`PARK_WALL` below the hole), so they make no contact, and the shape in play makes
+      exactly the contacts it makes with ``park=False`` (same geoms, same bits, same poses).
+      The peg's mass properties are set explicitly, so a head's ``geom_pos`` does not change
+      them. The active shape's geoms keep the compiled ``geom_pos``.
+    """
     n = batch.nsim
     shape_of_sim = list(shape_of_sim)
     if len(shape_of_sim) != n:
@@ -296,12 +338,15 @@ def select_shapes(batch, model, ids: SceneIds, shape_of_sim: Sequence[str], mass
     for s in set(shape_of_sim):
         if s not in ids.shapes:
             raise ValueError(f"select_shapes shape_of_sim: {s!r} is not in the scene's shapes {ids.shapes}")
-    contype, conaff = batch.expand("geom_contype"), batch.expand("geom_conaffinity")
+    if park:
+        gpos, parked = batch.expand("geom_pos"), park_offsets(model, ids)
+    else:
+        contype, conaff = batch.expand("geom_contype"), batch.expand("geom_conaffinity")
+        base_ct, base_ca = model.geom_contype, model.geom_conaffinity
+        if any(ids.wall_bodies.get(s, -1) >= 0 for s in ids.shapes):
+            bct, bca = batch.expand("body_contype"), batch.expand("body_conaffinity")
     rgba = batch.expand("geom_rgba")
     mass, ipos, inertia = batch.expand("body_mass"), batch.expand("body_ipos"), batch.expand("body_inertia")
-    base_ct, base_ca = model.geom_contype, model.geom_conaffinity
-    if any(ids.wall_bodies.get(s, -1) >= 0 for s in ids.shapes):
-        bct, bca = batch.expand("body_contype"), batch.expand("body_conaffinity")
     if masses is None:
         masses = [shape_mass_properties(s, density, chamfer)[0] for s in shape_of_sim]
     masses = np.broadcast_to(np.asarray(masses, dtype=float), (n,))
@@ -311,11 +356,14 @@ def select_shapes(batch, model, ids: SceneIds, shape_of_sim: Sequence[str], mass
         on = np.array([x == s for x in shape_of_sim])
         geoms = np.concatenate([[ids.head_geoms[s]], ids.wall_geoms[s]])
         for g in geoms:
-            contype[:, g] = np.where(on, base_ct[g], 0)
-            conaff[:, g] = np.where(on, base_ca[g], 0)
+            if park:
+                gpos[:, g] = np.where(on[:, None], model.geom_pos[g], parked[int(g)])
+            else:
+                contype[:, g] = np.where(on, base_ct[g], 0)
+                conaff[:, g] = np.where(on, base_ca[g], 0)
             rgba[:, g, 3] = np.where(on, model.geom_rgba[g, 3], 0.0)
         wb = ids.wall_bodies.get(s, -1)
-        if wb >= 0:
+        if wb >= 0 and not park:
             bct[:, wb] = np.where(on, model.body_contype[wb], 0)
             bca[:, wb] = np.where(on, model.body_conaffinity[wb], 0)
         if on.any():

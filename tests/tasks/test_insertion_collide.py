@@ -166,3 +166,37 @@ def test_no_hand_geom_reaches_the_hole():
     assert -deepest > IS.HAND_DEPTH - 0.001  # and tight: the thumb's tip shield reaches 0.1635 m
     r = env.cfg.randomization
     assert IS.hand_clearance(env.scene_cfg, r.hand_pos, math.sqrt(2) * r.hand_tilt) >= IS.HAND_MARGIN
+
+
+def test_parking_the_unused_shapes_gives_the_same_physics(monkeypatch):
+    """``select_shapes(park=True)`` (what backend="warp" uses: MuJoCo Warp cannot switch
+    collision bits per world) against the collision bits (``park=False``, the batch default),
+    both on C MuJoCo: held, shaken and dropped pegs of all six shapes (pegs falling onto
+    their holes, resets) give the same poses, contact forces, rewards and episode ends, so the
+    parked heads and walls make no contact and the shape in play makes the same contacts."""
+    import copskin.tasks.insertion as I
+
+    filt = tasks.make("insertion", 6, "cop", 0, shape="all")
+    monkeypatch.setattr(I, "select_shapes", lambda *a, **k: IS.select_shapes(*a, **{**k, "park": True}))
+    park = tasks.make("insertion", 6, "cop", 0, shape="all")
+    gp = park.backend.field("geom_pos")
+    head = park.ids.head_geoms["square"]
+    assert abs(gp[0, head, 2] - filt.model.geom_pos[head, 2] - IS.PARK_HEAD) < 1e-12  # world 0: circle
+    assert (park.backend.field("geom_contype") == park.model.geom_contype).all()      # bits untouched
+    hole = {int(g) for s in IS.S.SHAPES for g in park.ids.wall_geoms[s]} | {park.model.geom("hole/floor").id}
+    heads = {int(g) for g in park.ids.head_geoms.values()}
+    gen = torch.Generator().manual_seed(1)
+    ended = torch.zeros(6, dtype=torch.bool)
+    touched = set()  # worlds whose head touched its hole
+    for t in range(40):
+        a = torch.zeros(6, 16) if t < 10 else torch.rand(6, 16, generator=gen) * 2 - 1
+        _, rf, df, _ = filt.step(a)
+        _, rp, dp, _ = park.step(a)
+        _assert_same({"all": filt, "grasp": park})
+        assert torch.equal(df, dp) and float((rf - rp).abs().max()) <= 1e-6
+        ended |= df.bool()
+        for i in range(6):
+            _, d = park.backend.get_data(i)
+            pairs = [{int(c.geom1), int(c.geom2)} for c in d.contact[:d.ncon]]
+            touched |= {i for p in pairs if p & heads and p & hole}
+    assert bool(ended.any()) and len(touched) >= 3, touched
