@@ -63,7 +63,8 @@ from copskin.robot.spatial import quat_from_matrix, rot_y
 from . import shapes as S
 
 __all__ = ["InsertionSceneConfig", "build_scene", "hand_options", "add_objects", "compile_scene", "shape_mass_properties", "select_shapes",
-           "park_offsets", "PARK_HEAD", "PARK_WALL", "palm_rotation", "SceneIds", "add_hand_lift", "LIFT_KP", "LIFT_KV", "COLLIDE", "PEG_BIT",
+           "park_offsets", "PARK_HEAD", "PARK_WALL",
+           "palm_rotation", "SceneIds", "add_hand_lift", "LIFT_KP", "LIFT_KV", "COLLIDE", "PEG_BIT",
            "HAND_DEPTH", "HAND_RADIUS", "HAND_MARGIN", "hand_clearance", "exclude_hand_from_static"]
 
 #: scene collision variants (module docstring): ``"all"`` as built before; ``"grasp"`` the

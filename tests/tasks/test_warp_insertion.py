@@ -151,7 +151,6 @@ def test_held_peg_matches_batch(envs):
         both = (eb.contact.active & ew.contact.active).unsqueeze(-1)
         worst["cop"] = max(worst["cop"], float(((eb.contact.point - ew.contact.point) * both).abs().max()))
         _assert_unused_make_no_contact(ew)
-    print(worst)
     assert int(eb.contact.active.sum()) >= 2 * N and float(eb.contact.force.norm(dim=-1).max()) > 1.0
     # measured (float32 against float64, a stiff friction grasp): hand 2.4e-3 rad, peg 2.3e-4 m,
     # quaternion 2.4e-3, force 0.12 N (of up to 2.7 N), CoP 3.4e-4 m
@@ -194,5 +193,4 @@ def test_scripted_descent_matches_batch():
     # others end their episode at the goal, 3 mm above the floor, without touching)
     n = min(len(trace["batch"]), len(trace["warp"]))
     worst = max(float((a - b).abs().max()) for a, b in zip(trace["batch"][:n], trace["warp"][:n]))
-    print("descent", rb["time"].tolist(), rw["time"].tolist(), worst)
     assert worst < 2e-4, worst  # m (measured: 2.4e-5; the same success times, 2.2 / 1.85 / 1.85 s)
