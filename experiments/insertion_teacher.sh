@@ -24,10 +24,13 @@
 #
 # Every stage resumes (rerun after an interruption). Then the students:
 #   experiments/insertion_teacher_student.sh OUT/5 SEED FINETUNE_ITERATIONS OBS ...
+# TRAIN_ARGS="--backend warp --device cuda" trains every stage on a GPU (MuJoCo Warp physics,
+# the learner on CUDA; docs/gpu.md), with the same environments and iterations.
 set -euo pipefail
 OUT=${1:?OUT}; SEED=${2:-0}
 PY=${PY:-python}
 NTHREAD=${NTHREAD:-2}
+read -r -a TRAIN_EXTRA <<< "${TRAIN_ARGS:-}"
 T=insertion/teacher-mlp1-s$SEED
 stage() {  # stage DIR ITERATIONS RAMP INIT OVERRIDES [--set ...]
   local dir=$1 it=$2 ramp=$3 init=$4 over=$5; shift 5
@@ -35,7 +38,7 @@ stage() {  # stage DIR ITERATIONS RAMP INIT OVERRIDES [--set ...]
   $PY -m copskin train --task insertion --obs cop --seed "$SEED" --recipe teacher-student --out "$dir" \
       --nthread "$NTHREAD" --recipe-set teacher_iterations="$it" --recipe-set teacher_envs=256 \
       --recipe-set "teacher_ramp=$ramp" --recipe-set "teacher_overrides=$over" "${initset[@]}" \
-      --recipe-set distill_iterations=1 "$@" 2>&1 | tail -3
+      --recipe-set distill_iterations=1 ${TRAIN_EXTRA[@]+"${TRAIN_EXTRA[@]}"} "$@" 2>&1 | tail -3
 }
 # (distill_iterations=1: each call also makes a 1-iteration cop distillation; ignored)
 stage "$OUT/1" 161 "[20,200]" "" "{}" --set chamfer=0 --set lead_in=0
@@ -51,5 +54,5 @@ stage "$OUT/5" 101 "[0,1]" "$OUT/4/$T/model_100.pt" \
 if [ ! -e "$OUT/6/$T/model_160.pt" ]; then
   [ -d "$OUT/6/$T" ] || { mkdir -p "$OUT/6/insertion"; cp -r "$OUT/5/$T" "$OUT/6/$T"; }
   LAST=$(ls "$OUT/6/$T"/model_*.pt | sed 's/.*model_//; s/\.pt//' | sort -n | tail -1)
-  $PY -m copskin train --resume "$OUT/6/$T" --iterations $((160 - LAST)) 2>&1 | tail -3
+  $PY -m copskin train --resume "$OUT/6/$T" --iterations $((160 - LAST)) ${TRAIN_EXTRA[@]+"${TRAIN_EXTRA[@]}"} 2>&1 | tail -3
 fi

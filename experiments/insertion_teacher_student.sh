@@ -15,11 +15,14 @@
 # the student stages (e.g. SET=observation.round_trip=true: the deploy estimator's CoP); give it
 # its own OUT with the teacher linked in. RECIPE="key=value ..." appends recipe overrides
 # (`--recipe-set`, after the budgets above: e.g. RECIPE=distill_iterations=150).
+# TRAIN_ARGS="--backend warp --device cuda" trains on a GPU (MuJoCo Warp physics, the learner
+# on CUDA; docs/gpu.md); evaluation stays on the CPU reference physics.
 set -euo pipefail
 OUT=${1:?OUT}; SEED=${2:?SEED}; FT=${3:?FINETUNE_ITERATIONS}; shift 3
 PY=${PY:-python}
 NTHREAD=${NTHREAD:-2}
 EXTRA=(); for kv in ${SET:-}; do EXTRA+=(--set "$kv"); done
+read -r -a TRAIN_EXTRA <<< "${TRAIN_ARGS:-}"; EXTRA+=(${TRAIN_EXTRA[@]+"${TRAIN_EXTRA[@]}"})
 RECIPE_SET=(--recipe-set teacher_iterations=101 --recipe-set distill_iterations=60 --recipe-set finetune_warmup=10)
 for kv in ${RECIPE:-}; do RECIPE_SET+=(--recipe-set "$kv"); done
 for OBS in "$@"; do

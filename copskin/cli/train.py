@@ -8,6 +8,7 @@ Examples::
     copskin train --task balance --preset gpu --device cuda --backend warp       # physics on the GPU
     copskin train --resume runs/balance/cop-gru-s0 --iterations 200            # continue
     copskin train --task balance --obs cop --recipe teacher-student            # teacher -> student
+    copskin train --task insertion --recipe teacher-student --backend warp --device cuda   # on a GPU
     torchrun --nproc_per_node 4 -m copskin train --task balance --preset gpu --device cuda --seed 0
     torchrun --nproc_per_node 2 -m copskin train --task balance --device cpu --seed 0    # CPU ranks, gloo
 
@@ -18,6 +19,7 @@ Under ``torchrun`` (``WORLD_SIZE > 1``) each process trains on ``cuda:LOCAL_RANK
 from __future__ import annotations
 
 import os
+from types import SimpleNamespace
 
 from copskin import tasks
 from copskin.cli._args import key_values
@@ -180,9 +182,15 @@ def _run_recipe(args, console) -> int:
             set_dotted(rc, k, v)
         rc.validate()
     check_task(args.task)
+    over = key_values(args.set, "--set")
+    # the stages train on --backend/--device (default: batch physics, a CPU learner)
+    backend, device = args.backend or "batch", args.device or "cpu"
+    with user_input("--device"):
+        resolve_device(device)
+    check_backend(SimpleNamespace(backend=backend, task_overrides=over))
     output_dir(args.out, "--out")
-    dirs = teacher_student(args.task, args.obs, seed=args.seed, out=args.out, rc=rc,
-                           task_overrides=key_values(args.set, "--set"), nthread=args.nthread or 1, console=console)
+    dirs = teacher_student(args.task, args.obs, seed=args.seed, out=args.out, rc=rc, task_overrides=over,
+                           nthread=args.nthread or 1, console=console, backend=backend, device=device)
     for stage, d in dirs.items():
         console.print(f"{stage}: {d}")
     return 0

@@ -87,11 +87,13 @@ def stage_dirs(out, task: str, obs: str, seed: int) -> dict[str, Path]:
             "distill": root / f"{obs}-gru-s{seed}-distill", "finetune": root / f"{obs}-gru-s{seed}-ts"}
 
 
-def _teacher_cfg(task: str, seed: int, rc: RecipeConfig, task_overrides: dict, nthread: int):
+def _teacher_cfg(task: str, seed: int, rc: RecipeConfig, task_overrides: dict, nthread: int,
+                 backend: str = "batch", device: str = "cpu"):
     from .config import preset
 
     cfg = preset("cpu", task=task, obs="base", arch="mlp", history=1, seed=seed, num_envs=rc.teacher_envs,
-                 save_interval=20, nthread=nthread, task_overrides=dict(task_overrides))
+                 save_interval=20, nthread=nthread, task_overrides=dict(task_overrides), backend=backend,
+                 device=device)
     cfg.actor_obs = "teacher"
     cfg.actor.hidden_dims = (256, 128)
     cfg.critic.hidden_dims = (256, 128)
@@ -136,8 +138,11 @@ def _newest(run_dir: Path) -> Path | None:
 
 def teacher_student(task: str, obs: str, seed: int = 0, out="runs", rc: RecipeConfig | None = None,
                     task_overrides: dict | None = None, nthread: int = 1, console=None,
-                    stages=("teacher", "distill", "finetune")) -> dict[str, Path]:
-    """Run (or continue) the recipe's ``stages`` (module docstring); returns the stage dirs."""
+                    stages=("teacher", "distill", "finetune"), backend: str = "batch",
+                    device: str = "cpu") -> dict[str, Path]:
+    """Run (or continue) the recipe's ``stages`` (module docstring); returns the stage dirs.
+    ``backend`` (physics) and ``device`` (the learner's torch device) apply to every stage's
+    training (``RunConfig.backend``/``device``; ``"warp"``/``"cuda"`` on a GPU machine)."""
     from .config import preset
 
     rc = rc or RecipeConfig()
@@ -146,7 +151,7 @@ def teacher_student(task: str, obs: str, seed: int = 0, out="runs", rc: RecipeCo
     dirs = stage_dirs(out, task, obs, seed)
     teacher_last = _newest(dirs["teacher"])
     if "teacher" in stages:
-        cfg = _teacher_cfg(task, seed, rc, over, nthread)
+        cfg = _teacher_cfg(task, seed, rc, over, nthread, backend=backend, device=device)
         cfg.stage = "teacher"
         teacher_last = _run_stage(cfg, dirs["teacher"], rc.teacher_iterations, console)
     distill_last = _newest(dirs["distill"])
@@ -154,7 +159,7 @@ def teacher_student(task: str, obs: str, seed: int = 0, out="runs", rc: RecipeCo
         if teacher_last is None:
             raise ValueError(f"recipe: the distillation needs the teacher stage's checkpoints in {dirs['teacher']}")
         cfg = preset("cpu", task=task, obs=obs, arch="gru", seed=seed, num_envs=rc.distill_envs, save_interval=10,
-                     nthread=nthread, task_overrides=dict(over))
+                     nthread=nthread, task_overrides=dict(over), backend=backend, device=device)
         from .config import RunConfig
 
         tcfg = RunConfig.load(dirs["teacher"] / "run.yaml")
@@ -168,7 +173,7 @@ def teacher_student(task: str, obs: str, seed: int = 0, out="runs", rc: RecipeCo
         if distill_last is None:
             raise ValueError(f"recipe: fine-tuning needs the distillation's checkpoints in {dirs['distill']}")
         cfg = preset("cpu", task=task, obs=obs, arch="gru", seed=seed, num_envs=rc.finetune_envs, save_interval=20,
-                     nthread=nthread, task_overrides=dict(over))
+                     nthread=nthread, task_overrides=dict(over), backend=backend, device=device)
         cfg.init_from, cfg.critic_warmup, cfg.stage = str(distill_last), rc.finetune_warmup, "finetune"
         cfg.actor.init_std = rc.student_std
         cfg.ppo.learning_rate = rc.finetune_lr

@@ -88,3 +88,31 @@ def test_make_env_builds_the_warp_backend():
     assert isinstance(env.backend, HostMirror) and env.backend.dev.device == "cpu"
     obs, rew, dones, _ = env.step(torch.zeros(2, 16))
     assert torch.isfinite(obs["actor"]).all() and not dones.any()
+
+
+def test_the_recipe_trains_every_stage_on_the_chosen_backend(monkeypatch, tmp_path):
+    """``--recipe teacher-student --backend B --device D``: teacher, distillation and fine-tuning
+    all train on ``B`` with the learner on ``D`` (the stages are captured, not run)."""
+    from copskin.cli import build_parser
+    from copskin.cli.train import run
+    from copskin.rl import recipe
+
+    seen = []
+
+    def fake_stage(cfg, run_dir, iterations, console):
+        seen.append((cfg.stage, cfg.backend, cfg.device, cfg.task_overrides.get("warp_device")))
+        return tmp_path / f"{cfg.stage}.pt"
+
+    monkeypatch.setattr(recipe, "_run_stage", fake_stage)
+    # the distillation reads the teacher's run.yaml: the teacher stage's config stands in for it
+    monkeypatch.setattr("copskin.rl.config.RunConfig.load",
+                        staticmethod(lambda path: recipe._teacher_cfg("insertion", 0, recipe.RecipeConfig(), {}, 1)))
+    argv = ["train", "--task", "insertion", "--recipe", "teacher-student", "--recipe-set", "finetune_iterations=5",
+            "--out", str(tmp_path / "runs")]
+    run(build_parser("train").parse_args(argv))
+    assert [s[:3] for s in seen] == [("teacher", "batch", "cpu"), ("distill", "batch", "cpu"),
+                                     ("finetune", "batch", "cpu")]
+    if HAS_WARP:
+        seen.clear()
+        run(build_parser("train").parse_args(argv + ["--backend", "warp", "--set", "warp_device=cpu"]))
+        assert seen == [(st, "warp", "cpu", "cpu") for st in ("teacher", "distill", "finetune")]
