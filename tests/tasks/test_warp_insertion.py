@@ -79,6 +79,8 @@ def test_per_world_shapes_are_parked_on_warp(envs):
     eb, ew = envs
     ids, dev = ew.ids, ew.backend.dev
     assert ew.shape_names == eb.shape_names == ["circle", "diamond", "ellipse"]
+    # insertion's capacities (MuJoCo Warp's guess, 48 per world, overflows with a peg in its hole)
+    assert (dev.d.naconmax, dev.d.njmax) == (128 * N, 256)
     # the per-world randomization and the holes' places reached the device
     for name, body in (("body_mass", ids.peg_body), ("body_pos", ids.hole_body), ("body_pos", ids.palm_body)):
         ref = np.asarray(eb.backend.field(name)[:, body])
