@@ -196,3 +196,34 @@ def test_scripted_descent_matches_batch():
     n = min(len(trace["batch"]), len(trace["warp"]))
     worst = max(float((a - b).abs().max()) for a, b in zip(trace["batch"][:n], trace["warp"][:n]))
     assert worst < 2e-4, worst  # m (measured: 2.4e-5; the same success times, 2.2 / 1.85 / 1.85 s)
+
+
+def test_peg_in_its_hole_makes_the_same_contacts(envs):
+    """Each world's peg put into its own hole (3 mm off the axis, 0.5 mm into the floor, tilted
+    0.03 rad), at the same state on both backends: the same head–wall, head–lead-in and
+    head–floor pairs, nothing with another shape's head or walls (an unparked head or wall, or
+    walls left at the compiled hole, would show here)."""
+    eb, ew = envs
+    pq, m = eb.ids.peg_qpos, eb.model
+    q = eb.backend.qpos
+    q[:, pq:pq + 3] = eb.hole_pos + torch.tensor([0.003, 0.0, -0.0005], dtype=torch.float64)
+    q[:, pq + 3:pq + 7] = torch.tensor([np.cos(0.015), np.sin(0.015), 0.0, 0.0], dtype=torch.float64)
+    eb.backend.qvel[:] = 0.0
+    eb.backend.forward()
+    _copy_state(eb, ew)
+    cb, cw = _batch_contacts(eb), _warp_contacts(ew)
+    hole = {int(g) for s in ew.ids.shapes for g in ew.ids.wall_geoms[s]} | {m.geom("hole/floor").id}
+    for i in range(N):
+        hb = [c for c in cb[i] if {c[0], c[1]} & hole]
+        hw = [c for c in cw[i] if {c[0], c[1]} & hole]
+        # measured: 39 / 20 / 39 contacts with the hole on C MuJoCo, the same pairs on Warp (one
+        # more point on one ellipse pair); a pair with one point has it at the same place
+        # (1e-8 m); a face resting on a face (the head's bottom on the floor) gets up to four
+        # points, which the two narrow phases pick among the face's corners differently
+        assert len(hb) >= 10 and {c[:2] for c in hb} == {c[:2] for c in hw}, f"world {i}"
+        assert abs(len(hb) - len(hw)) <= 2, (i, len(hb), len(hw))
+        for pair in {c[:2] for c in hb}:
+            pb, pw = [c[2] for c in hb if c[:2] == pair], [c[2] for c in hw if c[:2] == pair]
+            if len(pb) == len(pw) == 1:
+                assert np.abs(pb[0] - pw[0]).max() < 1e-5, (i, m.geom(pair[0]).name, m.geom(pair[1]).name)
+    _assert_unused_make_no_contact(ew)
