@@ -30,14 +30,17 @@ def direction_predict(problem: FitProblem, R: torch.Tensor) -> np.ndarray:
 
 
 def joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float, gain: float, rms_adam: float,
-                 cfg: FitConfig, model: str = "cop"):
+                 cfg: FitConfig, model: str = "cop", in_sample_check: bool = True):
     """The errors-in-variables refinement from the Adam fit (:func:`copskin.calibration.joint.refine_joint`).
     Returns ``(rotations, taxel gains (N,), global gain, problem at the refined points, summary,
     predicted torques (S, 4), predictor)``: the torque check's predictor (rotations → ``τ̂``) and
     its torques at the refined rotations — for ``cop`` the paper's CoP predictor (the same as
     the nominal residual's) with the refined gains and points (see the comment below for far-off
     points), for ``parallel`` :func:`direction_predict`. Skipped, and said so, when the noise
-    levels are neither given nor measurable (no idle frames)."""
+    levels are neither given nor measurable (no idle frames). ``in_sample_check=False``: the
+    symmetric model's predicted torques are not computed (``None``; they cost a per-frame solve
+    of every fitted frame, :func:`symmetric_predict`, and cross-validation's fold fits, judged on
+    held-out frames only, do not use them); the other models' are always computed (cheap)."""
     sf = cfg.taxel_noise or problem.counts.get("idle_taxel_std")
     st = cfg.tau_noise or problem.counts.get("idle_tau_rms") or rms_adam
     sig_t, lam_t = torch.tensor(sigma, dtype=torch.float64), torch.tensor(lam, dtype=torch.float64)
@@ -53,7 +56,7 @@ def joint_stage(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float, 
         predictor = cop_check(problem, 1.0, gain)
         return R, None, gain, problem, skipped, predictor(R), predictor
     if model == "symmetric":
-        return _symmetric_stage(problem, R, st, sf, rms_adam, cfg)
+        return _symmetric_stage(problem, R, st, sf, rms_adam, cfg, in_sample_check)
     parallel = model == "parallel"
     jc = JointConfig(iterations=int(cfg.joint), gains="none" if parallel else cfg.gains, tau_noise=st,
                      taxel_noise=sf, sigma_per_pitch=sigma / problem.array.pitch, model=model,
@@ -92,10 +95,12 @@ def symmetric_predict(problem: FitProblem, R, coef, gains, taxel_noise: float) -
         return (m[:, None] * v).numpy()
 
 
-def _symmetric_stage(problem: FitProblem, R: torch.Tensor, st: float, sf: float, rms_adam: float, cfg: FitConfig):
+def _symmetric_stage(problem: FitProblem, R: torch.Tensor, st: float, sf: float, rms_adam: float, cfg: FitConfig,
+                     in_sample_check: bool = True):
     """The symmetric readings' model (:func:`.symmetric.fit_symmetric`) from ``R``; same outputs as
     :func:`joint_stage`, with the model's coefficients and gains in the summary (``coef``,
-    ``taxel_gains``) for the held-out predictor (:func:`symmetric_predict`)."""
+    ``taxel_gains``) for the held-out predictor (:func:`symmetric_predict`); the predicted torques
+    ``None`` without ``in_sample_check``."""
     from .symmetric import fit_symmetric
 
     jc = JointConfig(iterations=int(cfg.joint), tau_noise=st, taxel_noise=sf, tare=bool(cfg.tare_correction))
@@ -112,4 +117,4 @@ def _symmetric_stage(problem: FitProblem, R: torch.Tensor, st: float, sf: float,
                    gains=cfg.gains, rms_adam=rms_adam, angle_std_deg=jr.angle_std_deg.tolist(), coef=coef.tolist(),
                    symmetric_gains=s.numpy().tolist(),
                    tare_offset_Nm=None if jr.tare_offset is None else jr.tare_offset.tolist(), tare_note=jr.tare_note)
-    return Rj, s.numpy(), 1.0, final, summary, predictor(Rj), predictor
+    return Rj, s.numpy(), 1.0, final, summary, predictor(Rj) if in_sample_check else None, predictor

@@ -315,7 +315,7 @@ def _adam_rounds(problem: FitProblem, raw: torch.nn.Parameter, mp: _Mapping, cfg
 
 
 def _joint_refinement(problem: FitProblem, R: torch.Tensor, sigma: float, lam: float, gain: float,
-                      rms_adam: float, cfg: FitConfig):
+                      rms_adam: float, cfg: FitConfig, in_sample_check: bool = True):
     """The errors-in-variables stage (:func:`.joint_stage.joint_stage`) with model selection:
     the readings' models in turn (``"auto"``: the CoP mapping, then the parallel model) until one's
     reduced χ² is at most ``joint_chi2_max``. Returns ``(summary, stage output)``, the output
@@ -324,7 +324,7 @@ def _joint_refinement(problem: FitProblem, R: torch.Tensor, sigma: float, lam: f
     models = ("cop", "parallel") if cfg.joint_model == "auto" else (cfg.joint_model,)
     tried = {}
     for model in models:
-        out = joint_stage(problem, R, sigma, lam, gain, rms_adam, cfg, model)
+        out = joint_stage(problem, R, sigma, lam, gain, rms_adam, cfg, model, in_sample_check)
         tried[model] = out[4].get("chi2")
         if out[4].get("chi2") is None or out[4]["chi2"] <= cfg.joint_chi2_max:
             break
@@ -358,10 +358,15 @@ def _rms_np(tau_hat: np.ndarray, tau: torch.Tensor) -> float:
     return float(np.sqrt(((tau_hat - tau.numpy()) ** 2).mean()))
 
 
-def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progress=None) -> FitResult:
+def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progress=None,
+                     in_sample_check: bool = True) -> FitResult:
     """Fit the taxel rotations of ``problem`` (see the module docstring). ``progress``: an
     optional callable ``(step, loss)``. Deterministic given the config (its ``seed`` seeds
-    torch's global generator for any stochastic kernels)."""
+    torch's global generator for any stochastic kernels). ``in_sample_check=False`` (the
+    cross-validation folds of :mod:`.validation`, judged on held-out frames only): where the
+    joint stage's torque check on the fitted frames costs a per-frame solve (the symmetric
+    model) it is not computed — ``tau_hat`` and ``tau_hat_nominal`` are ``None``, ``rms_after``
+    and ``rms_nominal`` NaN; the rotations and everything else are the same."""
     cfg = config or FitConfig()
     cfg.validate()
     torch.manual_seed(cfg.seed)
@@ -386,16 +391,22 @@ def fit_orientations(problem: FitProblem, config: FitConfig | None = None, progr
     adam_problem = problem
     check = lambda X: _predict(adam_problem, X, mp, cfg).numpy()  # noqa: E731 — the torque check's predictor
     floor = 1.0
+    rms_conf = rms_after  # the torque noise behind taxel_confidence's std
     if int(cfg.joint) > 0 and cfg.mapping == "cop":
-        joint, out = _joint_refinement(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg)
+        joint, out = _joint_refinement(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg, in_sample_check)
         if out is not None:
             R, taxel_gains, gain_f, problem, joint, tau_hat, check = out
-            rms_after = _rms_np(tau_hat, problem.tau)
-            if joint.get("model") in ("parallel", "symmetric"):  # its own torque check before the fit too
+            own = joint.get("model") in ("parallel", "symmetric")  # its own torque check before the fit too
+            if own:
                 floor = math.sqrt(0.75)  # one magnitude per frame fitted: 3 of 4 dofs left
-                tau_hat_nominal = check(nominal)
-                rms_nominal = _rms_np(tau_hat_nominal, problem.tau)
-    std, samples, flagged = _confidence(problem, R, sigma_f, lam_f, gain_f, rms_after, cfg, joint)
+            if tau_hat is None:  # not computed (in_sample_check=False; the symmetric model's std is its own)
+                rms_after, rms_nominal, tau_hat_nominal = math.nan, math.nan, None
+            else:
+                rms_after = rms_conf = _rms_np(tau_hat, problem.tau)
+                if own:
+                    tau_hat_nominal = check(nominal)
+                    rms_nominal = _rms_np(tau_hat_nominal, problem.tau)
+    std, samples, flagged = _confidence(problem, R, sigma_f, lam_f, gain_f, rms_conf, cfg, joint)
     return FitResult(rotations=R.numpy(), init_rotations=init.numpy(), nominal_rotations=nominal.numpy(),
                      loss=losses, rms_nominal=rms_nominal, rms_init=rms_init, rms_after=rms_after,
                      sigma=sigma_f, lam=lam_f, gain=gain_f, angle_std_deg=std, active_samples=samples,

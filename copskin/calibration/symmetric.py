@@ -37,8 +37,9 @@ the tare offsets ``b_g``; cost
 
 with the point prior ``Π_t = (I − n nᵀ)/σ∥² + n nᵀ/σ⊥²`` (``n`` the surface normal at the start,
 ``σ∥`` one pitch in the surface, ``σ⊥`` 0.05 pitch across it: the point stays on the skin),
-minimised by Levenberg–Marquardt with the Schur complement (:mod:`.schur`); ``∂(G f)/∂p`` by
-central differences. Start: the given rotations, points ``p⁰`` (the rotation-invariant
+minimised by Levenberg–Marquardt with the Schur complement (:mod:`.schur`); ``G`` and
+``∂(G f)/∂p`` in closed form (:func:`_model_jacobian`), the coefficients' rows through the
+basis's product structure (:func:`_linearise`). Start: the given rotations, points ``p⁰`` (the rotation-invariant
 estimate), forces with the rotated readings' direction and the torques' magnitude, ``c`` by
 linear least squares at that start.
 
@@ -77,9 +78,10 @@ GAIN_PRIOR = 0.2  # std of the per-taxel log gains
 NORMAL_PRIOR_PITCH = 0.05  # std of a point across the surface, pitches
 
 
-def _parts(p: torch.Tensor, f: torch.Tensor, pos: torch.Tensor, nrm: torch.Tensor, pitch: float, widths=WIDTHS):
-    """The five tensors applied to ``f`` ``T (S, N, 3, 5)`` and the profiles ``φ (S, N, P)``
-    (``P = J Z``) at points ``p``: ``G f = Σ_a T_a Σ_j c_aj φ_j``."""
+def _geometry(p: torch.Tensor, pos: torch.Tensor, nrm: torch.Tensor, pitch: float, widths=WIDTHS):
+    """The loads' geometry about each taxel at points ``p (S, 3)``: the taxel normals ``n (S, N, 3)``
+    (expanded), ``d∥/h (S, N, 3)``, ``z = d·n/h (S, N)``, ``d = p_i − p (S, N, 3)`` and the Gaussian
+    profiles ``g_j = exp(−‖d‖²/(2 w_j² h²)) (S, N, J)``."""
     d = pos[None] - p[:, None]  # (S, N, 3)
     n = nrm[None].expand_as(d)
     dn = (d * n).sum(-1, keepdim=True)
@@ -88,11 +90,24 @@ def _parts(p: torch.Tensor, f: torch.Tensor, pos: torch.Tensor, nrm: torch.Tenso
     rho2 = (d * d).sum(-1) / pitch ** 2  # (S, N)
     w = torch.as_tensor(widths, dtype=p.dtype)
     g = torch.exp(-rho2[..., None] / (2 * w * w))  # (S, N, J)
-    phi = torch.cat([g * z[..., None] ** k for k in range(Z_ORDERS)], -1)  # (S, N, J Z): off the plane to 2nd order
+    return n, dpar, z, d, g, w
+
+
+def _tensors(n: torch.Tensor, dpar: torch.Tensor, f: torch.Tensor) -> torch.Tensor:
+    """The five tensors applied to forces ``f (S, 3)``: ``T (S, N, 3, 5)`` = ``[n (n·f), f − n (n·f),
+    d∥ (d∥·f), d∥ (n·f), n (d∥·f)]`` (``d∥`` in pitches)."""
     fb = f[:, None, :]
     nf = (n * fb).sum(-1, keepdim=True)
     df = (dpar * fb).sum(-1, keepdim=True)
-    return torch.stack([n * nf, fb - n * nf, dpar * df, dpar * nf, n * df], -1), phi
+    return torch.stack([n * nf, fb - n * nf, dpar * df, dpar * nf, n * df], -1)
+
+
+def _parts(p: torch.Tensor, f: torch.Tensor, pos: torch.Tensor, nrm: torch.Tensor, pitch: float, widths=WIDTHS):
+    """The five tensors applied to ``f`` ``T (S, N, 3, 5)`` and the profiles ``φ (S, N, P)``
+    (``P = J Z``) at points ``p``: ``G f = Σ_a T_a Σ_j c_aj φ_j``."""
+    n, dpar, z, _, g, _ = _geometry(p, pos, nrm, pitch, widths)
+    phi = torch.cat([g * z[..., None] ** k for k in range(Z_ORDERS)], -1)  # (S, N, J Z): off the plane to 2nd order
+    return _tensors(n, dpar, f), phi
 
 
 def basis_forces(p: torch.Tensor, f: torch.Tensor, pos: torch.Tensor, nrm: torch.Tensor, pitch: float,
@@ -173,9 +188,70 @@ def _cost(D: _Data, rt, rf, p, ls, b, gains: bool) -> float:
     return 0.5 * float(c)
 
 
-def _model_jacobian(p, f, coef, ls, pos, nrm, pitch) -> torch.Tensor:
+def _model_jacobian(p, f, coef, ls, pos, nrm, pitch, widths=WIDTHS) -> torch.Tensor:
     """``(S, N, 3, 6)``: ``[G/s, ∂(G f/s)/∂p]``, the model readings' derivative in each frame's
-    force (``G`` from the model at unit forces) and point (central differences, step :data:`FD`)."""
+    force and point, in closed form from one evaluation of the geometry.
+
+    With ``d = p_i − p``, ``h`` the pitch, ``P = I − n nᵀ``, ``d∥ = P d / h``, ``z = d·n/h``, the
+    profiles' combinations ``π_a = Σ_q c_aq φ_q`` (``φ = g_j z^k``, ``g_j = exp(−‖d‖²/(2w_j²h²))``)
+    and the five tensors ``T_a`` of :func:`_tensors`:
+
+    * ``G = π_0 n nᵀ + π_1 P + π_2 d∥d∥ᵀ + π_3 d∥nᵀ + π_4 n d∥ᵀ`` (the readings are linear in ``f``);
+    * ``∂d/∂p = −I``, so ``∂g_j/∂p = g_j d/(w_j²h²)``, ``∂z/∂p = −n/h``, ``∂d∥/∂p = −P/h`` and
+      ``∂π_a/∂p = A_a d − B_a n`` with ``A_a = Σ_jk c_a,kj z^k g_j/(w_j²h²)``,
+      ``B_a = Σ_jk c_a,kj k z^(k−1) g_j / h``;
+    * ``∂(G f)/∂p = Σ_a T_a ∂π_aᵀ + π_2 ∂(d∥ (d∥·f)) + π_3 ∂d∥ (n·f) + π_4 n ∂(d∥·f)
+      = (T A) dᵀ − (T B) nᵀ − (π_2 (d∥·f) + π_3 (n·f)) P/h − (π_2 d∥ + π_4 n)(P f)ᵀ/h``
+      (``T A = Σ_a T_a A_a``, ``(S, N, 3)``),
+
+    all divided by the taxel's gain ``s_i = exp(ls_i)``. It replaced central differences of
+    :func:`model_forces` (kept as :func:`_model_jacobian_fd`: nine evaluations of the geometry per
+    call, about two thirds of the symmetric candidates' time before; the two agree to the
+    differences' own error, which falls as the step squared, 3e-8 relative at the 1 µm step:
+    ``tests/calibration/test_symmetric_cost.py``)."""
+    return _jacobian_parts(p, f, coef, ls, pos, nrm, pitch, widths)[0]
+
+
+def _jacobian_parts(p, f, coef, ls, pos, nrm, pitch, widths=WIDTHS):
+    """:func:`_model_jacobian` ``(S, N, 3, 6)`` with the tensors ``T (S, N, 3, 5)`` and profiles
+    ``φ (S, N, P)`` it was built from (:func:`_parts`; the fit's coefficient rows reuse them).
+    Written as ``G = π_1 I + (π_0 − π_1) n nᵀ + d∥ (π_2 d∥ + π_3 n)ᵀ + π_4 n d∥ᵀ`` and
+    ``∂(G f)/∂p = (T A) dᵀ − (T B − c n) nᵀ − c I − (π_2 d∥ + π_4 n)(P f)ᵀ/h`` with
+    ``c = (π_2 (d∥·f) + π_3 (n·f))/h`` (the expansion of ``P = I − n nᵀ``), the gain folded into
+    ``π``, ``A``, ``B``."""
+    n, dpar, z, d, g, w = _geometry(p, pos, nrm, pitch, widths)
+    zc = z[..., None]
+    phi = torch.cat([g * zc ** k for k in range(Z_ORDERS)], -1)  # (S, N, P), as in _parts
+    cm = coef.reshape(5, -1).T  # (P, 5)
+    gain = torch.exp(-ls)[None, :, None]  # 1/s_i
+    prof = (phi @ cm) * gain  # (S, N, 5): π_a / s_i
+    iw = (1.0 / (w * w * pitch ** 2)).repeat(Z_ORDERS)  # (P,): 1/(w_j² h²) per profile
+    A = ((phi * iw) @ cm) * gain
+    dz = torch.cat([torch.zeros_like(g)] + [k * g * zc ** (k - 1) for k in range(1, Z_ORDERS)], -1) / pitch
+    B = (dz @ cm) * gain
+    T = _tensors(n, dpar, f)  # (S, N, 3, 5)
+    p0, p1, p2, p3, p4 = (prof[..., a, None] for a in range(5))  # (S, N, 1) each
+    eye = torch.eye(3, dtype=p.dtype)
+    nnT = nrm[:, :, None] * nrm[:, None, :]  # (N, 3, 3): the taxels' own, constant
+    v = p2 * dpar + p3 * n
+    G = p1[..., None] * eye + (p0 - p1)[..., None] * nnT + dpar[..., :, None] * v[..., None, :] \
+        + (p4 * n)[..., :, None] * dpar[..., None, :]
+    fb = f[:, None, :]
+    nf = (n * fb).sum(-1, keepdim=True)
+    df = (dpar * fb).sum(-1, keepdim=True)
+    Pf = (fb - n * nf) / pitch  # P f / h (S, N, 3)
+    c = (p2 * df + p3 * nf) / pitch  # (S, N, 1)
+    TA = (T @ A[..., None])[..., 0]  # Σ_a T_a A_a (S, N, 3)
+    TB = (T @ B[..., None])[..., 0]
+    Jp = TA[..., :, None] * d[..., None, :] - (TB - c * n)[..., :, None] * n[..., None, :] - c[..., None] * eye \
+        - (p2 * dpar + p4 * n)[..., :, None] * Pf[..., None, :]
+    return torch.cat([G, Jp], -1), T, phi
+
+
+def _model_jacobian_fd(p, f, coef, ls, pos, nrm, pitch) -> torch.Tensor:
+    """``(S, N, 3, 6)``: :func:`_model_jacobian` by evaluating the model: ``G`` at unit forces and
+    ``∂(G f)/∂p`` by central differences (step :data:`FD`) — the reference the closed form is
+    checked against."""
     S = f.shape[0]
     eye = torch.eye(3, dtype=torch.float64)
     cols = [model_forces(p, eye[k].expand(S, 3), coef, ls, pos, nrm, pitch) for k in range(3)]
@@ -187,34 +263,38 @@ def _model_jacobian(p, f, coef, ls, pos, nrm, pitch) -> torch.Tensor:
     return torch.stack(cols, -1)
 
 
-def _local_rows(D: _Data, ls, coef, f, p):
-    """``Jf (S, N, 3, 6)``: ``−[G/s, ∂(G f/s)/∂p] / σ_f``."""
-    return -_model_jacobian(p, f, coef, ls, D.pos, D.nrm, D.pitch) / D.m.sf
-
-
-def _linearise(D: _Data, R, ls, coef, f, p, b, gains: bool):
+def _linearise(D: _Data, R, ls, coef, f, p, b, gains: bool, res=None):
     """The Gauss–Newton blocks (:mod:`.schur`) with the globals laid out per taxel ``(ω_i, log
-    s_i)`` (``4N``), then the coefficients (``K``), then the tare offsets (``4G``)."""
+    s_i)`` (``4N``), then the coefficients (``K``), then the tare offsets (``4G``). ``res``: the
+    :func:`_residuals` at this state when already computed (the fit's accepted trial step).
+
+    The coefficients' rows ``J_c = −B/(s_i σ_f)`` have the basis's product structure
+    ``B_{tna,(a',q)} = T_{tn,a a'} φ_{tn,q}`` (tensor ``a'``, profile ``q``), so their products
+    with the other rows are formed from ``Tᵀ J (S, N, 5, ·)`` and the weighted profiles
+    ``φ_q/(s_i σ_f)`` rather than from ``J_c (S, N, 3, K)`` itself, which only ``J_cᵀ J_c``
+    uses."""
     m = D.m
-    rt, rf, C, u, mod = _residuals(D, R, ls, coef, f, p, b)
+    rt, rf, C, u, mod = res if res is not None else _residuals(D, R, ls, coef, f, p, b)
     S, N = rf.shape[:2]
     K = coef.shape[0]
-    B = basis_forces(p, f, D.pos, D.nrm, D.pitch)
+    Jm, T, phi = _jacobian_parts(p, f, coef, ls, D.pos, D.nrm, D.pitch)
     Jt = jm.torque_rows(m, C, f)  # (S, 4, 6)
-    Jf = _local_rows(D, ls, coef, f, p)  # (S, N, 3, 6)
+    Jf = -Jm / m.sf  # (S, N, 3, 6): −[G/s, ∂(G f/s)/∂p] / σ_f
     Jg = torch.cat([-jm.skew(u), mod.unsqueeze(-1)], -1) / m.sf  # (S, N, 3, 4): ∂r/∂ℓ_i = +G f/s/σ_f
-    Jc = -B * torch.exp(-ls)[None, :, None, None] / m.sf  # (S, N, 3, K)
+    phw = phi * (-torch.exp(-ls) / m.sf)[None, :, None]  # (S, N, P): J_c = T ⊗ phw
+    P = phi.shape[-1]
     Jf2 = Jf.reshape(S, 3 * N, 6)
     V = Jt.transpose(-1, -2) @ Jt + Jf2.transpose(-1, -2) @ Jf2
     V[:, 3:, 3:] += D.Pi
     gl = (Jt.transpose(-1, -2) @ rt.unsqueeze(-1) + Jf2.transpose(-1, -2) @ rf.reshape(S, 3 * N, 1)).squeeze(-1)
     gl[:, 3:] += torch.einsum("sij,sj->si", D.Pi, p - m.p0)
     Ut = torch.einsum("snai,snaj->nij", Jg, Jg)  # (N, 4, 4)
-    Jc2 = Jc.reshape(-1, K)
+    Jc2 = (T[..., :, None] * phw[:, :, None, None, :]).reshape(-1, K)  # (S N 3, K), tensor-major
     Ucc = Jc2.T @ Jc2  # (K, K)
-    Uct = torch.einsum("snai,snaj->nij", Jc, Jg)  # (N, K, 4)
+    Tt = T.transpose(-1, -2)  # (S, N, 5, 3)
+    Uct = torch.einsum("snq,sntj->ntqj", phw, Tt @ Jg).reshape(N, K, 4)  # Σ_s,a J_c J_g per taxel
     gt = torch.einsum("snai,sna->ni", Jg, rf)
-    gc = Jc2.T @ rf.reshape(-1)
+    gc = torch.einsum("snq,snt->tq", phw, (Tt @ rf.unsqueeze(-1))[..., 0]).reshape(K)
     if gains:
         Ut[:, 3, 3] += 1.0 / GAIN_PRIOR ** 2
         gt[:, 3] += ls / GAIN_PRIOR ** 2
@@ -226,7 +306,7 @@ def _linearise(D: _Data, R, ls, coef, f, p, b, gains: bool):
     U[:nt, nt:] = U[nt:, :nt].T
     gth = torch.cat([gt.reshape(-1), gc])
     Wt = torch.einsum("snai,snaj->snij", Jg, Jf).reshape(S, nt, 6)
-    Wc = Jc.reshape(S, 3 * N, K).transpose(1, 2) @ Jf.reshape(S, 3 * N, 6)
+    Wc = torch.einsum("snq,sntk->stqk", phw, Tt @ Jf).reshape(S, K, 6)
     W = torch.cat([Wt, Wc], 1)
     if m.tare.G:
         Ub, gb, Wb = jm.tare_blocks(m, Jt, rt, b)
@@ -277,18 +357,20 @@ def fit_symmetric(problem: FitProblem, rotations: torch.Tensor, cfg: JointConfig
     p = m.p0.clone()
     b = torch.zeros(m.tare.G, 4, dtype=torch.float64)
     E = _param_map(N, K, m.tare.G, gains)
-    rt, rf, *_ = _residuals(D, R, ls, coef, f, p, b)
+    res = _residuals(D, R, ls, coef, f, p, b)
+    rt, rf = res[:2]
     cost = [_cost(D, rt, rf, p, ls, b, gains)]
     mu, its = float(cfg.damping), 0
     for its in range(1, int(cfg.iterations) + 1):
-        V, gl, U, gth, W, _ = _linearise(D, R, ls, coef, f, p, b, gains)
+        V, gl, U, gth, W, _ = _linearise(D, R, ls, coef, f, p, b, gains, res)
         accepted = False
         for _ in range(12):
             dglob, dx = schur_step(V, gl, U, gth, W, E, mu)
             dth = dglob[:4 * N].reshape(N, 4)
             new = (roma.rotvec_to_rotmat(dth[:, :3]) @ R, ls + dth[:, 3], coef + dglob[4 * N:4 * N + K],
                    f + dx[:, :3], p + dx[:, 3:], b + dglob[4 * N + K:].reshape(-1, 4))
-            rt_n, rf_n, *_ = _residuals(D, *new)
+            res_n = _residuals(D, *new)
+            rt_n, rf_n = res_n[:2]
             c_new = _cost(D, rt_n, rf_n, new[4], new[1], new[5], gains)
             if math.isfinite(c_new) and c_new < cost[-1]:
                 accepted = True
@@ -298,7 +380,7 @@ def fit_symmetric(problem: FitProblem, rotations: torch.Tensor, cfg: JointConfig
             break
         rel = (cost[-1] - c_new) / max(cost[-1], 1e-300)
         R, ls, coef, f, p, b = new
-        rt, rf = rt_n, rf_n
+        rt, rf, res = rt_n, rf_n, res_n
         cost.append(c_new)
         mu = max(mu / 3.0, 1e-9)
         if rel < cfg.tol:
@@ -318,7 +400,7 @@ def fit_symmetric(problem: FitProblem, rotations: torch.Tensor, cfg: JointConfig
     S = m.a.shape[0]
     dof = max(rt.numel() + rf.numel() + 3 * S + 4 * m.tare.G - 6 * S - E.shape[1], 1)
     chi2 = 2.0 * cost[-1] / dof
-    V, _, U, _, W, _ = _linearise(D, R, ls, coef, f, p, b, gains)
+    V, _, U, _, W, _ = _linearise(D, R, ls, coef, f, p, b, gains, res)
     Vinv, _ = block_pinv(V)
     A, _ = reduced_system(U, W, Vinv)
     cov = torch.linalg.pinv(E.T @ A @ E, hermitian=True) * chi2

@@ -219,7 +219,7 @@ def cross_validate(problem: FitProblem, config: FitConfig, name: str = "configur
         done += len(test_idx)
         train_idx = np.sort(np.concatenate([parts[j] for j in range(len(parts)) if j != k]))
         train, test = subset(problem, train_idx), subset(problem, np.sort(test_idx))
-        res = fit_orientations(train, config)
+        res = fit_orientations(train, config, in_sample_check=False)  # judged on the held-out frames only
         Rs.append(res.rotations)
         tau = test.tau.numpy()
         err[np.sort(test_idx)] = heldout_predict(res, test, res.rotations) - tau
