@@ -38,7 +38,9 @@ behind the floor and ``e`` (the relative std of an RMS of ``M`` Gaussian terms i
 which :meth:`FitResult.warnings` says the mapping does not explain the torques; on the
 independent half-space skin that let through fits at 1.2–1.5× the floor with errors up to 2×
 nominal on the phalanx, so the bound is now the statistical one — a change made *after* seeing
-that skin's results, docs/calibration.md.) ``taxel-gain`` is not scored when every fold of
+that skin's results, docs/calibration.md.) The fold fits skip their in-sample torque check
+(``fit_orientations(..., in_sample_check=False)``: for the symmetric model two per-frame solves
+of every training frame, unused here). ``taxel-gain`` is not scored when every fold of
 ``configured`` ended in the parallel model (which has no gains: it would repeat ``configured``).
 The ``symmetric`` candidates (:mod:`.symmetric`) predict like the parallel model (the readings'
 direction and point, the torques' magnitude; floor × √(3/4)). The first accepted candidate in the order given wins (``configured``, the
