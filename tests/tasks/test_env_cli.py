@@ -103,8 +103,8 @@ def test_video_camera_follows_the_task():
     assert list(camera(bal).lookat) == bal.plate_default.tolist()
 
 
-@pytest.mark.parametrize("obs", ["cop", "vec", "base"])
-def test_shipped_insertion_policies_load_and_match_their_eval(obs):
+@pytest.mark.parametrize("name, obs", [("cop", "cop"), ("vec", "vec"), ("base", "base"), ("cop-ppo", "cop")])
+def test_shipped_insertion_policies_load_and_match_their_eval(name, obs):
     """Each shipped insertion policy loads on its own task and representation, and its
     evaluation JSON is the insertion protocol with the 30 s cap (24 conditions, 4 groups)."""
     import json
@@ -112,7 +112,7 @@ def test_shipped_insertion_policies_load_and_match_their_eval(obs):
 
     from copskin.rl.runner import load_policy
 
-    pdir = Path(__file__).resolve().parents[2] / "policies" / "insertion" / obs
+    pdir = Path(__file__).resolve().parents[2] / "policies" / "insertion" / name
     cfg, env, _, policy = load_policy(pdir, num_envs=2)
     assert cfg.task == "insertion" and cfg.obs == obs
     with torch.inference_mode():
