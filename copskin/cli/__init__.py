@@ -39,7 +39,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "deploy": ("copskin.cli.deploy", "run an exported policy on a hand (emulated or real) at the policy rate, safely"),
     "analyze": ("copskin.cli.analyze", "what a policy learned: probe (linear probe of the latent) | mass (clusters) | collect"),
     "viz": ("copskin.cli.viz", "live web viewer of the hand, taxels and CoP: --replay H5 | --source sim|emulator | --xela URL"),
-    "calibrate": ("copskin.cli.calibrate", "taxel orientations from joint torques: collect | fit | delay"),
+    "calibrate": ("copskin.cli.calibrate", "taxel orientations from joint torques: collect | fit | apply | export | align | delay"),
 }
 
 

@@ -1,4 +1,5 @@
-"""``copskin calibrate collect | fit | export | align | delay`` (registered in :data:`copskin.cli.VERBS`)."""
+"""``copskin calibrate collect | fit | apply | export | align | delay`` (registered in :data:`copskin.cli.VERBS`;
+``apply``: :mod:`copskin.cli._calibrate_apply`)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from copskin.calibration.dataset import finger_of_module, load_recording, save_r
 from copskin.calibration.delay import estimate_delay, resample_uniform
 from copskin.calibration.export import export_whole_hand
 from copskin.calibration.plots import plot_loss, plot_taxel_errors
+from copskin.cli._calibrate_apply import add_apply_arguments, apply
 
 __all__ = ["add_arguments", "run", "REJECTED_EXIT"]
 
@@ -96,6 +98,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "estimates' sampling error (about 1.08 at 2400 frames). Otherwise the calibration is "
                         "rejected: the nominal rotations are written with status 'rejected' and the exit code is 3")
     f.add_argument("--plots", default=None, help="folder for the figures (default: next to --out)")
+    add_apply_arguments(sub)
     e = sub.add_parser("export", help="one module's calibration recording from a whole-hand hardware recording")
     e.add_argument("recording", help="whole-hand recording (copskin.recording/1, docs/recording.md)")
     e.add_argument("--finger", required=True, help="the module's finger (index, middle, ring, thumb)")
@@ -487,5 +490,5 @@ def _delay(args) -> int:
 
 def run(args: argparse.Namespace) -> int:
     # a user error is a copskin.errors.UsageError, reported by copskin.cli.main
-    return {"collect": _collect, "fit": _fit, "export": _export, "align": _align,
+    return {"collect": _collect, "fit": _fit, "apply": apply, "export": _export, "align": _align,
             "delay": _delay}[args.action](args)

@@ -168,6 +168,23 @@ class XelaCalibration:
                        dtype=np.float64)
         return replace(self, rotations=_check_rotations(r.copy(), "rotations"))
 
+    def with_module_rotations(self, rotations: dict) -> "XelaCalibration":
+        """A copy whose rotations of the named modules are replaced: ``{module: (N_m, 3, 3)}``,
+        taxel → sensor in the module's taxel order (what ``copskin calibrate fit`` writes for one
+        module, ``copskin.taxel_rotations/1``); every other module, and the offsets, gains, signs,
+        drift and masks, unchanged."""
+        rot = self.rotations.copy()
+        for name, r in rotations.items():
+            if name not in self.layout.names:
+                raise ValueError(f"rotations: unknown module {name!r}; expected one of {list(self.layout.names)}")
+            sl = self.layout.slice(name)
+            r = np.asarray(r, dtype=np.float64)
+            if r.shape != (sl.stop - sl.start, 3, 3):
+                raise ValueError(f"rotations: module {name} has {sl.stop - sl.start} taxels, expected "
+                                 f"({sl.stop - sl.start}, 3, 3) rotations, got shape {r.shape}")
+            rot[sl] = _check_rotations(r, f"rotations of {name}")
+        return self.with_rotations(rot)
+
     # the mapping --------------------------------------------------------------------------
     def counts_to_taxel_forces(self, counts, offset: np.ndarray | None = None, temp=None,
                                temp_ref=None) -> np.ndarray:
