@@ -10,7 +10,9 @@
 # (2) diagnostics of what rotations alone would buy: the same collect and fit with the client on
 #     the world's true gains and drift (`--world-calibration truth`), applied to skin.yaml
 #     (skin_fit_truegains.yaml), and the world's true rotations of the four fingertips applied to
-#     skin.yaml (skin_truerot.yaml: the collects' .truth.yaml files);
+#     skin.yaml (skin_truerot.yaml; the files experiments/world_true_rotations.py writes are what
+#     collect writes as .truth.yaml, which the thumb's collect does not reach: its default pose
+#     fails, exit 2);
 # (3) the evaluations, paired (same trials, seeds and world; only --world-calibration differs):
 #     nominal, skin.yaml, skin_fit.yaml, skin_fit_truegains.yaml, skin_truerot.yaml, truth; for
 #     the insertion policies of INSERTION (GROUPS_INS, TRIALS_INS per shape) and the balance
@@ -40,7 +42,7 @@ for tag in bringup truegains; do
   cal=$WORK/skin.yaml; [ $tag = truegains ] && cal=truth
   for m in $TIPS; do
     $PY -m copskin calibrate collect --world emulator --module $m --samples 2400 --world-calibration $cal \
-        --out $WORK/$tag/$m.h5
+        --out $WORK/$tag/$m.h5 || echo "calibrate collect $tag $m: exit $? (thumb_tip: the default pose does not work)"
     $PY -m copskin calibrate fit $WORK/$tag/$m.h5 --truth $WORK/$tag/$m.truth.yaml --out $WORK/$tag/${m}_rot.yaml \
         || echo "calibrate fit $tag $m: exit $? (3: rejected, nominal rotations kept; 2: refused, e.g. a dead taxel)"
   done
@@ -55,7 +57,8 @@ for tag in bringup truegains; do
     cp $WORK/skin.yaml $WORK/$name.yaml
   fi
 done
-$PY -m copskin calibrate apply $WORK/skin.yaml $WORK/truegains/*.truth.yaml --out $WORK/skin_truerot.yaml
+$PY experiments/world_true_rotations.py $WORK/truerot   # what collect's .truth.yaml holds, for all four tips
+$PY -m copskin calibrate apply $WORK/skin.yaml $WORK/truerot/*.truth.yaml --out $WORK/skin_truerot.yaml
 # (3) the evaluations
 CALS=${CALS:-"nominal $WORK/skin.yaml $WORK/skin_fit.yaml $WORK/skin_fit_truegains.yaml $WORK/skin_truerot.yaml truth"}
 G=(); for g in $GROUPS_INS; do G+=(--group $g); done

@@ -76,7 +76,7 @@ def apply(args) -> int:
         sl = cal.layout.slice(m)
         turn = _angle_deg(cal.rotations[sl], new.rotations[sl])
         flagged = d.get("flagged") or []
-        print(f"{m}: {d.get('status', 'no status')} rotations from {seen[m]}, turned from SKIN's by "
+        print(f"{m}: rotations from {seen[m]} (status {d.get('status', 'not recorded')}), turned from SKIN's by "
               f"{np.median(turn):.2f}° median, {turn.max():.2f}° max" + (f"; flagged taxels {flagged}" if flagged else ""))
     print(f"wrote {out}: SKIN {args.skin} with the rotations of {', '.join(docs)} (offsets, gains, signs, masks "
           f"unchanged{'; gains still nominal' if cal.nominal else ''})")

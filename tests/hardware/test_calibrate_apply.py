@@ -56,7 +56,7 @@ def test_apply_puts_each_modules_rotations_in_and_keeps_the_rest(tmp_path, truth
         np.testing.assert_array_equal(getattr(got, k), getattr(skin, k), err_msg=k)
     assert got.nominal and got.masked.sum() == truth.masked.sum() > 0
     text = capsys.readouterr().out
-    assert "index_tip: accepted" in text and "8.00° median" in text  # the world turns every taxel by 8°
+    assert "index_tip: rotations from" in text and "(status accepted)" in text and "8.00° median" in text  # the world turns every taxel by 8°
 
 
 def test_applied_true_rotations_decode_the_worlds_counts_to_its_forces(tmp_path, truth):
