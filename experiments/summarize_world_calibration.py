@@ -7,7 +7,8 @@ paired against, trial by trial (the same condition and trial index start from th
 state), over the reference's conditions (another file may hold more, e.g. all three insertion
 groups). Prints one markdown table:
 
-* insertion (``kind: success``): per group the success rate and its trials, and against the
+* insertion (``kind: success``): per group the success rate, its trials and the successful
+  trials' mean completion time, and against the
   reference the trials that succeed only here / only in the reference, with the two-sided exact
   sign-test p of that split, and how many trials end identically (same outcome, same time);
 * balancing (``kind: time_to_fall``): the overall time-to-fall mean ± std, and against the
@@ -86,11 +87,12 @@ def table(specs: list[str], by_condition: bool = False) -> str:
                 rate = sum(bool(t[2]) for t in here) / len(here)
                 up = sum(1 for a, b in zip(here, base) if a[2] and not b[2])
                 down = sum(1 for a, b in zip(here, base) if b[2] and not a[2])
-                val = f"{rate:.2f} (n={len(here)})"
+                done = [t[3] for t in here if t[2]]
+                val = f"{rate:.2f} (n={len(here)}" + (f"; {sum(done) / len(done):.2f} s" if done else "") + ")"
             else:
                 v = [t[2] for t in here]
                 m = sum(v) / len(v)
-                sd = math.sqrt(sum((x - m) ** 2 for x in v) / max(len(v) - 1, 1))
+                sd = math.sqrt(sum((x - m) ** 2 for x in v) / len(v))  # population std, as the eval's rows
                 d = [a[2] - b[2] for a, b in zip(here, base)]
                 up, down = sum(x > 1e-9 for x in d), sum(x < -1e-9 for x in d)
                 val = f"{m:.2f} ± {sd:.2f} (n={len(v)}; paired Δ {sum(d) / len(d):+.2f})"
