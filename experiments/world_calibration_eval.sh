@@ -9,14 +9,16 @@
 #     the accepted fits' rotations into skin_fit.yaml (none accepted: skin.yaml itself);
 # (2) diagnostics of what rotations alone would buy: the same collect and fit with the client on
 #     the world's true gains and drift (`--world-calibration truth`), applied to skin.yaml
-#     (skin_fit_truegains.yaml), and the world's true rotations of the four fingertips applied to
-#     skin.yaml (skin_truerot.yaml; the files experiments/world_true_rotations.py writes are what
-#     collect writes as .truth.yaml, which the thumb's collect does not reach: its default pose
-#     fails, exit 2);
+#     (skin_fit_truegains.yaml); the world's true rotations of the four fingertips applied to
+#     skin.yaml (skin_truerot.yaml; experiments/world_true_rotations.py writes what collect
+#     writes as .truth.yaml, for the thumb too, whose collect fails at its default pose, exit 2);
+#     and the world's true calibration with the nominal rotations (truth_nominalrot.yaml: the
+#     truth's offsets, gains, drift and dead taxels alone);
 # (3) the evaluations, paired (same trials, seeds and world; only --world-calibration differs):
-#     nominal, skin.yaml, skin_fit.yaml, skin_fit_truegains.yaml, skin_truerot.yaml, truth; for
+#     nominal, skin.yaml, skin_fit.yaml, skin_fit_truegains.yaml, skin_truerot.yaml,
+#     truth_nominalrot.yaml, truth; for
 #     the insertion policies of INSERTION (GROUPS_INS, TRIALS_INS per shape) and the balance
-#     policies of BALANCE (TRIALS_BAL per ball); CALS picks calibrations (default all six);
+#     policies of BALANCE (TRIALS_BAL per ball); CALS picks calibrations (default all seven);
 # (4) the paired tables: experiments/summarize_world_calibration.py.
 # Writes the calibration files to WORK and the JSON/markdown to OUT/{insertion,balance}/<rep>/.
 set -euo pipefail
@@ -57,10 +59,10 @@ for tag in bringup truegains; do
     cp $WORK/skin.yaml $WORK/$name.yaml
   fi
 done
-$PY experiments/world_true_rotations.py $WORK/truerot   # what collect's .truth.yaml holds, for all four tips
+$PY experiments/world_true_rotations.py $WORK/truerot --gains-only $WORK/truth_nominalrot.yaml  # + the truth without its rotations
 $PY -m copskin calibrate apply $WORK/skin.yaml $WORK/truerot/*.truth.yaml --out $WORK/skin_truerot.yaml
 # (3) the evaluations
-CALS=${CALS:-"nominal $WORK/skin.yaml $WORK/skin_fit.yaml $WORK/skin_fit_truegains.yaml $WORK/skin_truerot.yaml truth"}
+CALS=${CALS:-"nominal $WORK/skin.yaml $WORK/skin_fit.yaml $WORK/skin_fit_truegains.yaml $WORK/skin_truerot.yaml $WORK/truth_nominalrot.yaml truth"}
 G=(); for g in $GROUPS_INS; do G+=(--group $g); done
 for r in $INSERTION; do
   for c in $CALS; do
@@ -82,7 +84,7 @@ for task in insertion balance; do
     D=$OUT/$task/$r
     rows=()
     for lc in nominal=_nominal hw-check=_skin hw-check+fit=_skin_fit hw-check+fit-true-gains=_skin_fit_truegains \
-              hw-check+true-rotations=_skin_truerot truth=; do
+              hw-check+true-rotations=_skin_truerot truth-without-rotations=_truth_nominalrot truth=; do
       f=$D/world_real${lc#*=}_$S.json
       if [ -f $f ]; then rows+=("${lc%%=*}=$f"); fi
     done
