@@ -3,7 +3,7 @@
 # asymmetric PPO from scratch (cpu preset: 128 environments x 64 steps per iteration, full
 # Table 7 randomization, noise and delays, no teacher, no curriculum) on the lead-in hole, then
 # the paper protocol (10 trials per shape; nominal / OOD init / 40 % masked / round trip) at
-# every 20th checkpoint, under the 3 mm goal test and the in-bore one (goal_in_bore=true):
+# every 20th checkpoint and the last (model_ITERATIONS), under the 3 mm goal test and the in-bore one (goal_in_bore=true):
 #
 #   experiments/insertion_plain.sh OUT SEED ITERATIONS OBS [OBS ...]
 #
@@ -28,7 +28,7 @@ for OBS in "$@"; do
   fi
   for ck in "$RUN"/model_*.pt; do
     k=$(basename "$ck" .pt); k=${k#model_}
-    [ $((k % 20)) -eq 0 ] && [ "$k" -gt 0 ] || continue
+    { [ $((k % 20)) -eq 0 ] || [ "$k" -eq "$IT" ]; } && [ "$k" -gt 0 ] || continue
     for test in eval eval-bore; do
       dest="$OUT/$test/insertion/$OBS-gru-s$SEED-m$k/eval/results.json"
       [ -e "$dest" ] && continue
