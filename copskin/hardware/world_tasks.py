@@ -94,7 +94,7 @@ class InsertionReferee:
 
     At each control boundary ``t = k · dt``, from the world's state: goal reached
     (:func:`~copskin.tasks.insertion.goal_reached_at`, the peg frame's origin within ``goal_eps``
-    of the hole floor's centre), held (:func:`~copskin.tasks.insertion.held_by`: ≥ ``hold_modules``
+    of the hole floor's centre, and with ``goal_in_bore`` at most ``bore_height_limit`` above it), held (:func:`~copskin.tasks.insertion.held_by`: ≥ ``hold_modules``
     fingertip contact sensors active on the peg), the count of boundaries in a row not held;
     success = reached and held (the first such ``t`` is :attr:`success_time`); failure = dropped or
     tilted (:func:`~copskin.tasks.insertion.peg_left_grasp`) or released
