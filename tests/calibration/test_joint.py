@@ -72,9 +72,23 @@ def _check(col, res, med=0.5, p95=3.0, drop=10.0):
     noise = res.counts["idle_tau_rms"]
     assert res.rms_after < 1.15 * noise, (res.rms_after, noise)  # at the noise floor
     assert clean_drop(col, res) >= drop, clean_drop(col, res)
-    assert res.residual_drop > 1.5 and not res.warnings(), res.warnings()
+    assert res.residual_drop > 1.5
+    w = res.warnings()
+    if w:  # the only warning allowed: a tare bound the data's own tare error explains (below)
+        assert len(w) == 1 and "tare's common error was bounded" in w[0], w
+        assert tare_error_z(col, res).max() >= 2.0, tare_error_z(col, res)
     assert abs(res.gain - 1.0) < 0.02
     return e
+
+
+def tare_error_z(col, res):
+    """The recording's actual tare error per joint in prior std (σ_τ/√n): the mean of the noise
+    added to the idle frames the tare averages. The 3σ bound (JointConfig.tare_bound) is two-sided
+    per component, 4 per tare group, so on correct data it fires on ≈ 1 % of groups, more with the
+    estimate's own scatter; when it fires on collected data a true draw must be near it."""
+    idle = np.setdiff1d(np.arange(len(col.recording.tau)), prepare(col.recording).rows)
+    b = (col.recording.tau - col.tau_clean)[idle].mean(axis=0)
+    return np.abs(b) / (res.counts["idle_tau_rms"] / math.sqrt(len(idle)))
 
 
 @pytest.mark.parametrize("module", ["index_tip", "index_middle"])
