@@ -176,21 +176,25 @@ def run(args) -> int:
 
 
 def _run_recipe(args, console) -> int:
-    rc = RecipeConfig()
+    rc = RecipeConfig.for_preset(args.preset)
     with user_input("--recipe-set"):
         for k, v in key_values(args.recipe_set, "--recipe-set").items():
             set_dotted(rc, k, v)
         rc.validate()
     check_task(args.task)
     over = key_values(args.set, "--set")
-    # the stages train on --backend/--device (default: batch physics, a CPU learner)
-    backend, device = args.backend or "batch", args.device or "cpu"
+    # the stages train on --backend/--device; defaults as the preset's: cpu: batch physics and a
+    # CPU learner; gpu: Warp physics when it sees a CUDA device, a CUDA learner, 16 MuJoCo threads
+    gpu = args.preset == "gpu"
+    backend = args.backend or ("warp" if gpu and warp_cuda_available() else "batch")
+    device = args.device or ("cuda" if gpu else "cpu")
     with user_input("--device"):
         resolve_device(device)
     check_backend(SimpleNamespace(backend=backend, task_overrides=over))
     output_dir(args.out, "--out")
     dirs = teacher_student(args.task, args.obs, seed=args.seed, out=args.out, rc=rc, task_overrides=over,
-                           nthread=args.nthread or 1, console=console, backend=backend, device=device)
+                           nthread=args.nthread or (16 if gpu else 1), console=console, backend=backend,
+                           device=device, preset_name=args.preset)
     for stage, d in dirs.items():
         console.print(f"{stage}: {d}")
     return 0

@@ -17,6 +17,11 @@ ordinary run directory (resumable, evaluable with ``copskin eval``), under ``<ou
                                   (critic warm-up with the actor frozen), full task
 ================================  ===========================================================
 
+``preset`` (``cpu`` | ``gpu``, :func:`copskin.rl.config.preset`) applies to every stage; the
+stages' environment counts come from :meth:`RecipeConfig.for_preset` (``cpu``: 512 / 256 / 128,
+the budgets measured on two cores; ``gpu``: 4096 each, the paper's count, same iterations, so
+8–32× the env steps — not yet run on CUDA), and ``--recipe-set`` overrides either.
+
 The teacher stage is shared by every representation of a seed (made once). Each stage is
 done when its newest checkpoint is at iteration ``iterations − 1`` or later (and then hands
 that checkpoint on); an interrupted stage resumes from its newest checkpoint, so the command can be rerun after any interruption. The metrics
@@ -34,6 +39,8 @@ from copskin.io.configs import set_dotted
 __all__ = ["RecipeConfig", "RECIPES", "teacher_student", "stage_dirs"]
 
 RECIPES = ("paper", "teacher-student")
+#: environments per stage (teacher, distill, fine-tune) for each preset
+PRESET_ENVS = {"cpu": (512, 256, 128), "gpu": (4096, 4096, 4096)}
 
 
 @dataclass
@@ -64,6 +71,15 @@ class RecipeConfig:
     #: keys, as ``copskin train --rl``), e.g. ``{"ppo.entropy_coef": 0.0, "init_from_std": 0.4}``
     teacher_rl: dict = dataclasses.field(default_factory=dict)
 
+    @classmethod
+    def for_preset(cls, name: str = "cpu", **fields) -> "RecipeConfig":
+        """The defaults with preset ``name``'s environment counts (:data:`PRESET_ENVS`);
+        ``fields`` set any field."""
+        if name not in PRESET_ENVS:
+            raise ValueError(f"RecipeConfig preset: expected one of {tuple(PRESET_ENVS)}, got {name!r}")
+        t, d, f = PRESET_ENVS[name]
+        return cls(**{"teacher_envs": t, "distill_envs": d, "finetune_envs": f, **fields})
+
     def validate(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
@@ -88,10 +104,10 @@ def stage_dirs(out, task: str, obs: str, seed: int) -> dict[str, Path]:
 
 
 def _teacher_cfg(task: str, seed: int, rc: RecipeConfig, task_overrides: dict, nthread: int,
-                 backend: str = "batch", device: str = "cpu"):
+                 backend: str = "batch", device: str = "cpu", preset_name: str = "cpu"):
     from .config import preset
 
-    cfg = preset("cpu", task=task, obs="base", arch="mlp", history=1, seed=seed, num_envs=rc.teacher_envs,
+    cfg = preset(preset_name, task=task, obs="base", arch="mlp", history=1, seed=seed, num_envs=rc.teacher_envs,
                  save_interval=20, nthread=nthread, task_overrides=dict(task_overrides), backend=backend,
                  device=device)
     cfg.actor_obs = "teacher"
@@ -139,26 +155,28 @@ def _newest(run_dir: Path) -> Path | None:
 def teacher_student(task: str, obs: str, seed: int = 0, out="runs", rc: RecipeConfig | None = None,
                     task_overrides: dict | None = None, nthread: int = 1, console=None,
                     stages=("teacher", "distill", "finetune"), backend: str = "batch",
-                    device: str = "cpu") -> dict[str, Path]:
+                    device: str = "cpu", preset_name: str = "cpu") -> dict[str, Path]:
     """Run (or continue) the recipe's ``stages`` (module docstring); returns the stage dirs.
-    ``backend`` (physics) and ``device`` (the learner's torch device) apply to every stage's
-    training (``RunConfig.backend``/``device``; ``"warp"``/``"cuda"`` on a GPU machine)."""
+    ``backend`` (physics), ``device`` (the learner's torch device) and ``preset_name``
+    (:func:`copskin.rl.config.preset`) apply to every stage's training
+    (``RunConfig.backend``/``device``/``preset``; ``"warp"``/``"cuda"``/``"gpu"`` on a GPU
+    machine). ``rc`` defaults to :meth:`RecipeConfig.for_preset` of ``preset_name``."""
     from .config import preset
 
-    rc = rc or RecipeConfig()
+    rc = rc or RecipeConfig.for_preset(preset_name)
     rc.validate()
     over = dict(task_overrides or {})
     dirs = stage_dirs(out, task, obs, seed)
     teacher_last = _newest(dirs["teacher"])
     if "teacher" in stages:
-        cfg = _teacher_cfg(task, seed, rc, over, nthread, backend=backend, device=device)
+        cfg = _teacher_cfg(task, seed, rc, over, nthread, backend=backend, device=device, preset_name=preset_name)
         cfg.stage = "teacher"
         teacher_last = _run_stage(cfg, dirs["teacher"], rc.teacher_iterations, console)
     distill_last = _newest(dirs["distill"])
     if "distill" in stages:
         if teacher_last is None:
             raise ValueError(f"recipe: the distillation needs the teacher stage's checkpoints in {dirs['teacher']}")
-        cfg = preset("cpu", task=task, obs=obs, arch="gru", seed=seed, num_envs=rc.distill_envs, save_interval=10,
+        cfg = preset(preset_name, task=task, obs=obs, arch="gru", seed=seed, num_envs=rc.distill_envs, save_interval=10,
                      nthread=nthread, task_overrides=dict(over), backend=backend, device=device)
         from .config import RunConfig
 
@@ -172,7 +190,7 @@ def teacher_student(task: str, obs: str, seed: int = 0, out="runs", rc: RecipeCo
     if "finetune" in stages and rc.finetune_iterations > 0:
         if distill_last is None:
             raise ValueError(f"recipe: fine-tuning needs the distillation's checkpoints in {dirs['distill']}")
-        cfg = preset("cpu", task=task, obs=obs, arch="gru", seed=seed, num_envs=rc.finetune_envs, save_interval=20,
+        cfg = preset(preset_name, task=task, obs=obs, arch="gru", seed=seed, num_envs=rc.finetune_envs, save_interval=20,
                      nthread=nthread, task_overrides=dict(over), backend=backend, device=device)
         cfg.init_from, cfg.critic_warmup, cfg.stage = str(distill_last), rc.finetune_warmup, "finetune"
         cfg.actor.init_std = rc.student_std

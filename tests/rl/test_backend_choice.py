@@ -97,10 +97,11 @@ def test_the_recipe_trains_every_stage_on_the_chosen_backend(monkeypatch, tmp_pa
     from copskin.cli.train import run
     from copskin.rl import recipe
 
-    seen = []
+    seen, sizes = [], []
 
     def fake_stage(cfg, run_dir, iterations, console):
         seen.append((cfg.stage, cfg.backend, cfg.device, cfg.task_overrides.get("warp_device")))
+        sizes.append((cfg.preset, cfg.num_envs, cfg.nthread))
         return tmp_path / f"{cfg.stage}.pt"
 
     monkeypatch.setattr(recipe, "_run_stage", fake_stage)
@@ -112,6 +113,12 @@ def test_the_recipe_trains_every_stage_on_the_chosen_backend(monkeypatch, tmp_pa
     run(build_parser("train").parse_args(argv))
     assert [s[:3] for s in seen] == [("teacher", "batch", "cpu"), ("distill", "batch", "cpu"),
                                      ("finetune", "batch", "cpu")]
+    assert sizes == [("cpu", 512, 1), ("cpu", 256, 1), ("cpu", 128, 1)]
+    # --preset gpu reaches every stage (its envs and threads; the device and backend as given)
+    seen.clear(), sizes.clear()
+    run(build_parser("train").parse_args(argv + ["--preset", "gpu", "--device", "cpu", "--backend", "batch"]))
+    assert [s[:3] for s in seen] == [(st, "batch", "cpu") for st in ("teacher", "distill", "finetune")]
+    assert sizes == [("gpu", 4096, 16)] * 3
     if HAS_WARP:
         seen.clear()
         run(build_parser("train").parse_args(argv + ["--backend", "warp", "--set", "warp_device=cpu"]))

@@ -203,3 +203,33 @@ def test_mixed_distillation_executes_the_teacher_with_probability_beta(tmp_path,
     plain = small()
     plain.algorithm, plain.teacher = "distillation", "unused.pt"
     assert plain.rsl_rl_dict()["algorithm"]["class_name"] == "Distillation"
+
+
+def test_recipe_stages_follow_the_preset(tmp_path, monkeypatch):
+    """``--preset gpu`` reaches every stage of the recipe (it was ignored: each stage was built
+    from the cpu preset): the stages' configs carry the preset and its environment counts, and
+    ``--recipe-set`` still overrides them."""
+    from copskin.rl import recipe
+
+    seen = {}
+
+    def fake_stage(cfg, run_dir, iterations, console):
+        seen[cfg.stage] = cfg
+        run_dir.mkdir(parents=True, exist_ok=True)
+        cfg.save(run_dir / "run.yaml")
+        return run_dir / f"model_{iterations - 1}.pt"
+
+    monkeypatch.setattr(recipe, "_run_stage", fake_stage)
+    rc = recipe.RecipeConfig.for_preset("gpu", finetune_iterations=3)
+    recipe.teacher_student("drop", "cop", out=tmp_path, rc=rc, console=False, preset_name="gpu", device="cpu",
+                           backend="batch")
+    assert {s: (c.preset, c.num_envs) for s, c in seen.items()} == {
+        "teacher": ("gpu", 4096), "distill": ("gpu", 4096), "finetune": ("gpu", 4096)}
+    seen.clear()
+    recipe.teacher_student("drop", "cop", out=tmp_path / "cpu", rc=recipe.RecipeConfig(finetune_iterations=3),
+                           console=False)
+    assert {s: (c.preset, c.num_envs) for s, c in seen.items()} == {
+        "teacher": ("cpu", 512), "distill": ("cpu", 256), "finetune": ("cpu", 128)}
+    assert recipe.RecipeConfig.for_preset("gpu", teacher_envs=64).teacher_envs == 64
+    with pytest.raises(ValueError, match="preset"):
+        recipe.RecipeConfig.for_preset("tpu")
