@@ -2,6 +2,7 @@
 
     python experiments/summarize_insertion.py OUT [--seed 0] [--zero] [--json FILE]
     python experiments/summarize_insertion.py OUT [OUT ...] --seeds 0 1 2 [--suffix distill]
+    python experiments/summarize_insertion.py OUT [OUT ...] --plain-suffix m60 m59   # plain PPO's Table 1
 
 Reads ``OUT/insertion/<run>/eval/results.json`` (``copskin eval``, made by
 ``experiments/insertion_teacher_student.sh``) of the teacher, every distilled student
@@ -14,7 +15,12 @@ the same protocol (the evaluation's seeds and cap), computed here.
 ``--seeds``: the across-seed table instead — per representation, the stage ``--suffix``
 (``distill``, ``ts``, or empty for plain PPO) of each seed, read from the first ``OUT`` that
 holds it: the four group rates per seed, then their mean ± std over the seeds found (sample
-std, n − 1).
+std, n − 1). Several suffixes are tried in order (``--suffix m60 m59``: a run's last
+checkpoint when it stopped one short).
+
+``--plain-suffix``: the plain PPO runs' stage suffixes for the Table 1 layout (e.g. ``m60 m59``
+for ``experiments/insertion_plain.sh``'s ``<obs>-gru-s<seed>-m60``), tried in order; the
+representations are then read from the first ``OUT`` that holds them.
 """
 
 from __future__ import annotations
@@ -61,22 +67,32 @@ def zero_rows(trials: int = 10) -> dict:
     return _rows(summarize("success", per, groups))
 
 
-def seeds_table(outs: list[str], seeds: list[int], suffix: str) -> list[str]:
+def _first(outs: list[str], name: str, suffixes) -> dict | None:
+    """The results of run ``name`` + the first of ``suffixes`` found in the first ``OUT`` holding it."""
+    for sfx in suffixes:
+        tail = f"-{sfx}" if sfx else ""
+        for out in outs:
+            r = _load(Path(out) / "insertion" / f"{name}{tail}")
+            if r:
+                return r
+    return None
+
+
+def seeds_table(outs: list[str], seeds: list[int], suffix) -> list[str]:
     """Markdown lines: per representation, ``overall / ood / masked / roundtrip`` per seed and
-    the mean ± std of each over the seeds found."""
+    the mean ± std of each over the seeds found; ``suffix``: one stage suffix or several,
+    tried in order."""
     import statistics
 
-    tail = f"-{suffix}" if suffix else ""
+    suffixes = [suffix] if isinstance(suffix, str) else list(suffix)
     lines = ["| Representation | " + " | ".join(f"seed {s}" for s in seeds) + " | mean ± std over seeds |",
              "|---|" + "---|" * (len(seeds) + 1)]
     for rep in REPS:
         per = {}
         for s in seeds:
-            for out in outs:
-                r = _load(Path(out) / "insertion" / f"{rep}-gru-s{s}{tail}")
-                if r:
-                    per[s] = [r[g]["success_rate"] for g in GROUPS]
-                    break
+            r = _first(outs, f"{rep}-gru-s{s}", suffixes)
+            if r:
+                per[s] = [r[g]["success_rate"] for g in GROUPS]
         if not per:
             continue
         cells = [" / ".join(f"{v:.2f}" for v in per[s]) if s in per else "-" for s in seeds]
@@ -92,12 +108,15 @@ def main(argv=None) -> int:
     p.add_argument("out", nargs="+")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seeds", type=int, nargs="+", default=None)
-    p.add_argument("--suffix", default="distill", help="with --seeds: distill | ts | '' (plain PPO)")
+    p.add_argument("--suffix", nargs="+", default=["distill"],
+                   help="with --seeds: distill | ts | '' (plain PPO) | m60 ...; several: tried in order")
+    p.add_argument("--plain-suffix", nargs="+", default=[""],
+                   help="the plain PPO runs' suffixes for the Table 1 layout, tried in order (e.g. m60 m59)")
     p.add_argument("--zero", action="store_true")
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
     if a.seeds:
-        print(f"**Success rate over seeds** (stage '{a.suffix or 'paper PPO'}'; per seed: "
+        print(f"**Success rate over seeds** (stage '{' / '.join(x for x in a.suffix if x) or 'paper PPO'}'; per seed: "
               "nominal / OOD init / 40 % masked / round trip, 10 trials per shape and condition)\n")
         print("\n".join(seeds_table(a.out, a.seeds, a.suffix)))
         return 0
@@ -106,9 +125,9 @@ def main(argv=None) -> int:
     t = _load(root / f"teacher-mlp1-s{a.seed}")
     if t:
         table.append(("teacher (privileged, delayed)", "PPO", t))
-    for stage, suffix in (("paper PPO", ""), ("distilled", "-distill"), ("fine-tuned", "-ts")):
+    for stage, suffixes in (("paper PPO", a.plain_suffix), ("distilled", ["distill"]), ("fine-tuned", ["ts"])):
         for rep in REPS:
-            r = _load(root / f"{rep}-gru-s{a.seed}{suffix}")
+            r = _first(a.out, f"{rep}-gru-s{a.seed}", suffixes)
             if r:
                 table.append((rep, stage, r))
     if a.zero:
