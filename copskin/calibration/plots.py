@@ -63,10 +63,12 @@ def plot_taxel_errors(result, path, true_rotations=None) -> Path:
         e1 = orientation_errors_deg(result.rotations, true_rotations)
         ax.bar(x - 0.2, e0, 0.4, color="C3", alpha=0.6, label=f"nominal (median {np.median(e0):.2f}°)")
         ax.bar(x + 0.2, e1, 0.4, color="C2", label=f"fitted (median {np.median(e1):.2f}°)")
-    ax.plot(x, result.angle_std_deg, "k.", label="predicted std (°)")
+    std = np.asarray(result.angle_std_deg, dtype=np.float64)
+    known = np.isfinite(std)  # a dead taxel's is infinite: nothing is known about it
+    ax.plot(x[known], std[known], "k.", label="predicted std (°)")
     for i in result.flagged:
         ax.axvspan(i - 0.5, i + 0.5, color="orange", alpha=0.2)
-    ax.set_xlabel("taxel (orange: flagged)")
+    ax.set_xlabel("taxel (orange: flagged)" + ("; no std: dead, nominal" if not known.all() else ""))
     ax.set_ylabel("angle (deg)")
     ax.set_yscale("symlog", linthresh=1.0)
     ax.set_title("taxel orientation error against the hidden truth" if true_rotations is not None

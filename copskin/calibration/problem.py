@@ -71,13 +71,26 @@ class FitProblem:
     kinematics: object = None
     tare_group: np.ndarray | None = None
     tare_frames: np.ndarray | None = None
+    dead: tuple = ()
+    module_array: SensorArray | None = None
+
+    @property
+    def live(self) -> np.ndarray:
+        """Module indices ``(L,)`` of the taxels the problem holds (all when none is dead)."""
+        n = (self.module_array or self.array).num_taxels
+        return np.array([i for i in range(n) if i not in set(self.dead)], dtype=np.int64)
+
+    @property
+    def nominal_module_rotations(self) -> np.ndarray:
+        """The whole module's nominal rotations ``(N, 3, 3)``, dead taxels included."""
+        return (self.module_array or self.array).rotations_np
 
     def with_points(self, points: torch.Tensor) -> "FitProblem":
         """The same problem with other CoP points (torque maps recomputed from the hand model)."""
         C = self.kinematics.torque_maps(self.q, points.detach().numpy())
         return FitProblem(self.forces_t, self.active, points.detach().clone(), torch.from_numpy(C), self.tau,
                           self.array, self.rows, dict(self.counts), self.q, self.kinematics, self.tare_group,
-                          self.tare_frames)
+                          self.tare_frames, self.dead, self.module_array)
 
     def refined_points(self, rotations: torch.Tensor, sigma: float, lam: float) -> torch.Tensor:
         """CoP points ``(S, 3)`` by the tactile core's refined estimator on the readings rotated
@@ -166,11 +179,12 @@ def tare_torques(rec: CalibrationRecording, rows: np.ndarray, idle: np.ndarray, 
     return out, group.astype(np.int64), np.minimum(sizes, int(neighbors)).astype(np.int64)
 
 
-def check_channels(rec: CalibrationRecording) -> None:
+def check_channels(rec: CalibrationRecording, dead=()) -> None:
     """A dead or stuck channel is an error naming it: a joint torque ``tau[:, k]`` or a taxel
     axis ``taxel_forces[:, i, a]`` that takes one value over the whole recording (a
     disconnected sensor reads a constant, usually 0; any live channel carries noise). Before:
-    a dead torque channel gave a fit with exit code 0 (issue 16)."""
+    a dead torque channel gave a fit with exit code 0 (issue 16). Taxels in ``dead`` (declared
+    dead by the bring-up, e.g. ``hw check``'s list; the client reads them 0) are not checked."""
     names = list(rec.joint_names) if getattr(rec, "joint_names", None) else [f"joint {k}" for k in range(4)]
     for k in range(rec.tau.shape[1]):
         col = rec.tau[:, k]
@@ -179,11 +193,13 @@ def check_channels(rec: CalibrationRecording) -> None:
                              f"{len(col)} frames: a dead or disconnected joint torque sensor; fix the channel "
                              f"or record again")
     flat = np.ptp(rec.taxel_forces, axis=0) == 0.0  # (N, 3)
+    flat[list(dead)] = False
     if flat.any():
         i, ax = (int(v) for v in np.argwhere(flat)[0])
         raise ValueError(f"{rec.source}: reading channel taxel_forces[:, {i}, {'xyz'[ax]}] (taxel {i}, axis "
                          f"{'xyz'[ax]}) reads {rec.taxel_forces[0, i, ax]:g} N in all frames"
-                         f" ({int(flat.sum())} such channels): a dead taxel; fix it or record again")
+                         f" ({int(flat.sum())} such channels): a dead taxel; fix it or record again, or declare "
+                         f"it dead (calibrate fit --dead {i} or --skin with hw check's file) to fit the others")
 
 
 def torque_consistent_idle(rec: CalibrationRecording, idle: np.ndarray, tolerance: float = 0.02,
@@ -271,7 +287,7 @@ def cop_points(forces_t: torch.Tensor, array: SensorArray, eps: float, sigma: fl
 def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps: float = DEFAULT_EPS,
             idle_threshold: float | None = None, contact_threshold: float = 0.05,
             point: str = "gaussian", sigma: float | None = None, tare_tolerance: float = 0.02,
-            min_contacts: int = 20, kinematics=None, tare_readings: bool | str = "auto") -> FitProblem:
+            min_contacts: int = 20, kinematics=None, tare_readings: bool | str = "auto", dead=()) -> FitProblem:
     """Select, tare and precompute (see the module docstring). ``array``: the module's nominal
     geometry (default ``copskin.tactile.xela.allegro_right()[rec.module]``). A dead or constant
     channel is an error (:func:`check_channels`); idle frames are those quiet in the readings
@@ -281,11 +297,28 @@ def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps:
     median is more than :data:`READING_OFFSET_Z` times its own standard error
     (``1.2533 · 1.4826 · MAD / √n``) from zero, since for readings already tared at the sensor it
     would only add that error, common to every frame. A 5 mN offset per axis at 5 mN noise took
-    the default fit on the project's elastic layer from 0.3° to 25° median error (issue 16)."""
+    the default fit on the project's elastic layer from 0.3° to 25° median error (issue 16).
+
+    ``dead``: module indices of taxels known dead (``copskin hw check`` finds them; the client
+    masks them to 0). They are left out of everything — the frame classes, the reading tare,
+    the CoP points, the fit — as if the module had no taxel there (:func:`.dead.live_array`: the
+    module's geometry without them, its pitch and surface curvature kept); the problem's
+    ``array`` is the live taxels', ``module_array`` the whole module's, ``dead`` the indices
+    (:func:`.dead.expand_result` puts the fit back on the whole module, dead taxels nominal and
+    flagged). A constant channel of a taxel *not* declared dead stays an error."""
     rec.validate()
     array = array if array is not None else allegro_right()[rec.module]
     if array.num_taxels != rec.num_taxels:
         raise ValueError(f"array: {array.num_taxels} taxels, but {rec.source} has {rec.num_taxels}")
+    from .dead import check_dead, live_array
+
+    dead = check_dead(dead, array.num_taxels, rec.module)
+    module_array = None
+    if dead:
+        check_channels(rec, dead)
+        live = np.array([i for i in range(array.num_taxels) if i not in set(dead)], dtype=np.int64)
+        module_array, array = array, live_array(array, dead)
+        rec = rec.__class__(**{**rec.__dict__, "taxel_forces": rec.taxel_forces[:, live]})
     idle_threshold = contact_threshold if idle_threshold is None else idle_threshold
     if not contact_threshold >= idle_threshold:
         raise ValueError(f"contact_threshold ({contact_threshold} N) must be >= idle_threshold ({idle_threshold} N)")
@@ -293,7 +326,8 @@ def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps:
     if not contact.any():
         raise ValueError(f"{rec.source}: no frame has a taxel force above {contact_threshold} N; the recording "
                          f"holds no contact to calibrate from")
-    check_channels(rec)
+    if not dead:
+        check_channels(rec)
     idle_by_readings = int(idle.sum())
     idle = torque_consistent_idle(rec, idle, tare_tolerance)
     offsets, offset_z = None, None
@@ -329,7 +363,9 @@ def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps:
                   reading_offset_max_N=None if offsets is None else float(np.abs(offsets).max()),
                   reading_offset_z=offset_z,
                   ambiguous=int(rec.num_frames - len(rows) - idle.sum()), contact_spread_mm=spread * 1e3,
+                  dead_taxels=list(dead),
                   idle_tau_rms=_idle_noise(rec, idle, tare_tolerance), idle_taxel_std=_idle_taxel_std(rec, idle))
     return FitProblem(forces_t=f_t, active=act, points=pts, torque_maps=torch.from_numpy(C),
                       tau=torch.from_numpy(tau), array=array, rows=rows, counts=counts, q=rec.q[rows].copy(),
-                      kinematics=kin, tare_group=tare_group, tare_frames=tare_frames)
+                      kinematics=kin, tare_group=tare_group, tare_frames=tare_frames, dead=dead,
+                      module_array=module_array)

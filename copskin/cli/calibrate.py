@@ -97,6 +97,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "(and below the nominal rotations'); default: consistent with noise at 3 sigma of the two "
                         "estimates' sampling error (about 1.08 at 2400 frames). Otherwise the calibration is "
                         "rejected: the nominal rotations are written with status 'rejected' and the exit code is 3")
+    f.add_argument("--dead", default=None, metavar="I,J,...",
+                   help="taxels (0-based module indices) known dead, e.g. 4,14: left out of the fit and written with "
+                        "their nominal rotations, flagged. A channel that reads one value in every frame and is not "
+                        "declared dead is an error")
+    f.add_argument("--skin", default=None, metavar="SKIN.yaml",
+                   help="the client's calibration file (copskin hw check --out): its dead taxels (masked) of the "
+                        "recording's module are declared dead, as with --dead (both: the union)")
     f.add_argument("--plots", default=None, help="folder for the figures (default: next to --out)")
     add_apply_arguments(sub)
     e = sub.add_parser("export", help="one module's calibration recording from a whole-hand hardware recording")
@@ -265,14 +272,23 @@ def _fit(args) -> int:
                         joint=args.joint, gains=args.gains, tau_noise=args.tau_noise, taxel_noise=args.taxel_noise,
                         joint_model=args.joint_model, tare_correction=not args.no_tare_correction)
         cfg.validate()
+    dead = _dead_taxels(args, rec)
     with user_input("DATA"):  # the recording's own problems: no idle frames, too few contacts, ...
-        prob = prepare(rec, point=args.point, contact_threshold=args.contact_threshold)
+        prob = prepare(rec, point=args.point, contact_threshold=args.contact_threshold, dead=dead)
     if args.folds < 2:
         raise UsageError(f"--folds {args.folds}: expected >= 2 (the fit is judged on frames it was not fitted on)")
     if prob.num_samples < 2 * args.folds:
         raise UsageError(f"--folds {args.folds}: DATA {args.data} has only {prob.num_samples} contact frames")
     console = Console()
+    if dead:
+        live_signal = [i for i in dead if np.ptp(rec.taxel_forces[:, i]) > 0]
+        console.print(f"dead taxels {', '.join(map(str, dead))} of {rec.module} (declared by "
+                      f"{' and '.join(w for w, a in (('--dead', args.dead), ('--skin', args.skin)) if a)}): left out of "
+                      f"the fit, written with their nominal rotations and flagged"
+                      + (f"; [yellow]taxel {', '.join(map(str, live_signal))} reads a signal in this recording "
+                         f"(left out all the same)[/yellow]" if live_signal else ""))
     torch.set_num_threads(1)
+    from copskin.calibration.dead import expand_result
     from copskin.calibration.validation import select_and_fit
 
     names = CANDIDATES if args.mapping == "auto" else (args.mapping,)
@@ -292,13 +308,14 @@ def _fit(args) -> int:
     res.angle_std_deg = sel.angle_std_deg
     res.flagged = [int(i) for i in np.nonzero((res.angle_std_deg > res.config.flag_deg)
                                                | (res.active_samples < res.config.min_samples))[0]]
+    res = expand_result(res, prob)  # the whole module: declared-dead taxels nominal and flagged
     extra = {"mapping": {"sigma": res.sigma, "lam": res.lam, "gain": res.gain, "point": args.point},
              "residual_Nm": {"rms_nominal": res.rms_nominal, "rms_init": res.rms_init, "rms_after": res.rms_after,
                              "drop": res.residual_drop, "excess_drop": _finite_or_none(res.excess_drop)},
              "joint": {k: v for k, v in res.joint.items() if k != "cost"},
              "taxel_gains": None if res.taxel_gains is None else [float(x) for x in res.taxel_gains],
              "recording": {"path": str(args.data), **res.counts}, "fit": res.config.to_dict(), "seconds": res.seconds,
-             "status": "accepted", "validation": sel.summary()}
+             "status": "accepted", "validation": sel.summary(), "dead_taxels": list(dead)}
     table = Table(title=f"{rec.module}: orientation fit on {prob.num_samples} contact frames")
     table.add_column("quantity")
     table.add_column("value", justify="right")
@@ -316,7 +333,8 @@ def _fit(args) -> int:
                       "\n".join(" ".join(f"{1e3 * v:+.2f}" for v in b) for b in res.joint["tare_offset_Nm"]))
     table.add_row("force gain / σ (pitch)", f"{res.gain:.3f} / {res.sigma / prob.array.pitch:.3f}")
     table.add_row("median predicted std (deg)", f"{np.median(res.angle_std_deg):.2f}")
-    table.add_row("flagged taxels", str(res.flagged) if res.flagged else "none")
+    table.add_row("flagged taxels", (str(res.flagged) + (f" (dead, nominal: {list(dead)})" if dead else ""))
+                  if res.flagged else "none")
     if truth is not None:
         e0 = orientation_errors_deg(res.nominal_rotations, truth)
         e1 = orientation_errors_deg(res.rotations, truth)
@@ -324,6 +342,12 @@ def _fit(args) -> int:
                                            "max": float(e0.max())},
                                "fitted": {"median": float(np.median(e1)), "p95": float(np.percentile(e1, 95)),
                                           "max": float(e1.max()), "per_taxel": e1.tolist()}}
+        if dead:
+            el = e1[prob.live]
+            extra["errors_deg"]["fitted_live"] = {"median": float(np.median(el)), "p95": float(np.percentile(el, 95)),
+                                                  "max": float(el.max())}
+            table.add_row("error vs truth, fitted, live taxels only: median / p95 / max (deg)",
+                          f"{np.median(el):.2f} / {np.percentile(el, 95):.2f} / {el.max():.2f}")
         extra["residual_Nm"]["rms_truth"] = res.rms_at(truth)
         table.add_row("torque RMS at the true rotations (mN·m)", f"{extra['residual_Nm']['rms_truth'] * 1e3:.3f}")
         table.add_row("error vs truth, nominal: median / p95 / max (deg)",
@@ -356,9 +380,10 @@ def _rejected(args, rec, prob, sel, out, truth, console) -> int:
     from copskin.calibration.orientation import orientation_errors_deg
 
     extra = {"status": "rejected", "rejected": sel.reasons(), "validation": sel.summary(),
-             "recording": {"path": str(args.data), **prob.counts}}
+             "recording": {"path": str(args.data), **prob.counts}, "dead_taxels": list(prob.dead)}
+    nominal = prob.nominal_module_rotations
     if truth is not None:
-        e0 = orientation_errors_deg(prob.array.rotations_np, truth)
+        e0 = orientation_errors_deg(nominal, truth)
         extra["errors_deg"] = {"nominal": {"median": float(np.median(e0)), "p95": float(np.percentile(e0, 95)),
                                            "max": float(e0.max())}}
         console.print(f"error vs truth of the nominal rotations written: median / p95 / max "
@@ -368,16 +393,44 @@ def _rejected(args, rec, prob, sel, out, truth, console) -> int:
         for name, sc in sel.scores.items():
             fr = getattr(sc, "fold_rotations", None)
             if fr is not None and len(fr):
-                med = [float(np.median(orientation_errors_deg(r, truth))) for r in fr]
+                med = [float(np.median(orientation_errors_deg(r, truth[prob.live]))) for r in fr]
                 folds[name] = {"median_per_fold": med, "mean_of_medians": float(np.mean(med))}
         if folds:
             extra["errors_deg"]["rejected_candidates_folds"] = folds
             console.print("error vs truth of the rejected candidates' fold fits (median over taxels, mean over "
                           "folds): " + ", ".join(f"{k} {v['mean_of_medians']:.2f}°" for k, v in folds.items()))
-    save_calibration(out, rec.module, prob.array.rotations_np, extra=extra)
+    save_calibration(out, rec.module, nominal, flagged=prob.dead, extra=extra)
     print(f"{args._prog}: error: calibration rejected, nominal rotations kept in {out} (status 'rejected'; "
           f"apply_calibration refuses it without allow_rejected): {sel.reasons()}", file=sys.stderr)
     return REJECTED_EXIT
+
+
+def _dead_taxels(args, rec) -> tuple:
+    """The taxels ``--dead`` and ``--skin`` declare dead for the recording's module (sorted)."""
+    import numpy as np
+
+    from copskin.calibration.dead import check_dead, parse_dead
+
+    dead = set()
+    if args.dead is not None:
+        try:
+            dead |= set(check_dead(parse_dead(args.dead), rec.num_taxels, rec.module))
+        except ValueError as e:
+            raise UsageError(f"--dead {args.dead}: {e}") from None
+    if args.skin is not None:
+        from copskin.hardware.calibration import XelaCalibration
+
+        input_file(args.skin, "--skin")
+        with user_input(f"--skin {args.skin}"):
+            cal = XelaCalibration.load(args.skin)
+        if rec.module not in cal.layout.names:
+            raise UsageError(f"--skin {args.skin}: its layout has no module {rec.module!r} (DATA {args.data})")
+        sl = cal.layout.slice(rec.module)
+        dead |= set(int(i) for i in np.nonzero(cal.masked[sl])[0])
+    try:
+        return check_dead(sorted(dead), rec.num_taxels, rec.module)
+    except ValueError as e:
+        raise UsageError(f"--dead/--skin: {e}") from None
 
 
 def _export(args) -> int:
