@@ -21,6 +21,10 @@ rotated into hidden "true" taxel frames ``R_i = ΔR_i R_i,nominal`` (``ΔR_i`` a
 by ``U(0, max_offset_deg)``) plus Gaussian noise ``taxel_noise`` per axis. Samples whose probe
 touched anything but the module, or had not come to rest, are rejected and replaced.
 
+The default pose is the finger's (:func:`default_pose`: ``(0, 0.3, 0.3, 0.3)`` for the fingers,
+``(0.6, 0.3, 0.3, 0.3)`` for the thumb, whose joint 0 starts at 0.263 rad); a pose outside the
+joint ranges is an error (:func:`check_pose_limits`).
+
 Several calibration poses (``poses``, default the one ``pose``): the samples are split evenly
 over them, each pose with its own idle frames (so the fit tares each pose separately), and the
 frames are interleaved; the hidden rotations are the same for all. At one pose the torques pin
@@ -41,7 +45,7 @@ import torch
 
 from copskin.robot.allegro import HandConfig, build, compile_model
 from copskin.robot.dynamics import HandDynamics
-from copskin.robot.hand_data import JOINT_NAMES, MODULE_PLACEMENTS
+from copskin.robot.hand_data import JOINT_LIMITS, JOINT_NAMES, MODULE_PLACEMENTS
 from copskin.robot.pads import pad_normals
 from copskin.tactile.cop import DEFAULT_SIGMA_PER_PITCH, cop_to_taxels, sensor_to_taxel
 from copskin.tactile.rotations import random_rotation
@@ -50,11 +54,34 @@ from copskin.tactile.xela import allegro_right
 from .dataset import CalibrationRecording, finger_joints, finger_of_module
 from .response import ElasticLayer, elastic_taxel_forces
 
-__all__ = ["CollectConfig", "CollectResult", "collect", "collect_spec", "RESPONSES", "MULTI_POSES"]
+__all__ = ["CollectConfig", "CollectResult", "collect", "collect_spec", "RESPONSES", "MULTI_POSES",
+           "THUMB_MULTI_POSES", "DEFAULT_POSES", "default_pose", "multi_poses", "check_pose_limits"]
 
 #: three calibration poses of a finger (abduction, three flexions; rad): the paper's kind of
 #: nominal bend, a deeper bend, and a spread, distal-heavy one (``--multi-pose``)
 MULTI_POSES = ((0.0, 0.3, 0.3, 0.3), (0.0, 0.8, 0.6, 0.4), (0.2, 0.1, 1.0, 0.6))
+
+#: the same for the thumb, whose joint 0 (the opposition rotation) ranges over [0.263, 1.396]
+#: rad: the finger poses' 0 and 0.2 lie outside it (issue 18), so joint 0 is 0.6 (the probe
+#: scene's ``HOLD_POSE``, mid-range) and 1.0 for the third pose; flexions as for the fingers
+THUMB_MULTI_POSES = ((0.6, 0.3, 0.3, 0.3), (0.6, 0.8, 0.6, 0.4), (1.0, 0.1, 1.0, 0.6))
+
+#: the default calibration pose per finger (rad): the first of its multi poses. The thumb's used
+#: to be the fingers' (0, 0.3, 0.3, 0.3): its joint 0 then sat at its 0.263 rad limit, the pad
+#: 0.263 rad from where collect aimed the probes (planned at the commanded pose), and 12 643
+#: presses on real.yaml's thumb were rejected (2/3 of the probes missed the pad)
+DEFAULT_POSES = {"index": MULTI_POSES[0], "middle": MULTI_POSES[0], "ring": MULTI_POSES[0],
+                 "thumb": THUMB_MULTI_POSES[0]}
+
+
+def default_pose(module: str) -> tuple:
+    """The default calibration pose of ``module``'s finger (:data:`DEFAULT_POSES`)."""
+    return DEFAULT_POSES[finger_of_module(module)]
+
+
+def multi_poses(module: str) -> tuple:
+    """The three built-in calibration poses of ``module``'s finger (``--multi-pose``)."""
+    return THUMB_MULTI_POSES if finger_of_module(module) == "thumb" else MULTI_POSES
 
 #: how readings are made from MuJoCo's contact: the CoP mapping (the paper's simulation
 #: pipeline) or the independent elastic-layer response
@@ -74,7 +101,7 @@ class CollectConfig:
     max_offset_deg: float = 30.0
     tau_noise: float = 0.002
     taxel_noise: float = 0.005
-    pose: tuple = (0.0, 0.3, 0.3, 0.3)
+    pose: tuple | None = None  # None: the finger's default_pose(module)
     poses: tuple | None = None
     kp: float = 200.0
     kv: float = 2.0
@@ -108,9 +135,10 @@ class CollectConfig:
         if self.tau_noise < 0 or self.taxel_noise < 0:
             raise ValueError("CollectConfig tau_noise, taxel_noise: expected >= 0")
         for k, pose in enumerate(self.pose_list()):
+            name = "pose" if self.poses is None else f"poses[{k}]"
             if len(tuple(pose)) != 4 or not all(math.isfinite(float(v)) and abs(float(v)) < 2.0 for v in pose):
-                name = "pose" if self.poses is None else f"poses[{k}]"
                 raise ValueError(f"CollectConfig {name}: expected 4 finite joint angles (rad, |q| < 2), got {pose}")
+            check_pose_limits(self.module, pose, f"CollectConfig {name}")
         if self.poses is not None and not 1 <= len(self.poses) <= int(self.samples):
             raise ValueError(f"CollectConfig poses: expected 1 to samples ({self.samples}) poses, got {len(self.poses)}")
         per_pose = int(self.samples) // len(self.pose_list())
@@ -125,11 +153,13 @@ class CollectConfig:
 
     def pose_list(self) -> list:
         """The calibration poses: ``poses``, or ``[pose]``."""
-        return [tuple(p) for p in (self.poses if self.poses is not None else (self.pose,))]
+        if self.poses is not None:
+            return [tuple(p) for p in self.poses]
+        return [tuple(self.pose) if self.pose is not None else default_pose(self.module)]
 
     def to_dict(self) -> dict:
         d = asdict(self)
-        d["pose"] = [float(x) for x in self.pose]
+        d["pose"] = [float(x) for x in (self.pose if self.pose is not None else default_pose(self.module))]
         if self.poses is not None:
             d["poses"] = [[float(x) for x in p] for p in self.poses]
         return d
@@ -144,6 +174,20 @@ class CollectConfig:
         if d.get("poses") is not None:
             d["poses"] = tuple(tuple(p) for p in d["poses"])
         return cls(**d)
+
+
+def check_pose_limits(module: str, pose, what: str = "pose") -> None:
+    """A calibration pose must lie inside the finger's joint ranges (``JOINT_LIMITS``), else an
+    error naming ``what`` and the joint: the hold would press the joint against its limit, where
+    the limit constraint, not the actuator, carries part of each press's torque, and the pad would
+    not be where collect plans the presses (they are aimed at the commanded pose)."""
+    for j, v in zip(finger_joints(finger_of_module(module)), pose):
+        lo, hi = JOINT_LIMITS[j]
+        if not lo <= float(v) <= hi:
+            raise ValueError(f"{what}: {j} = {float(v):g} rad is outside its range [{lo:g}, {hi:g}] rad (the hold "
+                             f"would rest the joint on its limit, which then carries the presses' torque and puts "
+                             f"the pad elsewhere than the probes are aimed); default for {module}: "
+                             f"{','.join(f'{x:g}' for x in default_pose(module))}")
 
 
 @dataclass

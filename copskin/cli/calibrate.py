@@ -38,9 +38,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "simulation) or an elastic-layer kernel (independent response; default kernel)")
     c.add_argument("--pose", action="append", default=None, metavar="Q0,Q1,Q2,Q3",
                    help="calibration pose of the finger's four joints (rad); repeat for several poses, the "
-                        "samples split evenly (default: one pose, 0,0.3,0.3,0.3)")
+                        "samples split evenly (default: one pose, the finger's: 0,0.3,0.3,0.3; the thumb's "
+                        "0.6,0.3,0.3,0.3, inside its joint 0 range [0.263, 1.396])")
     c.add_argument("--multi-pose", action="store_true",
-                   help="use the three built-in calibration poses (collect.MULTI_POSES)")
+                   help="use the three built-in calibration poses of the finger (collect.MULTI_POSES; the thumb's "
+                        "collect.THUMB_MULTI_POSES)")
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--nthread", type=positive_int, default=2)
     c.add_argument("--world", choices=("emulator",), default=None,
@@ -164,7 +166,7 @@ def _collect(args) -> int:
     from rich.progress import Progress
 
     from copskin.calibration.calibfile import save_calibration
-    from copskin.calibration.collect import MULTI_POSES, CollectConfig, collect
+    from copskin.calibration.collect import CollectConfig, collect, multi_poses
     from copskin.calibration.response import ElasticLayer
 
     finger = _finger(args.module)
@@ -172,7 +174,7 @@ def _collect(args) -> int:
         raise UsageError(f"--finger {args.finger}: module {args.module} sits on the {finger} finger")
     if args.pose and args.multi_pose:
         raise UsageError("--pose and --multi-pose: give one or the other")
-    poses = MULTI_POSES if args.multi_pose else (tuple(_pose_arg(p) for p in args.pose) if args.pose else None)
+    poses = multi_poses(args.module) if args.multi_pose else (tuple(_pose_arg(p) for p in args.pose) if args.pose else None)
     out = output_file(args.out, "--out")
     output_file(out.with_suffix(".truth.yaml"), "--out (its .truth.yaml)")
     with user_input("--pose" if args.pose else "collect settings", fields=_COLLECT_FLAGS):

@@ -95,3 +95,22 @@ def test_cli_collect_world_writes_the_world_truth(tmp_path):
     assert np.allclose(truth, cal.rotations[cal.layout.slice("index_tip")])
     assert main(["calibrate", "collect", "--world", "emulator", "--samples", "30", "--world-calibration",
                  str(tmp_path / "missing.yaml"), "--out", str(out)]) == 2
+
+
+def test_thumb_collects_through_the_world_at_its_default_pose():
+    """The thumb at its default pose (0.6, 0.3, 0.3, 0.3) on real.yaml, the world's hold: the
+    presses come to rest (issue 18: at (0, 0.3, 0.3, 0.3), 12 643 rejected and collect gave up;
+    measured at the new default, 2400 samples: 2160 contacts kept, 923 rejected, 70 % accepted),
+    and its dead taxel 23, masked by the client, is refused by the fit until declared dead."""
+    from copskin.calibration.problem import prepare
+
+    w = WorldConfig.load(default_world_path())
+    cfg = CollectConfig(module="thumb_tip", samples=60, nthread=2)
+    rec, rot, info = collect_through_world(cfg, w, WorldSkin.true_calibration(w), hold="world")
+    assert rec.num_frames == 60 and info["rejected"] < 54  # more than half of the presses accepted
+    assert np.abs(rec.q - np.array([0.6, 0.3, 0.3, 0.3])).max() < 0.02
+    assert info["dead_taxels"] == [23] and np.ptp(rec.taxel_forces[:, 23]) == 0.0
+    with pytest.raises(ValueError, match="taxel 23, axis x"):
+        prepare(rec)
+    prob = prepare(rec, dead=(23,))
+    assert prob.counts["contact"] >= 45 and prob.array.num_taxels == rec.num_taxels - 1
