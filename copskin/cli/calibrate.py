@@ -1,5 +1,6 @@
-"""``copskin calibrate collect | fit | apply | export | align | delay`` (registered in :data:`copskin.cli.VERBS`;
-``apply``: :mod:`copskin.cli._calibrate_apply`)."""
+"""``copskin calibrate collect | fit | apply | gains | export | align | delay`` (registered in
+:data:`copskin.cli.VERBS`; ``apply``: :mod:`copskin.cli._calibrate_apply`, ``gains``:
+:mod:`copskin.cli._calibrate_gains`)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from copskin.calibration.delay import estimate_delay, resample_uniform
 from copskin.calibration.export import export_whole_hand
 from copskin.calibration.plots import plot_loss, plot_taxel_errors
 from copskin.cli._calibrate_apply import add_apply_arguments, apply
+from copskin.cli._calibrate_gains import add_gains_arguments, gains
 
 __all__ = ["add_arguments", "run", "REJECTED_EXIT"]
 
@@ -108,6 +110,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "recording's module are declared dead, as with --dead (both: the union)")
     f.add_argument("--plots", default=None, help="folder for the figures (default: next to --out)")
     add_apply_arguments(sub)
+    add_gains_arguments(sub)
     e = sub.add_parser("export", help="one module's calibration recording from a whole-hand hardware recording")
     e.add_argument("recording", help="whole-hand recording (copskin.recording/1, docs/recording.md)")
     e.add_argument("--finger", required=True, help="the module's finger (index, middle, ring, thumb)")
@@ -545,5 +548,5 @@ def _delay(args) -> int:
 
 def run(args: argparse.Namespace) -> int:
     # a user error is a copskin.errors.UsageError, reported by copskin.cli.main
-    return {"collect": _collect, "fit": _fit, "apply": apply, "export": _export, "align": _align,
+    return {"collect": _collect, "fit": _fit, "apply": apply, "gains": gains, "export": _export, "align": _align,
             "delay": _delay}[args.action](args)
