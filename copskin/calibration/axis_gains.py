@@ -12,23 +12,28 @@ frame every taxel reads a scaled copy of the contact force, ``R_i D_i⁻¹ a_ti 
 an elastic layer whose kernel keeps the load's direction. Then per taxel the readings are a
 linear image of one direction per frame, ``a_ti ∥ M_i d_t`` with ``M_i = D_i R_iᵀ`` and
 ``d_t = f_t / ‖f_t‖``. Given the frames' directions, each taxel's ``D_i`` (two numbers: geometric
-mean 1) and ``R_i`` minimise the part of its corrected, rotated readings across them,
-``Σ_t ‖(I − d_t d_tᵀ) R_i D_i⁻¹ a_ti‖²`` (the parallel model's reading residual; a few damped
-Gauss–Newton steps per taxel, numerical Jacobian). The direction of a
+mean 1) and ``R_i`` minimise the part of its readings across the direction the model predicts,
+``Σ_t ‖(I − m̂ m̂ᵀ) a_ti‖²`` with ``m = D_i R_iᵀ d_t`` (the parallel model's reading residual, in the
+readings' own space where the noise is; a few damped Gauss–Newton steps per taxel, numerical
+Jacobian). (First in the sensor frame, ``‖(I − d dᵀ) R_i D_i⁻¹ a_ti‖``: that rewards gains that
+shrink the noisy shear axes, and on the world's index tip it left 2.4 % RMS gain error against
+1.9 % for a direct linear transform of ``a ∥ M d``.) The direction of a
 frame is the consensus of its taxels, ``d_t ∝ Σ_i R_i D_i⁻¹ a_ti``: per-taxel gain and rotation
 errors are independent across taxels and average out; the estimate is iterated (directions,
 then every taxel's ``D_i, R_i``) from the nominal rotations and unit gains.
 
 What the readings cannot give: each taxel's overall scale (``κ`` absorbs it: the gains are
 normalised to a geometric mean of 1 per taxel, so a taxel's sensitivity as a whole stays nominal),
-and a rotation common to all taxels (it moves the directions with them; the rotations are
-aligned to the nominal ones as a whole, and the torque fit that follows pins them). The torques
+and a rotation common to all taxels (it moves the directions with them; the rotations are aligned
+to the nominal ones as a whole, and the torque fit that follows pins them). (Centring the log
+gains over the taxels per axis, against a stretch common to all taxels, was tried and made the
+world's index tip worse: 2.4 → 3.2 % RMS.) The torques
 are not used here.
 
 **Judged on held-out frames.** ``K`` folds over the contact frames: gains and rotations fitted
 on the others; on each held-out frame the directions come from its own readings at the fold's
-gains and rotations, and the residual is the part of each corrected, rotated reading across its
-frame's direction, ``‖(I − d dᵀ) R_i D_i⁻¹ a_ti‖``, over the taxels whose reading exceeds
+gains and rotations, and the residual is the part of each reading across the direction predicted
+for it, ``‖(I − m̂ m̂ᵀ) a_ti‖``, over the taxels whose reading exceeds
 ``min_reading`` (RMS per component, 2 per taxel). Compared with the same fit with the gains held
 at 1 (rotations only): the gains are **accepted** when they lower the held-out residual by more
 than ``min_gain`` (relative; default 5 %), the residual stays within ``max_floor_ratio`` (1.5) of
@@ -99,16 +104,23 @@ def _expm(w: np.ndarray) -> np.ndarray:
     return np.eye(3) + math.sin(th) / th * K + (1 - math.cos(th)) / th ** 2 * K @ K
 
 
+def _across(a, d, R, D):
+    """The part of readings ``a (T, 3)`` across the direction the model predicts for them,
+    ``m = D Rᵀ d`` (``(I − m̂ m̂ᵀ) a``, in the readings' own units: the noise is on ``a``)."""
+    m = (d @ R) * D
+    m = m / np.maximum(np.linalg.norm(m, axis=1, keepdims=True), 1e-12)
+    return a - m * np.einsum("ti,ti->t", a, m)[:, None]
+
+
 def _taxel_residual(x, a, d, R, gains: bool):
     """Cross-direction residuals ``(T·3,)`` of one taxel at parameters ``x`` (module docstring):
-    ``(I − d dᵀ) exp([ω]×) R D⁻¹ a`` with ``log D = (u₁, u₂, −u₁ − u₂)``; ``x = (ω, u)``."""
+    :func:`_across` at ``exp([ω]×) R`` and ``log D = (u₁, u₂, −u₁ − u₂)``; ``x = (ω, u)``."""
     u = x[3:] if gains else np.zeros(2)
-    Dinv = np.exp(-np.array([u[0], u[1], -u[0] - u[1]]))
-    v = (a * Dinv) @ (_expm(x[:3]) @ R).T
-    return (v - d * np.einsum("ti,ti->t", v, d)[:, None]).reshape(-1)
+    D = np.exp(np.array([u[0], u[1], -u[0] - u[1]]))
+    return _across(a, d, _expm(x[:3]) @ R, D).reshape(-1)
 
 
-def _taxel_map(a, d, R, D, gains: bool, steps: int = 3):
+def _taxel_map(a, d, R, D, gains: bool, steps: int = 3, fix_rotation: bool = False):
     """``(D (3,), R (3, 3))`` of one taxel from its readings ``a (T, 3)`` and the frames'
     directions ``d (T, 3)``: Gauss–Newton (Levenberg-damped, numerical Jacobian) on the parallel
     model's cross-direction residual from ``(D, R)``, ``D`` at geometric mean 1 (``gains=False``:
@@ -118,19 +130,25 @@ def _taxel_map(a, d, R, D, gains: bool, steps: int = 3):
     presses came out 170 mN off)."""
     u0 = np.log(D)
     x = np.concatenate([np.zeros(3), [u0[0], u0[1]] if gains else np.zeros(2)])
-    n = 5 if gains else 3
+    free = ([] if fix_rotation else [0, 1, 2]) + ([3, 4] if gains else [])
+    if not free:
+        return D, R
+    n = len(free)
     r = _taxel_residual(x, a, d, R, gains)
     cost, mu = float(r @ r), 1e-3
     for _ in range(steps):
         J = np.empty((len(r), n))
-        for k in range(n):
+        for c, k in enumerate(free):
             e = np.zeros(5)
             e[k] = 1e-6
-            J[:, k] = (_taxel_residual(x + e, a, d, R, gains) - r) / 1e-6
+            J[:, c] = (_taxel_residual(x + e, a, d, R, gains) - r) / 1e-6
         A, g = J.T @ J, J.T @ r
         for _ in range(6):
             step = np.zeros(5)
-            step[:n] = -np.linalg.solve(A + mu * np.diag(np.diag(A) + 1e-12), g)
+            step[free] = -np.linalg.solve(A + mu * np.diag(np.diag(A) + 1e-12), g)
+            # the search stays within log-gains of ±0.7 (gains 0.5..2 per free axis; the third follows):
+            # the residual is scale-free in D, so a skin the model does not hold can run a gain off
+            step[3:] = np.clip(x[3:] + step[3:], -0.7, 0.7) - x[3:]
             r_new = _taxel_residual(x + step, a, d, R, gains)
             if float(r_new @ r_new) < cost:
                 x, r, cost, mu = x + step, r_new, float(r_new @ r_new), mu * 0.3
@@ -149,12 +167,15 @@ def _align_common(R, R0):
 
 
 def fit_axis_gains(problem: FitProblem, iterations: int = 8, min_reading: float | None = None,
-                   rows: np.ndarray | None = None, gains: bool = True, min_frames: int = 20) -> AxisGainResult:
+                   rows: np.ndarray | None = None, gains: bool = True, min_frames: int = 20,
+                   rotations=None) -> AxisGainResult:
     """Per-axis gains and rotations of the problem's live taxels from the contact frames ``rows``
     (default all) by the direction-consensus iteration of the module docstring, returned on the
     whole module (dead taxels: gain 1, nominal rotation). ``min_reading`` (N): a taxel's reading
     enters where its norm exceeds it (default ``max(0.05, 10 σ_f)``); a taxel with fewer than
-    ``min_frames`` such frames keeps gain 1 and its nominal rotation."""
+    ``min_frames`` such frames keeps gain 1 and its nominal rotation. ``rotations (N, 3, 3)`` (whole
+    module; e.g. a torque fit's): held fixed instead of fitted from the readings, which pin them
+    only to ≈ 3° (the torques to ≈ 0.2°); only the gains are fitted."""
     a = problem.forces_t.numpy()
     rows = np.arange(len(a)) if rows is None else np.asarray(rows)
     a = a[rows]
@@ -162,6 +183,12 @@ def fit_axis_gains(problem: FitProblem, iterations: int = 8, min_reading: float 
     thr = max(0.05, 10.0 * sf) if min_reading is None else float(min_reading)
     use = np.linalg.norm(a, axis=-1) > thr
     R0 = problem.array.rotations_np.copy()
+    fixed = rotations is not None
+    if fixed:
+        Rf = np.asarray(rotations, dtype=np.float64)
+        if Rf.shape != problem.nominal_module_rotations.shape:
+            raise ValueError(f"rotations: expected shape {problem.nominal_module_rotations.shape}, got {Rf.shape}")
+        R0 = Rf[problem.live].copy()
     N = a.shape[1]
     R, D = R0.copy(), np.ones((N, 3))
     ok = use.sum(0) >= min_frames
@@ -169,8 +196,9 @@ def fit_axis_gains(problem: FitProblem, iterations: int = 8, min_reading: float 
         d = _directions(a, use, R, D)
         for i in np.nonzero(ok)[0]:
             t = use[:, i]
-            D[i], R[i] = _taxel_map(a[t, i], d[t], R[i], D[i], gains)
-        R[ok] = _align_common(R[ok], R0[ok])
+            D[i], R[i] = _taxel_map(a[t, i], d[t], R[i], D[i], gains, fix_rotation=fixed)
+        if not fixed:
+            R[ok] = _align_common(R[ok], R0[ok])
     full_D = np.ones((problem.nominal_module_rotations.shape[0], 3))
     full_D[problem.live] = D
     full_R = problem.nominal_module_rotations.copy()
@@ -184,9 +212,8 @@ def _cross_rms(problem, rows, res_live_D, res_live_R, thr):
     a = problem.forces_t.numpy()[rows]
     use = np.linalg.norm(a, axis=-1) > thr
     d = _directions(a, use, res_live_R, res_live_D)
-    v = np.einsum("nij,tnj->tni", res_live_R, a / res_live_D[None])
-    cross = v - d[:, None, :] * np.einsum("tni,ti->tn", v, d)[..., None]
-    sq = (cross ** 2).sum(-1)[use]
+    sq = np.concatenate([(_across(a[use[:, i], i], d[use[:, i]], res_live_R[i], res_live_D[i]) ** 2).sum(-1)
+                         for i in range(a.shape[1])])
     return float(sq.sum()), int(use.sum()) * 2
 
 
@@ -196,7 +223,7 @@ MAX_FLOOR_RATIO = 1.5
 
 def axis_gains_heldout(problem: FitProblem, folds: int = 4, seed: int = 0, iterations: int = 8,
                        min_reading: float | None = None, min_gain: float = 0.05,
-                       bounds=(0.5, 2.0), max_floor_ratio: float = MAX_FLOOR_RATIO) -> AxisGainResult:
+                       bounds=(0.5, 2.0), max_floor_ratio: float = MAX_FLOOR_RATIO, rotations=None) -> AxisGainResult:
     """:func:`fit_axis_gains` on all contact frames, judged by ``folds``-fold cross-validation
     against the same fit with unit gains (module docstring); ``accepted`` and ``reason`` say the
     verdict."""
@@ -214,13 +241,13 @@ def axis_gains_heldout(problem: FitProblem, folds: int = 4, seed: int = 0, itera
         train = np.setdiff1d(perm, test)
         row = {}
         for g in (True, False):
-            r = fit_axis_gains(problem, iterations, thr, rows=train, gains=g)
+            r = fit_axis_gains(problem, iterations, thr, rows=train, gains=g, rotations=rotations)
             s, m = _cross_rms(problem, test, r.gains[live], r.rotations[live], thr)
             tot[g][0] += s
             tot[g][1] += m
             row["gains" if g else "unit"] = float(np.sqrt(s / max(m, 1)))
         per_fold.append(row)
-    res = fit_axis_gains(problem, iterations, thr)
+    res = fit_axis_gains(problem, iterations, thr, rotations=rotations)
     res.heldout_rms = float(np.sqrt(tot[True][0] / max(tot[True][1], 1)))
     res.heldout_rms_unit = float(np.sqrt(tot[False][0] / max(tot[False][1], 1)))
     res.folds = per_fold

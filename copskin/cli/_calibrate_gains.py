@@ -10,7 +10,10 @@ in a way a rotation cannot explain has unequal axis gains), judges them on held-
 the same fit without gains, and writes ``SKIN`` — the client file the recording was made with —
 with the module's gains multiplied by them, everything else unchanged (each taxel's overall
 sensitivity stays as it was: the readings cannot give it). Then collect again with the client on
-the new file and fit the rotations.
+the new file and fit the rotations; a second round, ``--rotations`` that fit's file, fits the gains
+with the torque-fitted rotations held fixed (the readings alone pin the rotations to ≈ 3°, and the
+gains' error follows theirs: on the world's index tip 2.5 % RMS from the readings alone, 1.7 % with
+the first round's fitted rotations, 0.5 % with the true ones).
 
 Exit 3 and **no file** when the gains are rejected (they do not explain unseen readings better
 than unit gains by more than ``--min-gain``, or leave [0.5, 2]): the readings' model does not hold,
@@ -42,6 +45,10 @@ def add_gains_arguments(sub) -> None:
                    help="accept when the gains lower the held-out cross-direction residual by more than this "
                         "fraction (default 0.05)")
     p.add_argument("--contact-threshold", type=positive_float, default=0.05, help="as calibrate fit (N)")
+    p.add_argument("--rotations", default=None, metavar="ROT.yaml",
+                   help="the module's rotations from an accepted calibrate fit (copskin.taxel_rotations/1): held "
+                        "fixed, only the gains fitted (a second round: the readings alone pin the rotations to "
+                        "about 3 degrees, the torque fit to about 0.2, and the gains follow them)")
     p.add_argument("--truth", default=None, metavar="CAL.yaml",
                    help="a client calibration file with the true gains (the emulated world's: evaluation only), "
                         "to report the gain errors against")
@@ -70,6 +77,23 @@ def gains(args) -> int:
         input_file(args.truth, "--truth")
         with user_input(f"--truth {args.truth}", (ValueError, KeyError, TypeError, yaml.YAMLError)):
             truth = XelaCalibration.load(args.truth)
+    rot = None
+    if args.rotations:
+        from copskin.calibration.calibfile import load_calibration
+
+        input_file(args.rotations, "--rotations")
+        with user_input(f"--rotations {args.rotations}", (ValueError, KeyError, TypeError, yaml.YAMLError)):
+            d = load_calibration(args.rotations)
+        if d["module"] != rec.module:
+            raise UsageError(f"--rotations {args.rotations}: rotations of {d['module']}, but DATA {args.data} is "
+                             f"{rec.module}")
+        if d.get("status") == "rejected":
+            raise UsageError(f"--rotations {args.rotations}: calibrate fit rejected this fit (it holds the nominal "
+                             f"rotations); use an accepted one")
+        if d["rotations"].shape[0] != rec.num_taxels:
+            raise UsageError(f"--rotations {args.rotations}: {d['rotations'].shape[0]} rotations for "
+                             f"{rec.num_taxels} taxels")
+        rot = d["rotations"]
     sl = cal.layout.slice(rec.module)
     dead = tuple(int(i) for i in np.nonzero(cal.masked[sl])[0])
     with user_input("DATA"):
@@ -80,13 +104,15 @@ def gains(args) -> int:
     import torch
 
     torch.set_num_threads(1)
-    res = axis_gains_heldout(prob, folds=args.folds, min_gain=args.min_gain)
+    res = axis_gains_heldout(prob, folds=args.folds, min_gain=args.min_gain, rotations=rot)
     console = Console()
     live = prob.live
     g = res.gains[live]
     console.print(f"{rec.module}: per-axis gains of {len(live)} live taxels"
                   + (f" (dead, left at 1: {list(dead)})" if dead else "")
-                  + f" from {prob.num_samples} contact frames: range {g.min():.3f}..{g.max():.3f}, "
+                  + f" from {prob.num_samples} contact frames"
+                  + (f", rotations fixed to {args.rotations}" if rot is not None else "")
+                  + f": range {g.min():.3f}..{g.max():.3f}, "
                     f"RMS departure from 1 {100 * np.sqrt(((g - 1) ** 2).mean()):.1f} %")
     console.print(f"held-out ({args.folds} folds): {res.reason}")
     if truth is not None:

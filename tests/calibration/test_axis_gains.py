@@ -5,10 +5,11 @@ Data: synthetic presses on index_tip (400 contacts, 2 mN·m / 5 mN noise, hidden
 30°) read through the project's direction-keeping elastic layer (``kernel``), each taxel axis
 scaled by U(0.8, 1.2) as a skin read with nominal gains; the gains are compared with the truth
 normalised to a geometric mean of 1 per taxel (what the readings can give). Measured (seed 3):
-relative gain error 9.41 % RMS at unit gains → 3.15 % fitted (800 contacts: 2.74 %); held-out
-cross-direction residual 13.30 → 6.10 mN (noise 4.94). Without gain errors the fit is rejected
-(6.12 against 5.99 mN: nothing to explain); on the full Boussinesq–Cerruti traction, which does
-not keep the load's direction, rejected (30.6 mN, 6× the noise)."""
+relative gain error 9.41 % RMS at unit gains → 3.16 % fitted; held-out cross-direction residual
+13.30 → 6.02 mN (noise 4.94). Without gain errors the gains are rejected (6.08 against 5.99 mN:
+nothing to explain); on the full Boussinesq–Cerruti traction, which does not keep the load's
+direction, rejected (34.1 mN, 6.9× the noise). With the true rotations held fixed (the second
+round's use, with a torque fit's): 0.51 %, held-out 4.86 mN."""
 
 import numpy as np
 import pytest
@@ -46,6 +47,17 @@ def test_gains_of_a_direction_keeping_skin_are_recovered(kernel_tip):
     assert _rms_pct(res.gains, Dn) < 4.5, _rms_pct(res.gains, Dn)
     assert np.allclose(np.log(res.gains).mean(1), 0.0, atol=1e-9)  # geometric mean 1 per taxel
     assert res.heldout_rms < 0.6 * res.heldout_rms_unit and res.heldout_rms < 1.5 * res.floor
+
+
+def test_gains_with_the_rotations_held_fixed(kernel_tip):
+    rec, Rt, kin = kernel_tip
+    r, Dn = _gained(rec)
+    prob = prepare(r, kinematics=kin)
+    res = axis_gains_heldout(prob, rotations=Rt)
+    assert res.accepted and _rms_pct(res.gains, Dn) < 1.0, _rms_pct(res.gains, Dn)
+    np.testing.assert_array_equal(res.rotations, Rt)
+    with pytest.raises(ValueError, match=r"rotations: expected shape \(30, 3, 3\)"):
+        axis_gains_heldout(prob, rotations=Rt[:5])
 
 
 def test_no_gain_error_and_a_skin_that_turns_the_load_are_rejected(kernel_tip):
@@ -95,3 +107,10 @@ def test_cli_gains_writes_the_skin_with_the_gains_or_nothing(tmp_path, kernel_ti
     assert not out2.exists()
     assert main(["calibrate", "gains", str(plain), "--skin", str(tmp_path / "missing.yaml"), "--out", str(out2)]) == 2
     assert "--skin" in capsys.readouterr().err
+    from copskin.calibration.calibfile import save_calibration
+    from copskin.tactile.xela import allegro_right
+
+    bad = save_calibration(tmp_path / "rej.yaml", "index_tip", allegro_right()["index_tip"].rotations_np,
+                           extra={"status": "rejected"})
+    assert main(["calibrate", "gains", str(data), "--skin", str(skin), "--rotations", str(bad), "--out", str(out2)]) == 2
+    assert "--rotations" in capsys.readouterr().err and not out2.exists()
