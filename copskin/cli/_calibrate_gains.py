@@ -49,6 +49,9 @@ def add_gains_arguments(sub) -> None:
                    help="the module's rotations from an accepted calibrate fit (copskin.taxel_rotations/1): held "
                         "fixed, only the gains fitted (a second round: the readings alone pin the rotations to "
                         "about 3 degrees, the torque fit to about 0.2, and the gains follow them)")
+    p.add_argument("--rescaled", default=None, metavar="OUT.h5",
+                   help="also write DATA with the fitted gains applied to its readings (what the client on --out would "
+                        "have read: the decoder is linear), to fit the rotations without collecting again")
     p.add_argument("--truth", default=None, metavar="CAL.yaml",
                    help="a client calibration file with the true gains (the emulated world's: evaluation only), "
                         "to report the gain errors against")
@@ -72,6 +75,7 @@ def gains(args) -> int:
     if rec.module not in cal.layout.names:
         raise UsageError(f"--skin {args.skin}: its layout has no module {rec.module!r} (DATA {args.data})")
     out = output_file(args.out, "--out")
+    rescaled = output_file(args.rescaled, "--rescaled") if args.rescaled else None
     truth = None
     if args.truth:
         input_file(args.truth, "--truth")
@@ -130,4 +134,11 @@ def gains(args) -> int:
     XelaCalibration(**{**{k: getattr(cal, k) for k in cal.__dataclass_fields__}, "gain": new_gain}).save(out)
     console.print(f"wrote {out} ({args.skin} with {rec.module}'s per-axis gains fitted; each taxel's overall "
                   f"sensitivity as before)")
+    if rescaled is not None:
+        from copskin.calibration.dataset import save_recording
+
+        attrs = {**rec.attrs, "gains_applied": str(out), "gains_from": str(args.data)}
+        save_recording(rec.__class__(**{**rec.__dict__, "taxel_forces": rec.taxel_forces / res.gains[None],
+                                        "attrs": attrs}), rescaled)
+        console.print(f"wrote {rescaled} (DATA's readings with these gains: f / gain_ratio per taxel axis)")
     return 0

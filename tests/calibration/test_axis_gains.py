@@ -88,7 +88,9 @@ def test_cli_gains_writes_the_skin_with_the_gains_or_nothing(tmp_path, kernel_ti
     sl = cal.layout.slice("index_tip")
     tg[sl] = 700.0 * Dn  # a client on the true gains would read the unscaled forces
     XelaCalibration(**{**{k: getattr(cal, k) for k in cal.__dataclass_fields__}, "gain": tg}).save(truth)
-    assert main(["calibrate", "gains", str(data), "--skin", str(skin), "--out", str(out), "--truth", str(truth)]) == 0
+    resc = tmp_path / "rescaled.h5"
+    assert main(["calibrate", "gains", str(data), "--skin", str(skin), "--out", str(out), "--truth", str(truth),
+                 "--rescaled", str(resc)]) == 0
     printed = " ".join(capsys.readouterr().out.split())  # rich wraps lines
     assert "error against --truth's relative gains" in printed and "unit gains 9.41 %" in printed
     new = XelaCalibration.load(out)
@@ -98,6 +100,11 @@ def test_cli_gains_writes_the_skin_with_the_gains_or_nothing(tmp_path, kernel_ti
     others[sl] = False
     np.testing.assert_array_equal(new.gain[others], cal.gain[others])
     np.testing.assert_array_equal(new.offset, cal.offset)
+    from copskin.calibration.dataset import load_recording
+
+    back = load_recording(resc)  # the readings the client on the new file would give: the unscaled ones × a taxel scale
+    np.testing.assert_allclose(back.taxel_forces, r.taxel_forces / g[None], rtol=1e-12)
+    np.testing.assert_allclose(back.tau, r.tau)
     # nothing to explain: exit 3, no file
     plain = save_recording(rec, tmp_path / "plain.h5")
     out2 = tmp_path / "skin_plain.yaml"
