@@ -103,7 +103,7 @@ def test_video_camera_follows_the_task():
     assert list(camera(bal).lookat) == bal.plate_default.tolist()
 
 
-@pytest.mark.parametrize("name, obs", [("cop", "cop"), ("vec", "vec"), ("base", "base"), ("cop-ppo", "cop")])
+@pytest.mark.parametrize("name, obs", [("cop", "cop"), ("vec", "vec"), ("base", "base"), ("cop-ppo", "cop"), ("taxel-ppo", "taxel")])
 def test_shipped_insertion_policies_load_and_match_their_eval(name, obs):
     """Each shipped insertion policy loads on its own task and representation, and its
     evaluation JSON is the insertion protocol with the 30 s cap (24 conditions, 4 groups)."""
