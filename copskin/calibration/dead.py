@@ -21,7 +21,7 @@ import numpy as np
 
 from copskin.tactile.geometry import SensorArray
 
-__all__ = ["check_dead", "parse_dead", "live_array", "expand_rotations", "expand_result"]
+__all__ = ["check_dead", "parse_dead", "live_indices", "live_array", "expand_rotations", "expand_result"]
 
 
 def check_dead(dead, num_taxels: int, module: str = "") -> tuple:
@@ -54,12 +54,17 @@ def parse_dead(text: str) -> tuple:
         raise ValueError(f"expected comma-separated 0-based taxel indices, e.g. 4,14; got {text!r}") from None
 
 
+def live_indices(num_taxels: int, dead) -> np.ndarray:
+    """Module indices ``(L,)`` of the taxels not in ``dead``, in module order."""
+    gone = set(int(i) for i in dead)
+    return np.array([i for i in range(num_taxels) if i not in gone], dtype=np.int64)
+
+
 def live_array(array: SensorArray, dead) -> SensorArray:
     """``array`` without the taxels ``dead``: positions, normals and rotations of the others;
     the module's pitch; neighbours re-indexed among the live taxels; the live taxels' surface
     curvature taken from the whole module (a hole does not flatten the surface round it)."""
-    dead = set(int(i) for i in dead)
-    live = [i for i in range(array.num_taxels) if i not in dead]
+    live = live_indices(array.num_taxels, dead).tolist()
     new = {old: k for k, old in enumerate(live)}
     nb = tuple(tuple(new[j] for j in array.neighbors[i] if j in new) for i in live)
     grid = None

@@ -38,6 +38,7 @@ from copskin.tactile.xela import allegro_right
 
 from .dataset import CalibrationRecording
 from .kinematics import ModuleKinematics
+from .dead import check_dead, live_array, live_indices
 
 #: a reading channel's idle median this many standard errors from zero is an offset to tare away
 READING_OFFSET_Z = 5.0
@@ -77,8 +78,7 @@ class FitProblem:
     @property
     def live(self) -> np.ndarray:
         """Module indices ``(L,)`` of the taxels the problem holds (all when none is dead)."""
-        n = (self.module_array or self.array).num_taxels
-        return np.array([i for i in range(n) if i not in set(self.dead)], dtype=np.int64)
+        return live_indices((self.module_array or self.array).num_taxels, self.dead)
 
     @property
     def nominal_module_rotations(self) -> np.ndarray:
@@ -310,15 +310,12 @@ def prepare(rec: CalibrationRecording, array: SensorArray | None = None, *, eps:
     array = array if array is not None else allegro_right()[rec.module]
     if array.num_taxels != rec.num_taxels:
         raise ValueError(f"array: {array.num_taxels} taxels, but {rec.source} has {rec.num_taxels}")
-    from .dead import check_dead, live_array
-
     dead = check_dead(dead, array.num_taxels, rec.module)
     module_array = None
     if dead:
         check_channels(rec, dead)
-        live = np.array([i for i in range(array.num_taxels) if i not in set(dead)], dtype=np.int64)
         module_array, array = array, live_array(array, dead)
-        rec = rec.__class__(**{**rec.__dict__, "taxel_forces": rec.taxel_forces[:, live]})
+        rec = rec.__class__(**{**rec.__dict__, "taxel_forces": rec.taxel_forces[:, live_indices(module_array.num_taxels, dead)]})
     idle_threshold = contact_threshold if idle_threshold is None else idle_threshold
     if not contact_threshold >= idle_threshold:
         raise ValueError(f"contact_threshold ({contact_threshold} N) must be >= idle_threshold ({idle_threshold} N)")

@@ -183,17 +183,16 @@ def _run_recipe(args, console) -> int:
         rc.validate()
     check_task(args.task)
     over = key_values(args.set, "--set")
-    # the stages train on --backend/--device; defaults as the preset's: cpu: batch physics and a
-    # CPU learner; gpu: Warp physics when it sees a CUDA device, a CUDA learner, 16 MuJoCo threads
-    gpu = args.preset == "gpu"
-    backend = args.backend or ("warp" if gpu and warp_cuda_available() else "batch")
-    device = args.device or ("cuda" if gpu else "cpu")
+    # the stages train on --backend/--device/--nthread, else the preset's (cpu: batch physics, a CPU
+    # learner, 1 thread; gpu: Warp when it sees a CUDA device, a CUDA learner, 16 threads)
+    defaults = preset(args.preset, task=args.task)
+    backend, device = args.backend or defaults.backend, args.device or defaults.device
     with user_input("--device"):
         resolve_device(device)
     check_backend(SimpleNamespace(backend=backend, task_overrides=over))
     output_dir(args.out, "--out")
     dirs = teacher_student(args.task, args.obs, seed=args.seed, out=args.out, rc=rc, task_overrides=over,
-                           nthread=args.nthread or (16 if gpu else 1), console=console, backend=backend,
+                           nthread=args.nthread or defaults.nthread, console=console, backend=backend,
                            device=device, preset_name=args.preset)
     for stage, d in dirs.items():
         console.print(f"{stage}: {d}")
