@@ -10,6 +10,16 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def pytest_configure(config):
+    """Under pytest-xdist (`make test`), each worker gets its share of the cores for torch's
+    intra-op threads, so N workers do not run N × cores threads on N cores."""
+    workers = os.environ.get("PYTEST_XDIST_WORKER_COUNT")
+    if workers:
+        import torch
+
+        torch.set_num_threads(max(1, (os.cpu_count() or 1) // int(workers)))
+
+
 @pytest.fixture(scope="session")
 def gl_backend():
     """The first MUJOCO_GL backend that can make an offscreen context here, or None. Probed
