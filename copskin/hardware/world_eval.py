@@ -55,6 +55,7 @@ import torch
 
 from copskin.io.files import atomic_write_text
 from copskin.rl.config import RunConfig
+from copskin.rl.paired import paired_rows
 from copskin.rl.protocol import EVAL_SEED_OFFSET, protocol_for, summarize
 from copskin.rl.runner import base_env, make_env
 from copskin.sim.contact import SimCoP
@@ -298,28 +299,33 @@ def _sim_rows(sim: dict, per: dict, groups: dict, summarize) -> dict:
     paired = {c: {k: v[:len(per[c]["time_s"])] for k, v in rec.items()} for c, rec in all_t.items()}
     g = {c: groups[c] for c in all_t}
     return {"source": "eval/results.json", "trials_per_condition": sim.get("trials_per_condition"),
-            "rows": summarize(sim["kind"], all_t, g), "paired_rows": summarize(sim["kind"], paired, g)}
+            "rows": summarize(sim["kind"], all_t, g), "paired_rows": summarize(sim["kind"], paired, g),
+            "paired_test": paired_rows(sim["kind"], all_t, {c: per[c] for c in all_t}, g)}
 
 
 def world_tables(results: list[dict]) -> str:
     """Markdown: per representation and condition, simulator (all trials, and the paired
-    trials), emulator world, and the ratio emulator / simulator (paired) of the task's headline
-    number (balancing: time-to-fall; insertion: success rate). Results of one task."""
+    trials), emulator world, the ratio emulator / simulator (paired) of the task's headline
+    number (balancing: time-to-fall; insertion: success rate) and the paired sign test
+    (:mod:`copskin.rl.paired`: trials the world did better / worse on, p). Results of one task."""
     tasks = {r.get("task", "balance") for r in results}
     if len(tasks) != 1:
         raise ValueError(f"world_tables results: expected one task, got {sorted(tasks)}")
     wt = world_task(tasks.pop())
-    lines = ["| Representation | condition | simulator (all) | simulator (paired) | emulator world | ratio |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| Representation | condition | simulator (all) | simulator (paired) | emulator world | ratio "
+             "| world better / worse, p |",
+             "|---|---|---|---|---|---|---|"]
     for r in results:
         sim = {row["condition"]: row for row in (r["sim"] or {}).get("rows", [])}
         paired = {row["condition"]: row for row in (r["sim"] or {}).get("paired_rows", [])}
+        tests = {row["condition"]: row for row in (r["sim"] or {}).get("paired_test", [])}
         for row in r["rows"]:
             c = row["condition"]
-            s_all, s_p = sim.get(c), paired.get(c)
+            s_all, s_p, t = sim.get(c), paired.get(c), tests.get(c)
             ratio = wt.score(row) / wt.score(s_p) if s_p and wt.score(s_p) > 0 else math.nan
+            test = f"{t['b_better']} / {t['a_better']}, {t['p']:.2g}" if t else "–"
             lines.append(f"| {r['label']} | {c} | {wt.cell(s_all)} | {wt.cell(s_p)} | {wt.cell(row)} | "
-                         f"{'–' if math.isnan(ratio) else f'{ratio:.2f}'} |")
+                         f"{'–' if math.isnan(ratio) else f'{ratio:.2f}'} | {test} |")
     r0 = results[0]
     what = ("Time-to-fall (s), mean ± std over trials" if wt.name == "balance" else
             "Success rate, completion time (s) of the successful trials (mean ± std); ratio: success rates")
@@ -327,7 +333,9 @@ def world_tables(results: list[dict]) -> str:
                   f"{r0['calibration']!r}, observation {r0.get('observation', 'deploy')!r} (CoP "
                   f"{r0.get('cop_method', 'paper')!r}, normal {r0.get('cop_normal', 'estimate')!r}), "
                   f"{r0['trials_per_condition']} emulator trials per condition (the first of the simulator's "
-                  f"{r0['sim_trials_per_condition']}, same seeds); cap {r0['eval_cap_s']:g} s."]
+                  f"{r0['sim_trials_per_condition']}, same seeds); cap {r0['eval_cap_s']:g} s. Last column: "
+                  f"the paired trials on which the world did better / worse than the simulator, and the exact "
+                  f"two-sided sign test's p (McNemar on success flags)."]
     return "\n".join(lines) + "\n"
 
 
