@@ -11,6 +11,9 @@ the paper's Table 2 layout (time-to-fall per evaluation ball and overall, mean �
 trials) with the training-ball check beside it. ``--zero`` adds zero action on the same
 protocol (the evaluation's seeds, deterministic), computed here.
 
+``--suffix`` other than the recipe's stages (e.g. ``m1000``, a checkpoint of
+``experiments/balance_plain.sh``) adds its rows to that table.
+
 ``--seeds``: the across-seed table instead — per representation and stage (``--suffix``, default
 the fine-tuned ``ts``) the overall time-to-fall and the training-ball check of each seed found
 in any ``OUT``, their mean and the standard deviation of the seed means (the spread a reader
@@ -105,7 +108,10 @@ def main(argv=None) -> int:
     t = _row(root / f"teacher-mlp1-s{a.seed}")
     if t:
         table.append(("teacher (privileged, delayed)", "PPO", t))
-    for stage, suffix in (("distilled", "distill"), ("fine-tuned", "ts"), ("fine-tuned, 2× (800 it.)", "ts-long")):
+    stages = [("distilled", "distill"), ("fine-tuned", "ts"), ("fine-tuned, 2× (800 it.)", "ts-long")]
+    if a.suffix not in [sfx for _, sfx in stages]:  # e.g. m1000: a checkpoint of the plain recipe
+        stages.append((a.suffix, a.suffix))
+    for stage, suffix in stages:
         for rep in REPS:
             r = _row(root / f"{rep}-gru-s{a.seed}-{suffix}")
             if r:

@@ -300,7 +300,7 @@ def _sim_rows(sim: dict, per: dict, groups: dict, summarize) -> dict:
     g = {c: groups[c] for c in all_t}
     return {"source": "eval/results.json", "trials_per_condition": sim.get("trials_per_condition"),
             "rows": summarize(sim["kind"], all_t, g), "paired_rows": summarize(sim["kind"], paired, g),
-            "paired_test": paired_rows(sim["kind"], all_t, {c: per[c] for c in all_t}, g)}
+            "paired_test": paired_rows(sim["kind"], paired, {c: per[c] for c in paired}, g)}
 
 
 def world_tables(results: list[dict]) -> str:

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import math
 
+from .protocol import group_label
+
 __all__ = ["sign_test", "paired_rows"]
 
 
@@ -61,7 +63,6 @@ def paired_rows(kind: str, a: dict[str, dict[str, list]], b: dict[str, dict[str,
     rows = [{"condition": c, "group": groups[c], **sign_test(*pairs[c])} for c in pairs]
     for g in dict.fromkeys(groups[c] for c in pairs):
         names = [c for c in pairs if groups[c] == g]
-        label = "overall" if g in ("nominal", "balls") else f"{g} overall"
-        rows.append({"condition": label, "group": g,
+        rows.append({"condition": group_label(g), "group": g,
                      **sign_test([x for c in names for x in pairs[c][0]], [y for c in names for y in pairs[c][1]])})
     return rows

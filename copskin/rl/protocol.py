@@ -205,6 +205,12 @@ def _mean_std(x: list[float]) -> tuple[float, float]:
     return float(t.mean()), float(t.std(unbiased=False))
 
 
+def group_label(group: str) -> str:
+    """The condition name of a group's pooled row: ``overall`` for the nominal / balls group,
+    else ``<group> overall``."""
+    return "overall" if group in ("nominal", "balls") else f"{group} overall"
+
+
 def summarize(kind: str, trials: dict[str, dict[str, list]], groups: dict[str, str]) -> list[dict]:
     """Rows per condition and per group (``overall`` rows pooled over a group's trials).
 
@@ -229,6 +235,5 @@ def summarize(kind: str, trials: dict[str, dict[str, list]], groups: dict[str, s
     rows = [row(name, groups[name], [rec]) for name, rec in trials.items()]
     for g in dict.fromkeys(groups.values()):
         names = [n for n in trials if groups[n] == g]
-        label = "overall" if g in ("nominal", "balls") else f"{g} overall"
-        rows.append(row(label, g, [trials[n] for n in names]))
+        rows.append(row(group_label(g), g, [trials[n] for n in names]))
     return rows
